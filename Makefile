@@ -44,6 +44,7 @@ pytest: install-test
 
 lint: install-test
 	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/lint-imports  # the package's layers (pyproject.toml [tool.importlinter])
 
 typecheck: install-test
 	$(VENV)/bin/mypy

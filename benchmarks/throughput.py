@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 import echinus as ec
-from echinus.io import write_json
-from echinus.world import DEFAULT_DT
+from echinus.sim.world import DEFAULT_DT
+from echinus.util.files import write_json
 
 
 def pattern(spec: ec.RobotSpec, rows: int, seed: int) -> np.ndarray:
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             import mujoco
             from mujoco import rollout as mj_rollout
 
-            from echinus import mujoco as em
+            from echinus.sim import mujoco_world as em
             have_mujoco = True
         except ImportError as e:
             print(f"  (MuJoCo rows skipped: {e}; pip install 'echinus[mujoco]')")

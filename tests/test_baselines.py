@@ -7,24 +7,30 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus import baselines as bl
-from echinus.control import ClosedLoopController, generate_gait, replay_gait, score_run
-from echinus.gaitfile import GaitFile
-from echinus.paths import Path
-from echinus.plants import make_plant
+from echinus import planners as bl
+from echinus.control.controller import ClosedLoopController
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import generate_gait, replay_gait
+from echinus.control.routes import Route
+from echinus.eval import baseline_compare as bc
+from echinus.eval.scoring import score_run
+from echinus.planners import common as pc
+from echinus.planners import discrete as pd
+from echinus.planners import ik as pik
+from echinus.sim.plants import make_plant
 
 SPEC = ec.RobotSpec.paper12()
-LINE = Path.line(2.0)
+LINE = Route.line(2.0)
 
 
 @pytest.fixture(scope="module")
 def discrete():
-    return bl.discrete_plan(SPEC, LINE)
+    return pd.discrete_plan(SPEC, LINE)
 
 
 @pytest.fixture(scope="module")
 def ik():
-    return bl.ik_plan(SPEC, Path.line(1.0))
+    return pik.ik_plan(SPEC, Route.line(1.0))
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +90,14 @@ def test_discrete_steps_go_in_three_directions(discrete):
     ang = np.degrees([math.atan2(st.direction[1], st.direction[0]) for st in discrete.steps])
     np.testing.assert_allclose(np.round(ang / 60.0) * 60.0, ang, atol=1e-6)
     assert {60.0, -60.0} <= set(np.round(ang).tolist())
-    off = bl.signed_offsets(LINE, discrete.rest_positions[:, :2])
-    assert bl.side_changes(off) >= 2
+    off = pc.signed_offsets(LINE, discrete.rest_positions[:, :2])
+    assert bc.side_changes(off) >= 2
 
 
 def test_discrete_deployed_zigzags(discrete_run):
-    off = bl.signed_offsets(LINE, discrete_run.position[::10, :2])
-    assert bl.side_changes(off) >= 2
-    assert bl.heading_alternations(LINE, discrete_run.position[:, :2]) >= 2
+    off = pc.signed_offsets(LINE, discrete_run.position[::10, :2])
+    assert bc.side_changes(off) >= 2
+    assert bc.heading_alternations(LINE, discrete_run.position[:, :2]) >= 2
     end = discrete_run.position[-1, :2]
     assert end[0] > 1.5  # it moved along the line
 
@@ -101,7 +107,7 @@ def test_discrete_deployed_zigzags(discrete_run):
 def test_proposed_does_not_zigzag():
     g, _ = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, LINE), timeout=200.0)
     run = replay_gait(make_plant("nominal", SPEC), g)
-    assert bl.heading_alternations(LINE, run.position[:, :2]) < 2
+    assert bc.heading_alternations(LINE, run.position[:, :2]) < 2
 
 
 def test_ik_stance_feet_on_the_ground_and_fixed_where_consistent(ik):
@@ -130,7 +136,7 @@ def test_ik_stance_feet_on_the_ground_and_fixed_where_consistent(ik):
 
 
 def test_ik_fixed_point_variant():
-    p = bl.ik_plan(SPEC, Path.line(0.3), ik_mode="fixed")
+    p = pik.ik_plan(SPEC, Route.line(0.3), ik_mode="fixed")
     assert p.gait.meta["method"] == "ik"
     assert np.all(np.abs(p.gait.commands) <= SPEC.leg_speed * (1 + 1e-12))
 
@@ -146,7 +152,7 @@ def test_deployments_move_along_the_line(discrete_run, ik):
 
 
 def test_baseline_gait_by_name():
-    g = bl.baseline_gait("discrete", SPEC, Path.line(0.3))
+    g = bl.baseline_gait("discrete", SPEC, Route.line(0.3))
     assert g.meta["method"] == "discrete"
     with pytest.raises(ec.ConfigError):
-        bl.baseline_gait("nope", SPEC, Path.line(0.3))
+        bl.baseline_gait("nope", SPEC, Route.line(0.3))

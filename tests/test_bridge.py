@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from echinus import bridge
-from echinus import protocol as P
+from echinus.hw import bridge, sources
+from echinus.hw import wire as P
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 needs_cv2 = pytest.mark.skipif(importlib.util.find_spec("cv2") is None,
@@ -23,13 +23,13 @@ needs_cv2 = pytest.mark.skipif(importlib.util.find_spec("cv2") is None,
 
 
 def test_csv_source_rows_header_and_follow(tmp_path: pathlib.Path) -> None:
-    src = bridge.CsvSource(io.StringIO("t,x,y\n0.0,0.1,0.2\nbroken\n0.1,0.15,0.2\n"), realtime=False)
+    src = sources.CsvSource(io.StringIO("t,x,y\n0.0,0.1,0.2\nbroken\n0.1,0.15,0.2\n"), realtime=False)
     assert src.poll() == (0.0, 0.1, 0.2)
     assert src.poll() == (0.1, 0.15, 0.2)
     assert src.poll() is None
     f = tmp_path / "feed.csv"
     f.write_text("t,x,y\n0,1,2\n")
-    live = bridge.CsvSource(f, realtime=False, follow=True)
+    live = sources.CsvSource(f, realtime=False, follow=True)
     assert live.poll() == (0.0, 1.0, 2.0)
     assert live.poll() is None
     with open(f, "a") as fh:
@@ -42,7 +42,7 @@ def test_csv_source_rows_header_and_follow(tmp_path: pathlib.Path) -> None:
 
 
 def test_csv_source_realtime_replay() -> None:
-    src = bridge.CsvSource(io.StringIO("0,0,0\n0.05,1,1\n"), realtime=True)
+    src = sources.CsvSource(io.StringIO("0,0,0\n0.05,1,1\n"), realtime=True)
     assert src.poll() == (0.0, 0.0, 0.0)
     assert src.poll() is None  # not yet 50 ms later
     time.sleep(0.06)
@@ -50,7 +50,7 @@ def test_csv_source_realtime_replay() -> None:
 
 
 def test_udp_source_newest_and_rejects() -> None:
-    src = bridge.UdpSource("127.0.0.1", 0)
+    src = sources.UdpSource("127.0.0.1", 0)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for msg in (b"0.0,1.0,2.0", b"nonsense", b"0.1,1.1,2.1\n"):
         tx.sendto(msg, src.address)
@@ -62,7 +62,7 @@ def test_udp_source_newest_and_rejects() -> None:
     src.close()
 
 
-def render_marker(tracker: bridge.ArucoTracker, x: float, y: float, z: float, yaw: float,
+def render_marker(tracker: sources.ArucoTracker, x: float, y: float, z: float, yaw: float,
                   size: tuple[int, int] = (640, 480)) -> np.ndarray:
     """An overhead camera image of the tracker's marker lying face up at world (x, y, z) with yaw: the
     marker's corners projected with the pinhole model, the marker image warped onto them."""
@@ -89,7 +89,7 @@ def render_marker(tracker: bridge.ArucoTracker, x: float, y: float, z: float, ya
 def test_aruco_tracker_recovers_a_known_pose(pose: tuple[float, float, float]) -> None:
     k = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
     cam = (np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 2.0]))  # 2 m above the floor, looking down
-    tr = bridge.ArucoTracker(k, world_from_camera=cam, marker_length=0.1, marker_height=0.3)
+    tr = sources.ArucoTracker(k, world_from_camera=cam, marker_length=0.1, marker_height=0.3)
     x, y, yaw = pose
     img = render_marker(tr, x, y, 0.3 + 0.3, yaw)  # marker 0.3 m above a centre at z = 0.3
     got = tr.locate(img)
@@ -101,29 +101,30 @@ def test_aruco_tracker_recovers_a_known_pose(pose: tuple[float, float, float]) -
 @needs_cv2
 def test_aruco_tracker_other_marker_or_none() -> None:
     k = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
-    tr = bridge.ArucoTracker(k, marker_id=0)
-    other = bridge.ArucoTracker(k, marker_id=7)
+    tr = sources.ArucoTracker(k, marker_id=0)
+    other = sources.ArucoTracker(k, marker_id=7)
     img = render_marker(other, 0.1, 0.1, 0.0, 0.3)
     assert tr.locate(img) is None and other.locate(img) is not None
     assert tr.locate(np.full((480, 640), 255, np.uint8)) is None
-    src = bridge.ArucoSource(lambda: img, other)
+    src = sources.ArucoSource(lambda: img, other)
     s = src.poll()
     assert s is not None and abs(s[1] - 0.1) < 0.005 and src.frames == 1
 
 
 def test_bridge_end_to_end_against_sil_through_a_pty() -> None:
-    from echinus import sil
-    from echinus.paths import Path
+    from echinus.control.routes import Route
+    from echinus.hw import firmware as fwm
+    from echinus.hw import sil
 
-    miss = sil.missing_tools()
+    miss = fwm.missing_tools()
     if miss:
         pytest.skip("software-in-the-loop needs: " + ", ".join(miss))
     if importlib.util.find_spec("serial") is None:
         pytest.skip("pyserial not installed (pip install pyserial)")
-    elf, lib = sil.build(ROOT / "firmware")
-    feed = bridge.UdpSource("127.0.0.1", 0)
-    with sil.PtyRobot(udp_target=feed.address, firmware=sil.Firmware(elf, lib), seed=2) as robot:
-        res = bridge.run_robot(robot.port, Path.line(2.0), feed, timeout=3.0)
+    elf, lib = fwm.build(ROOT / "firmware")
+    feed = sources.UdpSource("127.0.0.1", 0)
+    with sil.PtyRobot(udp_target=feed.address, firmware=fwm.Firmware(elf, lib), seed=2) as robot:
+        res = bridge.run_robot(robot.port, Route.line(2.0), feed, timeout=3.0)
         time.sleep(0.1)  # the final STOP arrives
         with robot._lock:
             legs = robot.firmware.legs()

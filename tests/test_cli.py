@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from echinus import __version__
 from echinus.cli import main
-from echinus.io import read_csv
+from echinus.util.files import read_csv
+from echinus.util.meta import __version__
 
 
 def test_version(capsys: pytest.CaptureFixture[str]) -> None:

@@ -7,7 +7,7 @@ import math
 import pytest
 
 import echinus as ec
-from echinus.contact import damping_ratio_from_restitution
+from echinus.model.contact import damping_ratio_from_restitution
 
 
 def test_from_restitution_formula() -> None:

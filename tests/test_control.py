@@ -9,17 +9,13 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus.control import (
-    ClosedLoopController,
-    SensorConfig,
-    generate_gait,
-    replay_gait,
-    run_closed_loop,
-    score_run,
-)
-from echinus.gaitfile import GaitFile
-from echinus.paths import Path
-from echinus.plants import draw_prototype, make_plant
+from echinus.control.controller import ClosedLoopController
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import generate_gait, replay_gait, run_closed_loop
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.eval.scoring import score_run
+from echinus.sim.plants import draw_prototype, make_plant
 
 SPEC = ec.RobotSpec.paper12()
 TIMEOUT = 400.0
@@ -27,7 +23,7 @@ TIMEOUT = 400.0
 
 @pytest.mark.parametrize("name", ["line", "s", "o"])
 def test_closed_loop_on_nominal_plant_tracks_to_completion(name: str) -> None:
-    path = Path.preset(name)
+    path = Route.preset(name)
     run = run_closed_loop(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), SensorConfig(), TIMEOUT, 0)
     score = score_run(run, path, SPEC)
     assert run.outcome == "reached"
@@ -37,7 +33,7 @@ def test_closed_loop_on_nominal_plant_tracks_to_completion(name: str) -> None:
 
 @cache
 def _nominal_gait(name: str) -> GaitFile:
-    path = Path.preset(name)
+    path = Route.preset(name)
     gait, gen = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), TIMEOUT, 0)
     assert gen.outcome == "reached"
     return gait
@@ -45,7 +41,7 @@ def _nominal_gait(name: str) -> GaitFile:
 
 @pytest.mark.parametrize("name", ["s", "o"])
 def test_closed_loop_beats_open_loop_replay_on_the_prototype(name: str) -> None:
-    path = Path.preset(name)
+    path = Route.preset(name)
     gait = _nominal_gait(name)
     closed, opened = [], []
     for seed in range(5):
@@ -59,7 +55,7 @@ def test_closed_loop_beats_open_loop_replay_on_the_prototype(name: str) -> None:
 
 
 def test_gait_file_replayed_on_the_same_nominal_plant_reproduces_the_run(tmp_path: FsPath) -> None:
-    path = Path.line(1.0)
+    path = Route.line(1.0)
     gait, gen = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), 120.0, 0)
     gait.write(tmp_path / "g.csv")
     back = GaitFile.read(tmp_path / "g.csv", robot=SPEC)
@@ -71,7 +67,7 @@ def test_gait_file_replayed_on_the_same_nominal_plant_reproduces_the_run(tmp_pat
 
 
 def test_compiled_loop_equals_the_python_controller_exactly() -> None:
-    path = Path.preset("s")
+    path = Route.preset("s")
     runs = []
     for fast in (True, False):
         plant = make_plant("prototype", SPEC, seed=3)
@@ -85,7 +81,7 @@ def test_compiled_loop_equals_the_python_controller_exactly() -> None:
 
 
 def test_controller_sees_only_sensors_at_their_rates() -> None:
-    path = Path.line(1.0)
+    path = Route.line(1.0)
     cfg = SensorConfig(camera_rate=20.0, camera_dropout=0.2)
     run = run_closed_loop(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), cfg, 10.0, 0)
     frames = np.flatnonzero(~np.isnan(run.camera[:, 0]))
@@ -111,15 +107,15 @@ def test_unknown_plant_and_bad_gait_params() -> None:
     with pytest.raises(ValueError, match="plant = 'real' is unknown; allowed: nominal, prototype, mujoco"):
         make_plant("real", SPEC)
     with pytest.raises(ValueError, match="path = 'zigzag' is unknown"):
-        Path.preset("zigzag")
+        Route.preset("zigzag")
     with pytest.raises(ValueError, match="alpha_deg = 80.*beta"):
-        ec.control.GaitParams(alpha_deg=80.0, beta_deg=70.0)
+        ec.GaitParams(alpha_deg=80.0, beta_deg=70.0)
     with pytest.raises(ValueError, match="beta_deg = 95"):
-        ec.control.GaitParams(alpha_deg=20.0, beta_deg=95.0)
+        ec.GaitParams(alpha_deg=20.0, beta_deg=95.0)
 
 
 def _small_gait(tmp_path: FsPath) -> FsPath:
-    gait, _ = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, Path.line(0.5)), 5.0, 0)
+    gait, _ = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, Route.line(0.5)), 5.0, 0)
     return gait.write(tmp_path / "g.csv")[0]
 
 
@@ -141,7 +137,7 @@ def test_truncated_edited_or_foreign_gait_files_are_refused(tmp_path: FsPath) ->
 
 
 def test_compiled_loop_equals_the_python_controller_with_a_push() -> None:
-    path = Path.line(1.0)
+    path = Route.line(1.0)
 
     def push(plant: object, t: float) -> None:
         if 5.0 <= t < 5.02:
@@ -157,7 +153,7 @@ def test_start_and_fall_are_measured_from_the_terrain() -> None:
     # Downhill on a 10 deg slope and on a raised floor: the robot starts on the surface and is not
     # declared fallen for being low in world z.
     for terrain in (ec.Terrain.slope(10.0), ec.Terrain.flat(0.3)):
-        run = run_closed_loop(make_plant("nominal", SPEC, terrain=terrain), ClosedLoopController(SPEC, Path.line(1.0)),
+        run = run_closed_loop(make_plant("nominal", SPEC, terrain=terrain), ClosedLoopController(SPEC, Route.line(1.0)),
                               SensorConfig(), 10.0, 0)
         assert run.outcome != "fell"
         assert run.initial["position"][2] == pytest.approx(terrain.ground_height(0, 0) + SPEC.rest_height(), abs=1e-5)

@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from echinus.experiments import EXPERIMENTS, load_protocol, make_path, reproduce, trial_closed
-from echinus.terrain import Terrain
+from echinus.eval.experiments import EXPERIMENTS, reproduce
+from echinus.eval.experiments.common import load_protocol, make_path, trial_closed
+from echinus.model.terrain import Terrain
 
 
 @pytest.fixture(scope="module")

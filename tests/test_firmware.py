@@ -74,7 +74,7 @@ def test_fixed_point_law_matches_the_reference(tmp_path: pathlib.Path) -> None:
     """gait.hpp instantiated with the firmware's Q3.12 scalar (fixed.h, host build) against the double
     NumPy reference on random attitudes and headings: the same command for every leg that is not
     within 2e-3 of a region boundary."""
-    from echinus import gait as G
+    from echinus.control import gait as G
 
     spec = ec.RobotSpec.paper12()
     rng = np.random.default_rng(7)

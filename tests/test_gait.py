@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus.gait import (
+from echinus.control.gait import (
     Gait,
     GaitParams,
     forward_frame_directions,
     pattern_hash,
-    quat_to_matrix,
     random_quaternions,
     region,
     region_speeds,
 )
+from echinus.util.quat import quat_to_matrix
 
 A, B = math.radians(20), math.radians(75)  # cos^2(20 deg) = 0.883, -cos(75 deg) = -0.2588
 
@@ -276,7 +276,7 @@ def test_omni_rolls_where_the_paper_law_stalls():
     # 2 attitudes x 8 headings = 16 starts, about 1 s of CPU. The paper law stalls for about half of
     # the headings on this seed; the omni law reaches 1 m with drift < 15 % in all of them (the full
     # 400-start test: 100 % on seeds 0 and 1, docs/gait.md).
-    from echinus.omni import omni_trials
+    from echinus.eval.omni import omni_trials
 
     omni = omni_trials(GaitParams(), n_attitudes=2, seed=0)
     paper = omni_trials(GaitParams(law="paper"), n_attitudes=2, seed=0)

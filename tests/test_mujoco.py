@@ -12,7 +12,7 @@ mujoco = pytest.importorskip(
 )
 
 import echinus as ec  # noqa: E402
-from echinus import mujoco as em  # noqa: E402
+from echinus.sim import mujoco_world as em  # noqa: E402
 
 SPEC = ec.RobotSpec.paper12()
 G = 9.81
@@ -243,9 +243,9 @@ def test_the_two_physics_agree_on_rolled_distance(heading_deg):
     Measured: -3.7 % (0 deg) and +0.9 % (30 deg) here, -0.2 % median over the 40 s runs with equal
     tip counts. 10 % is ~3x the largest measured gap and a quarter of one tip, so it fails on a lost
     or extra tip, not on the known offsets."""
-    from echinus.crosscheck import gait_trace, run_metrics, start_pose
-    from echinus.plants import make_plant
-    from echinus.world import DEFAULT_DT
+    from echinus.eval.crosscheck.metrics import gait_trace, run_metrics, start_pose
+    from echinus.sim.plants import make_plant
+    from echinus.sim.world import DEFAULT_DT
 
     h = math.radians(heading_deg)
     start = start_pose(SPEC, "face")

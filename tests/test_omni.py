@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from echinus.gait import GaitParams
-from echinus.omni import omni_trials
+from echinus.control.gait import GaitParams
+from echinus.eval.omni import omni_trials
 
 
 def test_default_law_rolls_along_every_heading_from_every_attitude() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus.paths import ARC_POINTS, Path
+from echinus.control.routes import ARC_POINTS, Route
 
 # A circle sampled with n points per turn is an inscribed polygon: relative length error
 # 1 - sin(pi/n)/(pi/n) ~ pi^2 / (6 n^2) = 3.2e-6 for n = 720; tolerances below use 1e-5.
@@ -14,22 +14,22 @@ POLY = 1e-5
 
 
 def test_preset_lengths():
-    assert Path.preset("line").length == pytest.approx(2.0, abs=1e-12)
-    assert Path.preset("l").length == pytest.approx(4.0, abs=1e-12)
-    assert Path.preset("o").length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
-    assert Path.preset("s").length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
-    assert Path.preset("eight").length == pytest.approx(4 * math.pi * 0.6, rel=POLY)
+    assert Route.preset("line").length == pytest.approx(2.0, abs=1e-12)
+    assert Route.preset("l").length == pytest.approx(4.0, abs=1e-12)
+    assert Route.preset("o").length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
+    assert Route.preset("s").length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
+    assert Route.preset("eight").length == pytest.approx(4 * math.pi * 0.6, rel=POLY)
     n = ARC_POINTS
-    assert Path.circle(1.0).length == pytest.approx(2 * n * math.sin(math.pi / n), rel=1e-12)
+    assert Route.circle(1.0).length == pytest.approx(2 * n * math.sin(math.pi / n), rel=1e-12)
 
 
 def test_unknown_preset_lists_allowed():
     with pytest.raises(ec.ConfigError, match=r"path = 'zigzag' is unknown; allowed: line, s, o, l, eight"):
-        Path.preset("zigzag")
+        Route.preset("zigzag")
 
 
 def test_point_and_tangent_on_l():
-    p = Path.l_shape(2.0, 2.0)
+    p = Route.l_shape(2.0, 2.0)
     np.testing.assert_allclose(p.point_at(1.0), [1.0, 0.0])
     np.testing.assert_allclose(p.point_at(3.0), [2.0, 1.0])
     np.testing.assert_allclose(p.point_at(10.0), [2.0, 2.0])  # clamped
@@ -39,7 +39,7 @@ def test_point_and_tangent_on_l():
 
 
 def test_circle_points_lie_on_circle():
-    o = Path.circle(0.8)
+    o = Route.circle(0.8)
     s = np.linspace(0, o.length, 37)
     pts = o.point_at(s)
     r = np.linalg.norm(pts - [0.0, 0.8], axis=1)
@@ -51,30 +51,30 @@ def test_circle_points_lie_on_circle():
 
 
 def test_closest_and_window():
-    p = Path.line(2.0)
+    p = Route.line(2.0)
     s, foot, d = p.closest([0.5, 0.3])
     assert (s, d) == pytest.approx((0.5, 0.3))
     np.testing.assert_allclose(foot, [0.5, 0.0])
     s, _, d = p.closest([0.5, 0.3], s_min=1.0, s_max=1.5)
     assert s == pytest.approx(1.0) and d == pytest.approx(math.hypot(0.5, 0.3))
     # on the O, the start and the end coincide: the search window decides
-    o = Path.circle(0.8)
+    o = Route.circle(0.8)
     assert o.closest([0.0, -0.1])[0] == pytest.approx(0.0, abs=1e-9)
     assert o.closest([0.0, -0.1], s_min=o.length - 0.3)[0] == pytest.approx(o.length, abs=1e-9)
 
 
 def test_cross_track():
-    p = Path.l_shape(2.0, 2.0)
+    p = Route.l_shape(2.0, 2.0)
     d = p.cross_track([[1.0, 0.2], [2.5, 1.0], [3.0, 3.0], [1.0, 1.0]])
     np.testing.assert_allclose(d, [0.2, 0.5, math.hypot(1, 1), 1.0])
 
 
 def test_s_and_eight_shapes():
-    s = Path.preset("s")
+    s = Route.preset("s")
     np.testing.assert_allclose(s.end, [0.0, 3.2], atol=1e-12)
     np.testing.assert_allclose(s.point_at(s.length / 4), [0.8, 0.8], atol=1e-5)
     np.testing.assert_allclose(s.point_at(3 * s.length / 4), [-0.8, 2.4], atol=1e-5)
-    e = Path.preset("eight")
+    e = Route.preset("eight")
     np.testing.assert_allclose(e.point_at(e.length / 2), [0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(e.point_at(5 * e.length / 8), [0.6, -0.6], atol=1e-5)  # lower loop, clockwise
     np.testing.assert_allclose(e.point_at(3 * e.length / 4), [0.0, -1.2], atol=1e-5)
@@ -83,34 +83,34 @@ def test_s_and_eight_shapes():
 def test_files(tmp_path):
     t = tmp_path / "p.toml"
     t.write_text('[path]\nname = "zig"\npoints = [[0, 0], [1, 0], [1, 1]]\n')
-    p = Path.from_toml(t)
+    p = Route.from_toml(t)
     assert p.name == "zig" and p.length == pytest.approx(2.0)
     t.write_text('[path]\npreset = "o"\n')
-    assert Path.from_toml(t).length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
+    assert Route.from_toml(t).length == pytest.approx(2 * math.pi * 0.8, rel=POLY)
     c = tmp_path / "w.csv"
     c.write_text("x [m],y [m]\n0,0\n3,4\n")
-    assert Path.from_csv(c).length == pytest.approx(5.0)
+    assert Route.from_csv(c).length == pytest.approx(5.0)
 
 
 def test_bad_files(tmp_path):
     t = tmp_path / "p.toml"
     t.write_text('[path]\npoints = [[0, 0]]\n')
     with pytest.raises(ec.ConfigError, match="at least 2"):
-        Path.from_toml(t)
+        Route.from_toml(t)
     t.write_text('[path]\npoints = [[0, 0], [1, 0]]\ncolour = "red"\n')
     with pytest.raises(ec.ConfigError, match="colour"):
-        Path.from_toml(t)
+        Route.from_toml(t)
     c = tmp_path / "w.csv"
     c.write_text("x,y\n0,0\n1,oops\n")
     with pytest.raises(ec.ConfigError, match="line 3"):
-        Path.from_csv(c)
+        Route.from_csv(c)
     with pytest.raises(ec.ConfigError, match="radius"):
-        Path.circle(-1.0)
+        Route.circle(-1.0)
 
 
 def test_cross_track_equals_brute_force_on_curved_paths():
     rng = np.random.default_rng(1)
-    for p in (Path.preset("s"), Path.s_curve(0.5), Path.preset("eight"), Path.preset("l")):
+    for p in (Route.preset("s"), Route.s_curve(0.5), Route.preset("eight"), Route.preset("l")):
         q = rng.uniform(-1.5, 1.5, (3000, 2)) + p.points.mean(axis=0)
         a = p.points[:-1]
         d = np.diff(p.points, axis=0)

@@ -11,7 +11,8 @@ import struct
 import numpy as np
 import pytest
 
-from echinus import protocol as P
+from echinus.hw import wire as P
+from echinus.hw import wit as W
 
 VECTORS = json.loads((pathlib.Path(__file__).parent / "vectors" / "protocol.json").read_text())
 
@@ -114,28 +115,28 @@ def test_length_over_max_is_rejected() -> None:
 @pytest.mark.parametrize("v", VECTORS["wit"], ids=lambda v: v["name"])
 def test_wit_vectors(v: dict) -> None:
     if v["kind"] == "quat":
-        assert P.wit_quaternion_packet(v["q"]).hex() == v["hex"]
+        assert W.wit_quaternion_packet(v["q"]).hex() == v["hex"]
     else:
-        assert P.wit_angle_packet(*(math.radians(a) for a in v["rpy_deg"])).hex() == v["hex"]
+        assert W.wit_angle_packet(*(math.radians(a) for a in v["rpy_deg"])).hex() == v["hex"]
     b = bytes.fromhex(v["hex"])
     assert len(b) == 11 and b[0] == 0x55 and sum(b[:10]) & 0xFF == b[10]
 
 
 def test_wit_decoder_good_corrupt_split() -> None:
     q = np.array([math.cos(0.3), 0.0, 0.0, math.sin(0.3)])
-    good = P.wit_quaternion_packet(q)
-    ang = P.wit_angle_packet(0.1, -0.2, 2.0)
+    good = W.wit_quaternion_packet(q)
+    ang = W.wit_angle_packet(0.1, -0.2, 2.0)
     bad = bytearray(good)
     bad[10] ^= 0xFF
     stream = b"\x00\x55\x12" + bytes(bad) + good + ang
-    d = P.WitDecoder()
+    d = W.WitDecoder()
     out = []
     for i in range(0, len(stream), 3):  # split packets
         out += d.feed(stream[i:i + 3])
-    assert [p.type for p in out] == [P.WIT_QUAT, P.WIT_ANGLE]
+    assert [p.type for p in out] == [W.WIT_QUAT, W.WIT_ANGLE]
     assert d.bad == 1 and d.garbage >= 2
     np.testing.assert_allclose(out[0].quaternion(), q, atol=1e-4)
-    np.testing.assert_allclose(P.quat_to_wit_angles(out[1].quaternion()), (0.1, -0.2, 2.0), atol=1e-3)
+    np.testing.assert_allclose(W.quat_to_wit_angles(out[1].quaternion()), (0.1, -0.2, 2.0), atol=1e-3)
 
 
 def test_wit_angles_convention_round_trip() -> None:
@@ -143,5 +144,5 @@ def test_wit_angles_convention_round_trip() -> None:
     for _ in range(50):
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
-        q2 = P.wit_angles_to_quat(*P.quat_to_wit_angles(q))
+        q2 = W.wit_angles_to_quat(*W.quat_to_wit_angles(q))
         assert abs(abs(float(np.dot(q, q2))) - 1.0) < 1e-9

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus.sensors import Camera, Imu, quat_angle, quat_exp, quat_mul
+from echinus.control.sensors import Camera, Imu
+from echinus.util.quat import quat_angle, quat_exp, quat_mul
 
 
 def poll(sensor, truth, t_end=10.0, dt=1e-3):

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus import gait as G
-from echinus import protocol as P
-from echinus import sil
+from echinus.control import gait as G
+from echinus.hw import firmware as fwm
+from echinus.hw import sil
+from echinus.hw import wire as P
+from echinus.hw import wit as W
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 VECTORS = json.loads((ROOT / "tests" / "vectors" / "protocol.json").read_text())
@@ -23,17 +25,17 @@ ALPHA, BETA = math.radians(15.0), math.radians(75.0)
 
 @pytest.fixture(scope="module")
 def artifacts() -> tuple[pathlib.Path, pathlib.Path]:
-    miss = sil.missing_tools()
+    miss = fwm.missing_tools()
     if miss:
         pytest.skip("software-in-the-loop needs: " + ", ".join(miss))
-    return sil.build(ROOT / "firmware")
+    return fwm.build(ROOT / "firmware")
 
 
 class Rig:
     """The chip with an IMU stream and a host link, stepped in 1 ms slices."""
 
     def __init__(self, artifacts: tuple[pathlib.Path, pathlib.Path]) -> None:
-        self.fw = sil.Firmware(*artifacts)
+        self.fw = fwm.Firmware(*artifacts)
         self.dec = P.FrameDecoder()
         self.frames: list[P.Frame] = []
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -54,7 +56,7 @@ class Rig:
     def imu_bytes(self) -> bytes:
         out = b""
         for k in self.kinds:
-            out += P.wit_quaternion_packet(self.q) if k == "quat" else P.wit_angle_packet(*P.quat_to_wit_angles(self.q))
+            out += W.wit_quaternion_packet(self.q) if k == "quat" else W.wit_angle_packet(*W.quat_to_wit_angles(self.q))
         return out
 
     def send(self, frame: bytes) -> None:
@@ -114,13 +116,13 @@ def test_boot_is_idle_with_faults_and_legs_off(rig: Rig) -> None:
 def test_imu_packets_good_corrupt_split_and_garbage(rig: Rig) -> None:
     rig.imu_on = False
     q = np.array([math.cos(0.4), 0.0, math.sin(0.4), 0.0])
-    good = P.wit_quaternion_packet(q)
+    good = W.wit_quaternion_packet(q)
     bad = bytearray(good)
     bad[5] ^= 0x01  # data bit flip, checksum now wrong
     stream = b"\x13\x55\x00\x55\x21" + bytes(bad) + good[:4]  # garbage, a corrupt packet, half a packet ...
     rig.fw.write(1, stream)
     rig.run(0.01)
-    rig.fw.write(1, good[4:] + P.wit_angle_packet(0.1, 0.2, 0.3) + good)  # ... its rest later (split)
+    rig.fw.write(1, good[4:] + W.wit_angle_packet(0.1, 0.2, 0.3) + good)  # ... its rest later (split)
     rig.run(0.02)
     t = rig.telemetry()
     assert t.imu_good == 3 and t.imu_bad == 1
@@ -162,7 +164,7 @@ def test_pins_for_hand_computed_attitudes(rig: Rig, case: str) -> None:
         "identity": (np.array([1.0, 0, 0, 0]), 0.0),
         "yaw90": (np.array([math.sqrt(0.5), 0, 0, math.sqrt(0.5)]), math.pi / 2),  # same frame as identity
         "roll30": (np.array([math.cos(math.radians(15)), math.sin(math.radians(15)), 0, 0]), 0.0),
-        "tilted": (P.wit_angles_to_quat(0.2, -0.4, 1.0), -2.0),
+        "tilted": (W.wit_angles_to_quat(0.2, -0.4, 1.0), -2.0),
         "random": (rng.normal(size=4), 2.5),
     }[case]
     q = q / np.linalg.norm(q)
@@ -184,7 +186,7 @@ def test_pins_for_hand_computed_attitudes(rig: Rig, case: str) -> None:
 
 def test_angle_packets_alone_drive_the_law(rig: Rig) -> None:
     rig.kinds = ("angle",)
-    rig.q = P.wit_angles_to_quat(0.3, 0.1, -0.7)
+    rig.q = W.wit_angles_to_quat(0.3, 0.1, -0.7)
     rig.heading = 1.0
     rig.run(0.1)
     want, clear = expected(rig.q, 1.0)
@@ -255,9 +257,9 @@ def test_stop_and_gait_params(rig: Rig) -> None:
 
 
 def test_cycles_per_control_update(rig: Rig) -> None:
-    rig.q = P.wit_angles_to_quat(0.2, -0.1, 0.5)
+    rig.q = W.wit_angles_to_quat(0.2, -0.1, 0.5)
     rig.run(0.5)
-    c = sil.update_cycles(*rig.fw.markers())
+    c = fwm.update_cycles(*rig.fw.markers())
     print(f"\ncycles per 12-leg control update: {c}")
     assert c["law"]["n"] >= 45
     # Measured (docs/firmware.md): law ~18 k, whole update ~21 k cycles at 16 MHz (the float law: ~53 k).
@@ -265,11 +267,11 @@ def test_cycles_per_control_update(rig: Rig) -> None:
 
 
 def test_closed_loop_sil_moves_the_robot_forward(artifacts: tuple[pathlib.Path, pathlib.Path]) -> None:
-    from echinus.control import score_run
-    from echinus.paths import Path
+    from echinus.control.routes import Route
+    from echinus.eval.scoring import score_run
 
-    path = Path.line(2.0)
-    fw = sil.Firmware(*artifacts)
+    path = Route.line(2.0)
+    fw = fwm.Firmware(*artifacts)
     run = sil.run_sil(path, timeout=4.0, seed=1, firmware=fw)
     fw.close()
     spec = ec.RobotSpec.paper12()

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import echinus as ec
-from echinus.paths import Path
-from echinus.tracker import BoxObstacle, CircleObstacle, Tracker, circle_segment_intersection
+from echinus.control.routes import Route
+from echinus.control.tracker import BoxObstacle, CircleObstacle, Tracker, circle_segment_intersection
 
 
 def test_circle_segment_intersection_by_hand():
@@ -22,7 +22,7 @@ def test_circle_segment_intersection_by_hand():
 
 
 def test_follow_rule_on_a_line():
-    t = Tracker(Path.line(2.0), lookahead=0.2)
+    t = Tracker(Route.line(2.0), lookahead=0.2)
     c = t.update((0.5, 0.12))  # 0.12 < 0.2 from the line: target at x = 0.5 + sqrt(0.04 - 0.0144)
     assert c.mode == "follow"
     np.testing.assert_allclose(c.target, [0.5 + math.sqrt(0.04 - 0.0144), 0.0], atol=1e-12)
@@ -31,7 +31,7 @@ def test_follow_rule_on_a_line():
 
 
 def test_far_rule_heads_perpendicular():
-    t = Tracker(Path.line(2.0), lookahead=0.2)
+    t = Tracker(Route.line(2.0), lookahead=0.2)
     c = t.update((0.7, 0.5))
     assert c.mode == "approach" and c.cross_track == pytest.approx(0.5)
     assert c.heading == pytest.approx(-math.pi / 2)
@@ -41,7 +41,7 @@ def test_far_rule_heads_perpendicular():
 
 def test_lookahead_across_a_corner():
     # L path, robot at (1.9, 0), lookahead 0.2: the circle meets the second leg at (2, sqrt(0.03))
-    t = Tracker(Path.l_shape(2.0, 2.0), lookahead=0.2)
+    t = Tracker(Route.l_shape(2.0, 2.0), lookahead=0.2)
     assert t.update((1.9, 0.0)).mode == "approach"  # progress 0: (1.9, 0) is beyond the 0.8 m window
     _drive(t, [(x, 0.0) for x in np.arange(0.0, 1.9, 0.1)])
     c = t.update((1.9, 0.0))
@@ -49,7 +49,7 @@ def test_lookahead_across_a_corner():
 
 
 def test_default_lookahead_is_robot_radius():
-    assert Tracker(Path.line()).lookahead == pytest.approx(ec.RobotSpec.paper12().radius)
+    assert Tracker(Route.line()).lookahead == pytest.approx(ec.RobotSpec.paper12().radius)
 
 
 def _drive(tracker, points):
@@ -57,7 +57,7 @@ def _drive(tracker, points):
 
 
 def test_forward_only_on_o():
-    o = Path.circle(0.8)
+    o = Route.circle(0.8)
     t = Tracker(o, lookahead=0.2)
     # at the start the closest point is s = 0 (not the end, which coincides with it)
     assert t.update((0.0, 0.0)).progress == pytest.approx(0.0, abs=1e-9)
@@ -73,7 +73,7 @@ def test_forward_only_on_o():
 
 
 def test_forward_only_on_figure_eight():
-    e = Path.figure_eight(0.6)
+    e = Route.figure_eight(0.6)
     t = Tracker(e, lookahead=0.2)
     s = np.linspace(0.0, e.length, 400)
     cmds = _drive(t, e.point_at(s))
@@ -87,7 +87,7 @@ def test_forward_only_on_figure_eight():
 
 
 def test_done_at_end_of_line():
-    t = Tracker(Path.line(1.0), lookahead=0.2, goal_tolerance=0.05)
+    t = Tracker(Route.line(1.0), lookahead=0.2, goal_tolerance=0.05)
     assert not t.update((0.5, 0.0)).done
     c = t.update((0.97, 0.0))
     assert c.done and c.mode == "done"
@@ -96,7 +96,7 @@ def test_done_at_end_of_line():
 def test_obstacle_replans_the_path_along_the_shorter_arc():
     # Line along +x through an obstacle of radius 0.1 at (1, 0.05) inflated by 0.2 to R = 0.3: the
     # replanned path keeps R from the centre, and goes round the side the centre is not on (-y).
-    t = Tracker(Path.line(2.0), lookahead=0.3, obstacles=[CircleObstacle((1.0, 0.05), 0.1)], clearance=0.2)
+    t = Tracker(Route.line(2.0), lookahead=0.3, obstacles=[CircleObstacle((1.0, 0.05), 0.1)], clearance=0.2)
     pts = t.path.point_at(np.linspace(0, t.path.length, 2000))
     d = np.linalg.norm(pts - (1.0, 0.05), axis=1)
     assert d.min() == pytest.approx(0.3, abs=1e-3)
@@ -111,7 +111,7 @@ def test_obstacle_replans_the_path_along_the_shorter_arc():
 
 
 def test_obstacle_that_appears_keeps_progress_and_inside_rule():
-    t = Tracker(Path.line(2.0), lookahead=0.2, clearance=0.2)
+    t = Tracker(Route.line(2.0), lookahead=0.2, clearance=0.2)
     t.update((0.4, 0.0))
     s0 = t.progress
     t.add_obstacle(BoxObstacle((1.0, 0.0), (0.1, 0.1)))
@@ -120,22 +120,22 @@ def test_obstacle_that_appears_keeps_progress_and_inside_rule():
     c = t.update((1.0, 0.15))
     assert c.mode == "avoid"
     assert c.heading == pytest.approx(math.pi / 2)
-    far = Tracker(Path.line(2.0), lookahead=0.2, obstacles=[CircleObstacle((1.0, 1.0), 0.1)])
+    far = Tracker(Route.line(2.0), lookahead=0.2, obstacles=[CircleObstacle((1.0, 1.0), 0.1)])
     assert far.update((0.2, 0.0)).mode == "follow"
     assert far.path is far.base_path  # an obstacle off the path changes nothing
 
 
 def test_bad_tracker_inputs():
     with pytest.raises(ec.ConfigError, match="lookahead"):
-        Tracker(Path.line(), lookahead=0.0)
+        Tracker(Route.line(), lookahead=0.0)
     with pytest.raises(ec.ConfigError, match="obstacle.radius"):
         CircleObstacle((0, 0), -1.0)
     with pytest.raises(ec.ConfigError, match=r"obstacles\[0\]"):
-        Tracker(Path.line(), obstacles=["rock"])
+        Tracker(Route.line(), obstacles=["rock"])
 
 
 def test_reset_forgets_obstacles_that_appeared():
-    t = Tracker(Path.line(2.0), lookahead=0.2)
+    t = Tracker(Route.line(2.0), lookahead=0.2)
     t.add_obstacle(CircleObstacle((1.0, 0.0), 0.1))
     assert t.path is not t.base_path
     t.reset()

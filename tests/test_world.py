@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 import echinus as ec
-from echinus.robot import rotation_between
+from echinus.util.quat import rotation_between
 
 G = 9.81
 
@@ -104,7 +104,7 @@ def test_symmetric_drop_rebound_matches_one_contact_ode() -> None:
     assert e_fine == pytest.approx(ref, rel=0.02)
     # The explicit damper lags by one step: at the default dt the rebound is ~3 % high (docs/model.md);
     # the error shrinks with dt.
-    e_default = _drop_restitution(ec.world.DEFAULT_DT)
+    e_default = _drop_restitution(ec.DEFAULT_DT)
     assert e_default == pytest.approx(ref, rel=0.05)
     assert abs(e_fine - ref) < abs(e_default - ref)
 
@@ -199,7 +199,7 @@ def test_halving_dt_changes_rolled_distance_by_under_one_percent() -> None:
         w = ec.World(dt=dt)
         return np.array(scripted_tip(w, 12.0))[:, :2]
 
-    p1, p2 = path(ec.world.DEFAULT_DT), path(ec.world.DEFAULT_DT / 2)
+    p1, p2 = path(ec.DEFAULT_DT), path(ec.DEFAULT_DT / 2)
     rolled = float(np.linalg.norm(p2[-1]))
     assert rolled > 0.2  # one face-to-face tip
     assert np.max(np.linalg.norm(p1 - p2, axis=1)) / rolled < 0.01

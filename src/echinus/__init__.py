@@ -1,27 +1,27 @@
 """echinus: simulation, gait generation and control for radial-skeleton (sea-urchin) robots.
 
 After Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
-Radial-skeleton Robots". See docs/ for the model equations and file formats.
+Radial-skeleton Robots". See docs/ for the model equations and file formats, docs/architecture.md
+for the layers: util -> model -> sim -> control -> planners | hw -> eval -> cli.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-from ._validate import ConfigError
-from .contact import ContactParams
-from .robot import RobotSpec
-from .terrain import Terrain
-from .world import BatchWorld, SimulationError, State, World
-
-try:
-    __version__ = version("echinus")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
+from echinus.control.gait import GaitParams
+from echinus.control.routes import Route
+from echinus.model.contact import ContactParams
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.world import DEFAULT_DT, BatchWorld, SimulationError, State, World
+from echinus.util.meta import __version__
+from echinus.util.validation import ConfigError
 
 __all__ = [
+    "DEFAULT_DT",
     "BatchWorld",
     "ConfigError",
     "ContactParams",
+    "GaitParams",
     "RobotSpec",
+    "Route",
     "SimulationError",
     "State",
     "Terrain",

@@ -5,38 +5,37 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 from pathlib import Path as FsPath
 from typing import Any
 
-from . import __version__
-from ._validate import ConfigError
-from .world import SimulationError
+from echinus.sim.world import SimulationError
+from echinus.util.meta import __version__
+from echinus.util.validation import ConfigError
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from .scenario import Scenario
-    from .simulate import run_scenario
+    from echinus.eval.passive import run_scenario
+    from echinus.sim.scenario import Scenario
 
     sc = Scenario.from_toml(args.config) if args.config else Scenario()
     if args.duration is not None:
         sc.duration = args.duration
     if args.seed is not None:
         sc.seed = args.seed
-    for p in run_scenario(sc, Path(args.out), progress=not args.quiet):
+    for p in run_scenario(sc, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .runner import RunConfig, describe, execute, write_run
+    from echinus.eval.runs import RunConfig, describe, execute, write_run
 
     # The paper's closed loop (Fig. 7, right) on the S path, driving the "prototype" plant.
     cfg = RunConfig(controller="closed", plant="prototype", seed=args.seed)
     print(f"echinus demo: closed-loop tracking of the S path ({cfg.path.length:.2f} m) by the 12-legged robot on "
           f"the prototype plant, seed {cfg.seed}")
     run, score, extra = execute(cfg, progress=not args.quiet)
-    paths = write_run(Path(args.out), cfg, run, score, extra)
+    paths = write_run(FsPath(args.out), cfg, run, score, extra)
     print(describe(score))
     print("demo outputs:")
     for p in paths:
@@ -45,8 +44,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _run_config(args: argparse.Namespace) -> Any:
-    from .paths import Path
-    from .runner import RunConfig
+    from echinus.control.routes import Route
+    from echinus.eval.runs import RunConfig
 
     over: dict[str, Any] = {
         "controller": getattr(args, "controller", None), "plant": getattr(args, "plant", None),
@@ -54,8 +53,8 @@ def _run_config(args: argparse.Namespace) -> Any:
     }
     if args.path is not None:
         p = FsPath(args.path)
-        over["path"] = (Path.from_csv(p) if p.suffix == ".csv" else Path.from_toml(p)) if p.suffix in (
-            ".csv", ".toml") else Path.preset(args.path)
+        over["path"] = (Route.from_csv(p) if p.suffix == ".csv" else Route.from_toml(p)) if p.suffix in (
+            ".csv", ".toml") else Route.preset(args.path)
     if getattr(args, "slow", False):
         over["fast"] = False
     return RunConfig.from_toml(args.config, **over) if args.config else RunConfig(
@@ -63,7 +62,7 @@ def _run_config(args: argparse.Namespace) -> Any:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .runner import describe, execute, write_run
+    from echinus.eval.runs import describe, execute, write_run
 
     cfg = _run_config(args)
     run, score, extra = execute(cfg, progress=not args.quiet)
@@ -75,7 +74,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_gait(args: argparse.Namespace) -> int:
-    from .runner import gait_job
+    from echinus.eval.runs import gait_job
 
     cfg = _run_config(args)
     for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
@@ -84,7 +83,7 @@ def _cmd_gait(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from .runner import describe, replay_job
+    from echinus.eval.runs import describe, replay_job
 
     cfg = _run_config(args)
     paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
@@ -95,7 +94,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments import EXPERIMENTS, reproduce
+    from echinus.eval.experiments import EXPERIMENTS, reproduce
 
     only = None
     if args.only:
@@ -111,22 +110,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_robot(args: argparse.Namespace) -> int:
-    from . import bridge
-    from .paths import Path as Route
+    from echinus.control.routes import Route
+    from echinus.hw import bridge, sources
 
     path = Route.preset(args.path) if FsPath(args.path).suffix not in (".csv", ".toml") else (
         Route.from_csv(args.path) if args.path.endswith(".csv") else Route.from_toml(args.path))
     kind, _, arg = args.position_source.partition(":")
     source: Any
     if kind == "csv":
-        source = bridge.CsvSource(arg, realtime=not args.follow, follow=args.follow)
+        source = sources.CsvSource(arg, realtime=not args.follow, follow=args.follow)
     elif kind == "udp":
         host, _, port = arg.rpartition(":")
-        source = bridge.UdpSource(host or "0.0.0.0", int(port or 5005))
+        source = sources.UdpSource(host or "0.0.0.0", int(port or 5005))
     elif kind == "aruco":
         if not args.camera:
             raise ConfigError("--position-source aruco:DEVICE needs --camera CALIB.toml (docs/firmware.md)")
-        source = bridge.ArucoSource(int(arg) if arg.isdigit() else arg, bridge.tracker_from_toml(args.camera))
+        source = sources.ArucoSource(int(arg) if arg.isdigit() else arg, sources.tracker_from_toml(args.camera))
     else:
         raise ConfigError(f"--position-source = {args.position_source!r} is unknown; allowed: csv:FILE, "
                           "udp:[HOST:]PORT, aruco:DEVICE")
@@ -137,8 +136,8 @@ def _cmd_robot(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
-    from .mujoco import export_mjcf
-    from .scenario import Scenario
+    from echinus.sim.mujoco_world import export_mjcf
+    from echinus.sim.scenario import Scenario
 
     sc = Scenario.from_toml(args.config) if args.config else Scenario()
     try:

@@ -15,7 +15,8 @@ import pathlib
 
 import numpy as np
 
-from echinus import protocol as P
+from echinus.hw import wire as P
+from echinus.hw import wit as W
 
 
 def main() -> None:
@@ -67,12 +68,12 @@ def main() -> None:
                   "fields": tel.to_dict()}]
     wit = [
         {"name": "quaternion identity", "kind": "quat", "q": [1.0, 0.0, 0.0, 0.0],
-         "hex": P.wit_quaternion_packet([1, 0, 0, 0]).hex()},
+         "hex": W.wit_quaternion_packet([1, 0, 0, 0]).hex()},
         {"name": "quaternion 90 deg about z", "kind": "quat", "q": [math.sqrt(0.5), 0, 0, math.sqrt(0.5)],
-         "hex": P.wit_quaternion_packet([math.sqrt(0.5), 0, 0, math.sqrt(0.5)]).hex()},
+         "hex": W.wit_quaternion_packet([math.sqrt(0.5), 0, 0, math.sqrt(0.5)]).hex()},
         {"name": "angles roll 10 pitch -20 yaw 170 deg", "kind": "angle",
          "rpy_deg": [10.0, -20.0, 170.0],
-         "hex": P.wit_angle_packet(math.radians(10), math.radians(-20), math.radians(170)).hex()},
+         "hex": W.wit_angle_packet(math.radians(10), math.radians(-20), math.radians(170)).hex()},
     ]
     out = {"doc": "docs/protocol.md; regenerate with tests/vectors/generate.py",
            "crc16": [{"data_hex": b"123456789".hex(), "crc": 0x29B1}, {"data_hex": "", "crc": 0xFFFF}],

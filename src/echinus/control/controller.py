@@ -1,0 +1,120 @@
+"""The two loops of Fig. 7: closed-loop control, open-loop gait generation and open-loop deployment.
+
+Timing (docs/control.md): the controller acts at every IMU sample (the control tick, default 100 Hz:
+the prototype's Arduino runs the law at every IMU update); the tracker replans the heading at every
+camera frame that arrives (default 30 Hz, with latency and dropouts). The controller sees only the
+sensor readings.
+
+Two equivalent implementations of the loop, tested against each other:
+- ``fast=True``: between camera frames the gait law runs in C++ (``World.run_gait``), with the IMU's
+  errors drawn in Python beforehand from the same random stream;
+- ``fast=False``: a Python ``ClosedLoopController`` is called at every IMU sample (any plant, e.g.
+  MuJoCo, and the place to plug in a controller of your own).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus import _core
+from echinus.control.gait import Gait, GaitParams
+from echinus.control.routes import Route
+from echinus.control.sensors import Reading
+from echinus.control.tracker import Tracker
+from echinus.model.robot import RobotSpec
+from echinus.util import validation as v
+
+OUTCOMES = ("reached", "timeout", "fell")
+
+
+def default_timeout(path: Route) -> float:
+    """[s] How long a run along ``path`` may take: 3 x its length at 1 cm/s, at least a minute."""
+    return max(60.0, 3.0 * path.length / 0.01)
+
+
+def core_gait_params(params: GaitParams, spec: RobotSpec) -> Any:
+    """The C++ ``gait::Params<double>`` for these parameters."""
+    law = _core.GaitLaw.omni if params.law == "omni" else _core.GaitLaw.paper
+    return _core.GaitParams(params.alpha, params.beta, params.speed(spec), params.stall_time, params.kick_duration,
+                            math.radians(params.kick_angle_deg), law, params.drift_gain,
+                            math.radians(params.steer_max_deg), params.still_distance)
+
+
+@dataclass
+class ClosedLoopController:
+    """Tracker (Fig. 6) + gait law (Eq. 17-19) on sensor readings only. Callable at sensor rate:
+    ``on_camera(reading)`` replans the heading; ``on_imu(reading, dt)`` returns the leg speeds."""
+
+    spec: RobotSpec
+    path: Route
+    gait: GaitParams = field(default_factory=GaitParams)
+    lookahead: float | None = None
+    obstacles: list[Any] = field(default_factory=list)
+    heading_deadband_deg: float = 3.0
+    stall_distance: float = 0.03  # [m] smoothed camera motion below this for gait.stall_time = stalled
+    stall_smoothing: float = 0.5  # [s] time constant of the camera position average the watchdog uses
+    tracker: Tracker = field(init=False)
+    law: Gait = field(init=False)
+    heading: float = field(init=False, default=0.0)
+    done: bool = field(init=False, default=False)
+    last_command: Any = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        look = self.spec.radius if self.lookahead is None else self.lookahead
+        # Obstacles are passed by the robot's full reach (legs out) plus the half lookahead by which the
+        # circle rule cuts inside a curve, so no leg touches them.
+        self.tracker = Tracker(self.path, lookahead=look, obstacles=list(self.obstacles),
+                               clearance=self.spec.leg_length_max + 0.5 * look)
+        self.law = Gait(self.spec, self.gait)
+        self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
+        self._mode = ""
+        v.in_range(self.heading_deadband_deg, "heading_deadband_deg", 0.0, 45.0, unit="deg")
+        v.positive(self.stall_distance, "stall_distance", unit="m")
+        v.positive(self.stall_smoothing, "stall_smoothing", unit="s")
+        self.kick_request = False
+        self._anchor: tuple[float, NDArray[np.float64]] | None = None
+        self._smooth: tuple[float, NDArray[np.float64]] | None = None
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self.law.reset()
+        self.done = False
+        self._mode = ""
+        self.kick_request = False
+        self._anchor = None
+        self._smooth = None
+        self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
+
+    def on_camera(self, reading: Reading) -> None:
+        cmd = self.tracker.update(reading.value)
+        self.last_command = cmd
+        # A deadband keeps camera noise (a few mm -> ~1 deg at the lookahead) from flickering the
+        # heading: flicker toggles the legs near a region boundary and hides a stall from the law's
+        # watchdog (docs/control.md).
+        turn = math.remainder(cmd.heading - self.heading, 2 * math.pi)
+        if abs(turn) > math.radians(self.heading_deadband_deg) or cmd.mode != self._mode:
+            self.heading = cmd.heading
+        self._mode = cmd.mode
+        self.done = cmd.done
+        # Progress watchdog: the law's own watchdog sees only its command pattern, which sensor noise
+        # can keep changing at a dead point; the camera shows directly that the robot is not moving.
+        raw = np.asarray(reading.value, dtype=np.float64)
+        if self._smooth is None:
+            self._smooth = (reading.time, raw)
+        else:
+            a = 1.0 - math.exp(-(reading.time - self._smooth[0]) / self.stall_smoothing)
+            self._smooth = (reading.time, self._smooth[1] + a * (raw - self._smooth[1]))
+        p = self._smooth[1]
+        if self._anchor is None or np.linalg.norm(p - self._anchor[1]) > self.stall_distance:
+            self._anchor = (reading.time, p)
+        elif reading.time - self._anchor[0] >= self.gait.stall_time and self.gait.law == "omni":
+            self.kick_request = True
+            self._anchor = (reading.time, p)
+
+    def on_imu(self, reading: Reading, dt: float) -> NDArray[np.float64]:
+        return np.asarray(self.law(reading.value, self.heading, dt))

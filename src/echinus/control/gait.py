@@ -1,0 +1,373 @@
+"""The gait law (paper Sec. 3.2, Eq. 17-19) and its omnidirectional remedy, as a NumPy reference.
+
+This module is the specification that the C++ header ``cpp/include/echinus/gait.hpp`` (which also runs
+on the robot's atmega2560) must match exactly; see docs/gait.md for the derivation and the numbers.
+
+Frames and conventions
+----------------------
+- Body attitude: unit quaternion (w, x, y, z), body -> world; world z is up.
+- Heading ``psi`` [rad]: the commanded horizontal direction of travel, measured from world x towards y.
+- Forward-direction frame (Eq. 17): origin at the base, x along the heading, z up, y = z cross x.
+  Leg n's unit direction there is r_n = (i, j, k) = H(psi)^T R(q) d_n, with d_n the body-frame leg
+  direction and H(psi) the rotation about z by psi.
+- Leg speed v_n [m/s], positive = extension; the law only ever commands +v or -v (bang-bang, legs
+  saturate at the stroke ends, as on the prototype which cannot sense leg length).
+
+The four regions of Eq. (19) (alpha < beta, both in (0, 90) deg):
+  1. k < 0 and i^2 + j^2 <  cos^2(alpha) and i >  -cos(beta): v_n = -v   (steep landing legs, not rear)
+  2. k < 0 and i^2 + j^2 <  cos^2(alpha) and i <= -cos(beta): v_n = +v   (steep rear legs: push)
+  3. otherwise (shallow or upper legs, k >= 0 included) and i <= 0: v_n = -v (rear legs shrink)
+  4. otherwise and i > 0:                                         v_n = +v (front legs extend)
+(The paper leaves i = 0 and k = 0 unassigned; we put i = 0 with the retracting rear legs and k = 0
+with the shallow legs.)
+
+The omnidirectional remedy (law="omni", the default): Eq. 19 evaluated at a steered heading, with a
+stall watchdog, both driven by a rolling odometry from the attitude alone (no position needed):
+
+1. Rolling odometry. A body that rolls on flat ground by a small angle a about a horizontal axis
+   moves its centre by h * a perpendicular to that axis (h = centre height): the world-frame
+   rotation between consecutive attitudes, dq = q (x) conj(q_prev) -> angles (a_x, a_y) = 2 sgn(dq_w)
+   (dq_x, dq_y), is a move of h * (a_y, -a_x). Three sums of it are kept, all in centre heights:
+   ``drift``, the sideways part (positive = left of the heading), as a world-horizontal vector that
+   is projected on the current heading's left axis every call (a new heading sees only the part that
+   is sideways to it); ``moved``, the move since the robot last counted as moving; ``progress``, the
+   move along the heading since the last kick. Sensor noise telescopes out of these sums.
+2. Steering. Eq. 19 is evaluated at psi + clip(-drift_gain * drift, +-steer_max): the rolls are
+   quantised (the robot can only tip over the edges of its support polygon, so on its own it follows
+   the lattice direction nearest the heading), and the feedback error-diffuses them onto the line.
+3. Stall watchdog. The bang-bang law is a function of the attitude (and heading) only, so when the
+   body stops moving the commands stop changing, every leg runs into a stop, and the robot is at a
+   fixed point of the closed loop. For the 12-leg robot this happens when the heading points within
+   about +-20 deg of a vertex of the support face: the two symmetric rear legs push the body up onto
+   that single front leg, where it stays propped (docs/gait.md). When the odometry has moved less
+   than ``still_distance`` for ``stall_time``, the law adds s * kick_angle to the heading for
+   ``kick_duration``. The side s: the other side (s = -s) if the robot rolled less than
+   still_distance along the heading since the last kick (that kick did not get it off the dead
+   point); else towards the heading line (s = -sign(drift)); with no drift at all, alternate.
+
+State: the pattern hash (diagnostic), two timers and a sign (as before), the previous attitude (4
+numbers), drift (2), moved (2) and progress (1): 49 bytes on the MCU in float.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.model.robot import RobotSpec
+from echinus.util import validation as v
+from echinus.util.quat import quat_to_matrix
+
+LAWS = ("omni", "paper")
+
+
+# Defaults: chosen by the procedure in docs/gait.md (geometry of Fig. 5-d/e for the 12-leg robot gives
+# alpha ~ 24.5 deg and beta ~ 69.1 deg; the sweep over alpha 10-30, beta 60-89 then picks these).
+DEFAULT_ALPHA_DEG = 15.0  # [deg]
+
+
+DEFAULT_BETA_DEG = 75.0  # [deg]
+
+
+DEFAULT_STALL_TIME = 3.0  # [s] still (rolled < still_distance) for this long = a stall
+
+
+DEFAULT_KICK_DURATION = 2.0  # [s] how long the heading kick lasts
+
+
+DEFAULT_KICK_ANGLE_DEG = 45.0  # [deg] size of the heading kick
+
+
+DEFAULT_DRIFT_GAIN = 1.0  # [rad of heading per unit of drift (sideways displacement / centre height)]
+
+
+DEFAULT_STEER_MAX_DEG = 20.0  # [deg] largest steering offset from the drift
+
+
+DEFAULT_STILL_DISTANCE = 0.2  # [centre heights] rolled less than this for stall_time = a stall
+
+
+FNV_OFFSET = 2166136261
+
+
+FNV_PRIME = 16777619
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of the gait law.
+
+    Attributes:
+        alpha_deg: critical angle alpha of Fig. 5-d [deg], in (0, beta_deg).
+        beta_deg: critical angle beta of Fig. 5-e [deg], in (alpha_deg, 90).
+        leg_speed: commanded leg speed v [m/s]; None = the robot's ``RobotSpec.leg_speed``.
+        law: ``"omni"`` (default; Eq. 19 with drift steering and the stall watchdog) or ``"paper"``
+            (Eq. 19 exactly).
+        stall_time: omni only: still (see still_distance) this long [s] triggers a kick, > 0.
+        kick_duration: omni only: length of a kick [s], > 0.
+        kick_angle_deg: omni only: heading offset during a kick [deg], in (0, 180).
+        drift_gain: omni only: heading correction [rad] per unit of estimated sideways drift (drift
+            in centre heights, from the rolling odometry), >= 0; 0 = no steering.
+        steer_max_deg: omni only: limit of that correction [deg], in [0, 90).
+        still_distance: omni only [centre heights], > 0: the robot counts as still while its rolling
+            odometry moves less than this; a kick after which it rolled less than this far along the
+            heading did not work (the next one goes to the other side).
+    """
+
+    alpha_deg: float = DEFAULT_ALPHA_DEG
+    beta_deg: float = DEFAULT_BETA_DEG
+    leg_speed: float | None = None
+    law: str = "omni"
+    stall_time: float = DEFAULT_STALL_TIME
+    kick_duration: float = DEFAULT_KICK_DURATION
+    kick_angle_deg: float = DEFAULT_KICK_ANGLE_DEG
+    drift_gain: float = DEFAULT_DRIFT_GAIN
+    steer_max_deg: float = DEFAULT_STEER_MAX_DEG
+    still_distance: float = DEFAULT_STILL_DISTANCE
+
+    def __post_init__(self) -> None:
+        beta = v.in_range(self.beta_deg, "beta_deg", 0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
+        alpha = v.in_range(self.alpha_deg, "alpha_deg", 0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
+        if alpha >= beta:
+            raise v.ConfigError(
+                f"alpha_deg = {self.alpha_deg!r} is outside the allowed range (0, beta_deg = {beta:g}) deg "
+                "(alpha must be smaller than beta)"
+            )
+        object.__setattr__(self, "alpha_deg", alpha)
+        object.__setattr__(self, "beta_deg", beta)
+        if self.leg_speed is not None:
+            object.__setattr__(self, "leg_speed", v.positive(self.leg_speed, "leg_speed", unit="m/s"))
+        if self.law not in LAWS:
+            raise v.ConfigError(f"law = {self.law!r} is unknown; allowed: {', '.join(LAWS)}")
+        object.__setattr__(self, "stall_time", v.positive(self.stall_time, "stall_time", unit="s"))
+        object.__setattr__(self, "kick_duration", v.positive(self.kick_duration, "kick_duration", unit="s"))
+        object.__setattr__(
+            self, "kick_angle_deg",
+            v.in_range(self.kick_angle_deg, "kick_angle_deg", 0.0, 180.0, lo_open=True, hi_open=True, unit="deg"),
+        )
+        object.__setattr__(self, "drift_gain", v.nonneg(self.drift_gain, "drift_gain"))
+        object.__setattr__(
+            self, "steer_max_deg", v.in_range(self.steer_max_deg, "steer_max_deg", 0.0, 90.0, hi_open=True, unit="deg")
+        )
+        object.__setattr__(self, "still_distance", v.positive(self.still_distance, "still_distance"))
+
+    @property
+    def alpha(self) -> float:
+        """alpha [rad]."""
+        return math.radians(self.alpha_deg)
+
+    @property
+    def beta(self) -> float:
+        """beta [rad]."""
+        return math.radians(self.beta_deg)
+
+    def speed(self, spec: RobotSpec) -> float:
+        """The commanded leg speed v [m/s] for a robot."""
+        return float(spec.leg_speed if self.leg_speed is None else self.leg_speed)
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any], source: str | None = None) -> GaitParams:
+        v.known_keys(table, set(cls.__dataclass_fields__), "gait", source)
+        try:
+            return cls(**table)
+        except v.ConfigError as e:
+            raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__ if getattr(self, k) is not None}
+
+
+# ----------------------------------------------------------------------------- Eq. (17)
+def forward_frame_directions(leg_directions: Any, orientation: Any, heading: Any) -> NDArray[np.float64]:
+    """Eq. (17): each leg's unit direction r_n = (i, j, k) in the forward-direction frame.
+
+    Args:
+        leg_directions: (N, 3) body-frame unit leg directions.
+        orientation: (4,) or (B, 4) unit quaternion(s) (w, x, y, z), body -> world.
+        heading: scalar or (B,) heading psi [rad] from world x towards world y.
+    Returns:
+        (N, 3), or (B, N, 3) for a batch: columns i (along the heading), j (left), k (up).
+    """
+    d = np.asarray(leg_directions, dtype=np.float64)
+    q = np.asarray(orientation, dtype=np.float64)
+    batch = q.ndim == 2
+    q2 = q.reshape(-1, 4)
+    psi = np.broadcast_to(np.asarray(heading, dtype=np.float64).reshape(-1), (q2.shape[0],))
+    r = quat_to_matrix(q2)
+    # Written out (not einsum) so that the sums run in the same order as in gait.hpp: bit-identical.
+    dw = (
+        r[:, None, :, 0] * d[None, :, 0, None]
+        + r[:, None, :, 1] * d[None, :, 1, None]
+        + r[:, None, :, 2] * d[None, :, 2, None]
+    )
+    c = np.cos(psi)[:, None]
+    s = np.sin(psi)[:, None]
+    out = np.empty_like(dw)
+    out[..., 0] = c * dw[..., 0] + s * dw[..., 1]
+    out[..., 1] = -s * dw[..., 0] + c * dw[..., 1]
+    out[..., 2] = dw[..., 2]
+    return out if batch else out[0]
+
+
+# ----------------------------------------------------------------------------- Eq. (19)
+def region(r: Any, alpha: float, beta: float) -> NDArray[np.int64]:
+    """The region 1-4 of Eq. (19) (numbering in the module docstring) for directions r (..., 3)."""
+    r = np.asarray(r, dtype=np.float64)
+    i, j, k = r[..., 0], r[..., 1], r[..., 2]
+    ca = math.cos(alpha)
+    steep = (k < 0.0) & (i * i + j * j < ca * ca)
+    push = i <= -math.cos(beta)
+    return np.where(steep, np.where(push, 2, 1), np.where(i > 0.0, 4, 3)).astype(np.int64)
+
+
+def region_speeds(r: Any, alpha: float, beta: float, speed: float) -> NDArray[np.float64]:
+    """Eq. (19): leg speeds [m/s] (+speed extend / -speed retract) for directions r (..., 3)."""
+    reg = region(r, alpha, beta)
+    return np.where((reg == 2) | (reg == 4), speed, -speed).astype(np.float64)
+
+
+def pattern_hash(speeds: Any) -> NDArray[np.int64]:
+    """32-bit FNV-1a hash of the sign pattern (1 = extend) of each row of ``speeds`` (..., N).
+
+    The watchdog compares consecutive hashes; identical to ``echinus::gait::pattern_hash`` in C++."""
+    s = np.asarray(speeds)
+    bits = (s > 0).astype(np.int64)
+    h = np.full(s.shape[:-1], FNV_OFFSET, dtype=np.int64)
+    for n in range(s.shape[-1]):
+        h = ((h ^ bits[..., n]) * FNV_PRIME) & 0xFFFFFFFF
+    return h
+
+
+@dataclass
+class GaitState:
+    """The law's memory (omni only), per robot in a batch: the C++ ``GaitState<T>``.
+
+    pattern: hash of the last command pattern (diagnostic); still_time: time since the robot last
+    rolled ``still_distance`` [s]; kick_time: time left in the current kick [s]; sign: side of the last
+    kick (+1 before any); q_prev: (B, 4) attitude of the previous call (zeros before any: the first
+    call adds nothing); drift: (B, 2) estimated sideways displacement from the heading line, as a
+    world-horizontal vector; moved: (B, 2) rolling displacement since still_time was last reset;
+    progress: (B,) rolled distance along the heading since the last kick (1 before any, so that the first
+    kick's side comes from the drift). Distances in centre heights."""
+
+    pattern: NDArray[np.int64]
+    still_time: NDArray[np.float64]
+    kick_time: NDArray[np.float64]
+    sign: NDArray[np.float64]
+    q_prev: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+    drift: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    moved: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    progress: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:  # omitted omni fields get their reset values
+        b = np.shape(self.pattern)[0]
+        if len(self.q_prev) != b:
+            self.q_prev = np.zeros((b, 4))
+        if len(self.drift) != b:
+            self.drift = np.zeros((b, 2))
+        if len(self.moved) != b:
+            self.moved = np.zeros((b, 2))
+        if len(self.progress) != b:
+            self.progress = np.ones(b)
+
+    @classmethod
+    def zeros(cls, batch: int = 1) -> GaitState:
+        return cls(
+            pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
+            sign=np.ones(batch), q_prev=np.zeros((batch, 4)), drift=np.zeros((batch, 2)),
+            moved=np.zeros((batch, 2)), progress=np.ones(batch),
+        )
+
+
+def rolling_odometry(state: GaitState, q: NDArray[np.float64], c: NDArray[np.float64],
+                     s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Omni step 1: the rotation between ``state.q_prev`` and ``q`` (B, 4) as a rolling move (heading
+    cos, sin = c, s); updates drift (projected on the heading's left axis), moved, progress and q_prev.
+    Returns the sideways drift [centre heights, left of the heading +] per robot."""
+    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    p = state.q_prev
+    w0, x0, y0, z0 = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
+    # dq = q (x) conj(q_prev): the world-frame rotation since the previous call (w and x, y only)
+    dw = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0
+    dx = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0
+    dy = -w1 * y0 + x1 * z0 + y1 * w0 - z1 * x0
+    t = np.where(dw < 0.0, -2.0, 2.0)
+    ax = t * dx  # rotation angle about world x [rad]
+    ay = t * dy  # about world y
+    # rolling on the ground: the centre moves by h * (a_y, -a_x)
+    lat = (-s * state.drift[:, 0] + c * state.drift[:, 1]) + -(c * ax + s * ay)
+    state.drift = np.stack([-s * lat, c * lat], axis=1)
+    state.moved = np.stack([state.moved[:, 0] + ay, state.moved[:, 1] - ax], axis=1)
+    state.progress = state.progress + (-s * ax + c * ay)
+    state.q_prev = q.copy()
+    return lat
+
+
+@dataclass
+class Gait:
+    """The gait law as a controller component: ``speeds = gait(orientation, heading, dt)``.
+
+    Works on one robot (orientation (4,), heading scalar) or a batch (orientation (B, 4), heading (B,)).
+    ``dt`` [s] is the time since the previous call (the control period); it drives the watchdog.
+    """
+
+    spec: RobotSpec
+    params: GaitParams = field(default_factory=GaitParams)
+    batch: int = 1
+    state: GaitState = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = GaitState.zeros(self.batch)
+
+    def __call__(self, orientation: Any, heading: Any, dt: float) -> NDArray[np.float64]:
+        q = np.asarray(orientation, dtype=np.float64)
+        single = q.ndim == 1
+        q2 = q.reshape(-1, 4)
+        if q2.shape[0] != self.batch:
+            raise v.ConfigError(f"orientation has {q2.shape[0]} rows; the gait was built for batch = {self.batch}")
+        dt = v.nonneg(dt, "dt", unit="s")
+        psi = np.broadcast_to(np.asarray(heading, dtype=np.float64).reshape(-1), (self.batch,)).copy()
+        p = self.params
+        st = self.state
+        omni = p.law == "omni"
+        if omni:
+            lat = rolling_odometry(st, q2, np.cos(psi), np.sin(psi))
+            m = math.radians(p.steer_max_deg)
+            corr = -p.drift_gain * lat
+            corr = np.where(corr < -m, -m, np.where(corr > m, m, corr))
+            h = psi + corr
+            psi = np.where(st.kick_time > 0.0, h + st.sign * math.radians(p.kick_angle_deg), h)
+        r = forward_frame_directions(self.spec.leg_directions, q2, psi)
+        out = region_speeds(r, p.alpha, p.beta, p.speed(self.spec))
+        if omni:
+            st.pattern = pattern_hash(out)
+            d = p.still_distance
+            moving = st.moved[:, 0] * st.moved[:, 0] + st.moved[:, 1] * st.moved[:, 1] > d * d
+            st.moved = np.where(moving[:, None], 0.0, st.moved)
+            st.still_time = np.where(moving, 0.0, st.still_time + dt)
+            st.kick_time = np.maximum(st.kick_time - dt, 0.0)
+            fire = (st.still_time >= p.stall_time) & (st.kick_time <= 0.0)
+            # side of the kick: the other side if the last kick did not get the robot rolling along the
+            # heading, else towards the heading line, else (no drift at all) alternate
+            side = np.where(lat > 0.0, -1.0, np.where(lat < 0.0, 1.0, -st.sign))
+            side = np.where(st.progress < d, -st.sign, side)
+            st.sign = np.where(fire, side, st.sign)
+            st.progress = np.where(fire, 0.0, st.progress)
+            st.kick_time = np.where(fire, p.kick_duration, st.kick_time)
+            st.still_time = np.where(fire, 0.0, st.still_time)
+        return out[0] if single else out
+
+
+# ----------------------------------------------------------------------------- evaluation
+def random_quaternions(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+    """n uniformly distributed unit quaternions (normalised 4-D Gaussians), w >= 0."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q * np.where(q[:, :1] < 0, -1.0, 1.0)

@@ -1,0 +1,5 @@
+"""python -m echinus.eval.crosscheck --out DIR [--quick]"""
+
+from echinus.eval.crosscheck import main
+
+raise SystemExit(main())

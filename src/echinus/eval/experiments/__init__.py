@@ -1,0 +1,88 @@
+"""The experiments of the paper's Sec. 4 (Fig. 8-13), each a function driven by a TOML protocol.
+
+``reproduce(out, ...)`` runs them all and writes ``report.md`` (one section per experiment: what was
+run, a table, the figures, the paper's own result beside ours), ``results.json`` (every number in
+the tables) and the PNG figures. Trials run in parallel processes (``jobs``); every trial is seeded,
+so the same protocol and seeds give the same numbers. docs/experiments.md describes the scoring.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path as FsPath
+from typing import Any
+
+from echinus.eval.experiments.closed_vs_open import exp_closed_vs_open
+from echinus.eval.experiments.common import EXPERIMENTS, TITLES, Context, Section, _fmt, load_protocol
+from echinus.eval.experiments.disturbance import exp_disturbance
+from echinus.eval.experiments.mismatch import exp_mismatch
+from echinus.eval.experiments.obstacle import exp_obstacle
+from echinus.eval.experiments.omni import exp_omni
+from echinus.eval.experiments.open_loop import exp_open_loop
+from echinus.eval.experiments.rough import exp_rough
+from echinus.util import files
+from echinus.util import validation as v
+from echinus.util.meta import __version__
+
+RUNNERS: dict[str, Callable[[Context, dict[str, Any]], Section]] = {
+    "omni": exp_omni, "obstacle": exp_obstacle, "open_loop": exp_open_loop, "closed_vs_open": exp_closed_vs_open,
+    "rough": exp_rough, "disturbance": exp_disturbance, "mismatch": exp_mismatch,
+}
+
+
+def render_report(sections: list[Section], meta: dict[str, Any]) -> str:
+    lines = [
+        "# echinus: the experiments of Yang et al., Sec. 4, reproduced in simulation", "",
+        f"echinus {meta['echinus']}, protocol `{meta['protocol']}`{' (quick)' if meta['quick'] else ''}, "
+        f"{meta['workers']} worker(s), {meta['wall_s']:.0f} s wall. Regenerate with `{meta['command']}`.", "",
+        "Every number here is in `results.json`. The 'prototype' plant stands in for the real robot: its "
+        "friction, contact stiffness, per-leg speeds, initial yaw and sensor noise are drawn per seed "
+        "(docs/control.md), so agreement with the paper is about trends, not the paper's exact centimetres.", "",
+    ]
+    for s in sections:
+        lines += [f"## {TITLES[s.name]}", "", s.setup, ""]
+        lines += ["| " + " | ".join(s.columns) + " |", "|" + "---|" * len(s.columns)]
+        lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in s.rows]
+        lines += [""]
+        for f in s.figures:
+            lines += [f"![{s.name}]({f})", ""]
+        lines += [f"**The paper:** {s.paper}", ""]
+        if s.notes:
+            lines += [s.notes, ""]
+    return "\n".join(lines)
+
+
+def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, trials: int | None = None,
+              quick: bool = False, workers: int | None = None, protocol: str | None = None,
+              progress: bool = True) -> dict[str, Any]:
+    """Run the experiments and write report.md, results.json and the figures into ``out``."""
+    import time
+
+    names = list(only) if only else list(EXPERIMENTS)
+    for n in names:
+        if n not in EXPERIMENTS:
+            raise v.ConfigError(f"experiment {n!r} is unknown; allowed: {', '.join(EXPERIMENTS)} "
+                                f"(or 1-{len(EXPERIMENTS)})")
+    proto = load_protocol(protocol, quick)
+    if trials is not None:
+        k = int(v.in_range(trials, "trials", 1, 10_000))
+        for key, field_ in (("open_loop", "repeats"), ("closed_vs_open", "repeats"), ("rough", "trials"),
+                            ("disturbance", "trials")):
+            proto[key][field_] = k
+    workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, 8))
+    outp = FsPath(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    ctx = Context(outp, workers, progress)
+    t0 = time.perf_counter()
+    sections = [RUNNERS[n](ctx, proto[n]) for n in names]
+    cmd = "echinus reproduce --out " + str(out) + (" --quick" if quick else "") + (
+        f" --only {','.join(names)}" if only else "") + (f" --trials {trials}" if trials else "") + (
+        f" --protocol {protocol}" if protocol else "")
+    meta = {"echinus": __version__, "protocol": protocol or "echinus/data/experiments.toml", "quick": quick,
+            "workers": workers, "wall_s": time.perf_counter() - t0, "command": cmd}
+    results = {"meta": meta, "protocol": {n: proto[n] for n in names},
+               **{s.name: {"columns": s.columns, "rows": s.rows, "numbers": s.numbers} for s in sections}}
+    files.write_json(outp / "results.json", results)
+    files.write_text(outp / "report.md", render_report(sections, meta))
+    return results

@@ -1,0 +1,298 @@
+"""The experiments of the paper's Sec. 4 (Fig. 8-13), each a function driven by a TOML protocol.
+
+``reproduce(out, ...)`` runs them all and writes ``report.md`` (one section per experiment: what was
+run, a table, the figures, the paper's own result beside ours), ``results.json`` (every number in
+the tables) and the PNG figures. Trials run in parallel processes (``jobs``); every trial is seeded,
+so the same protocol and seeds give the same numbers. docs/experiments.md describes the scoring.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tomllib
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.control.controller import ClosedLoopController, default_timeout
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.control.tracker import CircleObstacle
+from echinus.eval.scoring import score_run
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.plants import make_plant
+from echinus.util import files
+from echinus.util import validation as v
+
+TITLES = {
+    "omni": "1. Omnidirectional motion and the L-shaped path (Fig. 8)",
+    "obstacle": "2. Obstacle avoidance (Fig. 9)",
+    "open_loop": "3. Open-loop comparison: proposed vs discrete vs inverse kinematics (Fig. 10)",
+    "closed_vs_open": "4. Closed loop vs open loop (Fig. 11)",
+    "rough": "5. Rough terrain (Fig. 12)",
+    "disturbance": "6. External disturbance (Fig. 13)",
+    "mismatch": "7. Extension: accuracy against model mismatch (open loop, discrete, closed loop)",
+}
+
+
+SPEC = RobotSpec.paper12()
+
+
+CLEARANCE = SPEC.leg_length_max + 0.5 * SPEC.radius  # the controller's obstacle inflation [m]
+
+
+# ============================================================================ protocol
+def load_protocol(file: str | os.PathLike[str] | None = None, quick: bool = False) -> dict[str, dict[str, Any]]:
+    """The protocol tables (the packaged ``experiments.toml`` unless ``file``), with the ``[quick.*]``
+    overrides applied when ``quick``."""
+    if file is None:
+        text = resources.files("echinus").joinpath("data/experiments.toml").read_text(encoding="utf-8")
+        source = "echinus/data/experiments.toml"
+    else:
+        source = str(file)
+        try:
+            text = FsPath(file).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise v.ConfigError(f"{file}: no such protocol file") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise v.ConfigError(f"{source}: not valid TOML: {e}") from None
+    v.known_keys(data, set(EXPERIMENTS) | {"quick"}, "top level", source)
+    proto = {k: dict(data.get(k, {})) for k in EXPERIMENTS}
+    if quick:
+        for k, over in data.get("quick", {}).items():
+            if k not in EXPERIMENTS:
+                raise v.ConfigError(f"{source}: quick.{k} is not an experiment; allowed: {', '.join(EXPERIMENTS)}")
+            proto[k].update(over)
+    return proto
+
+
+def make_path(name: str) -> Route:
+    """``line``, ``s``, ``o``, ``l``, ``eight``, or ``NAME@SIZE`` (line length / S, O radius / L leg) [m]."""
+    base, _, size = str(name).partition("@")
+    if not size:
+        return Route.preset(base)
+    x = v.positive(size, f"path size in {name!r}", unit="m")
+    makers: dict[str, Callable[[float], Route]] = {"line": Route.line, "s": Route.s_curve, "o": Route.circle,
+                                                  "l": lambda a: Route.l_shape(a, a), "eight": Route.figure_eight}
+    if base not in makers:
+        raise v.ConfigError(f"path = {name!r} is unknown; allowed: {', '.join(makers)} (optionally @size)")
+    return makers[base](x)
+
+
+# ============================================================================ trials (run in workers)
+@dataclass
+class TrialResult:
+    """What a worker sends back: the score, a decimated trajectory for figures, and extras."""
+
+    score: dict[str, Any]
+    xy: NDArray[np.float64]
+    t: NDArray[np.float64]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _decimate(run: Run, every: float = 0.2) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    k = max(1, int(round(every / run.tick_period)))
+    return run.position[::k, :2].copy(), run.time[::k].copy()
+
+
+def _result(run: Run, path: Route, **extra: Any) -> TrialResult:
+    xy, t = _decimate(run)
+    return TrialResult(score_run(run, path, SPEC).to_dict(), xy, t, extra)
+
+
+def trial_generate(path: Route) -> GaitFile:
+    """The proposed method's open-loop gait: the closed loop inside the nominal model."""
+    gait, _ = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), default_timeout(path), 0)
+    return gait
+
+
+def trial_baseline(method: str, path: Route) -> GaitFile:
+    from echinus.planners import baseline_gait
+
+    return baseline_gait(method, SPEC, path)
+
+
+def trial_replay(gait: GaitFile, path: Route, plant: str, seed: int) -> TrialResult:
+    return _result(replay_gait(make_plant(plant, SPEC, seed=seed), gait), path)
+
+
+def trial_replay_spread(gait: GaitFile, path: Route, seed: int, spread: float) -> TrialResult:
+    return _result(replay_gait(make_plant("prototype", SPEC, seed=seed, spread=spread), gait), path)
+
+
+def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
+                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
+                 stuck_time: float | None = None, spread: float = 1.0) -> TrialResult:
+    """One closed-loop run, optionally with an obstacle that appears, a push, or a stuck watchdog."""
+    p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
+    ctl = ClosedLoopController(SPEC, path)
+    extra: dict[str, Any] = {}
+    events: list[Callable[[Any, float], Any]] = []
+    if obstacle is not None:
+        obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
+
+        def appear(_plant: Any, t: float) -> None:
+            if t >= obstacle["appear_at"] and not ctl.tracker.obstacles:
+                ctl.tracker.add_obstacle(obs)
+        events.append(appear)
+    if push is not None:
+        state = {"done": False}
+
+        def shove(plant_: Any, t: float) -> None:
+            if not state["done"] and t >= push["time"]:
+                d = np.array([math.cos(push["direction"]), math.sin(push["direction"]), 0.0])
+                if push["kind"] == "impulse":
+                    plant_.apply_impulse(push["size"] * d)
+                else:
+                    plant_.set_external_wrench(push["size"] * d)
+                state["done"] = True
+                extra["push_position"] = plant_.state.position[:2].tolist()
+            if push["kind"] == "force" and state["done"] and t >= push["time"] + push["duration"]:
+                plant_.set_external_wrench((0.0, 0.0, 0.0))
+        events.append(shove)
+    if stuck_time is not None:
+        watch = {"t": 0.0, "s": 0.0}
+
+        def stuck(_plant: Any, t: float) -> str | None:
+            s = ctl.tracker.progress
+            if s > watch["s"] + 0.05:
+                watch["t"], watch["s"] = t, s
+            elif t - watch["t"] > stuck_time:
+                extra["stuck_at"] = t
+                return "stuck"
+            return None
+        events.append(stuck)
+
+    def disturbance(plant_: Any, t: float) -> str | None:
+        for e in events:
+            r = e(plant_, t)
+            if isinstance(r, str):
+                return r
+        return None
+
+    sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
+    run = run_closed_loop(p, ctl, sensors, timeout or default_timeout(path), seed, disturbance=disturbance)
+    return _result(run, path, **extra)
+
+
+def _call(job: tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]) -> Any:
+    """Run one job; a trial whose simulation diverges is a failed trial ("diverged"), not an abort."""
+    from echinus.sim.world import SimulationError
+
+    fn, args, kw = job
+    try:
+        return fn(*args, **kw)
+    except SimulationError as e:
+        if fn in (trial_generate, trial_baseline):
+            raise
+        nan = float("nan")
+        score = {"mean_cross_track_m": nan, "max_cross_track_m": nan, "path_error_m": nan,
+                 "centroid_error_m": nan, "completion": 0.0, "duration_s": nan, "outcome": "diverged"}
+        return TrialResult(score, np.zeros((1, 2)), np.zeros(1), {"error": str(e)})
+
+
+def run_jobs(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]], workers: int,
+             bar: Any = None) -> list[Any]:
+    """Run (fn, args, kwargs) jobs, in order, on ``workers`` processes (1 = in this process)."""
+    out: list[Any] = []
+    if workers <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            out.append(_call(j))
+            if bar is not None:
+                bar.update(1)
+        return out
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        for r in pool.map(_call, jobs):
+            out.append(r)
+            if bar is not None:
+                bar.update(1)
+    return out
+
+
+# ============================================================================ experiments
+@dataclass
+class Section:
+    """One experiment's part of the report; ``numbers`` is what results.json records."""
+
+    name: str
+    setup: str
+    columns: list[str]
+    rows: list[list[Any]]
+    paper: str
+    figures: list[str] = field(default_factory=list)
+    notes: str = ""
+    numbers: dict[str, Any] = field(default_factory=dict)
+
+
+class Context:
+    """Shared by the experiments of one reproduce call: output folder, workers, gait cache, bars."""
+
+    def __init__(self, out: FsPath, workers: int, progress: bool) -> None:
+        self.out, self.workers, self.progress = out, workers, progress
+        self.gaits: dict[tuple[str, str], GaitFile] = {}
+
+    def bar(self, total: int, desc: str) -> Any:
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, unit="trial", disable=not (self.progress and sys.stderr.isatty()))
+
+    def run(self, jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]], desc: str) -> list[Any]:
+        with self.bar(len(jobs), desc) as b:
+            return run_jobs(jobs, self.workers, b)
+
+    def gaits_for(self, items: list[tuple[str, str]], desc: str) -> None:
+        """Generate (method, path name) gaits not yet cached."""
+        todo = [it for it in dict.fromkeys(items) if it not in self.gaits]
+        jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = [
+            (trial_generate, (make_path(p),), {}) if m == "proposed" else (trial_baseline, (m, make_path(p)), {})
+            for m, p in todo]
+        for it, g in zip(todo, self.run(jobs, desc), strict=True):
+            self.gaits[it] = g
+
+    def figure(self, name: str, draw: Callable[[Any], None], size: tuple[float, float] = (10, 5)) -> str:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=size)
+        draw(fig)
+        fig.tight_layout()
+        files.write_with(self.out / name, lambda p: fig.savefig(p, dpi=110, format="png"))
+        plt.close(fig)
+        return name
+
+
+def _mean_std(x: Sequence[float]) -> tuple[float, float]:
+    a = np.asarray(x, dtype=np.float64)
+    return float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0
+
+
+def _cm(x: float) -> float:
+    return round(100.0 * x, 2)
+
+
+# ============================================================================ report
+def _fmt(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:g}"
+    return str(x)
+
+
+EXPERIMENTS = ("omni", "obstacle", "open_loop", "closed_vs_open", "rough", "disturbance", "mismatch")

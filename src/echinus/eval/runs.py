@@ -1,0 +1,246 @@
+"""``echinus run`` / ``gait`` / ``replay``: configuration, the job, and its output files.
+
+A run is configured by a TOML file (every table optional; docs/formats.md, "Run files") and the
+command-line flags, which override it. Outputs go to one folder, each file written atomically:
+trajectory.csv, summary.json, trajectory.png, replay.html (and gait.csv/gait.json for ``gait``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from echinus.control.controller import ClosedLoopController, default_timeout
+from echinus.control.gait import GaitParams
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.eval.scoring import Score, score_run
+from echinus.model.contact import ContactParams
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.plants import make_plant
+from echinus.sim.world import DEFAULT_DT
+from echinus.util import files
+from echinus.util import validation as v
+from echinus.util.meta import __version__
+
+CONTROLLERS = ("closed", "open")
+
+
+PLANTS = ("nominal", "prototype", "mujoco")
+
+
+RUN_KEYS = {"path", "controller", "plant", "seed", "timeout", "dt", "fast"}
+
+
+@dataclass
+class RunConfig:
+    """Everything a run needs; defaults are the paper robot on flat ground tracking the S path."""
+
+    path: Route = field(default_factory=lambda: Route.preset("s"))
+    controller: str = "closed"
+    plant: str = "prototype"
+    seed: int = 0
+    timeout: float | None = None  # [s]; default: 3 x the path length at 1 cm/s
+    dt: float = DEFAULT_DT
+    fast: bool = True
+    robot: RobotSpec = field(default_factory=RobotSpec.paper12)
+    terrain: Terrain = field(default_factory=Terrain.flat)
+    contact: ContactParams = field(default_factory=ContactParams)
+    gait: GaitParams = field(default_factory=GaitParams)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise v.ConfigError(f"{v.where(self.source, 'controller')} = {self.controller!r} is unknown; "
+                                f"allowed: {', '.join(CONTROLLERS)}")
+        if self.plant not in PLANTS and self.plant != "sil":
+            raise v.ConfigError(f"{v.where(self.source, 'plant')} = {self.plant!r} is unknown; "
+                                f"allowed: {', '.join(PLANTS)}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise v.ConfigError(f"{v.where(self.source, 'run.seed')} = {self.seed!r} must be an integer >= 0")
+        if not isinstance(self.fast, bool):
+            raise v.ConfigError(f"{v.where(self.source, 'run.fast')} = {self.fast!r} must be true or false")
+        self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
+        if self.timeout is not None:
+            self.timeout = v.in_range(self.timeout, "timeout", 0.0, 1e5, lo_open=True, source=self.source, unit="s")
+
+    @property
+    def timeout_s(self) -> float:
+        return float(self.timeout) if self.timeout is not None else default_timeout(self.path)
+
+    @classmethod
+    def from_toml(cls, file: str | os.PathLike[str], **overrides: Any) -> RunConfig:
+        return cls.from_dict(v.load_toml(file, "run file"), str(file), **overrides)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
+        v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors"}, "top level", source)
+        run = dict(data.get("run", {}))
+        v.known_keys(run, RUN_KEYS, "run", source)
+        kw: dict[str, Any] = {"source": source}
+        if "path" in data:
+            kw["path"] = Route.from_dict(data["path"], source)
+        elif "path" in run:
+            try:
+                kw["path"] = Route.preset(run["path"])
+            except v.ConfigError as e:
+                raise v.ConfigError(f"{v.where(source, 'run.')}{e}") from None
+        for key in ("controller", "plant", "seed", "timeout", "dt", "fast"):
+            if key in run:
+                kw[key] = run[key]
+        if "robot" in data:
+            kw["robot"] = RobotSpec.from_dict(data["robot"], source)
+        if "terrain" in data:
+            kw["terrain"] = Terrain.from_dict(data["terrain"], source)
+        if "contact" in data:
+            kw["contact"] = ContactParams.from_dict(data["contact"], source)
+        if "gait" in data:
+            kw["gait"] = GaitParams.from_dict(data["gait"], source)
+        if "sensors" in data:
+            kw["sensors"] = SensorConfig.from_dict(data["sensors"], source)
+        kw.update({k: val for k, val in overrides.items() if val is not None})
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "run": {"path": self.path.name, "controller": self.controller, "plant": self.plant, "seed": self.seed,
+                    "timeout_s": self.timeout_s, "dt": self.dt, "fast": self.fast},
+            "path": {"name": self.path.name, "points": self.path.points.tolist(), "closed": self.path.closed},
+            "robot": self.robot.to_dict(), "terrain": self.terrain.to_dict(), "contact": self.contact.to_dict(),
+            "gait": self.gait.to_dict(), "sensors": self.sensors.to_dict(),
+        }
+
+    # ---------------------------------------------------------------- pieces
+    def make_plant(self, kind: str | None = None) -> Any:
+        return make_plant(kind or self.plant, self.robot, self.terrain, self.contact, self.dt, self.seed)
+
+    def make_controller(self) -> ClosedLoopController:
+        return ClosedLoopController(self.robot, self.path, self.gait)
+
+
+def _progress(total: float, desc: str, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=round(total, 1), unit="sim s", desc=desc, disable=not (enabled and sys.stderr.isatty()),
+                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}]")
+
+
+def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str, Any]]:
+    """Run the configured job: closed loop on the plant, or a gait generated on the nominal model
+    and replayed open loop on the plant. Returns the run, its score and extra summary fields."""
+    extra: dict[str, Any] = {}
+    with _progress(cfg.timeout_s, f"{cfg.controller} {cfg.path.name} on {cfg.plant}", progress) as bar:
+        if cfg.plant == "sil":
+            from echinus.hw.sil import run_sil
+
+            run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant="nominal",
+                          gait=cfg.gait, progress=bar)
+            extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen", "gait_ack")
+                                 if k in run.extra}
+        elif cfg.controller == "closed":
+            plant = cfg.make_plant()
+            sensors = cfg.sensors.scaled(getattr(plant, "noise_scale", 1.0))
+            run = run_closed_loop(plant, cfg.make_controller(), sensors, cfg.timeout_s, cfg.seed, fast=cfg.fast,
+                                  progress=bar)
+            if getattr(plant, "draw", None) is not None:
+                extra["prototype"] = plant.draw.to_dict()
+        else:
+            gait, gen = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
+                                      progress=bar)
+            extra["generation"] = {"outcome": gen.outcome, "duration_s": float(gen.time[-1]) if len(gen.time) else 0}
+            plant = cfg.make_plant()
+            run = replay_gait(plant, gait)
+            if getattr(plant, "draw", None) is not None:
+                extra["prototype"] = plant.draw.to_dict()
+    return run, score_run(run, cfg.path, cfg.robot), extra
+
+
+def write_run(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
+              html: bool = True) -> list[FsPath]:
+    """Write trajectory.csv, summary.json, trajectory.png (and replay.html) into ``out``. All are made
+    in a temporary folder first and moved in only when every one is complete, so a failure leaves the
+    previous outputs as they were."""
+    import shutil
+    import tempfile
+
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = FsPath(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        made = _write_run_files(tmp, cfg, run, score, extra, html)
+        for p in made:
+            os.replace(p, out / p.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [out / p.name for p in made]
+
+
+def _write_run_files(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
+                     html: bool) -> list[FsPath]:
+    from echinus.eval.plots import plot_run
+    from echinus.eval.replay_html import write_replay
+
+    paths = [out / "trajectory.csv", out / "summary.json", out / "trajectory.png"]
+    ct = cfg.path.cross_track(run.position[:, :2]) if len(run.position) else np.zeros(0)
+    files.write_csv(paths[0], {
+        "t": run.time, "pos": run.position, "quat": run.orientation, "leg": run.leg_lengths, "cmd": run.commands,
+        "heading": run.heading, "imu_quat": run.imu, "camera": run.camera, "cross_track": ct,
+    }, {"t": "s", "pos": "m", "quat": "-", "leg": "m", "cmd": "m/s", "heading": "rad", "imu_quat": "-",
+        "camera": "m", "cross_track": "m"})
+    files.write_json(paths[1], {
+        "echinus": __version__, **score.to_dict(), "controller": cfg.controller, "plant": cfg.plant,
+        "seed": cfg.seed, "path": cfg.path.name, "path_length_m": cfg.path.length,
+        "tracker_progress_m": run.progress, **extra, "config": cfg.to_dict(),
+    })
+    title = (f"{cfg.controller}-loop, {cfg.path.name} path, {cfg.plant} plant, seed {cfg.seed}: "
+             f"mean error {100 * score.mean_cross_track:.1f} cm, {score.outcome}")
+    files.write_with(paths[2], lambda p: plot_run(run, cfg.path, cfg.terrain, title, p))
+    if html:
+        paths.append(out / "replay.html")
+        write_replay(paths[3], cfg.robot, run.time, run.position, run.orientation, run.leg_lengths,
+                     cfg.path.points, cfg.terrain, title=title)
+    return paths
+
+
+def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True) -> list[FsPath]:
+    """Generate an open-loop gait on the nominal model and write gait.csv + gait.json."""
+    with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
+        gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
+                                progress=bar)
+    csv_p, json_p = gait.write(out / "gait.csv")
+    return [csv_p, json_p]
+
+
+def replay_job(gait_path: FsPath, cfg: RunConfig, out: FsPath, html: bool = True) -> tuple[list[FsPath], Score]:
+    """Deploy a gait file on cfg.plant with no feedback; score against the gait's own path."""
+    gait = GaitFile.read(gait_path, robot=cfg.robot)
+    pinfo = gait.meta.get("path")
+    path = cfg.path
+    if isinstance(pinfo, dict) and "points" in pinfo:
+        path = Route(pinfo["points"], name=str(pinfo.get("name", "gait")), closed=bool(pinfo.get("closed", False)))
+    cfg.path = path
+    plant = cfg.make_plant()
+    run = replay_gait(plant, gait)
+    score = score_run(run, path, cfg.robot)
+    extra: dict[str, Any] = {"gait_file": str(gait_path)}
+    if getattr(plant, "draw", None) is not None:
+        extra["prototype"] = plant.draw.to_dict()
+    cfg.controller = "open"
+    return write_run(out, cfg, run, score, extra, html=html), score
+
+
+def describe(score: Score) -> str:
+    return (f"outcome {score.outcome}, completion {100 * score.completion:.0f} %, mean cross-track error "
+            f"{100 * score.mean_cross_track:.1f} cm (max {100 * score.max_cross_track:.1f} cm), "
+            f"{score.duration:.0f} s simulated")
+
+
+__all__ = ["RunConfig", "describe", "execute", "gait_job", "replay_job", "write_run"]

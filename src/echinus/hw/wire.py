@@ -1,0 +1,348 @@
+"""The framed serial link between host and robot (host side; the WitMotion IMU stream is echinus.hw.wit).
+
+Host link (docs/protocol.md; the firmware side is firmware/src/link.h):
+
+    0xA5 0x5A | type u8 | seq u8 | len u8 (0..64) | payload[len] | crc16 u16 (little-endian)
+
+``crc16`` is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection) over type, seq, len and
+payload. All fields are little-endian; floats are IEEE-754 binary32. The host numbers its frames with
+``seq`` (mod 256); the robot's replies (ACK, PONG) carry the seq of the frame they answer and its
+telemetry carries its own counter. tests/vectors/protocol.json holds byte-exact frames that both the
+Python and the firmware side are tested against.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+SYNC = b"\xa5\x5a"
+
+
+MAX_PAYLOAD = 64
+
+
+OVERHEAD = 7  # sync 2 + header 3 + crc 2
+
+
+# host -> robot
+MSG_HEADING = 0x01  # f32 heading [rad]
+
+
+MSG_GAIT = 0x02  # 8 x f32 (alpha, beta, speed, stall_time, kick_duration, kick_angle, drift_gain, steer_max), u8 law
+
+
+MSG_STOP = 0x03  # no payload -> ACK
+
+
+MSG_PING = 0x04  # any payload (<= 32 bytes) -> PONG
+
+
+# robot -> host
+MSG_TELEMETRY = 0x81
+
+
+MSG_ACK = 0x82  # u8 type, u8 status
+
+
+MSG_PONG = 0x84
+
+
+ACK_OK, ACK_BAD_VALUE, ACK_BAD_LENGTH, ACK_UNKNOWN_TYPE = 0, 1, 2, 3
+
+
+ACK_NAMES = {0: "ok", 1: "bad value", 2: "bad length", 3: "unknown type"}
+
+
+FAULT_IMU_SILENT = 0x0001
+
+
+FAULT_HOST_SILENT = 0x0002
+
+
+FAULT_RX_OVERFLOW = 0x0004
+
+
+FAULT_RESET_WDT = 0x0008
+
+
+FAULT_NAMES = {FAULT_IMU_SILENT: "imu_silent", FAULT_HOST_SILENT: "host_silent",
+               FAULT_RX_OVERFLOW: "rx_overflow", FAULT_RESET_WDT: "reset_by_watchdog"}
+
+
+MODE_IDLE, MODE_RUN, MODE_FAILSAFE = 0, 1, 2
+
+
+MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe"}
+
+
+TELEMETRY_LEN = 48
+
+
+N_LEGS = 12
+
+
+LEG_UNKNOWN = 255  # telemetry leg length: not known yet
+
+
+
+
+
+
+
+
+
+
+class ProtocolError(ValueError):
+    """A message that cannot be encoded or decoded (bad length, value out of range)."""
+
+
+def crc16(data: bytes | bytearray | Iterable[int], crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE of ``data`` (check value: crc16(b"123456789") == 0x29B1)."""
+    for b in bytes(data):
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+            crc &= 0xFFFF
+    return crc
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded frame: message ``type``, sequence number ``seq`` and raw ``payload``."""
+
+    type: int
+    seq: int
+    payload: bytes
+
+
+def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
+    """The bytes of one frame (type and seq in 0..255, payload <= 64 bytes)."""
+    if not 0 <= msg_type <= 255 or not 0 <= seq <= 255:
+        raise ProtocolError(f"type = {msg_type}, seq = {seq}: both must be in 0..255")
+    if len(payload) > MAX_PAYLOAD:
+        raise ProtocolError(f"payload of {len(payload)} bytes: at most {MAX_PAYLOAD}")
+    body = bytes((msg_type, seq, len(payload))) + bytes(payload)
+    return SYNC + body + struct.pack("<H", crc16(body))
+
+
+@dataclass
+class FrameDecoder:
+    """Incremental frame parser: ``feed(bytes) -> [Frame]``. Garbage and bad frames are dropped one
+    byte at a time and the held bytes rescanned, exactly like the firmware (firmware/src/link.cpp), so a
+    good frame that starts inside a corrupt one is still found. Counters: good, bad, garbage."""
+
+    good: int = 0
+    bad: int = 0
+    garbage: int = 0
+    _buf: bytearray = field(default_factory=bytearray, repr=False)
+
+    def feed(self, data: bytes | bytearray) -> list[Frame]:
+        out: list[Frame] = []
+        for b in bytes(data):
+            self._buf.append(b)
+            out.extend(self._scan())
+        return out
+
+    def _scan(self) -> list[Frame]:
+        out = []
+        buf = self._buf
+        while buf:
+            if buf[0] != SYNC[0] or (len(buf) >= 2 and buf[1] != SYNC[1]):
+                self.garbage += 1
+                del buf[0]
+                continue
+            if len(buf) < 5:
+                break
+            n = buf[4]
+            if n > MAX_PAYLOAD:
+                self.bad += 1
+                del buf[0]
+                continue
+            total = OVERHEAD + n
+            if len(buf) < total:
+                break
+            if crc16(buf[2:5 + n]) != buf[5 + n] | (buf[6 + n] << 8):
+                self.bad += 1
+                del buf[0]
+                continue
+            self.good += 1
+            out.append(Frame(buf[2], buf[3], bytes(buf[5:5 + n])))
+            del buf[:total]
+        return out
+
+
+# ------------------------------------------------------------------------------------- host messages
+def heading_frame(seq: int, heading: float) -> bytes:
+    """HEADING: the travel direction psi [rad] (world x towards y)."""
+    if not math.isfinite(heading):
+        raise ProtocolError(f"heading = {heading!r} must be finite")
+    return encode_frame(MSG_HEADING, seq, struct.pack("<f", heading))
+
+
+def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int = "omni", stall_time: float = 3.0,
+               kick_duration: float = 2.0, kick_angle: float = math.radians(45.0), drift_gain: float = 1.0,
+               steer_max: float = math.radians(20.0)) -> bytes:
+    """GAIT: alpha, beta [rad], leg speed [m/s], the omni law's stall_time, kick_duration [s], kick_angle
+    [rad], drift_gain [-] and steer_max [rad], law ("paper" = 0 or "omni" = 1). The robot checks them
+    (gait::params_valid, 0 < speed <= its full-duty speed, drift_gain <= 1, times < 7.9 s) and answers
+    with an ACK; rejected values change nothing."""
+    code = {"paper": 0, "omni": 1}.get(law, -1) if isinstance(law, str) else int(law)
+    if code not in (0, 1):
+        raise ProtocolError(f"law = {law!r}: allowed 'paper', 'omni' (0, 1)")
+    return encode_frame(MSG_GAIT, seq, struct.pack("<8fB", alpha, beta, speed, stall_time, kick_duration,
+                                                   kick_angle, drift_gain, steer_max, code))
+
+
+def gait_params_frame(seq: int, gait: Any, spec: Any) -> bytes:
+    """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``."""
+    return gait_frame(seq, gait.alpha, gait.beta, gait.speed(spec), gait.law, gait.stall_time, gait.kick_duration,
+                      math.radians(gait.kick_angle_deg), getattr(gait, "drift_gain", 1.0),
+                      math.radians(getattr(gait, "steer_max_deg", 20.0)))
+
+
+def stop_frame(seq: int) -> bytes:
+    """STOP: every leg stops until the next HEADING."""
+    return encode_frame(MSG_STOP, seq)
+
+
+def ping_frame(seq: int, payload: bytes = b"") -> bytes:
+    """PING: the robot answers with a PONG echoing ``payload`` (<= 32 bytes) and ``seq``."""
+    if len(payload) > 32:
+        raise ProtocolError(f"ping payload of {len(payload)} bytes: at most 32")
+    return encode_frame(MSG_PING, seq, payload)
+
+
+# ------------------------------------------------------------------------------------- robot messages
+@dataclass(frozen=True)
+class Telemetry:
+    """Decoded TELEMETRY (48-byte payload, docs/protocol.md).
+
+    time_ms [ms] since reset; faults (FAULT_* bits); mode (MODE_*); last_seq: seq of the newest good
+    host frame; attitude (w, x, y, z) the law used; heading [rad]; duty (12,) applied PWM [-1, 1]
+    (+ = extend; 0 = off or held at a stop); leg_extension (12,) [m] estimated extension from the
+    retracted stop (nan = not known yet); imu_good / imu_bad (checksum or content) packets;
+    host_bad: bad host frames. seq: the robot's telemetry counter.
+    """
+
+    seq: int
+    time_ms: int
+    faults: int
+    mode: int
+    last_seq: int
+    attitude: NDArray[np.float64]
+    heading: float
+    duty: NDArray[np.float64]
+    leg_extension: NDArray[np.float64]
+    imu_good: int
+    imu_bad: int
+    host_bad: int
+
+    @property
+    def fault_names(self) -> list[str]:
+        return [name for bit, name in FAULT_NAMES.items() if self.faults & bit]
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, f"mode{self.mode}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seq": self.seq, "time_ms": self.time_ms, "faults": self.fault_names, "mode": self.mode_name,
+                "last_seq": self.last_seq, "attitude": self.attitude.tolist(), "heading": self.heading,
+                "duty": self.duty.tolist(),
+                "leg_extension_m": [None if math.isnan(x) else x for x in self.leg_extension.tolist()],
+                "imu_good": self.imu_good, "imu_bad": self.imu_bad, "host_bad": self.host_bad}
+
+
+_TEL = struct.Struct("<IHBB4hh12b12BHHH")
+
+
+assert _TEL.size == TELEMETRY_LEN
+
+
+def decode_telemetry(frame: Frame) -> Telemetry:
+    if frame.type != MSG_TELEMETRY or len(frame.payload) != TELEMETRY_LEN:
+        raise ProtocolError(f"not a telemetry frame: type 0x{frame.type:02x}, {len(frame.payload)} bytes")
+    f = _TEL.unpack(frame.payload)
+    lengths = np.array([np.nan if x == LEG_UNKNOWN else x * 1e-3 for x in f[21:33]])
+    return Telemetry(seq=frame.seq, time_ms=f[0], faults=f[1], mode=f[2], last_seq=f[3],
+                     attitude=np.array(f[4:8], dtype=np.float64) / 32767.0, heading=f[8] * 1e-4,
+                     duty=np.array(f[9:21], dtype=np.float64) / 100.0, leg_extension=lengths,
+                     imu_good=f[33], imu_bad=f[34], host_bad=f[35])
+
+
+def encode_telemetry(t: Telemetry) -> bytes:
+    """The payload of ``t`` (the inverse of decode_telemetry up to rounding; used for vectors and tests)."""
+    ext = [LEG_UNKNOWN if math.isnan(x) else int(round(x * 1e3)) for x in t.leg_extension]
+    q = [int(round(c * 32767.0)) for c in t.attitude]
+    duty = [int(round(d * 100.0)) for d in t.duty]
+    return _TEL.pack(t.time_ms, t.faults, t.mode, t.last_seq, *q, int(round(t.heading * 1e4)), *duty, *ext,
+                     t.imu_good, t.imu_bad, t.host_bad)
+
+
+@dataclass(frozen=True)
+class Ack:
+    seq: int
+    type: int
+    status: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status == ACK_OK
+
+
+def decode_ack(frame: Frame) -> Ack:
+    if frame.type != MSG_ACK or len(frame.payload) != 2:
+        raise ProtocolError(f"not an ACK frame: type 0x{frame.type:02x}, {len(frame.payload)} bytes")
+    return Ack(frame.seq, frame.payload[0], frame.payload[1])
+
+
+def decode(frame: Frame) -> Telemetry | Ack | Frame:
+    """The message in a robot frame (Telemetry, Ack), or the frame itself (PONG, unknown types)."""
+    if frame.type == MSG_TELEMETRY:
+        return decode_telemetry(frame)
+    if frame.type == MSG_ACK:
+        return decode_ack(frame)
+    return frame
+
+
+
+
+
+
+
+
+
+
+
+
+
+
+
+
+
+
+__all__ = [
+    "Ack",
+    "Frame",
+    "FrameDecoder",
+    "ProtocolError",
+    "Telemetry",
+    "crc16",
+    "decode",
+    "decode_ack",
+    "decode_telemetry",
+    "encode_frame",
+    "encode_telemetry",
+    "gait_frame",
+    "gait_params_frame",
+    "heading_frame",
+    "ping_frame",
+    "stop_frame",
+]

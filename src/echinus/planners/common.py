@@ -1,0 +1,117 @@
+"""The two baseline gaits of the paper's open-loop comparison (Sec. 1, 4.2, Fig. 10), as open-loop gait
+generators that write the same gait files as the proposed method (``control.generate_gait``).
+
+- ``discrete_gait``: the manual discrete gait of Wagenknecht & Apostolopoulos (2010). Planned on the
+  support triangle: of its three edges the heading picks the one to tip over, the stance leg opposite
+  that edge extends until the centre of mass passes the edge, the robot tips onto the neighbouring
+  face, the leg retracts, the robot settles, and the step repeats.
+- ``ik_gait``: the inverse-kinematics rolling gait of Nozaki et al. (2018). The base moves along the
+  path at a set height and speed and rolls at omega = v / h_f; each stance leg's length is solved so
+  that its foot stays on the ground (no slip assumed); a leg whose solution leaves the stroke lifts off
+  and a new leg touches down ahead; the other legs retract.
+
+Both planners are purely kinematic (rigid robot, no slip, no dynamics, no simulator): that is the
+point of the comparison, the proposed method plans inside the contact-mechanics model. See
+docs/baselines.md for the derivations, the parameters and what differs from the cited papers.
+
+Frames: body -> world rotation matrices R (world z up); leg i points along w_i = R d_i; the foot
+sphere's centre is at c + w_i (L_i - r_foot) and touches flat ground z = 0 when its height is r_foot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.control.routes import Route
+from echinus.model.robot import RobotSpec
+
+METHODS = ("discrete", "ik")
+
+
+# ----------------------------------------------------------------------------- rotation helpers
+def _axis_angle(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+def _min_rotation(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The smallest rotation taking unit vector a to unit vector b."""
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    c = float(np.clip(np.dot(a, b), -1.0, 1.0))
+    if s < 1e-15:
+        return np.eye(3)
+    return _axis_angle(axis / s, math.atan2(s, c))
+
+
+def _path_meta(path: Route) -> dict[str, Any]:
+    return {"name": path.name, "points": path.points.tolist(), "closed": path.closed}
+
+
+def _unit2(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = float(np.linalg.norm(x))
+    return x / n if n > 1e-12 else np.array([1.0, 0.0])
+
+
+def _rate_limited_commands(
+    spec: RobotSpec, lengths: NDArray[np.float64], tick: float, l0: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+    """Commands = finite differences of the planned lengths, clipped to +-leg_speed; returns the
+    commands, the leg lengths they actually produce (integrated, within the stroke) and the number of
+    (tick, leg) entries that were clipped."""
+    vmax = spec.leg_speed
+    lo, hi = spec.leg_length_min, spec.leg_length_max
+    cmds = np.empty_like(lengths)
+    out = np.empty_like(lengths)
+    prev = np.asarray(l0, dtype=np.float64).copy()
+    clipped = 0
+    for k in range(lengths.shape[0]):
+        want = np.clip(lengths[k], lo, hi)
+        u = (want - prev) / tick
+        over = np.abs(u) > vmax * (1 + 1e-12)
+        clipped += int(np.count_nonzero(over))
+        u = np.clip(u, -vmax, vmax)
+        prev = np.clip(prev + u * tick, lo, hi)
+        cmds[k], out[k] = u, prev
+    return cmds, out, clipped
+
+
+def _feet(spec: RobotSpec, c: NDArray[np.float64], r: NDArray[np.float64], lengths: NDArray[np.float64]) -> Any:
+    """Foot sphere centres in the world."""
+    return c[None, :] + (spec.leg_directions @ r.T) * (lengths - spec.foot_radius)[:, None]
+
+
+def _stance_face(spec: RobotSpec, c: NDArray[np.float64], r: NDArray[np.float64],
+                 lengths: NDArray[np.float64]) -> tuple[int, int, int]:
+    z = _feet(spec, c, r, lengths)[:, 2]
+    idx = np.argsort(z, kind="stable")[:3]
+    return tuple(int(i) for i in sorted(idx))  # type: ignore[return-value]
+
+
+def _roll_about(c: NDArray[np.float64], r: NDArray[np.float64], p: NDArray[np.float64], axis: NDArray[np.float64],
+                normal: NDArray[np.float64], phi: float, foot_radius: float) -> Any:
+    """Rigid rolling about the horizontal line through foot centres (point p, direction axis) by phi,
+    the two pivot foot spheres rolling without slip (their centres move foot_radius * phi along
+    ``normal``). Returns the new centre and rotation."""
+    rot = _axis_angle(axis, phi)
+    shift = foot_radius * phi * np.array([normal[0], normal[1], 0.0])
+    return p + rot @ (c - p) + shift, rot @ r
+
+
+def signed_offsets(path: Route, xy: Any) -> NDArray[np.float64]:
+    """Signed cross-track offset [m] of (K, 2) points: positive to the left of the path's direction
+    at the nearest point (for a straight line, the lateral coordinate)."""
+    q = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    out = np.empty(len(q))
+    for k, p in enumerate(q):
+        s, foot, dist = path.closest(p)
+        t = path.tangent_at(s)
+        side = t[0] * (p[1] - foot[1]) - t[1] * (p[0] - foot[0])
+        out[k] = math.copysign(dist, side) if dist > 0 else 0.0
+    return out

@@ -1,0 +1,189 @@
+"""Plants behind one interface (Fig. 7): the nominal simulator and a "prototype" stand-in.
+
+A plant is what a controller drives. Every plant offers the ``World`` interface (``reset``, ``step``,
+``state``, ``robot``, ``dt``, ``time``) plus ``run_gait`` (the gait law closed around the plant at
+IMU rate) and the sensor noise levels it implies. Controllers never know which plant they drive.
+
+The prototype plant stands in for the real robot *after* the nominal model has been calibrated
+against it (the paper fits k_N, C_N and friction to prototype runs, Sec. 3.1): its physical
+parameters are drawn per seed around the nominal ones with the residual spread below, times
+``spread`` (1 by default; docs/control.md shows how open- and closed-loop accuracy change with it):
+
+| parameter | draw (spread = 1) |
+|---|---|
+| friction mu_s | nominal x (1 + U(-0.1, 0.1)) |
+| contact stiffness k_n (and c_n with it, same restitution) | nominal x exp(U(-ln 1.5, ln 1.5)) |
+| per-leg speed | nominal x N(1, 0.02), clipped to 1 +- 0.06 |
+| initial yaw | placed by hand: nominal + N(0, 1 deg) |
+| IMU noise / drift, camera noise | 2x the nominal sensor figures |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.model.contact import ContactParams
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.world import DEFAULT_DT, State, World
+from echinus.util import validation as v
+from echinus.util.quat import quat_mul
+
+
+class Plant(Protocol):
+    robot: RobotSpec
+    dt: float
+    kind: str
+    noise_scale: float
+
+    def reset(self, position: Any = None, orientation: Any = (1, 0, 0, 0), leg_lengths: Any = None,
+              velocity: Any = (0, 0, 0), angular_velocity: Any = (0, 0, 0)) -> None: ...
+
+    def step(self, leg_speeds: Any, n: int = 1) -> None: ...
+
+    @property
+    def state(self) -> State: ...
+
+    @property
+    def time(self) -> float: ...
+
+    def run_gait(self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
+                 attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]: ...
+
+    def set_external_wrench(self, force: Any = (0, 0, 0), torque: Any = (0, 0, 0)) -> None: ...
+
+    def apply_impulse(self, impulse: Any, angular_impulse: Any = (0, 0, 0)) -> None: ...
+
+
+@dataclass
+class PrototypeDraw:
+    """The parameters one prototype seed drew (written into summaries)."""
+
+    mu_s: float
+    k_n: float
+    leg_gains: list[float]
+    yaw_offset_rad: float
+    noise_scale: float = 2.0
+    seed: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mu_s": self.mu_s, "k_n": self.k_n, "leg_gains": self.leg_gains,
+                "yaw_offset_deg": math.degrees(self.yaw_offset_rad), "noise_scale": self.noise_scale,
+                "seed": self.seed, **self.extra}
+
+
+def draw_prototype(spec: RobotSpec, contact: ContactParams, seed: int, spread: float = 1.0) -> PrototypeDraw:
+    """Draw a prototype's parameters around the nominal ones; the same seed (and spread) gives the same
+    robot. ``spread`` scales every deviation (0 = the nominal robot)."""
+    s = v.nonneg(spread, "spread")
+    rng = np.random.default_rng([0x70726F74, int(seed)])  # a stream of its own, apart from sensor draws
+    mu = contact.mu_s * (1.0 + s * rng.uniform(-0.1, 0.1))
+    k_n = contact.k_n * math.exp(s * rng.uniform(-math.log(1.5), math.log(1.5)))
+    gains = np.clip(1.0 + s * rng.normal(0.0, 0.02, size=spec.n_legs), 1.0 - 0.06 * s, 1.0 + 0.06 * s)
+    yaw = math.radians(s * rng.normal(0.0, 1.0))
+    d = PrototypeDraw(mu_s=float(max(mu, 0.0)), k_n=float(k_n), leg_gains=[float(g) for g in gains],
+                      yaw_offset_rad=yaw, seed=int(seed))
+    d.extra["spread"] = s
+    return d
+
+
+def _rescale_contact(c: ContactParams, k_n: float, mu_s: float) -> ContactParams:
+    # Keep the damping ratio (hence the restitution) while changing the stiffness.
+    f = math.sqrt(k_n / c.k_n)
+    return ContactParams(k_n=k_n, c_n=c.c_n * f, k_s=c.k_s * k_n / c.k_n, c_s=c.c_s * f, mu_s=mu_s)
+
+
+class SimPlant(World):
+    """The echinus simulator as a plant. ``kind`` is "nominal" or "prototype"."""
+
+    kind = "nominal"
+    noise_scale = 1.0
+    draw: PrototypeDraw | None = None
+    yaw_offset = 0.0
+
+    def reset(self, position: Any = None, orientation: Any = (1, 0, 0, 0), leg_lengths: Any = None,
+              velocity: Any = (0, 0, 0), angular_velocity: Any = (0, 0, 0)) -> None:
+        q: Any = np.asarray(orientation, dtype=np.float64)
+        if self.yaw_offset:
+            h = 0.5 * self.yaw_offset
+            qz = np.array([math.cos(h), 0.0, 0.0, math.sin(h)])
+            q = quat_mul(qz, v.unit_quaternion(q, "orientation"))
+        super().reset(position, q, leg_lengths, velocity, angular_velocity)
+
+
+def make_plant(
+    kind: str = "nominal",
+    robot: RobotSpec | None = None,
+    terrain: Terrain | None = None,
+    contact: ContactParams | None = None,
+    dt: float = DEFAULT_DT,
+    seed: int = 0,
+    spread: float = 1.0,
+) -> Any:
+    """A plant by name: ``nominal``, ``prototype`` (drawn from ``seed`` with ``spread``) or ``mujoco``."""
+    robot = robot if robot is not None else RobotSpec.paper12()
+    contact = contact if contact is not None else ContactParams()
+    if kind == "nominal":
+        p = SimPlant(robot, terrain, contact, dt, seed)
+        return p
+    if kind == "prototype":
+        d = draw_prototype(robot, contact, seed, spread)
+        fast = RobotSpec(**{**robot.__dict__, "leg_speed": robot.leg_speed * max(d.leg_gains)})
+        p = SimPlant(fast, terrain, _rescale_contact(contact, d.k_n, d.mu_s), dt, seed)
+        # Gains are relative to the nominal speed the controller commands.
+        p.set_leg_gains(np.asarray(d.leg_gains))
+        p.kind, p.noise_scale, p.draw, p.yaw_offset = "prototype", d.noise_scale, d, d.yaw_offset_rad
+        p.robot_nominal = robot  # type: ignore[attr-defined]
+        p.reset()
+        return p
+    if kind == "mujoco":
+        return make_mujoco_plant(robot, terrain, contact, dt, seed)
+    raise v.ConfigError(f"plant = {kind!r} is unknown; allowed: nominal, prototype, mujoco")
+
+
+def stepwise_run_gait(plant: Any, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
+                      attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
+    """``run_gait`` for a plant without a compiled loop: the same C++ law (``_core.gait_step``) called
+    from Python at every tick, so every plant runs the identical controller."""
+    from echinus import _core
+
+    n = plant.robot.n_legs
+    dirs = np.ascontiguousarray(plant.robot.leg_directions)
+    out = {"time": np.empty(ticks), "position": np.empty((ticks, 3)), "orientation": np.empty((ticks, 4)),
+           "leg_lengths": np.empty((ticks, n)), "commands": np.empty((ticks, n))}
+    tick_dt = steps_per_tick * plant.dt
+    for k in range(ticks):
+        q = plant.state.orientation
+        if attitude_error is not None:
+            q = quat_mul(quat_mul(attitude_error[k, :4], q), attitude_error[k, 4:])
+            q = q / np.linalg.norm(q)
+        u = np.asarray(_core.gait_step(state, params, dirs, np.ascontiguousarray(q), float(heading), tick_dt))
+        plant.step(u, steps_per_tick)
+        s = plant.state
+        out["time"][k], out["position"][k], out["orientation"][k] = s.time, s.position, s.orientation
+        out["leg_lengths"][k], out["commands"][k] = s.leg_lengths, u
+    return out
+
+
+def make_mujoco_plant(robot: RobotSpec, terrain: Terrain | None, contact: ContactParams, dt: float, seed: int) -> Any:
+    """MuJoCo as a plant (``echinus.sim.mujoco_world.MujocoWorld`` + the stepwise gait loop)."""
+    from echinus.sim.mujoco_world import MujocoWorld
+
+    class MujocoPlant(MujocoWorld):
+        kind = "mujoco"
+        noise_scale = 1.0
+
+        def run_gait(self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
+                     attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
+            return stepwise_run_gait(self, state, params, heading, steps_per_tick, ticks, attitude_error)
+
+    return MujocoPlant(robot, terrain, contact, dt, seed)
+
+
+__all__ = ["Plant", "PrototypeDraw", "SimPlant", "draw_prototype", "make_plant"]

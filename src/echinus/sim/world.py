@@ -1,0 +1,253 @@
+"""The simulator's Python face: ``World`` (one robot) and ``BatchWorld`` (many, on all cores).
+
+The step loop runs in C++ (``echinus._core``); call ``step(leg_speeds, n)`` with many steps at a
+time, or ``rollout`` for a recorded sequence of commands, so that Python is not paid per step.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus import _core
+from echinus.model.contact import ContactParams
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.util import validation as v
+
+SimulationError = _core.SimulationError
+
+
+"""Raised when the state goes non-finite; the message names the time and the leg."""
+
+
+DEFAULT_DT = 5.0e-4  # [s]; see docs/model.md for the dt study
+
+
+@dataclass(frozen=True)
+class State:
+    """A snapshot of Eq. (1) plus the legs. Units: m, m/s, rad/s, N, s."""
+
+    time: float
+    position: NDArray[np.float64]  # centre of mass, world [m]
+    orientation: NDArray[np.float64]  # (w, x, y, z) body -> world
+    velocity: NDArray[np.float64]  # world [m/s]
+    angular_velocity: NDArray[np.float64]  # body [rad/s]
+    leg_lengths: NDArray[np.float64]  # foot-tip distance from the centre [m]
+    leg_rates: NDArray[np.float64]  # achieved extension speed [m/s]
+    contact_forces: NDArray[np.float64]  # (N, 3) total terrain force on each foot, world [N]
+    leg_loads: NDArray[np.float64]  # axial compression of each leg [N]
+
+
+def _robot_core(spec: RobotSpec) -> Any:
+    return _core.Robot(
+        np.ascontiguousarray(spec.leg_directions), spec.leg_length_min, spec.leg_length_max, spec.foot_radius,
+        spec.leg_speed, spec.force_limit, spec.backdrive_force, spec.backdrive_damping, spec.mass,
+        np.ascontiguousarray(spec.inertia),
+    )
+
+
+class World:
+    """One robot on a terrain. Not thread-safe: the step releases the GIL, so give each Python thread
+    its own World (or use ``BatchWorld``, which steps many on all cores).
+
+    Args:
+        robot: the robot (default ``RobotSpec.paper12()``).
+        terrain: the ground (default ``Terrain.flat()``).
+        contact: contact parameters (default ``ContactParams()``).
+        dt: integrator time step [s], in (0, 0.01].
+        seed: recorded with the world, and used by plants and sensors built on it.
+        gravity: world-frame gravity [m/s^2].
+    """
+
+    def __init__(
+        self,
+        robot: RobotSpec | None = None,
+        terrain: Terrain | None = None,
+        contact: ContactParams | None = None,
+        dt: float = DEFAULT_DT,
+        seed: int = 0,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+    ) -> None:
+        self.robot = robot if robot is not None else RobotSpec.paper12()
+        self.terrain = terrain if terrain is not None else Terrain.flat()
+        self.contact = contact if contact is not None else ContactParams()
+        self.dt = v.in_range(dt, "dt", 0.0, 0.01, lo_open=True, unit="s")
+        if int(seed) != seed:
+            raise v.ConfigError(f"seed = {seed!r} must be an integer")
+        self.seed = int(seed)
+        self.gravity = v.vector(gravity, "gravity", 3)
+        if len(self.terrain) == 0:
+            raise v.ConfigError("terrain has no primitives")
+        self._w = _core.World(_robot_core(self.robot), self.terrain._to_core(), self.contact._to_core(), self.dt,
+                              self.gravity)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def default_position(self) -> tuple[float, float, float]:
+        """Resting on three retracted legs at the origin of flat ground (less the static overlap)."""
+        return (0.0, 0.0, self.robot.rest_height())
+
+    def reset(
+        self,
+        position: Sequence[float] | None = None,
+        orientation: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+        leg_lengths: Sequence[float] | NDArray[np.float64] | None = None,
+        velocity: Sequence[float] = (0.0, 0.0, 0.0),
+        angular_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Place the robot; time, contact history and loads restart from zero.
+
+        position [m] (default: resting on flat ground), orientation (w, x, y, z) unit quaternion,
+        leg_lengths [m] within the stroke (default all retracted), velocity [m/s] world frame,
+        angular_velocity [rad/s] body frame.
+        """
+        pos = v.vector(self.default_position() if position is None else position, "position", 3)
+        q = v.unit_quaternion(orientation, "orientation")
+        vel = v.vector(velocity, "velocity", 3)
+        om = v.vector(angular_velocity, "angular_velocity", 3)
+        legs = None
+        if leg_lengths is not None:
+            legs = v.leg_lengths(leg_lengths, self.robot.n_legs, self.robot.leg_length_min, self.robot.leg_length_max)
+        self._w.reset(pos, q, legs, vel, om)
+
+    def step(self, leg_speeds: Sequence[float] | NDArray[np.float64], n: int = 1) -> None:
+        """Advance n steps of dt holding the commanded leg speeds [m/s] (clamped to +-leg_speed)."""
+        u = self._speeds(leg_speeds)
+        if int(n) != n or n < 0:
+            raise v.ConfigError(f"n = {n!r} is outside the allowed range [0, inf) (an integer)")
+        self._w.step(u, int(n))
+
+    def rollout(self, commands: Any, substeps: int = 1) -> dict[str, NDArray[np.float64]]:
+        """Apply each row of ``commands`` (T, N) [m/s] for ``substeps`` steps and record the state after
+        each row: time, position, orientation, velocity, angular_velocity, leg_lengths, leg_loads,
+        contact_forces. The loop stays in C++."""
+        c = v.matrix(commands, "commands", self.robot.n_legs)
+        if int(substeps) != substeps or substeps < 1:
+            raise v.ConfigError(f"substeps = {substeps!r} is outside the allowed range [1, inf) (an integer)")
+        out: dict[str, NDArray[np.float64]] = self._w.rollout(np.ascontiguousarray(c), int(substeps))
+        return out
+
+    def _speeds(self, leg_speeds: Any) -> NDArray[np.float64]:
+        return np.ascontiguousarray(v.vector(leg_speeds, "leg_speeds", self.robot.n_legs))
+
+    @property
+    def state(self) -> State:
+        w = self._w
+        return State(
+            time=float(w.time), position=w.position, orientation=w.orientation, velocity=w.velocity,
+            angular_velocity=w.angular_velocity, leg_lengths=w.leg_lengths, leg_rates=w.leg_rates,
+            contact_forces=w.contact_forces, leg_loads=w.leg_loads,
+        )
+
+    @property
+    def time(self) -> float:
+        return float(self._w.time)
+
+    def energy(self) -> float:
+        """Kinetic + gravitational + stored contact-spring energy [J]."""
+        return float(self._w.energy())
+
+    # ------------------------------------------------------------ actuators
+    def set_leg_gains(self, gains: Sequence[float] | NDArray[np.float64]) -> None:
+        """Per-leg actuator gains [-]: leg i moves at gains[i] times its command, still clamped to
+        +-leg_speed (motors that are not all alike). Kept across reset()."""
+        g = v.vector(gains, "leg_gains", self.robot.n_legs)
+        if np.any(g < 0):
+            i = int(np.flatnonzero(g < 0)[0])
+            raise v.ConfigError(f"leg_gains[{i}] = {g[i]:g} is outside the allowed range [0, inf)")
+        self._w.set_leg_gains(np.ascontiguousarray(g))
+
+    @property
+    def leg_gains(self) -> NDArray[np.float64]:
+        return np.asarray(self._w.leg_gains)
+
+    def run_gait(
+        self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
+        attitude_error: NDArray[np.float64] | None = None,
+    ) -> dict[str, NDArray[np.float64]]:
+        """The gait law (gait.hpp) closed around this world in C++ for ``ticks`` control ticks of
+        ``steps_per_tick`` steps, at a fixed ``heading`` [rad]. ``state`` is an ``_core.GaitState``
+        (updated in place), ``params`` an ``_core.GaitParams``; ``attitude_error`` (ticks, 8) are the
+        IMU's left and right error quaternions per tick (the law sees l * q_true * r). Returns per-tick time, position,
+        orientation, leg_lengths and the commands applied."""
+        err = None if attitude_error is None else np.ascontiguousarray(attitude_error, dtype=np.float64)
+        out: dict[str, NDArray[np.float64]] = self._w.run_gait(
+            state, params, np.ascontiguousarray(self.robot.leg_directions), float(heading), int(steps_per_tick),
+            int(ticks), err)
+        return out
+
+    # ------------------------------------------------------------ disturbances
+    def set_external_wrench(self, force: Sequence[float] = (0, 0, 0), torque: Sequence[float] = (0, 0, 0)) -> None:
+        """A force [N] at the centre and a torque [N m], world frame, held until changed."""
+        self._w.set_external_wrench(v.vector(force, "force", 3), v.vector(torque, "torque", 3))
+
+    def apply_impulse(self, impulse: Sequence[float], angular_impulse: Sequence[float] = (0, 0, 0)) -> None:
+        """An instantaneous push: linear impulse [N s] at the centre, angular impulse [N m s], world frame."""
+        self._w.apply_impulse(v.vector(impulse, "impulse", 3), v.vector(angular_impulse, "angular_impulse", 3))
+
+    def copy(self) -> World:
+        """An independent world in the same state (contact history included)."""
+        other = copy.copy(self)
+        other._w = copy.copy(self._w)
+        return other
+
+    def __repr__(self) -> str:
+        return f"World({self.robot!r}, {self.terrain!r}, dt={self.dt:g} s, t={self.time:.3f} s)"
+
+
+class BatchWorld:
+    """Many independent worlds (same leg count) stepped together in C++ across threads.
+
+    World i evolves exactly as the single World it was made from would (bit-identical).
+    """
+
+    def __init__(self, worlds: Sequence[World], threads: int = 0) -> None:
+        if len(worlds) == 0:
+            raise v.ConfigError("BatchWorld needs at least one world")
+        n = worlds[0].robot.n_legs
+        for i, w in enumerate(worlds):
+            if w.robot.n_legs != n:
+                raise v.ConfigError(f"worlds[{i}] has {w.robot.n_legs} legs; all worlds need {n}")
+        if isinstance(threads, bool) or int(threads) != threads or threads < 0:
+            raise v.ConfigError(f"threads = {threads!r} is outside the allowed range [0, inf) (0 = all cores)")
+        self.threads = int(threads)
+        self._templates = [w.copy() for w in worlds]
+        self._b = _core.Batch([w._w for w in worlds])
+        self.n_legs = n
+
+    @classmethod
+    def replicate(cls, world: World, count: int, threads: int = 0) -> BatchWorld:
+        return cls([world] * int(count), threads)
+
+    def __len__(self) -> int:
+        return int(self._b.size)
+
+    def step(self, leg_speeds: Any, n: int = 1) -> None:
+        """leg_speeds: (B, N) [m/s], or (N,) for all worlds alike; n steps each."""
+        u = np.asarray(leg_speeds, dtype=np.float64)
+        if u.ndim == 1:
+            u = np.broadcast_to(u, (len(self), self.n_legs))
+        u = v.matrix(u, "leg_speeds", self.n_legs)
+        if u.shape[0] != len(self):
+            raise v.ConfigError(f"leg_speeds has {u.shape[0]} rows; the batch has {len(self)} worlds")
+        if int(n) != n or n < 0:
+            raise v.ConfigError(f"n = {n!r} is outside the allowed range [0, inf) (an integer)")
+        self._b.step(np.ascontiguousarray(u), int(n), self.threads)
+
+    def world(self, i: int) -> World:
+        """A copy of world i as a World."""
+        w = self._templates[i].copy()
+        w._w = self._b.world(int(i))
+        return w
+
+    def positions(self) -> NDArray[np.float64]:
+        return np.asarray(self._b.positions())
+
+    def orientations(self) -> NDArray[np.float64]:
+        return np.asarray(self._b.orientations())

@@ -1,0 +1,51 @@
+"""The package's shape (docs/architecture.md): layers enforced by import-linter (`make test` runs
+`lint-imports`), and the habits that keep it livable, checked on the source itself."""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "echinus"
+MODULES = sorted(p for p in SRC.rglob("*.py"))
+MAX_LINES = 400
+
+
+def _rel(p: Path) -> str:
+    return p.relative_to(SRC.parent).as_posix()
+
+
+@pytest.mark.parametrize("path", MODULES, ids=_rel)
+def test_module_is_small_and_imports_only_the_core_from_the_package_root(path: Path) -> None:
+    text = path.read_text()
+    assert len(text.splitlines()) <= MAX_LINES, f"{_rel(path)} has {len(text.splitlines())} lines (> {MAX_LINES})"
+    if path == SRC / "__init__.py":
+        return
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module == "echinus":
+            # The import-linter contract ignores `-> echinus` for the extension module only.
+            assert [a.name for a in node.names] == ["_core"], f"{_rel(path)}:{node.lineno} imports from the root"
+        if isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{_rel(path)}:{node.lineno}: use absolute imports (layers read clearly)"
+
+
+def test_no_module_shadows_the_standard_library_and_no_class_is_called_path() -> None:
+    for p in MODULES:
+        assert p.stem not in sys.stdlib_module_names, f"{_rel(p)} shadows the standard library"
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ClassDef):
+                assert node.name != "Path", f"{_rel(p)}: a class named Path clashes with pathlib.Path"
+    names = {p.stem for p in MODULES}
+    assert "protocol" not in names  # the serial link is echinus.hw.wire; experiments have protocols too
+
+
+def test_subpackages_are_the_layers_of_the_contract() -> None:
+    import tomllib
+
+    cfg = tomllib.loads((SRC.parents[1] / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = [name for layer in cfg["contracts"][0]["layers"] for name in layer.split(" | ")]
+    subpackages = {f"echinus.{p.parent.name}" for p in SRC.glob("*/__init__.py")}
+    assert subpackages | {"echinus.cli"} == set(layers)
