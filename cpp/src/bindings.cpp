@@ -188,9 +188,10 @@ NB_MODULE(_core, m) {
 
     nb::class_<World>(m, "World")
         .def("__init__",
-             [](World* w, const Robot& r, const Terrain& t, const ContactParams& c, double dt, const CArr& g) {
-                 new (w) World(r, t, c, dt, vec3(g, "gravity"));
-             })
+             [](World* w, const Robot& r, const Terrain& t, const ContactParams& c, double dt, const CArr& g,
+                bool broad_phase) { new (w) World(r, t, c, dt, vec3(g, "gravity"), broad_phase); },
+             nb::arg("robot"), nb::arg("terrain"), nb::arg("contact"), nb::arg("dt"), nb::arg("gravity"),
+             nb::arg("broad_phase") = true)
         .def("__copy__", [](const World& w) { return World(w); })
         .def("reset",
              [](World& w, const CArr& pos, const CArr& q, nb::object legs, const CArr& vel, const CArr& omega) {
@@ -271,6 +272,8 @@ NB_MODULE(_core, m) {
              })
         .def_prop_ro("leg_gains", [](const World& w) { return legs_out(w.leg_gains()); }, nb::rv_policy::automatic)
         .def("energy", &World::energy)
+        .def_prop_ro("broad_phase", &World::broad_phase)
+        .def_prop_ro("candidates", &World::candidates)
         .def_prop_ro("time", [](const World& w) { return w.state().time; })
         .def_prop_ro("dt", &World::dt)
         .def_prop_ro("position", [](const World& w) { return vec_out(w.state().position); }, nb::rv_policy::automatic)

@@ -60,6 +60,8 @@ class World:
         dt: integrator time step [s], in (0, 0.01].
         seed: recorded with the world, and used by plants and sensors built on it.
         gravity: world-frame gravity [m/s^2].
+        broad_phase: test only the terrain within reach of the robot (a neighbour list over a static
+            grid); False tests every primitive every step. Results are bit-identical either way.
     """
 
     def __init__(
@@ -70,6 +72,7 @@ class World:
         dt: float = DEFAULT_DT,
         seed: int = 0,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        broad_phase: bool = True,
     ) -> None:
         self.robot = robot if robot is not None else RobotSpec.paper12()
         self.terrain = terrain if terrain is not None else Terrain.flat()
@@ -81,8 +84,9 @@ class World:
         self.gravity = v.vector(gravity, "gravity", 3)
         if len(self.terrain) == 0:
             raise v.ConfigError("terrain has no primitives")
+        self.broad_phase = bool(broad_phase)
         self._w = _core.World(_robot_core(self.robot), self.terrain._to_core(), self.contact._to_core(), self.dt,
-                              self.gravity)
+                              self.gravity, self.broad_phase)
         self.reset()
 
     # ------------------------------------------------------------------ state

@@ -162,4 +162,132 @@ struct Terrain {
     }
 };
 
+// Axis-aligned bounds of a primitive's solid.
+struct Aabb {
+    Vec3 lo, hi;
+};
+inline double distance2(Vec3 p, const Aabb& b) {
+    const double dx = std::max(std::max(b.lo.x - p.x, 0.0), p.x - b.hi.x);
+    const double dy = std::max(std::max(b.lo.y - p.y, 0.0), p.y - b.hi.y);
+    const double dz = std::max(std::max(b.lo.z - p.z, 0.0), p.z - b.hi.z);
+    return dx * dx + dy * dy + dz * dz;
+}
+
+// Static broad-phase index of the bounded primitives (boxes, heightfields; planes are unbounded and
+// always tested): a uniform grid over x, y whose cells list, in increasing primitive index, every
+// primitive whose AABB overlaps the cell. Built once; read-only afterwards (shared between worlds).
+// `contact_radius` (the foot radius) pads each AABB so that "AABB farther than r" implies "no
+// contact possible within r - contact_radius of a foot centre".
+class TerrainGrid {
+  public:
+    TerrainGrid(const Terrain& t, double cell, double contact_radius) {
+        n_planes_ = static_cast<int>(t.planes.size());
+        const double inf = std::numeric_limits<double>::infinity();
+        for (const Box& b : t.boxes) {
+            Vec3 e;  // half extent of the rotated box along each world axis
+            e.x = std::fabs(b.R.m[0][0]) * b.half.x + std::fabs(b.R.m[0][1]) * b.half.y + std::fabs(b.R.m[0][2]) * b.half.z;
+            e.y = std::fabs(b.R.m[1][0]) * b.half.x + std::fabs(b.R.m[1][1]) * b.half.y + std::fabs(b.R.m[1][2]) * b.half.z;
+            e.z = std::fabs(b.R.m[2][0]) * b.half.x + std::fabs(b.R.m[2][1]) * b.half.y + std::fabs(b.R.m[2][2]) * b.half.z;
+            box_.push_back(pad({b.center - e, b.center + e}, contact_radius));
+        }
+        for (const Heightfield& f : t.fields) {
+            // Solid below the surface; its distance is the vertical gap times the slope factor, so a
+            // foot centre touches only below hmax + r / s_min.
+            Aabb a{{f.ox, f.oy, -inf}, {f.ox + (f.nx - 1) * f.cell, f.oy + (f.ny - 1) * f.cell, f.hmax}};
+            a = pad(a, contact_radius);
+            a.hi.z = f.hmax + contact_radius / f.s_min;
+            box_.push_back(a);
+        }
+        const int m = static_cast<int>(box_.size());
+        if (m == 0) return;
+        lo_x_ = lo_y_ = inf;
+        double hi_x = -inf, hi_y = -inf;
+        for (const Aabb& a : box_) {
+            lo_x_ = std::min(lo_x_, a.lo.x); lo_y_ = std::min(lo_y_, a.lo.y);
+            hi_x = std::max(hi_x, a.hi.x); hi_y = std::max(hi_y, a.hi.y);
+        }
+        // Cap the cell count (sparse terrain spread far apart) at a few per primitive.
+        cell_ = cell;
+        const double cap = std::max(4096.0, 4.0 * m);
+        for (;;) {
+            nx_ = static_cast<int>((hi_x - lo_x_) / cell_) + 1;
+            ny_ = static_cast<int>((hi_y - lo_y_) / cell_) + 1;
+            if (static_cast<double>(nx_) * ny_ <= cap) break;
+            cell_ *= 2.0;
+        }
+        start_.assign(static_cast<size_t>(nx_) * ny_ + 1, 0);
+        for (int pass = 0; pass < 2; ++pass) {  // count, then fill (CSR)
+            std::vector<int> fill(start_.begin(), start_.end() - 1);
+            for (int k = 0; k < m; ++k) {
+                int i0, i1, j0, j1;
+                if (!cells(box_[k], 0.0, i0, i1, j0, j1)) continue;
+                for (int i = i0; i <= i1; ++i)
+                    for (int j = j0; j <= j1; ++j) {
+                        const size_t c = static_cast<size_t>(i) * ny_ + j;
+                        if (pass == 0) ++start_[c + 1];
+                        else items_[fill[c]++] = k + n_planes_;
+                    }
+            }
+            if (pass == 0) {
+                for (size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
+                items_.assign(start_.back(), 0);
+            }
+        }
+    }
+
+    int bounded() const { return static_cast<int>(box_.size()); }
+    // Padded AABB of terrain primitive k (k >= number of planes).
+    const Aabb& bounds(int k) const { return box_[k - n_planes_]; }
+
+    // Writes to `out` (room for bounded()), in increasing index, every bounded primitive whose padded
+    // AABB is within r of p; returns their count. `mark` (one entry per bounded primitive) and
+    // `stamp` are the caller's scratch. No allocation.
+    int query(Vec3 p, double r, int* out, std::vector<unsigned>& mark, unsigned& stamp) const {
+        int n = 0;
+        if (box_.empty()) return 0;
+        if (++stamp == 0) {  // wrapped: forget every old mark
+            std::fill(mark.begin(), mark.end(), 0u);
+            stamp = 1;
+        }
+        int i0, i1, j0, j1;
+        if (!cells({p, p}, r, i0, i1, j0, j1)) return 0;
+        const double r2 = r * r;
+        for (int i = i0; i <= i1; ++i)
+            for (int j = j0; j <= j1; ++j) {
+                const size_t c = static_cast<size_t>(i) * ny_ + j;
+                for (int q = start_[c]; q < start_[c + 1]; ++q) {
+                    const int k = items_[q];
+                    unsigned& mk = mark[k - n_planes_];
+                    if (mk == stamp) continue;
+                    mk = stamp;
+                    if (distance2(p, box_[k - n_planes_]) <= r2) out[n++] = k;
+                }
+            }
+        std::sort(out, out + n);  // index order: contacts sum as without the index
+        return n;
+    }
+
+  private:
+    static Aabb pad(Aabb a, double r) {
+        r += 1e-9;  // rounding of the box rotation and of the queries: stay conservative
+        const Vec3 e{r, r, r};
+        return {a.lo - e, a.hi + e};
+    }
+    // Grid cells overlapped by a grown by r; false when none.
+    bool cells(const Aabb& a, double r, int& i0, int& i1, int& j0, int& j1) const {
+        const double u0 = (a.lo.x - r - lo_x_) / cell_, u1 = (a.hi.x + r - lo_x_) / cell_;
+        const double v0 = (a.lo.y - r - lo_y_) / cell_, v1 = (a.hi.y + r - lo_y_) / cell_;
+        if (!(u1 >= 0.0 && v1 >= 0.0 && u0 < nx_ && v0 < ny_)) return false;
+        i0 = static_cast<int>(std::max(u0, 0.0)); i1 = static_cast<int>(std::min(u1, nx_ - 1.0));
+        j0 = static_cast<int>(std::max(v0, 0.0)); j1 = static_cast<int>(std::min(v1, ny_ - 1.0));
+        return true;
+    }
+
+    int n_planes_ = 0;
+    std::vector<Aabb> box_;  // per bounded primitive, padded by the contact radius
+    double lo_x_ = 0.0, lo_y_ = 0.0, cell_ = 1.0;
+    int nx_ = 0, ny_ = 0;
+    std::vector<int> start_, items_;
+};
+
 }  // namespace echinus

@@ -10,6 +10,7 @@
 #include <exception>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -40,18 +41,35 @@ class SimulationError : public std::runtime_error {
 
 class alignas(64) World {
   public:
-    World(Robot robot, Terrain terrain, ContactParams contact, double dt, Vec3 gravity = {0, 0, -9.81})
-        : robot_(std::move(robot)), terrain_(std::move(terrain)), cp_(contact), dt_(dt), g_(gravity) {
+    // broad_phase: test only the bounded primitives within reach of the robot (a neighbour list over
+    // a static grid of the terrain, rebuilt when the centre has moved skin / 2); false tests them
+    // all. Both give bit-identical results (the list always holds every primitive a foot can touch,
+    // and is visited in index order).
+    World(Robot robot, Terrain terrain, ContactParams contact, double dt, Vec3 gravity = {0, 0, -9.81},
+          bool broad_phase = true, double skin = 0.1)
+        : robot_(std::move(robot)), terrain_(std::move(terrain)), cp_(contact), dt_(dt), g_(gravity),
+          broad_(broad_phase), skin_(skin) {
         const int n = robot_.n_legs();
         L_.assign(n, robot_.leg_min);
         rate_.assign(n, 0.0);
         load_.assign(n, 0.0);
         gain_.assign(n, 1.0);
         force_.assign(n, Vec3{});
-        xi_.assign(static_cast<size_t>(n) * terrain_.size(), Vec3{});
-        hint_.assign(static_cast<size_t>(n) * terrain_.size(), Vec3{});
+        slots_.assign(static_cast<size_t>(n) * kSlots, Slot{});
+        nslot_.assign(n, 0);
         inv_j_ = {1.0 / robot_.inertia.x, 1.0 / robot_.inertia.y, 1.0 / robot_.inertia.z};
         inv_dt_ = 1.0 / dt_;
+        // A foot centre is at most leg_max - r_s from the centre and touches only inside an AABB padded
+        // by r_s, so every primitive it can touch is within leg_max + skin / 2 of the list's centre.
+        list_r_ = robot_.leg_max + skin_;
+        grid_ = std::make_shared<const TerrainGrid>(terrain_, list_r_, robot_.foot_radius);
+        const int nb = grid_->bounded();
+        cand_.assign(nb, 0);
+        mark_.assign(nb, 0u);
+        if (!broad_) {
+            for (int k = 0; k < nb; ++k) cand_[k] = static_cast<int>(terrain_.planes.size()) + k;
+            set_candidates(nb);
+        }
     }
 
     // Places the robot; leg_lengths may be null (all retracted). Clears contact history and loads.
@@ -62,9 +80,9 @@ class alignas(64) World {
             rate_[i] = 0.0;
             load_[i] = 0.0;
             force_[i] = Vec3{};
+            nslot_[i] = 0;
         }
-        for (auto& x : xi_) x = Vec3{};
-        for (auto& x : hint_) x = Vec3{};
+        if (broad_) list_ok_ = false;
         ext_f_ = ext_t_ = Vec3{};
     }
 
@@ -93,22 +111,26 @@ class alignas(64) World {
         s_.angular_velocity += Vec3{lb.x * inv_j_.x, lb.y * inv_j_.y, lb.z * inv_j_.z};
     }
 
-    // Total mechanical energy [J]: kinetic + gravity potential + stored contact springs.
+    // Total mechanical energy [J]: kinetic + gravity potential + stored contact springs (the acting
+    // contacts only, as the force law).
     double energy() const {
         const Vec3& J = robot_.inertia;
         const Vec3& w = s_.angular_velocity;
         double e = 0.5 * robot_.mass * norm2(s_.velocity) +
                    0.5 * (J.x * w.x * w.x + J.y * w.y * w.y + J.z * w.z * w.z) - robot_.mass * dot(g_, s_.position);
         const Mat3 R = to_matrix(s_.orientation);
-        const int np = terrain_.size();
+        const int nb = grid_->bounded(), n_planes = static_cast<int>(terrain_.planes.size());
+        std::vector<int> all(nb);
+        for (int k = 0; k < nb; ++k) all[k] = n_planes + k;
         for (int i = 0; i < robot_.n_legs(); ++i) {
             const Vec3 c = s_.position + R * ((L_[i] - robot_.foot_radius) * robot_.dirs[i]);
-            for (int k = 0; k < np; ++k) {
-                const SurfacePoint sp = terrain_.query(k, c, robot_.foot_radius);
-                const double delta = overlap(sp.distance, robot_.foot_radius);
-                if (delta > 0.0) e += 0.5 * cp_.k_n * delta * delta;
-                e += 0.5 * cp_.k_s * norm2(xi_[static_cast<size_t>(i) * np + k]);
-            }
+            Touch t[kSlots];
+            int rep[kSlots];
+            const int nt = touches(i, c, true, all.data(), nb, t);
+            cluster(t, nt, rep);
+            for (int j = 0; j < nt; ++j)
+                if (rep[j] == j) e += 0.5 * cp_.k_n * t[j].delta * t[j].delta;
+            for (int j = 0; j < nslot_[i]; ++j) e += 0.5 * cp_.k_s * norm2(slots_[i * kSlots + j].xi);
         }
         return e;
     }
@@ -123,6 +145,9 @@ class alignas(64) World {
     const std::vector<double>& leg_rates() const { return rate_; }
     const std::vector<double>& leg_loads() const { return load_; }
     const std::vector<Vec3>& contact_forces() const { return force_; }
+    bool broad_phase() const { return broad_; }
+    // Bounded primitives (boxes, heightfields) the step currently tests; planes are always tested.
+    int candidates() const { return n_cand_; }
 
   private:
     struct ContactSum {
@@ -146,10 +171,98 @@ class alignas(64) World {
         acc.torque += cross(rp, fc);
     }
 
+    // Contact history per touching (leg, primitive) pair, kSlots per leg: a foot touches a handful.
+    struct Slot {
+        int prim = -1;
+        int active = 0;  // this touch exerted its surface's force (rep of its cluster)
+        Vec3 hint;       // last normal: which face of a box the foot entered by
+        Vec3 xi;         // tangential history, Eq. (12); zero unless active
+    };
+    static constexpr int kSlots = 8;
+    // One penetration of a foot this step: primitive, its slot last step (or -1), overlap, normal.
+    struct Touch {
+        int prim, prev;
+        double delta;
+        Vec3 n;
+    };
+    // Keeps at most kSlots touches, the deepest, in index order.
+    static void push(Touch* t, int& nt, const Touch& e) {
+        if (nt < kSlots) { t[nt++] = e; return; }
+        int s = 0;
+        for (int j = 1; j < nt; ++j)
+            if (t[j].delta < t[s].delta) s = j;
+        if (!(e.delta > t[s].delta)) return;
+        for (int j = s; j + 1 < nt; ++j) t[j] = t[j + 1];
+        t[nt - 1] = e;
+    }
+
+    // Every primitive the foot centred at c penetrates: the planes (when `planes_on`) and the bounded
+    // primitives cand[0..nc), in index order. Box queries take the face hint from the leg's slot.
+    int touches(int i, Vec3 c, bool planes_on, const int* cand, int nc, Touch* t) const {
+        const double rs = robot_.foot_radius;
+        const Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
+        const int pn = nslot_[i];
+        auto prev_of = [&](int k) {
+            for (int j = 0; j < pn; ++j)
+                if (ps[j].prim == k) return j;
+            return -1;
+        };
+        int nt = 0;
+        if (planes_on) {
+            const int n_planes = static_cast<int>(terrain_.planes.size());
+            for (int k = 0; k < n_planes; ++k) {
+                const Plane& p = terrain_.planes[k];
+                const double delta = overlap(dot(p.n, c) - p.offset, rs);
+                if (delta > 0.0) push(t, nt, {k, prev_of(k), delta, p.n});
+            }
+        }
+        for (int q = 0; q < nc; ++q) {
+            const int k = cand[q];
+            const Aabb& a = grid_->bounds(k);  // padded by r_s: outside, no contact
+            if (c.x < a.lo.x || c.x > a.hi.x || c.y < a.lo.y || c.y > a.hi.y || c.z < a.lo.z || c.z > a.hi.z)
+                continue;
+            const int pj = prev_of(k);
+            const SurfacePoint sp = terrain_.query(k, c, rs, pj >= 0 ? ps[pj].hint : Vec3{});
+            const double delta = overlap(sp.distance, rs);
+            if (delta > 0.0) push(t, nt, {k, pj, delta, sp.normal});
+        }
+        return nt;
+    }
+
+    // Overlapping primitives as one surface: greedily, the deepest unassigned touch acts and absorbs
+    // every other whose normal is within 30 deg of its own (kMergeCos). rep[j] == j: touch j acts.
+    static void cluster(const Touch* t, int nt, int* rep) {
+        if (nt == 1) { rep[0] = 0; return; }
+        for (int j = 0; j < nt; ++j) rep[j] = -1;
+        for (;;) {
+            int b = -1;
+            for (int j = 0; j < nt; ++j)
+                if (rep[j] < 0 && (b < 0 || t[j].delta > t[b].delta)) b = j;
+            if (b < 0) return;
+            rep[b] = b;
+            for (int j = 0; j < nt; ++j)
+                if (rep[j] < 0 && dot(t[j].n, t[b].n) >= kMergeCos) rep[j] = b;
+        }
+    }
+
+    // Tangential history of acting touch j: its own if it acted last step, else that of a touch of
+    // its surface that did (the foot slid from one board onto the overlapping next), else none.
+    static Vec3 history(const Slot* ps, const Touch* t, int nt, const int* rep, int j) {
+        if (t[j].prev >= 0 && ps[t[j].prev].active) return ps[t[j].prev].xi;
+        for (int m = 0; m < nt; ++m)
+            if (m != j && rep[m] == j && t[m].prev >= 0 && ps[t[m].prev].active) return ps[t[m].prev].xi;
+        return Vec3{};
+    }
+
+    void set_candidates(int nc) {
+        n_cand_ = nc;
+        cand_top_ = -std::numeric_limits<double>::infinity();
+        for (int q = 0; q < nc; ++q) cand_top_ = std::max(cand_top_, grid_->bounds(cand_[q]).hi.z);
+    }
+
     void step_once(const double* speeds) {
         const Robot& r = robot_;
         const int n = r.n_legs();
-        const int np = terrain_.size();
         const double rs = r.foot_radius;
         const Mat3 R = to_matrix(s_.orientation);
         const Vec3 w_world = R * s_.angular_velocity;
@@ -157,59 +270,60 @@ class alignas(64) World {
         Vec3 F = ext_f_ + r.mass * g_;
         Vec3 T = ext_t_;
         const Vec3 x = s_.position, v = s_.velocity;
+        if (broad_ && !(list_ok_ && norm2(x - list_x_) <= 0.25 * skin_ * skin_)) {
+            set_candidates(grid_->query(x, list_r_, cand_.data(), mark_, stamp_));
+            list_x_ = x;
+            list_ok_ = true;
+        }
         const Plane* planes = terrain_.planes.data();
         const int n_planes = static_cast<int>(terrain_.planes.size());
-        const bool others = n_planes < np;
         // Each plane's normal in the body frame and the centre's height above it: a foot's distance
-        // to plane k is then h_k + (L - r_s) (m_k . d_i), without rotating the leg (early out).
+        // to plane k is then h_k + (L - r_s) (m_k . d_i), without rotating the leg (early out). The
+        // same for world z against the top of the candidate primitives.
         for (int k = 0; k < n_planes && k < kMaxFastPlanes; ++k) {
             plane_m_[k] = mul_t(R, planes[k].n);
             plane_h_[k] = dot(planes[k].n, x) - planes[k].offset;
         }
         const bool fast_planes = n_planes <= kMaxFastPlanes;
+        const Vec3 mz{R.m[2][0], R.m[2][1], R.m[2][2]};
+        const int nc = n_cand_;
         for (int i = 0; i < n; ++i) {
             // Actuator first, with the axial load of the previous step.
             L_[i] = advance_leg(r, L_[i], gain_[i] * speeds[i], load_[i], dt_, inv_dt_, rate_[i]);
             const double reach = L_[i] - rs;
-            Vec3* xi = &xi_[static_cast<size_t>(i) * np];
-            if (fast_planes && !others) {
-                bool touching = false;
-                for (int k = 0; k < n_planes; ++k) {
-                    if (plane_h_[k] + reach * dot(plane_m_[k], r.dirs[i]) < rs) touching = true;
-                    else xi[k] = Vec3{};  // open contact: history resets (Eq. 12, delta_S0 = 0)
-                }
-                if (!touching) {
-                    force_[i] = Vec3{};
-                    load_[i] = 0.0;
-                    continue;
-                }
+            const Vec3 di = r.dirs[i];
+            bool near_planes = !fast_planes && n_planes > 0;
+            for (int k = 0; k < n_planes && fast_planes; ++k)
+                if (plane_h_[k] + reach * dot(plane_m_[k], di) < rs) near_planes = true;
+            const bool near_others = nc > 0 && x.z + reach * dot(mz, di) <= cand_top_;
+            int nt = 0;
+            Touch t[kSlots];
+            Vec3 d, c;
+            if (near_planes || near_others) {
+                d = R * di;
+                c = x + reach * d;
+                nt = touches(i, c, near_planes, cand_.data(), near_others ? nc : 0, t);
             }
-            const Vec3 d = R * r.dirs[i];
-            const Vec3 c = x + reach * d;
+            if (nt == 0) {  // open: history resets (Eq. 12, delta_S0 = 0)
+                nslot_[i] = 0;
+                force_[i] = Vec3{};
+                load_[i] = 0.0;
+                continue;
+            }
+            int rep[kSlots];
+            cluster(t, nt, rep);
+            Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
+            Slot ns[kSlots];
             const Vec3 v_expand = rate_[i] * d;
             ContactSum acc{};
-            for (int k = 0; k < n_planes; ++k) {
-                const double delta = overlap(dot(planes[k].n, c) - planes[k].offset, rs);
-                if (!(delta > 0.0)) {
-                    xi[k] = Vec3{};
-                    continue;
-                }
-                add_contact(acc, xi[k], c, planes[k].n, delta, x, v, w_world, v_expand);
+            for (int j = 0; j < nt; ++j) {  // index order, as the sum over primitives always was
+                ns[j] = Slot{t[j].prim, rep[j] == j, t[j].n, Vec3{}};
+                if (rep[j] != j) continue;
+                ns[j].xi = history(ps, t, nt, rep, j);
+                add_contact(acc, ns[j].xi, c, t[j].n, t[j].delta, x, v, w_world, v_expand);
             }
-            if (others) {
-                Vec3* hint = &hint_[static_cast<size_t>(i) * np];
-                for (int k = n_planes; k < np; ++k) {
-                    const SurfacePoint sp = terrain_.query(k, c, rs, hint[k]);
-                    const double delta = overlap(sp.distance, rs);
-                    if (!(delta > 0.0)) {
-                        xi[k] = Vec3{};
-                        hint[k] = Vec3{};
-                        continue;
-                    }
-                    hint[k] = sp.normal;
-                    add_contact(acc, xi[k], c, sp.normal, delta, x, v, w_world, v_expand);
-                }
-            }
+            for (int j = 0; j < nt; ++j) ps[j] = ns[j];
+            nslot_[i] = nt;
             force_[i] = acc.force;
             load_[i] = -dot(acc.force, d);  // compression along the leg
             F += acc.force;
@@ -262,8 +376,19 @@ class alignas(64) World {
     State s_;
     std::vector<double> L_, rate_, load_, gain_;
     std::vector<Vec3> force_;
-    std::vector<Vec3> xi_;    // tangential history per (leg, primitive), Eq. (12)
-    std::vector<Vec3> hint_;  // last contact normal per (leg, primitive): which face a foot entered by
+    std::vector<Slot> slots_;  // n_legs x kSlots
+    std::vector<int> nslot_;
+    // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
+    bool broad_;
+    double skin_, list_r_ = 0.0;
+    std::shared_ptr<const TerrainGrid> grid_;
+    std::vector<int> cand_;  // sized to all bounded primitives; the first n_cand_ are in the list
+    int n_cand_ = 0;
+    double cand_top_ = -std::numeric_limits<double>::infinity();  // highest padded AABB top in the list
+    Vec3 list_x_{};
+    bool list_ok_ = false;
+    std::vector<unsigned> mark_;
+    unsigned stamp_ = 0;
     Vec3 ext_f_{}, ext_t_{};
 };
 
