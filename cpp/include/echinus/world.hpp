@@ -56,6 +56,12 @@ class alignas(64) World {
         gain_.assign(n, 1.0);
         force_.assign(n, Vec3{});
         slots_.assign(static_cast<size_t>(n) * kSlots, Slot{});
+        near_.assign(n, 0);
+        for (const Vec3& d : robot_.dirs) {
+            dx_.push_back(d.x);
+            dy_.push_back(d.y);
+            dz_.push_back(d.z);
+        }
         nslot_.assign(n, 0);
         inv_j_ = {1.0 / robot_.inertia.x, 1.0 / robot_.inertia.y, 1.0 / robot_.inertia.z};
         inv_dt_ = 1.0 / dt_;
@@ -180,11 +186,14 @@ class alignas(64) World {
     };
     static constexpr int kSlots = 8;
     // One penetration of a foot this step: primitive, its slot last step (or -1), overlap, normal.
+    // Plain doubles, not Vec3: an array of these is left uninitialised (it is on every leg's path).
     struct Touch {
         int prim, prev;
         double delta;
-        Vec3 n;
+        double nx, ny, nz;
+        Vec3 n() const { return {nx, ny, nz}; }
     };
+    static Touch touch(int k, int prev, double delta, Vec3 n) { return {k, prev, delta, n.x, n.y, n.z}; }
     // Keeps at most kSlots touches, the deepest, in index order.
     static void push(Touch* t, int& nt, const Touch& e) {
         if (nt < kSlots) { t[nt++] = e; return; }
@@ -213,7 +222,7 @@ class alignas(64) World {
             for (int k = 0; k < n_planes; ++k) {
                 const Plane& p = terrain_.planes[k];
                 const double delta = overlap(dot(p.n, c) - p.offset, rs);
-                if (delta > 0.0) push(t, nt, {k, prev_of(k), delta, p.n});
+                if (delta > 0.0) push(t, nt, touch(k, prev_of(k), delta, p.n));
             }
         }
         for (int q = 0; q < nc; ++q) {
@@ -224,7 +233,7 @@ class alignas(64) World {
             const int pj = prev_of(k);
             const SurfacePoint sp = terrain_.query(k, c, rs, pj >= 0 ? ps[pj].hint : Vec3{});
             const double delta = overlap(sp.distance, rs);
-            if (delta > 0.0) push(t, nt, {k, pj, delta, sp.normal});
+            if (delta > 0.0) push(t, nt, touch(k, pj, delta, sp.normal));
         }
         return nt;
     }
@@ -241,7 +250,7 @@ class alignas(64) World {
             if (b < 0) return;
             rep[b] = b;
             for (int j = 0; j < nt; ++j)
-                if (rep[j] < 0 && dot(t[j].n, t[b].n) >= kMergeCos) rep[j] = b;
+                if (rep[j] < 0 && dot(t[j].n(), t[b].n()) >= kMergeCos) rep[j] = b;
         }
     }
 
@@ -287,24 +296,63 @@ class alignas(64) World {
         const bool fast_planes = n_planes <= kMaxFastPlanes;
         const Vec3 mz{R.m[2][0], R.m[2][1], R.m[2][2]};
         const int nc = n_cand_;
-        for (int i = 0; i < n; ++i) {
-            // Actuator first, with the axial load of the previous step.
-            L_[i] = advance_leg(r, L_[i], gain_[i] * speeds[i], load_[i], dt_, inv_dt_, rate_[i]);
-            const double reach = L_[i] - rs;
-            const Vec3 di = r.dirs[i];
-            bool near_planes = !fast_planes && n_planes > 0;
-            for (int k = 0; k < n_planes && fast_planes; ++k)
-                if (plane_h_[k] + reach * dot(plane_m_[k], di) < rs) near_planes = true;
-            const bool near_others = nc > 0 && x.z + reach * dot(mz, di) <= cand_top_;
-            int nt = 0;
-            Touch t[kSlots];
-            Vec3 d, c;
-            if (near_planes || near_others) {
-                d = R * di;
-                c = x + reach * d;
-                nt = touches(i, c, near_planes, cand_.data(), near_others ? nc : 0, t);
+        // Structure of arrays, one pass per stage: actuators (with the axial load of the previous
+        // step), then which feet can touch anything, then contacts for those only.
+        // Locals, not members, in these loops: stores through double* could alias any member double.
+        {
+            const ActuatorLimits lim(r);
+            const double dt = dt_, inv_dt = inv_dt_;
+            double* L = L_.data();
+            double* rate = rate_.data();
+            const double* load = load_.data();
+            const double* gain = gain_.data();
+            for (int i = 0; i < n; ++i) L[i] = advance_leg(lim, L[i], gain[i] * speeds[i], load[i], dt, inv_dt, rate[i]);
+        }
+        int nnear = 0;
+        {
+            const double* dx = dx_.data();
+            const double* dy = dy_.data();
+            const double* dz = dz_.data();
+            const double* L = L_.data();
+            int* near_leg = near_.data();
+            int* nslot = nslot_.data();
+            double* load = load_.data();
+            Vec3* force = force_.data();
+            const Vec3 m0 = n_planes > 0 ? plane_m_[0] : Vec3{};
+            const double h0 = n_planes > 0 ? plane_h_[0] : 0.0;
+            const bool one_plane = n_planes == 1;
+            const double top = cand_top_, xz = x.z;
+            for (int i = 0; i < n; ++i) {
+                const double reach = L[i] - rs;
+                bool near;
+                if (one_plane) {
+                    near = h0 + reach * (m0.x * dx[i] + m0.y * dy[i] + m0.z * dz[i]) < rs;
+                } else {
+                    near = !fast_planes && n_planes > 0;
+                    for (int k = 0; k < n_planes && fast_planes; ++k) {
+                        const Vec3& m = plane_m_[k];
+                        near |= plane_h_[k] + reach * (m.x * dx[i] + m.y * dy[i] + m.z * dz[i]) < rs;
+                    }
+                }
+                const bool near_others = nc > 0 && xz + reach * (mz.x * dx[i] + mz.y * dy[i] + mz.z * dz[i]) <= top;
+                near_leg[i] = near | (near_others << 1);
+                nnear += near | near_others;
+                if (!(near | near_others)) {  // open: history resets (Eq. 12, delta_S0 = 0)
+                    nslot[i] = 0;
+                    force[i] = Vec3{};
+                    load[i] = 0.0;
+                }
             }
-            if (nt == 0) {  // open: history resets (Eq. 12, delta_S0 = 0)
+        }
+        for (int i = 0; nnear > 0 && i < n; ++i) {
+            if (!near_[i]) continue;
+            --nnear;
+            const double reach = L_[i] - rs;
+            const Vec3 d = R * r.dirs[i];
+            const Vec3 c = x + reach * d;
+            Touch t[kSlots];
+            const int nt = touches(i, c, near_[i] & 1, cand_.data(), (near_[i] & 2) ? nc : 0, t);
+            if (nt == 0) {
                 nslot_[i] = 0;
                 force_[i] = Vec3{};
                 load_[i] = 0.0;
@@ -313,16 +361,26 @@ class alignas(64) World {
             int rep[kSlots];
             cluster(t, nt, rep);
             Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
-            Slot ns[kSlots];
+            double xs[kSlots][3];  // every history is read before any slot is overwritten
+            for (int j = 0; j < nt; ++j)
+                if (rep[j] == j) {
+                    const Vec3 h = history(ps, t, nt, rep, j);
+                    xs[j][0] = h.x; xs[j][1] = h.y; xs[j][2] = h.z;
+                }
             const Vec3 v_expand = rate_[i] * d;
             ContactSum acc{};
             for (int j = 0; j < nt; ++j) {  // index order, as the sum over primitives always was
-                ns[j] = Slot{t[j].prim, rep[j] == j, t[j].n, Vec3{}};
-                if (rep[j] != j) continue;
-                ns[j].xi = history(ps, t, nt, rep, j);
-                add_contact(acc, ns[j].xi, c, t[j].n, t[j].delta, x, v, w_world, v_expand);
+                Slot& sl = ps[j];
+                sl.prim = t[j].prim;
+                sl.active = rep[j] == j;
+                sl.hint = t[j].n();
+                if (rep[j] != j) {
+                    sl.xi = Vec3{};
+                    continue;
+                }
+                sl.xi = Vec3{xs[j][0], xs[j][1], xs[j][2]};
+                add_contact(acc, sl.xi, c, sl.hint, t[j].delta, x, v, w_world, v_expand);
             }
-            for (int j = 0; j < nt; ++j) ps[j] = ns[j];
             nslot_[i] = nt;
             force_[i] = acc.force;
             load_[i] = -dot(acc.force, d);  // compression along the leg
@@ -377,6 +435,8 @@ class alignas(64) World {
     std::vector<double> L_, rate_, load_, gain_;
     std::vector<Vec3> force_;
     std::vector<Slot> slots_;  // n_legs x kSlots
+    std::vector<double> dx_, dy_, dz_;  // leg directions, body frame, by component
+    std::vector<int> near_;  // per leg this step: 1 near a plane, 2 near the candidates (int: no char aliasing)
     std::vector<int> nslot_;
     // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
     bool broad_;
