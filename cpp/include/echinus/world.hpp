@@ -57,6 +57,7 @@ class alignas(64) World {
         force_.assign(n, Vec3{});
         slots_.assign(static_cast<size_t>(n) * kSlots, Slot{});
         near_.assign(n, 0);
+        near_flag_.assign(n, 0);
         for (const Vec3& d : robot_.dirs) {
             dx_.push_back(d.x);
             dy_.push_back(d.y);
@@ -298,32 +299,32 @@ class alignas(64) World {
         const int nc = n_cand_;
         // Structure of arrays, one pass per stage: actuators (with the axial load of the previous
         // step), then which feet can touch anything, then contacts for those only.
-        // Locals, not members, in these loops: stores through double* could alias any member double.
+        // Structure of arrays over locals (a store through double* may alias any member double): one
+        // pass advances the actuators (with the axial load of the previous step) and lists the feet
+        // that can touch anything; contacts follow for those only.
+        int nnear = 0;
         {
             const ActuatorLimits lim(r);
             const double dt = dt_, inv_dt = inv_dt_;
             double* L = L_.data();
             double* rate = rate_.data();
-            const double* load = load_.data();
+            double* load = load_.data();
             const double* gain = gain_.data();
-            for (int i = 0; i < n; ++i) L[i] = advance_leg(lim, L[i], gain[i] * speeds[i], load[i], dt, inv_dt, rate[i]);
-        }
-        int nnear = 0;
-        {
             const double* dx = dx_.data();
             const double* dy = dy_.data();
             const double* dz = dz_.data();
-            const double* L = L_.data();
-            int* near_leg = near_.data();
+            int* near_leg = near_.data();  // indices of the legs in reach, then their flags
+            int* near_flag = near_flag_.data();
             int* nslot = nslot_.data();
-            double* load = load_.data();
             Vec3* force = force_.data();
             const Vec3 m0 = n_planes > 0 ? plane_m_[0] : Vec3{};
             const double h0 = n_planes > 0 ? plane_h_[0] : 0.0;
             const bool one_plane = n_planes == 1;
             const double top = cand_top_, xz = x.z;
             for (int i = 0; i < n; ++i) {
-                const double reach = L[i] - rs;
+                const double Li = advance_leg(lim, L[i], gain[i] * speeds[i], load[i], dt, inv_dt, rate[i]);
+                L[i] = Li;
+                const double reach = Li - rs;
                 bool near;
                 if (one_plane) {
                     near = h0 + reach * (m0.x * dx[i] + m0.y * dy[i] + m0.z * dz[i]) < rs;
@@ -335,23 +336,48 @@ class alignas(64) World {
                     }
                 }
                 const bool near_others = nc > 0 && xz + reach * (mz.x * dx[i] + mz.y * dy[i] + mz.z * dz[i]) <= top;
-                near_leg[i] = near | (near_others << 1);
-                nnear += near | near_others;
-                if (!(near | near_others)) {  // open: history resets (Eq. 12, delta_S0 = 0)
+                if (near | near_others) {
+                    near_leg[nnear] = i;
+                    near_flag[nnear++] = near | (near_others << 1);
+                } else {  // open: history resets (Eq. 12, delta_S0 = 0)
                     nslot[i] = 0;
                     force[i] = Vec3{};
                     load[i] = 0.0;
                 }
             }
         }
-        for (int i = 0; nnear > 0 && i < n; ++i) {
-            if (!near_[i]) continue;
-            --nnear;
+        for (int q = 0; q < nnear; ++q) {
+            const int i = near_[q], flag = near_flag_[q];
             const double reach = L_[i] - rs;
             const Vec3 d = R * r.dirs[i];
             const Vec3 c = x + reach * d;
+            Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
+            if (flag == 1 && n_planes == 1) {
+                // One plane and nothing else in reach: the general path below reduced to one touch
+                // (same arithmetic, bit-identical), without its bookkeeping.
+                const double delta = overlap(dot(planes[0].n, c) - planes[0].offset, rs);
+                if (!(delta > 0.0)) {
+                    nslot_[i] = 0;
+                    force_[i] = Vec3{};
+                    load_[i] = 0.0;
+                    continue;
+                }
+                Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
+                ContactSum acc{};
+                add_contact(acc, xi, c, planes[0].n, delta, x, v, w_world, rate_[i] * d);
+                ps[0].prim = 0;
+                ps[0].active = 1;
+                ps[0].hint = planes[0].n;
+                ps[0].xi = xi;
+                nslot_[i] = 1;
+                force_[i] = acc.force;
+                load_[i] = -dot(acc.force, d);
+                F += acc.force;
+                T += acc.torque;
+                continue;
+            }
             Touch t[kSlots];
-            const int nt = touches(i, c, near_[i] & 1, cand_.data(), (near_[i] & 2) ? nc : 0, t);
+            const int nt = touches(i, c, flag & 1, cand_.data(), (flag & 2) ? nc : 0, t);
             if (nt == 0) {
                 nslot_[i] = 0;
                 force_[i] = Vec3{};
@@ -360,7 +386,6 @@ class alignas(64) World {
             }
             int rep[kSlots];
             cluster(t, nt, rep);
-            Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
             double xs[kSlots][3];  // every history is read before any slot is overwritten
             for (int j = 0; j < nt; ++j)
                 if (rep[j] == j) {
@@ -436,7 +461,7 @@ class alignas(64) World {
     std::vector<Vec3> force_;
     std::vector<Slot> slots_;  // n_legs x kSlots
     std::vector<double> dx_, dy_, dz_;  // leg directions, body frame, by component
-    std::vector<int> near_;  // per leg this step: 1 near a plane, 2 near the candidates (int: no char aliasing)
+    std::vector<int> near_, near_flag_;  // legs in reach this step; 1 near a plane, 2 near the candidates
     std::vector<int> nslot_;
     // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
     bool broad_;
