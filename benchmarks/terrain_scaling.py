@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 import echinus as ec
-from echinus.io import write_json
-from echinus.world import DEFAULT_DT
+from echinus.sim.world import DEFAULT_DT
+from echinus.util.files import write_json
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from throughput import measure, pattern  # noqa: E402
@@ -64,7 +64,7 @@ def run_pair(spec: ec.RobotSpec, terrain: ec.Terrain, a: argparse.Namespace, muj
     if mujoco_ok:
         import mujoco
 
-        from echinus import mujoco as em
+        from echinus.sim import mujoco_world as em
         mw = em.MujocoWorld(spec, terrain, dt=dt)
         m, d = mw.model, mw.data
         lo, hi = -spec.leg_speed, spec.leg_speed
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     mujoco_ok = False
     if not a.no_mujoco:
         try:
-            import mujoco
+            import mujoco  # noqa: F401 - only whether it is installed
             mujoco_ok = True
         except ImportError as e:
             print(f"(MuJoCo rows skipped: {e})")
