@@ -1,15 +1,5 @@
-"""The two loops of Fig. 7: closed-loop control, open-loop gait generation and open-loop deployment.
-
-Timing (docs/control.md): the controller acts at every IMU sample (the control tick, default 100 Hz:
-the prototype's Arduino runs the law at every IMU update); the tracker replans the heading at every
-camera frame that arrives (default 30 Hz, with latency and dropouts). The controller sees only the
-sensor readings.
-
-Two equivalent implementations of the loop, tested against each other:
-- ``fast=True``: between camera frames the gait law runs in C++ (``World.run_gait``), with the IMU's
-  errors drawn in Python beforehand from the same random stream;
-- ``fast=False``: a Python ``ClosedLoopController`` is called at every IMU sample (any plant, e.g.
-  MuJoCo, and the place to plug in a controller of your own).
+"""How well a run followed its path (docs/experiments.md, scoring): cross-track error, the path's
+distance to the trajectory, forward-only completion and the outcome.
 """
 
 from __future__ import annotations

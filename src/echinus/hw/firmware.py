@@ -1,17 +1,5 @@
-"""Software in the loop: the robot's real firmware (firmware/, an atmega2560 ELF) run on simavr against
-the echinus simulator (docs/firmware.md).
-
-The chain is the prototype's (paper Sec. 2.2, Fig. 3) with the hardware replaced by simulations:
-
-    simulator attitude --Imu (noise, drift)--> WitMotion 0x53 + 0x59 packets --UART1--> firmware
-    simulator x, y --Camera--> Tracker (Fig. 6) --HEADING frames (echinus.hw.wire)--UART0--> firmware
-    firmware: gait law (cpp/include/echinus/gait.hpp, float) --> PWM + direction pins (firmware/src/pins.h)
-    harness (firmware/sil/harness.c) reads the pins back --> leg speeds = duty * leg_speed --> simulator
-
-The harness is a C shared library over libsimavr (the instruction loop stays in C) loaded with ctypes.
-``run_sil`` is the closed loop of ``echinus.control.loop.run_closed_loop`` with the gait law replaced by the
-firmware; it returns the same ``Run`` record. ``PtyRobot`` serves the firmware's host UART on a
-pseudo-terminal in real time (for the bridge, echinus.hw.bridge, to talk to as if it were the robot).
+"""The robot's firmware (firmware/, an atmega2560 ELF) built and run on simavr through a C harness over
+libsimavr, loaded with ctypes (docs/firmware.md): UARTs in and out, leg pins, cycle markers.
 """
 
 from __future__ import annotations

@@ -1,20 +1,7 @@
-"""The host side of a real robot: the tracker (Fig. 6) on the host, fed by an external position source,
-sending heading commands to the robot's firmware over the serial protocol (echinus.hw.wire).
-
-    run_robot(port, path, position_source, ...) -> BridgeResult
-
-``port`` is a device name opened with pyserial (``/dev/ttyACM0``, a pseudo-terminal of
-``echinus.hw.sil.PtyRobot``) or any object with ``read(n)`` / ``write(bytes)``. The firmware runs the gait law
-at its IMU rate by itself; the host only sends the heading (at every position update, and at least every
-``keepalive`` seconds) and listens to the telemetry. If positions stop coming for ``stale`` seconds the
-host sends STOP (the firmware's own failsafe would stop the legs 1 s after the last frame anyway).
-
-Position sources (plug-ins): anything with ``poll() -> (t, x, y) | None`` (newest sample since the last
-call, non-blocking) and ``close()``:
-- ``CsvSource``: rows ``t,x,y`` [s, m, m] from a file (replayed in real time, or followed as it grows);
-- ``UdpSource``: datagrams ``t,x,y`` (text, one sample each), as motion-capture relays send them;
-- ``ArucoSource``: an OpenCV ArUco marker on the robot seen by one overhead camera (``ArucoTracker``
-  does the geometry and can be used on single images).
+"""Position sources for the bridge to a real robot (echinus.hw.bridge): anything with
+``poll() -> (t, x, y) | None`` and ``close()``. ``CsvSource`` (rows t,x,y from a file), ``UdpSource``
+(datagrams t,x,y), ``ArucoSource`` (an ArUco marker seen by one overhead camera; ``ArucoTracker``
+does the geometry).
 """
 
 from __future__ import annotations

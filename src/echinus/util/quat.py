@@ -1,16 +1,5 @@
-"""The prototype's sensors (paper Sec. 2.2, Fig. 7): an IMU for attitude and an external camera for x, y.
-
-The controller sees only what these return, at their rates. Both are polled with the simulation time
-and the true value: ``read(t, truth) -> Reading | None`` (None when no new sample is available).
-All randomness comes from a ``numpy.random.Generator`` passed in by the caller (seeded per run), so
-the same seed and the same call sequence give the same readings.
-
-- ``Imu``: samples at ``rate`` [Hz] (times k / rate). The reading is
-  q_meas = q_z(yaw_drift * t_k) * q_true * exp(n / 2), with n ~ N(0, noise^2 I3) [rad] a small
-  body-frame rotation vector and q_z a rotation about world z (the slow yaw drift [rad/s]).
-- ``Camera``: captures at ``rate`` [Hz]; x, y plus N(0, noise^2) [m] per axis; a capture is lost with
-  probability ``dropout``; a kept capture is delivered ``latency`` [s] after its capture time.
-  Reading.time is the capture time, Reading.received the delivery time.
+"""Quaternions (w, x, y, z) and rotations, NumPy side, with the same arithmetic as cpp/include/echinus/
+math.hpp term for term (so compiled and Python paths agree bit for bit).
 """
 
 from __future__ import annotations

@@ -1,9 +1,5 @@
-"""The experiments of the paper's Sec. 4 (Fig. 8-13), each a function driven by a TOML protocol.
-
-``reproduce(out, ...)`` runs them all and writes ``report.md`` (one section per experiment: what was
-run, a table, the figures, the paper's own result beside ours), ``results.json`` (every number in
-the tables) and the PNG figures. Trials run in parallel processes (``jobs``); every trial is seeded,
-so the same protocol and seeds give the same numbers. docs/experiments.md describes the scoring.
+"""What the experiments share: the protocol tables, the seeded trial functions, the process pool that
+runs them, and the report's sections and figures.
 """
 
 from __future__ import annotations

@@ -1,9 +1,4 @@
-"""The experiments of the paper's Sec. 4 (Fig. 8-13), each a function driven by a TOML protocol.
-
-``reproduce(out, ...)`` runs them all and writes ``report.md`` (one section per experiment: what was
-run, a table, the figures, the paper's own result beside ours), ``results.json`` (every number in
-the tables) and the PNG figures. Trials run in parallel processes (``jobs``); every trial is seeded,
-so the same protocol and seeds give the same numbers. docs/experiments.md describes the scoring.
+"""Experiment 5 (Fig. 12): the closed loop straight across scattered boards (rough terrain).
 """
 
 from __future__ import annotations
