@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 OUT    ?= out/demo
 JOBS   ?= 2
 
-.PHONY: demo test venv install install-test cpp-test pytest lint typecheck avr-check firmware bench clean
+.PHONY: demo test venv install install-test cpp-test pytest lint typecheck avr-check firmware check-generated bench clean
 
 $(VENV)/.created:
 	$(PYTHON) -c 'import sys; sys.exit("echinus needs Python >= 3.11, found " + sys.version.split()[0]) if sys.version_info < (3, 11) else None'
@@ -39,6 +39,11 @@ firmware:
 	@if command -v avr-g++ > /dev/null; then $(MAKE) -C firmware firmware; else echo "avr-g++ not found: skipping the firmware (apt-get install gcc-avr avr-libc)"; fi
 	@if pkg-config --exists simavr 2> /dev/null; then $(MAKE) -C firmware sil; else echo "simavr not found: skipping the SIL harness (apt-get install simavr libsimavr-dev libelf-dev)"; fi
 
+# The files generated from src/echinus/data/defaults.toml (C++ defaults, firmware headers, golden gait
+# tables) and the protocol vectors must be up to date (tests/test_defaults.py checks the same).
+check-generated: install-test
+	$(PY) tools/gen_defaults.py --check
+
 pytest: install-test
 	$(PY) -m pytest -q -n $(JOBS)
 
@@ -49,7 +54,7 @@ lint: install-test
 typecheck: install-test
 	$(VENV)/bin/mypy
 
-test: install-test cpp-test avr-check firmware lint typecheck pytest
+test: install-test check-generated cpp-test avr-check firmware lint typecheck pytest
 
 bench: install
 	$(PY) benchmarks/throughput.py

@@ -20,7 +20,7 @@ PORT        ?= /dev/ttyACM0
 LAW         ?= fixed
 
 SRC   := src/main.cpp src/hw.cpp src/wit.cpp src/link.cpp
-HDR   := $(wildcard src/*.h) ../cpp/include/echinus/gait.hpp
+HDR   := $(wildcard src/*.h) ../cpp/include/echinus/gait.hpp ../cpp/include/echinus/defaults.hpp
 ELF   := $(BUILD)/echinus.elf
 HEX   := $(BUILD)/echinus.hex
 SIL   := $(BUILD)/libechinus_sil.so

@@ -256,6 +256,37 @@ def test_stop_and_gait_params(rig: Rig) -> None:
     assert np.allclose(np.abs(rig.fw.legs()), 0.5, atol=1.5e-3)
 
 
+def _rolling_legs(artifacts: tuple[pathlib.Path, pathlib.Path], still_distance: float) -> np.ndarray:
+    """Leg outputs every 10 ms over 3.6 s while the attitude rolls about world x at 0.3 rad/s, after a GAIT
+    with the default law but the given still_distance [centre heights]."""
+    r = Rig(artifacts)
+    try:
+        r.heading_every = None
+        r.send(P.gait_frame(r.seq, ALPHA, BETA, 0.056, still_distance=still_distance))
+        r.heading_every = 0.1
+        out = []
+        for k in range(360):
+            r.q = np.array([math.cos(0.0015 * k), math.sin(0.0015 * k), 0.0, 0.0])
+            r.run(0.01)
+            out.append(r.fw.legs())
+        acks = [P.decode_ack(f) for f in r.frames if f.type == P.MSG_ACK]
+        assert [(a.type, a.status) for a in acks] == [(P.MSG_GAIT, P.ACK_OK)]
+        return np.array(out)
+    finally:
+        r.close()
+
+
+def test_gait_frame_still_distance_reaches_the_law(artifacts: tuple[pathlib.Path, pathlib.Path]) -> None:
+    """The host's still_distance is honoured (protocol 2; version 1 had no field for it). Rolling 0.3 rad/s
+    about the heading axis is a sideways move of 0.3 centre heights/s: with still_distance 0.2 the robot
+    counts as moving (the still timer restarts every ~0.7 s, no kick); with 2.0 it stays "still" and the
+    watchdog kicks the heading by 45 deg after stall_time = 3 s. Same inputs: identical outputs until then."""
+    a = _rolling_legs(artifacts, 0.2)
+    b = _rolling_legs(artifacts, 2.0)
+    assert np.array_equal(a[:290], b[:290])  # before 2.9 s the watchdog state does not reach the outputs
+    assert not np.array_equal(a[300:], b[300:])  # the kick at 3 s changes the commands
+
+
 def test_cycles_per_control_update(rig: Rig) -> None:
     rig.q = W.wit_angles_to_quat(0.2, -0.1, 0.5)
     rig.run(0.5)

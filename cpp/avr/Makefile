@@ -17,7 +17,7 @@ all: check
 check: $(BUILD)/gait_avr_check.elf
 	$(AVR_SIZE) --format=avr --mcu=$(MCU) $< 2>/dev/null || $(AVR_SIZE) $<
 
-$(BUILD)/gait_avr_check.elf: gait_avr_check.cpp ../include/echinus/gait.hpp Makefile
+$(BUILD)/gait_avr_check.elf: gait_avr_check.cpp ../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) gait_avr_check.cpp -o $@ $(LDFLAGS)
 

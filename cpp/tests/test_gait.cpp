@@ -1,6 +1,7 @@
 // Unit tests of echinus/gait.hpp (Eq. 17-19, the omni drift steering and watchdog); the NumPy reference
-// src/echinus/gait.py is the specification (golden values below were generated from it).
+// src/echinus/control/gait.py is the specification (gait_golden.hpp is generated from it).
 #include "echinus/gait.hpp"
+#include "gait_golden.hpp"
 
 #include <gtest/gtest.h>
 
@@ -13,79 +14,9 @@ namespace {
 const double kPi = 3.14159265358979323846;
 double deg(double d) { return d * kPi / 180.0; }
 
-// Generated from src/echinus/gait.py (the NumPy reference): paper12 leg directions, two random
-// attitudes (numpy default_rng(7)), headings 0.7 and -2.0 rad, alpha 20 deg, beta 75 deg.
-static const double kDirs[12][3] = {
-    {0x1.36d0d489e25e9p-2, -0x1.0d2ca0da1530dp-1, -0x1.96dcf37439ff0p-1},
-    {-0x1.f6e9125e919f6p-2, -0x1.b38880b4603e5p-1, -0x1.80307ba95e819p-3},
-    {-0x1.36d0d489e25eap-1, 0x0.0p+0, -0x1.96dcf37439ff0p-1},
-    {-0x1.36d0d489e25e9p-2, -0x1.0d2ca0da1530dp-1, 0x1.96dcf37439ff0p-1},
-    {-0x1.f6e9125e919f6p-2, 0x1.b38880b4603e5p-1, -0x1.80307ba95e819p-3},
-    {0x1.f6e9125e919f7p-1, 0x0.0p+0, -0x1.80307ba95e81bp-3},
-    {0x1.36d0d489e25e9p-2, 0x1.0d2ca0da1530dp-1, -0x1.96dcf37439ff0p-1},
-    {0x1.f6e9125e919f6p-2, -0x1.b38880b4603e5p-1, 0x1.80307ba95e819p-3},
-    {-0x1.f6e9125e919f7p-1, 0x0.0p+0, 0x1.80307ba95e81bp-3},
-    {-0x1.36d0d489e25e9p-2, 0x1.0d2ca0da1530dp-1, 0x1.96dcf37439ff0p-1},
-    {0x1.f6e9125e919f6p-2, 0x1.b38880b4603e5p-1, 0x1.80307ba95e819p-3},
-    {0x1.36d0d489e25eap-1, 0x0.0p+0, 0x1.96dcf37439ff0p-1}};
-static const double kQ[2][4] = {
-    {0x1.498bfccdf5905p-10, 0x1.389f3206876c9p-2, -0x1.1edf05c74682dp-2, -0x1.d1fab395a4995p-1},
-    {0x1.0d42421e939efp-2, 0x1.25a12c1a2d5a8p-1, -0x1.1cf0746671ce4p-5, -0x1.8cd7828020c61p-1}};
-static const double kPsi[2] = {0.7, -2.0};
-static const double kR[2][12][3] = {
-  {    {0x1.aa41543fd8834p-3, -0x1.8c90f90c5b567p-3, -0x1.eae038093fb1dp-1},
-    {0x1.e6ad4598da1e2p-1, 0x1.f97a93052a7e8p-4, -0x1.23df3f5a202ecp-2},
-    {0x1.0bcf5528bb498p-1, -0x1.a9fc02214d24bp-1, -0x1.7a9c6e18a0404p-3},
-    {0x1.fe9a33f39b667p-2, 0x1.83bb05bd306f7p-1, 0x1.afe190c344608p-2},
-    {-0x1.8b54fa6ea86b6p-3, -0x1.93c30dd40c102p-1, 0x1.2aeb2b0f6125ap-1},
-    {-0x1.67bc11f85c04fp-1, 0x1.f452d2c4d2181p-3, -0x1.562f0db7d7ff3p-1},
-    {-0x1.fe9a33f39b667p-2, -0x1.83bb05bd306f7p-1, -0x1.afe190c344608p-2},
-    {0x1.8b54fa6ea86b6p-3, 0x1.93c30dd40c102p-1, -0x1.2aeb2b0f6125ap-1},
-    {0x1.67bc11f85c04fp-1, -0x1.f452d2c4d2181p-3, 0x1.562f0db7d7ff3p-1},
-    {-0x1.aa41543fd8834p-3, 0x1.8c90f90c5b567p-3, 0x1.eae038093fb1dp-1},
-    {-0x1.e6ad4598da1e2p-1, -0x1.f97a93052a7e8p-4, 0x1.23df3f5a202ecp-2},
-    {-0x1.0bcf5528bb498p-1, 0x1.a9fc02214d24bp-1, 0x1.7a9c6e18a0404p-3}},
-  {    {-0x1.51f4bdbc4ffbap-1, 0x1.ae635c6bf7600p-3, -0x1.714271250626ep-1},
-    {-0x1.c7375411a9dd2p-1, -0x1.d076ea0c02626p-2, 0x1.f78b7304b27ecp-5},
-    {-0x1.8e1ab93b21e24p-1, 0x1.257af40f97fd9p-1, 0x1.08c5f2f20e4cbp-2},
-    {-0x1.391d56e81c200p-11, -0x1.e01c965fe9939p-1, 0x1.63bbef60d6a75p-2},
-    {0x1.70696d7984e4bp-3, 0x1.728253b9bdad7p-1, 0x1.5526ad3221c55p-1},
-    {0x1.7ad9a1b0144a7p-2, 0x1.16f983bd8d4f0p-3, -0x1.d6878a4a0d105p-1},
-    {0x1.391d56e81c200p-11, 0x1.e01c965fe9939p-1, -0x1.63bbef60d6a75p-2},
-    {-0x1.70696d7984e4bp-3, -0x1.728253b9bdad7p-1, -0x1.5526ad3221c55p-1},
-    {-0x1.7ad9a1b0144a7p-2, -0x1.16f983bd8d4f0p-3, 0x1.d6878a4a0d105p-1},
-    {0x1.51f4bdbc4ffbap-1, -0x1.ae635c6bf7600p-3, 0x1.714271250626ep-1},
-    {0x1.c7375411a9dd2p-1, 0x1.d076ea0c02626p-2, -0x1.f78b7304b27ecp-5},
-    {0x1.8e1ab93b21e24p-1, -0x1.257af40f97fd9p-1, -0x1.08c5f2f20e4cbp-2}}};
-static const int kSign[2][12] = {
-    {-1, 1, 1, 1, -1, 1, 1, -1, 1, -1, -1, -1},
-    {1, -1, -1, -1, 1, -1, -1, -1, -1, 1, 1, 1}};
-static const unsigned long kHash[2] = {3136688819ul, 1378686768ul};
-
-// Omni golden sequence, generated from src/echinus/gait.py (Gait(paper12, GaitParams()) = the defaults:
-// alpha 15, beta 75 deg, ...) at psi = 0.3 rad, dt = 0.25 s: call k sees q_k = normalise(1, 0.03 j,
-// 0.01 j, 0.005 j), j = min(k, 9): the body rolls about an axis near the heading for 9 calls (drift to
-// the right of the heading line, hardly any progress along it), then freezes. Per call: the extend
-// bits (bit n = leg n), the kick side, kick_time and still_time after the call; the odometry (drift,
-// moved, progress) after calls 0-9 and after the last. The first kick (call 20) goes left, towards
-// the line (+1); it gets no progress, so the next ones (calls 32, 44) try the other side in turn.
-static const unsigned kOmniBits[50] = {0xca4, 0xca4, 0xca6, 0xca6, 0xca6, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0xc16, 0x692, 0x692, 0x692, 0x692, 0x692, 0x692, 0x692, 0x692, 0xc16, 0xc16, 0xc16, 0xc16, 0xc06, 0xc06, 0xc06, 0xc06, 0xc06, 0xc06, 0xc06, 0xc06, 0xc16, 0xc16, 0xc16, 0xc16, 0x692, 0x692, 0x692, 0x692, 0x692};
-static const int kOmniSign[50] = {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 1, 1, 1, 1, 1, 1};
-static const double kOmniKick[50] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.75, 1.5, 1.25, 1.0, 0.75, 0.5, 0.25, 0.0, 0.0, 0.0, 0.0, 2.0, 1.75, 1.5, 1.25, 1.0, 0.75, 0.5, 0.25, 0.0, 0.0, 0.0, 0.0, 2.0, 1.75, 1.5, 1.25, 1.0, 0.75};
-static const double kOmniStill[50] = {0.25, 0.5, 0.75, 1.0, 0.0, 0.25, 0.5, 0.75, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 0.0, 0.25, 0.5, 0.75, 1.0, 1.25};
-// drift[2], moved[2], progress after calls 0-9 (constant afterwards but for resets)
-static const double kOmniOdo[10][5] = {
-    {-0x0.0p+0, 0x0.0p+0, 0x0.0p+0, 0x0.0p+0, 0x1.0000000000000p+0},
-    {0x1.31fe48e83be2bp-6, -0x1.ee98b939b915bp-5, 0x1.47831f146ff9dp-6, -0x1.eb44ae9ea7f6bp-5, 0x1.005a1988c056bp+0},
-    {0x1.31ae3cfb658fbp-5, -0x1.ee1756d05c85fp-4, 0x1.472d7210d82ecp-5, -0x1.eac42b1944462p-4, 0x1.00b403edce4a4p+0},
-    {0x1.c9be37c9f0bf2p-5, -0x1.71f0903ed6eecp-3, 0x1.e9ef06485234cp-5, -0x1.6f7344b63da78p-3, 0x1.010d909ec4789p+0},
-    {0x1.3070f7e046de1p-4, -0x1.ec1683efb7addp-3, 0x0.0p+0, 0x0.0p+0, 0x1.0166922d60598p+0},
-    {0x1.7b67881d8a693p-4, -0x1.32a0b9efd67a3p-2, 0x1.40f089a73dffdp-6, -0x1.e168ce7adcff4p-5, 0x1.01bedcd3a9eb3p+0},
-    {0x1.c59f71e4946b3p-4, -0x1.6e9c1d665d0fbp-2, 0x1.3f586c20d0306p-5, -0x1.df04a23138486p-4, 0x1.021646edb0bb8p+0},
-    {0x1.077bc226969ddp-3, -0x1.a9e2994f3aebap-2, 0x1.dc59690153652p-5, -0x1.65430ec0fe8bbp-3, 0x1.026ca963cc1aep+0},
-    {0x1.2ba881b01bb5dp-3, -0x1.e45b56eae56c6p-2, 0x0.0p+0, 0x0.0p+0, 0x1.02c1e00317e79p+0},
-    {0x1.4f47f178596d4p-3, -0x1.0ef7d5aae0d13p-1, 0x1.3106115afaf3ep-6, -0x1.c9891a08786f8p-5, 0x1.0315c9c2c420ap+0}};
-static const double kOmniFinal[5] = {0x1.4f47f178596d4p-3, -0x1.0ef7d5aae0d13p-1, 0x1.3106115afafb6p-6, -0x1.c9891a08786f8p-5, 0x1.ca8fbf6ec191fp-55};
+// The golden tables (kDirs, kQ, kPsi, kR, kSign, kHash, kOmni*: see the header) are generated from the
+// NumPy reference law by tools/gen_defaults.py; tests/test_defaults.py checks they are up to date.
+using namespace golden;
 
 }  // namespace
 
@@ -119,7 +50,7 @@ TEST(GaitFrame, RollNinety) {
 // Eq. (19) regions on hand-picked directions (alpha 20, beta 75 deg: cos^2 alpha = 0.883,
 // -cos beta = -0.2588).
 TEST(GaitRegions, HandPicked) {
-  const double ca = std::cos(deg(20)), cb = std::cos(deg(75));
+  const double ca = std::cos(deg(kPaperAlphaDeg)), cb = std::cos(deg(kPaperBetaDeg));
   struct Case { double r[3]; int region; };
   const double s = std::sqrt(0.5);
   const Case cases[] = {
@@ -154,7 +85,7 @@ TEST(GaitRegions, Boundaries) {
 
 // Golden values from the NumPy reference: Eq. 17 to 4 ulp, Eq. 19 signs and the hash exactly.
 TEST(GaitGolden, MatchesNumpyReference) {
-  const double ca = std::cos(deg(20)), cb = std::cos(deg(75));
+  const double ca = std::cos(deg(kPaperAlphaDeg)), cb = std::cos(deg(kPaperBetaDeg));
   for (int b = 0; b < 2; ++b) {
     double v[12];
     for (int n = 0; n < 12; ++n) {
@@ -170,7 +101,7 @@ TEST(GaitGolden, MatchesNumpyReference) {
 
 // step() with law = paper equals the per-leg functions, never touches the state timers.
 TEST(GaitStep, PaperLawIsEq19) {
-  eg::Params<double> p = eg::make_params(deg(20), deg(75), 0.056, eg::Law::paper);
+  eg::Params<double> p = eg::make_params(deg(kPaperAlphaDeg), deg(kPaperBetaDeg), 0.056, eg::Law::paper);
   ASSERT_TRUE(eg::params_valid(p));
   eg::State<double> st;
   eg::reset_state(st);
@@ -254,7 +185,8 @@ TEST(GaitStep, NoKickWhileRolling) {
 
 // float (the MCU) agrees with double on the golden cases (none is within 1e-4 of a boundary).
 TEST(GaitStep, FloatMatchesDouble) {
-  eg::Params<float> p = eg::make_params<float>(float(deg(20)), float(deg(75)), 0.056f, eg::Law::paper);
+  eg::Params<float> p =
+      eg::make_params<float>(float(deg(kPaperAlphaDeg)), float(deg(kPaperBetaDeg)), 0.056f, eg::Law::paper);
   eg::State<float> st;
   eg::reset_state(st);
   float dirs[12][3];
@@ -334,17 +266,18 @@ TEST(GaitStep, RollingOdometryByHand) {
 
 // The omni law bit for bit against the NumPy reference (golden sequence above).
 TEST(GaitStep, OmniMatchesNumpyReference) {
-  const double r15 = 15.0 * (kPi / 180.0), r75 = 75.0 * (kPi / 180.0);  // = Python's math.radians
-  eg::Params<double> p = eg::make_params(r15, r75, 0.056);
+  // the generated defaults (= GaitParams(), which the golden sequence was computed with)
+  namespace ed = echinus::defaults;
+  eg::Params<double> p = eg::make_params(ed::gait_alpha, ed::gait_beta, ed::robot_leg_speed);
   eg::State<double> st;
   eg::reset_state(st);
   double v[12];
-  for (int k = 0; k < 50; ++k) {
+  for (int k = 0; k < kOmniCalls; ++k) {
     const int j = k < 9 ? k : 9;
     double q[4] = {1.0, 0.03 * j, 0.01 * j, 0.005 * j};
     const double nq = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     for (int a = 0; a < 4; ++a) q[a] = q[a] / nq;
-    eg::step(st, p, &kDirs[0][0], 12, q, 0.3, 0.25, v);
+    eg::step(st, p, &kDirs[0][0], 12, q, kOmniPsi, kOmniDt, v);
     unsigned bits = 0;
     for (int n = 0; n < 12; ++n) bits |= (v[n] > 0 ? 1u : 0u) << n;
     EXPECT_EQ(bits, kOmniBits[k]) << "call " << k;
@@ -362,19 +295,20 @@ TEST(GaitStep, OmniMatchesNumpyReference) {
 
 // The MCU's float law takes the same decisions on the golden sequence.
 TEST(GaitStep, OmniFloatMatchesDouble) {
-  eg::Params<float> p = eg::make_params<float>(float(deg(15)), float(deg(75)), 0.056f);
+  namespace ed = echinus::defaults;
+  eg::Params<float> p = eg::make_params<float>(float(ed::gait_alpha), float(ed::gait_beta), 0.056f);
   eg::State<float> st;
   eg::reset_state(st);
   float dirs[12][3];
   for (int n = 0; n < 12; ++n)
     for (int a = 0; a < 3; ++a) dirs[n][a] = float(kDirs[n][a]);
   float v[12];
-  for (int k = 0; k < 50; ++k) {
+  for (int k = 0; k < kOmniCalls; ++k) {
     const int j = k < 9 ? k : 9;
     float q[4] = {1.0f, 0.03f * j, 0.01f * j, 0.005f * j};
     const float nq = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     for (int a = 0; a < 4; ++a) q[a] = q[a] / nq;
-    eg::step(st, p, &dirs[0][0], 12, q, 0.3f, 0.25f, v);
+    eg::step(st, p, &dirs[0][0], 12, q, float(kOmniPsi), float(kOmniDt), v);
     unsigned bits = 0;
     for (int n = 0; n < 12; ++n) bits |= (v[n] > 0 ? 1u : 0u) << n;
     EXPECT_EQ(bits, kOmniBits[k]) << "call " << k;
@@ -416,4 +350,21 @@ TEST(GaitParams, Validity) {
   old.kick_angle = deg(45);
   old.law = eg::Law::omni;
   EXPECT_FALSE(eg::params_valid(old));
+}
+
+// The generated defaults (echinus/defaults.hpp, from defaults.toml) fill make_params and default_params.
+TEST(GaitParams, DefaultsFromTheGeneratedHeader) {
+  namespace ed = echinus::defaults;
+  const eg::Params<double> p = eg::default_params(ed::robot_leg_speed);
+  EXPECT_TRUE(eg::params_valid(p));
+  EXPECT_EQ(p.alpha, ed::gait_alpha);
+  EXPECT_EQ(p.beta, ed::gait_beta);
+  EXPECT_EQ(p.alpha, 15.0 * (kPi / 180.0));  // = Python's math.radians(15)
+  EXPECT_EQ(p.law, eg::Law::omni);
+  EXPECT_EQ(p.stall_time, ed::gait_stall_time);
+  EXPECT_EQ(p.kick_duration, ed::gait_kick_duration);
+  EXPECT_EQ(p.kick_angle, 45.0 * (kPi / 180.0));
+  EXPECT_EQ(p.still_distance, ed::gait_still_distance);
+  EXPECT_EQ(ed::robot_legs, 12);
+  EXPECT_LT(ed::gait_alpha, ed::gait_beta);
 }

@@ -13,8 +13,8 @@
                                          //     its estimated stroke end before its PWM is cut (hold)
 #define ECHINUS_WATCHDOG 1               // hardware watchdog (250 ms) on
 
-// Gait defaults (docs/gait.md): alpha 15 deg, beta 75 deg, full leg speed, Law::omni.
-#define ECHINUS_ALPHA_DEFAULT 0.261799388f  // [rad]
-#define ECHINUS_BETA_DEFAULT 1.308996939f   // [rad]
+// The gait law's defaults at reset are not here: echinus/defaults.hpp (gait::default_params at full leg
+// speed), the robot's constants robot_config.h and the GAIT layout gait_wire.h, all generated from
+// src/echinus/data/defaults.toml by tools/gen_defaults.py.
 
 #endif

@@ -2,7 +2,7 @@
 //
 // Frame:  0xA5 0x5A | type u8 | seq u8 | len u8 (0..64) | payload[len] | crc16 (LE)
 //         crc16 = CRC-16/CCITT-FALSE over type, seq, len and payload. All fields little-endian,
-//         floats IEEE-754 binary32. The Python side is src/echinus/protocol.py; the byte-exact vectors
+//         floats IEEE-754 binary32. The Python side is src/echinus/hw/wire.py; the byte-exact vectors
 //         in tests/vectors/protocol.json are checked against both.
 #ifndef ECHINUS_LINK_H
 #define ECHINUS_LINK_H
@@ -16,8 +16,8 @@
 // host -> robot
 #define MSG_HEADING 0x01    // f32 heading [rad]                                   (len 4)
 #define MSG_GAIT 0x02       // f32 alpha, beta [rad], speed [m/s], stall_time, kick_duration [s],
-                            // kick_angle [rad], drift_gain [-], steer_max [rad], u8 law (0 paper,
-                            // 1 omni)   (len 33) -> ACK
+                            // kick_angle [rad], drift_gain [rad/h], steer_max [rad], still_distance
+                            // [h], u8 law (0 paper, 1 omni) (len GAIT_LEN = 37, gait_wire.h) -> ACK
 #define MSG_STOP 0x03       // (len 0) -> ACK
 #define MSG_PING 0x04       // any payload, len <= 32 -> PONG
 // robot -> host

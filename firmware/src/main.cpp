@@ -20,6 +20,7 @@
 
 #include "config.h"
 #include "fixed.h"
+#include "gait_wire.h"
 #include "hw.h"
 #include "link.h"
 #include "robot_config.h"
@@ -161,26 +162,31 @@ static void on_frame(const LinkFrame& f, void*) {
       return;  // acknowledged through telemetry's last_seq
     }
     case MSG_GAIT: {
-      if (f.len != 33) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
-      float x[8];
-      for (uint8_t i = 0; i < 8; ++i) x[i] = get_f32(f.payload + 4 * i);
-      const uint8_t law = f.payload[32];
-      gait::Params<Scalar> p =
-          gait::make_params<Scalar>(S(x[0]), S(x[1]), S(x[2]), law == 1 ? gait::Law::omni : gait::Law::paper);
-      p.stall_time = S(x[3]);
-      p.kick_duration = S(x[4]);
-      p.kick_angle = S(x[5]);
-      p.drift_gain = S(x[6]);
-      p.steer_max = S(x[7]);
-      bool ok = law <= 1 && x[2] <= ECHINUS_LEG_SPEED_FULL * 1.0001f && x[2] >= 0.01f * ECHINUS_LEG_SPEED_FULL &&
-                x[5] < 3.1416f && x[3] < 7.9f && x[4] < 7.9f &&  // Q3.12 holds times < 8 s
-                x[6] <= 1.0f;  // drift_gain * drift stays inside Q3.12 (|drift| saturates at 8)
-      for (uint8_t i = 0; i < 8; ++i) ok = ok && finite_small(x[i], 1000.f);
+      // Every parameter of the law, in the generated order of gait_wire.h (from defaults.toml [wire]).
+      if (f.len != GAIT_LEN) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
+      float x[GAIT_N_F32];
+      for (uint8_t i = 0; i < GAIT_N_F32; ++i) x[i] = get_f32(f.payload + 4 * i);
+      const uint8_t law = f.payload[GAIT_LAW];
+      gait::Params<Scalar> p = gait::make_params<Scalar>(S(x[GAIT_I_ALPHA]), S(x[GAIT_I_BETA]), S(x[GAIT_I_SPEED]),
+                                                         law == 1 ? gait::Law::omni : gait::Law::paper);
+      p.stall_time = S(x[GAIT_I_STALL_TIME]);
+      p.kick_duration = S(x[GAIT_I_KICK_DURATION]);
+      p.kick_angle = S(x[GAIT_I_KICK_ANGLE]);
+      p.drift_gain = S(x[GAIT_I_DRIFT_GAIN]);
+      p.steer_max = S(x[GAIT_I_STEER_MAX]);
+      p.still_distance = S(x[GAIT_I_STILL_DISTANCE]);
+      const float v = x[GAIT_I_SPEED];
+      bool ok = law <= 1 && v <= ECHINUS_LEG_SPEED_FULL * 1.0001f && v >= GAIT_SPEED_MIN_FRACTION * ECHINUS_LEG_SPEED_FULL &&
+                x[GAIT_I_KICK_ANGLE] < GAIT_KICK_ANGLE_MAX && x[GAIT_I_STALL_TIME] < GAIT_TIME_MAX &&
+                x[GAIT_I_KICK_DURATION] < GAIT_TIME_MAX &&      // Q3.12 holds times < 8 s
+                x[GAIT_I_DRIFT_GAIN] <= GAIT_DRIFT_GAIN_MAX &&  // drift_gain * drift stays inside Q3.12
+                x[GAIT_I_STILL_DISTANCE] <= GAIT_STILL_DISTANCE_MAX;  // still_distance^2 too
+      for (uint8_t i = 0; i < GAIT_N_F32; ++i) ok = ok && finite_small(x[i], 1000.f);
       if (!ok || !gait::params_valid(p)) {
         ack(f.seq, f.type, ACK_BAD_VALUE);
         return;
       }
-      set_speed(x[2]);
+      set_speed(v);
       g_params = p;
       gait::reset_state(g_gait);
       ack(f.seq, f.type, ACK_OK);
@@ -288,7 +294,7 @@ static void telemetry() {
 // ------------------------------------------------------------------------------------------ main
 int main() {
   set_speed(ECHINUS_LEG_SPEED_FULL);
-  g_params = gait::make_params<Scalar>(S(ECHINUS_ALPHA_DEFAULT), S(ECHINUS_BETA_DEFAULT), S(g_speed), gait::Law::omni);
+  g_params = gait::default_params<Scalar>(S(g_speed));  // echinus/defaults.hpp (defaults.toml)
   for (uint8_t i = 0; i < N * 3; ++i) g_dirs[i] = S(ECHINUS_LEG_DIRS[i]);
   for (uint8_t i = 0; i < 4; ++i) g_qs[i] = S(g_q[i]);
   gait::reset_state(g_gait);

@@ -1,6 +1,10 @@
 """Regenerate tests/vectors/protocol.json (byte-exact frames of docs/protocol.md).
 
-    .venv/bin/python tests/vectors/generate.py
+    .venv/bin/python tests/vectors/generate.py [--out FILE]
+
+tests/test_defaults.py regenerates it into a temporary file and compares byte for byte (the JSON must
+be up to date with echinus.hw.wire); the "gait defaults" frame must carry the defaults of
+echinus/data/defaults.toml (checked there too).
 
 The JSON is committed: it freezes the wire format. tests/test_protocol.py checks echinus.protocol against
 it, tests/test_sil.py checks the firmware against it (the "exchanges": request bytes -> exact reply).
@@ -9,6 +13,7 @@ Only regenerate on a deliberate protocol change (and bump the protocol version i
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import pathlib
@@ -17,9 +22,10 @@ import numpy as np
 
 from echinus.hw import wire as P
 from echinus.hw import wit as W
+from echinus.util.files import write_text
 
 
-def main() -> None:
+def main(path: pathlib.Path | None = None) -> None:
     frames = [
         {"name": "heading 0 rad, seq 0", "kind": "heading", "args": {"seq": 0, "heading": 0.0}},
         {"name": "heading pi/2, seq 7", "kind": "heading", "args": {"seq": 7, "heading": math.pi / 2}},
@@ -27,7 +33,11 @@ def main() -> None:
         {"name": "gait defaults", "kind": "gait",
          "args": {"seq": 1, "alpha": math.radians(15), "beta": math.radians(75), "speed": 0.056, "law": "omni",
                   "stall_time": 3.0, "kick_duration": 2.0, "kick_angle": math.radians(45), "drift_gain": 1.0,
-                  "steer_max": math.radians(20)}},
+                  "steer_max": math.radians(20), "still_distance": 0.2}},
+        {"name": "gait paper law, still_distance 0.5, seq 13", "kind": "gait",
+         "args": {"seq": 13, "alpha": math.radians(20), "beta": math.radians(70), "speed": 0.028, "law": "paper",
+                  "stall_time": 4.0, "kick_duration": 1.5, "kick_angle": math.radians(30), "drift_gain": 0.5,
+                  "steer_max": math.radians(10), "still_distance": 0.5}},
         {"name": "stop, seq 2", "kind": "stop", "args": {"seq": 2}},
         {"name": "ping 'echinus', seq 3", "kind": "ping", "args": {"seq": 3, "payload_hex": b"echinus".hex()}},
     ]
@@ -54,6 +64,17 @@ def main() -> None:
          "reply": P.encode_frame(P.MSG_ACK, 10, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
         {"name": "gait short payload", "request": P.encode_frame(P.MSG_GAIT, 11, b"\x00" * 12).hex(),
          "reply": P.encode_frame(P.MSG_ACK, 11, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+        {"name": "gait of protocol version 1 (33 bytes, no still_distance) refused",
+         "request": P.encode_frame(P.MSG_GAIT, 14, bytes.fromhex(frames[3]["hex"])[5:5 + 32] + b"\x01").hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 14, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+        {"name": "gait still_distance 0.5 accepted", "request": frames[4]["hex"],
+         "reply": P.encode_frame(P.MSG_ACK, 13, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+        {"name": "gait still_distance 0 refused",
+         "request": P.gait_frame(15, 0.26, 1.3, 0.056, still_distance=0.0).hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 15, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+        {"name": "gait still_distance 2.5 refused (Q3.12 range)",
+         "request": P.gait_frame(16, 0.26, 1.3, 0.056, still_distance=2.5).hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 16, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
         {"name": "stop acknowledged", "request": P.stop_frame(2).hex(),
          "reply": P.encode_frame(P.MSG_ACK, 2, bytes((P.MSG_STOP, P.ACK_OK))).hex()},
         {"name": "unknown type", "request": P.encode_frame(0x33, 12, b"\x01\x02").hex(),
@@ -75,13 +96,15 @@ def main() -> None:
          "rpy_deg": [10.0, -20.0, 170.0],
          "hex": W.wit_angle_packet(math.radians(10), math.radians(-20), math.radians(170)).hex()},
     ]
-    out = {"doc": "docs/protocol.md; regenerate with tests/vectors/generate.py",
+    out = {"doc": "docs/protocol.md; regenerate with tests/vectors/generate.py", "protocol_version": P.PROTOCOL_VERSION,
            "crc16": [{"data_hex": b"123456789".hex(), "crc": 0x29B1}, {"data_hex": "", "crc": 0xFFFF}],
            "frames": frames, "exchanges": exchanges, "telemetry": telemetry, "wit": wit}
-    path = pathlib.Path(__file__).with_name("protocol.json")
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    path = path or pathlib.Path(__file__).with_name("protocol.json")
+    write_text(path, json.dumps(out, indent=1) + "\n")
     print(f"wrote {path}")
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description="regenerate the protocol vectors")
+    ap.add_argument("--out", type=pathlib.Path, default=None, help="write here instead of tests/vectors/protocol.json")
+    main(ap.parse_args().out)

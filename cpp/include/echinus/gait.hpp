@@ -5,7 +5,7 @@
 // Freestanding: no STL, no heap, no exceptions, C++11 (builds with avr-g++ 5.4 -std=gnu++11 for the
 // atmega2560 and with any C++17 compiler); the only library calls are sqrt-free sin/cos from <math.h>.
 // Templated on the scalar T: float on the MCU, double in the simulator. The NumPy reference
-// src/echinus/gait.py is the specification; the tests compare both exactly.
+// src/echinus/control/gait.py is the specification; the tests compare both exactly.
 //
 // Conventions
 //   q = (w, x, y, z)    unit quaternion, body -> world, world z up
@@ -43,7 +43,8 @@
 //   template <class T> struct Params { T alpha, beta, speed, stall_time, kick_duration, kick_angle; Law law;
 //                                      T drift_gain, steer_max, still_distance; };
 //       angles [rad], speed [m/s], times [s], drift_gain [rad per centre height], still_distance
-//       [centre heights]; make_params<T>(alpha, beta, speed) fills the defaults. (An aggregate
+//       [centre heights]; make_params<T>(alpha, beta, speed) fills the rest from echinus/defaults.hpp
+//       (generated from src/echinus/data/defaults.toml), default_params<T>(speed) all of them. (An aggregate
 //       initialiser that stops after `law` leaves the three new fields 0: params_valid() is false.)
 //   template <class T> struct State { unsigned long pattern; T still_time, kick_time; signed char sign;
 //                                     T q_prev[4], drift[2], moved[2], progress; };
@@ -62,6 +63,8 @@
 #define ECHINUS_GAIT_HPP
 
 #include <math.h>
+
+#include "echinus/defaults.hpp"
 
 namespace echinus {
 namespace gait {
@@ -83,22 +86,29 @@ struct Params {
                      // robot less than this along the heading did not work, > 0
 };
 
-// Defaults of docs/gait.md (alpha 15 deg, beta 75 deg; stall 3 s, kick 2 s at 45 deg; drift gain 1,
+// alpha, beta, speed and law as given, the omni parameters from echinus/defaults.hpp (generated from
+// src/echinus/data/defaults.toml, as GaitParams() is: stall 3 s, kick 2 s at 45 deg, drift gain 1,
 // steering limit 20 deg, still distance 0.2 centre heights).
 template <class T>
-inline Params<T> make_params(T alpha, T beta, T speed, Law law = Law::omni) {
+inline Params<T> make_params(T alpha, T beta, T speed, Law law = static_cast<Law>(defaults::gait_law)) {
   Params<T> p;
   p.alpha = alpha;
   p.beta = beta;
   p.speed = speed;
-  p.stall_time = T(3);
-  p.kick_duration = T(2);
-  p.kick_angle = T(0.78539816339744830962);  // 45 deg
+  p.stall_time = T(defaults::gait_stall_time);
+  p.kick_duration = T(defaults::gait_kick_duration);
+  p.kick_angle = T(defaults::gait_kick_angle);
   p.law = law;
-  p.drift_gain = T(1);
-  p.steer_max = T(0.34906585039886591538);  // 20 deg
-  p.still_distance = T(0.2);
+  p.drift_gain = T(defaults::gait_drift_gain);
+  p.steer_max = T(defaults::gait_steer_max);
+  p.still_distance = T(defaults::gait_still_distance);
   return p;
+}
+
+// Every parameter from echinus/defaults.hpp (alpha 15 deg, beta 75 deg, omni), at leg speed v [m/s].
+template <class T>
+inline Params<T> default_params(T speed) {
+  return make_params<T>(T(defaults::gait_alpha), T(defaults::gait_beta), speed);
 }
 
 template <class T>

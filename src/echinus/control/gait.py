@@ -59,36 +59,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.model.robot import RobotSpec
+from echinus.util import defaults as D
 from echinus.util import validation as v
 from echinus.util.quat import quat_to_matrix
 
 LAWS = ("omni", "paper")
 
 
-# Defaults: chosen by the procedure in docs/gait.md (geometry of Fig. 5-d/e for the 12-leg robot gives
-# alpha ~ 24.5 deg and beta ~ 69.1 deg; the sweep over alpha 10-30, beta 60-89 then picks these).
-DEFAULT_ALPHA_DEG = 15.0  # [deg]
+# Defaults: the packaged echinus/data/defaults.toml (the one source; docs/gait.md says how they were
+# chosen); gait.hpp's make_params gets the same numbers from the generated echinus/defaults.hpp.
+DEFAULT_LAW: str = D.GAIT["law"]
 
 
-DEFAULT_BETA_DEG = 75.0  # [deg]
+DEFAULT_ALPHA_DEG: float = D.GAIT["alpha_deg"]  # [deg]
 
 
-DEFAULT_STALL_TIME = 3.0  # [s] still (rolled < still_distance) for this long = a stall
+DEFAULT_BETA_DEG: float = D.GAIT["beta_deg"]  # [deg]
 
 
-DEFAULT_KICK_DURATION = 2.0  # [s] how long the heading kick lasts
+DEFAULT_STALL_TIME: float = D.GAIT["stall_time"]  # [s] still (rolled < still_distance) for this long = a stall
 
 
-DEFAULT_KICK_ANGLE_DEG = 45.0  # [deg] size of the heading kick
+DEFAULT_KICK_DURATION: float = D.GAIT["kick_duration"]  # [s] how long the heading kick lasts
 
 
-DEFAULT_DRIFT_GAIN = 1.0  # [rad of heading per unit of drift (sideways displacement / centre height)]
+DEFAULT_KICK_ANGLE_DEG: float = D.GAIT["kick_angle_deg"]  # [deg] size of the heading kick
 
 
-DEFAULT_STEER_MAX_DEG = 20.0  # [deg] largest steering offset from the drift
+DEFAULT_DRIFT_GAIN: float = D.GAIT["drift_gain"]  # [rad of heading per unit of drift (sideways / centre height)]
 
 
-DEFAULT_STILL_DISTANCE = 0.2  # [centre heights] rolled less than this for stall_time = a stall
+DEFAULT_STEER_MAX_DEG: float = D.GAIT["steer_max_deg"]  # [deg] largest steering offset from the drift
+
+
+DEFAULT_STILL_DISTANCE: float = D.GAIT["still_distance"]  # [centre heights] rolled less = still
 
 
 FNV_OFFSET = 2166136261
@@ -121,7 +125,7 @@ class GaitParams:
     alpha_deg: float = DEFAULT_ALPHA_DEG
     beta_deg: float = DEFAULT_BETA_DEG
     leg_speed: float | None = None
-    law: str = "omni"
+    law: str = DEFAULT_LAW
     stall_time: float = DEFAULT_STALL_TIME
     kick_duration: float = DEFAULT_KICK_DURATION
     kick_angle_deg: float = DEFAULT_KICK_ANGLE_DEG

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.util import defaults as D
 from echinus.util import validation as v
 from echinus.util.quat import quat_exp, quat_exp_rows, quat_mul
 
@@ -162,13 +163,14 @@ class SensorConfig:
     camera_noise [m] (std per axis), camera_latency [s], camera_dropout [-] (probability per frame).
     """
 
-    imu_rate: float = 100.0
-    imu_noise: float = math.radians(0.5)
-    imu_yaw_drift: float = math.radians(0.5) / 60.0  # 0.5 deg per minute
-    camera_rate: float = 30.0
-    camera_noise: float = 0.005
-    camera_latency: float = 0.05
-    camera_dropout: float = 0.05
+    # defaults: [sensors] of the packaged echinus/data/defaults.toml (the one source)
+    imu_rate: float = D.SENSORS["imu_rate"]
+    imu_noise: float = math.radians(D.SENSORS["imu_noise_deg"])
+    imu_yaw_drift: float = math.radians(D.SENSORS["imu_yaw_drift_deg_per_min"]) / 60.0
+    camera_rate: float = D.SENSORS["camera_rate"]
+    camera_noise: float = D.SENSORS["camera_noise"]
+    camera_latency: float = D.SENSORS["camera_latency"]
+    camera_dropout: float = D.SENSORS["camera_dropout"]
 
     def __post_init__(self) -> None:
         v.positive(self.imu_rate, "imu_rate", unit="Hz")

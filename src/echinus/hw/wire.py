@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.util import defaults as D
+
 SYNC = b"\xa5\x5a"
 
 
@@ -35,7 +37,21 @@ OVERHEAD = 7  # sync 2 + header 3 + crc 2
 MSG_HEADING = 0x01  # f32 heading [rad]
 
 
-MSG_GAIT = 0x02  # 8 x f32 (alpha, beta, speed, stall_time, kick_duration, kick_angle, drift_gain, steer_max), u8 law
+MSG_GAIT = 0x02  # f32 per GAIT_FIELDS, then u8 law (GAIT_LEN bytes)
+
+
+# The GAIT layout and the protocol version: [wire] of echinus/data/defaults.toml (the firmware's copy,
+# firmware/src/gait_wire.h, is generated from it by tools/gen_defaults.py).
+PROTOCOL_VERSION: int = D.WIRE["version"]
+
+
+GAIT_FIELDS: tuple[str, ...] = D.WIRE["gait_fields"]  # alpha, beta [rad], speed [m/s], ..., still_distance [h]
+
+
+GAIT_LEN = 4 * len(GAIT_FIELDS) + 1
+
+
+_GAIT = struct.Struct(f"<{len(GAIT_FIELDS)}fB")
 
 
 MSG_STOP = 0x03  # no payload -> ACK
@@ -186,25 +202,31 @@ def heading_frame(seq: int, heading: float) -> bytes:
     return encode_frame(MSG_HEADING, seq, struct.pack("<f", heading))
 
 
-def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int = "omni", stall_time: float = 3.0,
-               kick_duration: float = 2.0, kick_angle: float = math.radians(45.0), drift_gain: float = 1.0,
-               steer_max: float = math.radians(20.0)) -> bytes:
-    """GAIT: alpha, beta [rad], leg speed [m/s], the omni law's stall_time, kick_duration [s], kick_angle
-    [rad], drift_gain [-] and steer_max [rad], law ("paper" = 0 or "omni" = 1). The robot checks them
-    (gait::params_valid, 0 < speed <= its full-duty speed, drift_gain <= 1, times < 7.9 s) and answers
-    with an ACK; rejected values change nothing."""
+def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int = D.GAIT["law"],
+               stall_time: float = D.GAIT["stall_time"], kick_duration: float = D.GAIT["kick_duration"],
+               kick_angle: float = math.radians(D.GAIT["kick_angle_deg"]), drift_gain: float = D.GAIT["drift_gain"],
+               steer_max: float = math.radians(D.GAIT["steer_max_deg"]),
+               still_distance: float = D.GAIT["still_distance"]) -> bytes:
+    """GAIT: every parameter of the law: alpha, beta [rad], leg speed [m/s], the omni law's stall_time,
+    kick_duration [s], kick_angle [rad], drift_gain [rad per centre height], steer_max [rad] and
+    still_distance [centre heights], law ("paper" = 0 or "omni" = 1); defaults: echinus/data/defaults.toml.
+    The robot checks them (gait::params_valid and the [wire] limits of defaults.toml: 0.01 v_full <= speed
+    <= v_full, times < 7.9 s, kick_angle < pi, drift_gain <= 1, still_distance <= 2) and answers with an
+    ACK; rejected values change nothing."""
     code = {"paper": 0, "omni": 1}.get(law, -1) if isinstance(law, str) else int(law)
     if code not in (0, 1):
         raise ProtocolError(f"law = {law!r}: allowed 'paper', 'omni' (0, 1)")
-    return encode_frame(MSG_GAIT, seq, struct.pack("<8fB", alpha, beta, speed, stall_time, kick_duration,
-                                                   kick_angle, drift_gain, steer_max, code))
+    vals = {"alpha": alpha, "beta": beta, "speed": speed, "stall_time": stall_time, "kick_duration": kick_duration,
+            "kick_angle": kick_angle, "drift_gain": drift_gain, "steer_max": steer_max,
+            "still_distance": still_distance}
+    return encode_frame(MSG_GAIT, seq, _GAIT.pack(*(vals[k] for k in GAIT_FIELDS), code))
 
 
 def gait_params_frame(seq: int, gait: Any, spec: Any) -> bytes:
-    """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``."""
+    """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``: every field of the law."""
     return gait_frame(seq, gait.alpha, gait.beta, gait.speed(spec), gait.law, gait.stall_time, gait.kick_duration,
-                      math.radians(gait.kick_angle_deg), getattr(gait, "drift_gain", 1.0),
-                      math.radians(getattr(gait, "steer_max_deg", 20.0)))
+                      math.radians(gait.kick_angle_deg), gait.drift_gain, math.radians(gait.steer_max_deg),
+                      gait.still_distance)
 
 
 def stop_frame(seq: int) -> bytes:
@@ -330,6 +352,9 @@ def decode(frame: Frame) -> Telemetry | Ack | Frame:
 
 __all__ = [
     "Ack",
+    "GAIT_FIELDS",
+    "GAIT_LEN",
+    "PROTOCOL_VERSION",
     "Frame",
     "FrameDecoder",
     "ProtocolError",

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.util import defaults as D
 from echinus.util import validation as v
 from echinus.util.files import write_text
 from echinus.util.quat import rotation_between
@@ -24,27 +25,27 @@ from echinus.util.quat import rotation_between
 GOLDEN = (1.0 + math.sqrt(5.0)) / 2.0
 
 
-# Paper Tables 1-2 and Sec. 2.1 (see shared notes): diameter 411.84-811.84 mm, 2.8 cm/s actuator
-# doubled by the two-way pulley, 25 N force and back-drive force, 144.2 g per leg, 1819.6 g total.
-PAPER_LEG_MIN = 0.20592  # [m]
+# Paper Tables 1-2 and Sec. 2.1: [robot] of the packaged echinus/data/defaults.toml (the one source; the
+# firmware's robot_config.h and echinus/defaults.hpp are generated from it by tools/gen_defaults.py).
+PAPER_LEG_MIN: float = D.ROBOT["leg_length_min"]  # [m]
 
 
-PAPER_LEG_MAX = 0.40592  # [m]
+PAPER_LEG_MAX: float = D.ROBOT["leg_length_max"]  # [m]
 
 
-PAPER_LEG_SPEED = 0.056  # [m/s] at the foot
+PAPER_LEG_SPEED: float = D.ROBOT["leg_speed"]  # [m/s] at the foot
 
 
-PAPER_FORCE = 25.0  # [N]
+PAPER_FORCE: float = D.ROBOT["force_limit"]  # [N]
 
 
-PAPER_MASS = 1.8196  # [kg]
+PAPER_MASS: float = D.ROBOT["mass"]  # [kg]
 
 
-PAPER_LEG_MASS = 0.1442  # [kg]
+PAPER_LEG_MASS: float = D.ROBOT["leg_mass"]  # [kg]
 
 
-PAPER_FOOT_RADIUS = 0.015  # [m] a rubber cap; our choice, see docs/model.md
+PAPER_FOOT_RADIUS: float = D.ROBOT["foot_radius"]  # [m] a rubber cap; our choice, see docs/model.md
 
 
 def icosahedron_vertices() -> NDArray[np.float64]:
