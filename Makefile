@@ -48,7 +48,7 @@ pytest: install-test
 	$(PY) -m pytest -q -n $(JOBS)
 
 lint: install-test
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks tools
 	$(VENV)/bin/lint-imports  # the package's layers (pyproject.toml [tool.importlinter])
 
 typecheck: install-test
