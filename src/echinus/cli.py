@@ -49,7 +49,7 @@ def _run_config(args: argparse.Namespace) -> Any:
 
     over: dict[str, Any] = {
         "controller": getattr(args, "controller", None), "plant": getattr(args, "plant", None),
-        "seed": args.seed, "timeout": args.timeout, "dt": args.dt,
+        "seed": args.seed, "timeout": args.timeout, "dt": args.dt, "prototype": getattr(args, "prototype", None),
     }
     if args.path is not None:
         p = FsPath(args.path)
@@ -181,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common_run_args(p, "out/run")
     p.add_argument("--controller", choices=["closed", "open"], help="closed | open (default closed)")
     p.add_argument("--plant", choices=["nominal", "prototype", "mujoco", "sil"], help="default prototype")
+    p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's); --seed is then the "
+                                                 "deployment (placement, sensor noise)")
     p.add_argument("--slow", action="store_true", help="call the Python controller at every IMU sample")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
     p.set_defaults(func=_cmd_run)
@@ -193,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("gait", help="gait CSV written by `echinus gait` (its .json sidecar beside it)")
     _common_run_args(p, "out/replay")
     p.add_argument("--plant", choices=["nominal", "prototype", "mujoco"], help="default prototype")
+    p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's)")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
     p.set_defaults(func=_cmd_replay)
 

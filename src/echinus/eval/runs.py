@@ -37,7 +37,7 @@ CONTROLLERS = ("closed", "open")
 PLANTS = ("nominal", "prototype", "mujoco")
 
 
-RUN_KEYS = {"path", "controller", "plant", "seed", "timeout", "dt", "fast"}
+RUN_KEYS = {"path", "controller", "plant", "seed", "prototype", "timeout", "dt", "fast"}
 
 
 @dataclass
@@ -48,6 +48,7 @@ class RunConfig:
     controller: str = "closed"
     plant: str = "prototype"
     seed: int = 0
+    prototype: int | None = None  # the prototype robot K (default: drawn from seed, with the deployment)
     timeout: float | None = None  # [s]; default: 3 x the path length at 1 cm/s
     dt: float = DEFAULT_DT
     fast: bool = True
@@ -57,6 +58,7 @@ class RunConfig:
     gait: GaitParams = field(default_factory=GaitParams)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     source: str | None = None
+    model: Any = None  # a [model] table: the calibrated model (eval.calibration.ModelTable)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -67,6 +69,10 @@ class RunConfig:
                                 f"allowed: {', '.join(PLANTS)}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise v.ConfigError(f"{v.where(self.source, 'run.seed')} = {self.seed!r} must be an integer >= 0")
+        if self.prototype is not None and (not isinstance(self.prototype, int) or isinstance(self.prototype, bool)
+                                           or self.prototype < 0):
+            raise v.ConfigError(f"{v.where(self.source, 'run.prototype')} = {self.prototype!r} must be an "
+                                "integer >= 0")
         if not isinstance(self.fast, bool):
             raise v.ConfigError(f"{v.where(self.source, 'run.fast')} = {self.fast!r} must be true or false")
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
@@ -83,7 +89,8 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
-        v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors"}, "top level", source)
+        v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model"}, "top level",
+                     source)
         run = dict(data.get("run", {}))
         v.known_keys(run, RUN_KEYS, "run", source)
         kw: dict[str, Any] = {"source": source}
@@ -94,7 +101,7 @@ class RunConfig:
                 kw["path"] = Route.preset(run["path"])
             except v.ConfigError as e:
                 raise v.ConfigError(f"{v.where(source, 'run.')}{e}") from None
-        for key in ("controller", "plant", "seed", "timeout", "dt", "fast"):
+        for key in ("controller", "plant", "seed", "prototype", "timeout", "dt", "fast"):
             if key in run:
                 kw[key] = run[key]
         if "robot" in data:
@@ -107,21 +114,30 @@ class RunConfig:
             kw["gait"] = GaitParams.from_dict(data["gait"], source)
         if "sensors" in data:
             kw["sensors"] = SensorConfig.from_dict(data["sensors"], source)
+        if "model" in data:
+            from echinus.eval.calibration import ModelTable
+
+            kw["model"] = ModelTable.from_dict(data["model"], kw.get("robot", RobotSpec.paper12()), source)
         kw.update({k: val for k, val in overrides.items() if val is not None})
         return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "run": {"path": self.path.name, "controller": self.controller, "plant": self.plant, "seed": self.seed,
+                    **({} if self.prototype is None else {"prototype": self.prototype}),
                     "timeout_s": self.timeout_s, "dt": self.dt, "fast": self.fast},
             "path": {"name": self.path.name, "points": self.path.points.tolist(), "closed": self.path.closed},
             "robot": self.robot.to_dict(), "terrain": self.terrain.to_dict(), "contact": self.contact.to_dict(),
             "gait": self.gait.to_dict(), "sensors": self.sensors.to_dict(),
+            **({} if self.model is None else {"model": self.model.to_dict()}),
         }
 
     # ---------------------------------------------------------------- pieces
     def make_plant(self, kind: str | None = None) -> Any:
-        return make_plant(kind or self.plant, self.robot, self.terrain, self.contact, self.dt, self.seed)
+        kind = kind or self.plant
+        if kind == "nominal" and self.model is not None:  # echinus's own model is the calibrated one
+            return self.model.make_plant(self.robot, self.terrain, self.dt, self.seed)
+        return make_plant(kind, self.robot, self.terrain, self.contact, self.dt, self.seed, prototype=self.prototype)
 
     def make_controller(self) -> ClosedLoopController:
         return ClosedLoopController(self.robot, self.path, self.gait)
@@ -197,7 +213,8 @@ def _write_run_files(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra:
         "camera": "m", "cross_track": "m"})
     files.write_json(paths[1], {
         "echinus": __version__, **score.to_dict(), "controller": cfg.controller, "plant": cfg.plant,
-        "seed": cfg.seed, "path": cfg.path.name, "path_length_m": cfg.path.length,
+        "seed": cfg.seed, "prototype_robot": cfg.seed if cfg.prototype is None else cfg.prototype,
+        "path": cfg.path.name, "path_length_m": cfg.path.length,
         "tracker_progress_m": run.progress, **extra, "config": cfg.to_dict(),
     })
     title = (f"{cfg.controller}-loop, {cfg.path.name} path, {cfg.plant} plant, seed {cfg.seed}: "

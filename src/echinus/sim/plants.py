@@ -16,6 +16,10 @@ parameters are drawn per seed around the nominal ones with the residual spread b
 | per-leg speed | nominal x N(1, 0.02), clipped to 1 +- 0.06 |
 | initial yaw | placed by hand: nominal + N(0, 1 deg) |
 | IMU noise / drift, camera noise | 2x the nominal sensor figures |
+
+``prototype = K`` separates the robot from its deployment: K draws the physical parameters (mu_s, k_n,
+leg gains) and the plant's ``seed`` draws the placement (initial yaw) and, through the run, the sensor
+noise. Without it the seed draws both, as before.
 """
 
 from __future__ import annotations
@@ -78,18 +82,24 @@ class PrototypeDraw:
                 "seed": self.seed, **self.extra}
 
 
-def draw_prototype(spec: RobotSpec, contact: ContactParams, seed: int, spread: float = 1.0) -> PrototypeDraw:
+def draw_prototype(spec: RobotSpec, contact: ContactParams, seed: int, spread: float = 1.0,
+                   deployment: int | None = None) -> PrototypeDraw:
     """Draw a prototype's parameters around the nominal ones; the same seed (and spread) gives the same
-    robot. ``spread`` scales every deviation (0 = the nominal robot)."""
+    robot. ``spread`` scales every deviation (0 = the nominal robot). ``deployment``: the placement
+    (initial yaw) is drawn from this seed instead, so one robot can be deployed many ways."""
     s = v.nonneg(spread, "spread")
     rng = np.random.default_rng([0x70726F74, int(seed)])  # a stream of its own, apart from sensor draws
     mu = contact.mu_s * (1.0 + s * rng.uniform(-0.1, 0.1))
     k_n = contact.k_n * math.exp(s * rng.uniform(-math.log(1.5), math.log(1.5)))
     gains = np.clip(1.0 + s * rng.normal(0.0, 0.02, size=spec.n_legs), 1.0 - 0.06 * s, 1.0 + 0.06 * s)
     yaw = math.radians(s * rng.normal(0.0, 1.0))
+    if deployment is not None:  # a stream of its own, so the robot's parameters do not move with it
+        yaw = math.radians(s * np.random.default_rng([0x6465706C, int(deployment)]).normal(0.0, 1.0))
     d = PrototypeDraw(mu_s=float(max(mu, 0.0)), k_n=float(k_n), leg_gains=[float(g) for g in gains],
                       yaw_offset_rad=yaw, seed=int(seed))
     d.extra["spread"] = s
+    if deployment is not None:
+        d.extra["deployment"] = int(deployment)
     return d
 
 
@@ -125,15 +135,18 @@ def make_plant(
     dt: float = DEFAULT_DT,
     seed: int = 0,
     spread: float = 1.0,
+    prototype: int | None = None,
 ) -> Any:
-    """A plant by name: ``nominal``, ``prototype`` (drawn from ``seed`` with ``spread``) or ``mujoco``."""
+    """A plant by name: ``nominal``, ``prototype`` (drawn from ``seed`` with ``spread``; with ``prototype``
+    = K the robot is drawn from K and only the placement from ``seed``) or ``mujoco``."""
     robot = robot if robot is not None else RobotSpec.paper12()
     contact = contact if contact is not None else ContactParams()
     if kind == "nominal":
         p = SimPlant(robot, terrain, contact, dt, seed)
         return p
     if kind == "prototype":
-        d = draw_prototype(robot, contact, seed, spread)
+        d = draw_prototype(robot, contact, seed if prototype is None else prototype, spread,
+                           None if prototype is None else seed)
         fast = RobotSpec(**{**robot.__dict__, "leg_speed": robot.leg_speed * max(d.leg_gains)})
         p = SimPlant(fast, terrain, _rescale_contact(contact, d.k_n, d.mu_s), dt, seed)
         # Gains are relative to the nominal speed the controller commands.

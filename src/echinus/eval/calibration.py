@@ -1,0 +1,241 @@
+"""``echinus calibrate``: fit the contact and actuator parameters to recorded runs (docs/calibration.md).
+
+Multiple shooting: every window (calibration_logs) is simulated from its measured start with the
+recorded commands; the residual is the predicted minus the recorded attitude (IMU, [rad] / SIGMA_ATT)
+and position (camera, [m] / SIGMA_POS) at the window's samples. The parameter vector theta is
+
+    [ln(mu_s / mu_s0), ln(k_n / k_n0), g_1 - 1 .. g_N - 1, yaw0 [rad], yaw_rate [rad/s]]
+
+(c_n moves with k_n at fixed restitution, k_s with k_n at a fixed ratio; the yaw terms align the
+IMU's heading to the camera's frame). Restitution and the k_s ratio are assessed at the optimum
+(their Jacobian columns) and fitted only where identifiable. Every population (a CMA-ES generation,
+a finite-difference Jacobian) is simulated at once on ``BatchWorld`` (all cores).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.eval.calibration_logs import RunLog, Window, integrate_legs, measured_start
+from echinus.model.contact import ContactParams, damping_ratio_from_restitution
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.world import BatchWorld, World
+from echinus.util import validation as v
+from echinus.util.quat import quat_mul, quat_to_matrix
+
+SIGMA_ATT = math.radians(1.0)  # [rad] residual unit for attitude (the prototype IMU's noise)
+
+
+SIGMA_POS = 0.01  # [m] residual unit for camera positions
+
+
+ATT_EVERY = 5  # attitude samples used: every 5th tick of a window
+
+
+SETTLE = 0.2  # [s] legs held before a window, so the re-initialised robot rests on its feet first
+
+
+RESTITUTION0 = 0.3  # the nominal contact's restitution (model/contact.py)
+
+
+# -------------------------------------------------------------------------- the model table
+@dataclass
+class ModelTable:
+    """``[model]`` of a run file: echinus's own model of the robot, used wherever echinus simulates
+    itself (gait generation, ``--plant nominal``); prototypes are still drawn around ``[contact]``.
+    contact: ContactParams; leg_gains: per-leg speed gains [-] (leg i moves at g_i x command)."""
+
+    contact: ContactParams
+    leg_gains: NDArray[np.float64] | None = None
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any], robot: RobotSpec, source: str | None = None) -> ModelTable:
+        v.known_keys(table, {"k_n", "c_n", "k_s", "c_s", "mu_s", "leg_gains"}, "model", source)
+        t = dict(table)
+        gains = t.pop("leg_gains", None)
+        contact = ContactParams.from_dict(t, source)
+        g = None
+        if gains is not None:
+            g = v.vector(gains, "model.leg_gains", robot.n_legs, source)
+            bad = np.flatnonzero((g < 0.5) | (g > 1.5))
+            if bad.size:
+                i = int(bad[0])
+                raise v.ConfigError(f"{v.where(source, f'model.leg_gains[{i}]')} = {g[i]:g} is outside the "
+                                    "allowed range [0.5, 1.5]")
+        return cls(contact, g)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = dict(self.contact.to_dict())
+        if self.leg_gains is not None:
+            d["leg_gains"] = [float(x) for x in self.leg_gains]
+        return d
+
+    def make_plant(self, robot: RobotSpec, terrain: Terrain | None, dt: float, seed: int) -> Any:
+        from echinus.sim.plants import SimPlant
+
+        return _world(robot, terrain, self.contact, self.leg_gains, dt, SimPlant, seed)
+
+
+def _world(robot: RobotSpec, terrain: Terrain | None, contact: ContactParams, gains: Any, dt: float,
+           cls: Any = World, seed: int = 0) -> Any:
+    if gains is None:
+        return cls(robot, terrain, contact, dt, seed)
+    g = np.asarray(gains, dtype=np.float64)
+    # The clamp must not cut a leg faster than nominal (as for the prototype plant).
+    fast = RobotSpec(**{**robot.__dict__, "leg_speed": robot.leg_speed * max(1.0, float(np.max(g)))})
+    w = cls(fast, terrain, contact, dt, seed)
+    w.set_leg_gains(g)
+    return w
+
+
+# -------------------------------------------------------------------------- parameters
+@dataclass
+class Params:
+    """The physical values a theta stands for."""
+
+    mu_s: float
+    k_n: float
+    gains: NDArray[np.float64]
+    yaw0: float  # [rad]
+    yaw_rate: float  # [rad/s]
+    restitution: float = RESTITUTION0
+    k_s_ratio: float = 1.0  # k_s / (k_s0 k_n / k_n0)
+
+    def contact(self, c0: ContactParams) -> ContactParams:
+        f = self.k_n / c0.k_n
+        z = damping_ratio_from_restitution(self.restitution) / damping_ratio_from_restitution(RESTITUTION0)
+        return ContactParams(k_n=self.k_n, c_n=c0.c_n * math.sqrt(f) * z, k_s=c0.k_s * f * self.k_s_ratio,
+                             c_s=c0.c_s * math.sqrt(f) * z, mu_s=self.mu_s)
+
+
+def decode(theta: NDArray[np.float64], c0: ContactParams, n: int) -> Params:
+    """theta = fit block (n + 4) [+ ln(e / e0), ln(k_s ratio)]."""
+    th = np.asarray(theta, dtype=np.float64)
+    e = RESTITUTION0 * math.exp(th[n + 4]) if len(th) > n + 4 else RESTITUTION0
+    ks = math.exp(th[n + 5]) if len(th) > n + 5 else 1.0
+    return Params(c0.mu_s * math.exp(th[0]), c0.k_n * math.exp(th[1]), 1.0 + th[2:2 + n], float(th[2 + n]),
+                  float(th[3 + n]), min(e, 0.99), ks)
+
+
+def param_names(n: int, extra: bool = False) -> list[str]:
+    return (["mu_s", "k_n"] + [f"leg_gain_{i}" for i in range(n)] + ["imu_yaw_offset", "imu_yaw_rate"]
+            + (["restitution", "k_s_ratio"] if extra else []))
+
+
+# -------------------------------------------------------------------------- the residual
+@dataclass
+class Problem:
+    """Runs, windows and the sample indices of the residual (fixed, so the residual has a fixed size)."""
+
+    logs: list[RunLog]
+    windows: list[Window]
+    contact0: ContactParams
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        self.robot = self.logs[0].robot
+        self.n = self.robot.n_legs
+        self.att_k = [np.arange(ATT_EVERY - 1, w.length, ATT_EVERY) for w in self.windows]
+        self.cam_k: list[NDArray[np.int64]] = []
+        self.cam_rows: list[NDArray[np.int64]] = []
+        for w in self.windows:
+            log = self.logs[w.run]
+            t0 = w.start * log.tick
+            rows = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > t0 + log.tick)
+                                  & (log.camera_time <= t0 + w.length * log.tick))
+            self.cam_rows.append(rows)
+            self.cam_k.append(np.round((log.camera_time[rows] - t0) / log.tick).astype(np.int64) - 1)
+        self.starts = [measured_start(self.logs[w.run], w) for w in self.windows]
+        self.sim_seconds = sum(w.length * self.logs[w.run].tick for w in self.windows)
+
+    def simulate(self, params: list[Params]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Every window for every parameter set at once: (positions (P, W, L + 1, 3), orientations
+        (P, W, L + 1, 4)): index 0 after the settling (SETTLE, legs held), then after each tick."""
+        W, L = len(self.windows), max(w.length for w in self.windows)
+        settle = int(round(SETTLE / self.logs[0].tick))
+        legs = [integrate_legs(self.logs[r], np.array([p.gains for p in params]),
+                               [w.start for w in self.windows if w.run == r]) for r in range(len(self.logs))]
+        worlds, cmds = [], np.zeros((len(params) * W, L, self.n))
+        seen = [0] * len(self.logs)
+        order = []
+        for w in self.windows:
+            order.append(seen[w.run])
+            seen[w.run] += 1
+        for i, p in enumerate(params):
+            contact = p.contact(self.contact0)
+            base = _world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
+            for j, w in enumerate(self.windows):
+                log = self.logs[w.run]
+                q_imu, xy = self.starts[j]
+                q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)), q_imu)
+                lg = legs[w.run][i, order[j]]
+                z = _rest_height(self.robot, q, lg, log.terrain, xy, contact.k_n)
+                wd = base.copy()
+                wd.reset((xy[0], xy[1], z), q, lg)
+                worlds.append(wd)
+                cmds[i * W + j, :w.length] = log.commands[w.start:w.start + w.length]
+        batch = BatchWorld(worlds, threads=self.threads)
+        steps = int(round(self.logs[0].tick / self.logs[0].dt))
+        batch.step(np.zeros(self.n), steps * settle)
+        pos, ori = np.empty((len(worlds), L + 1, 3)), np.empty((len(worlds), L + 1, 4))
+        pos[:, 0], ori[:, 0] = batch.positions(), batch.orientations()
+        for k in range(L):
+            batch.step(cmds[:, k], steps)
+            pos[:, k + 1], ori[:, k + 1] = batch.positions(), batch.orientations()
+        return pos.reshape(len(params), W, L + 1, 3), ori.reshape(len(params), W, L + 1, 4)
+
+    def residuals(self, params: list[Params]) -> NDArray[np.float64]:
+        """(P, M) residuals, in units of SIGMA_ATT and SIGMA_POS: the attitude change since the window's
+        start (body frame, so the IMU's start error and yaw reference cancel) and the camera position
+        change, predicted minus recorded."""
+        pos, ori = self.simulate(params)
+        out = []
+        for i, p in enumerate(params):
+            parts = []
+            for j, w in enumerate(self.windows):
+                log = self.logs[w.run]
+                k = self.att_k[j]
+                rows = w.start + k + 1  # the reading at the next tick's start sees the state after tick k
+                ok = rows < log.ticks
+                q0m, xy0 = self.starts[j]
+                d_meas = quat_mul(_conj(q0m), log.imu[rows[ok]])
+                d_pred = quat_mul(_conj(ori[i, j, 0]), ori[i, j, k[ok] + 1])
+                parts.append(_rotvec_between(d_pred, d_meas).ravel() / SIGMA_ATT)
+                kc, rc = self.cam_k[j], self.cam_rows[j]
+                parts.append(((pos[i, j, kc + 1, :2] - pos[i, j, :1, :2]) - (log.camera[rc] - xy0)).ravel()
+                             / SIGMA_POS)
+            out.append(np.concatenate(parts))
+        return np.array(out)
+
+
+def _qz(yaw: float) -> NDArray[np.float64]:
+    return np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
+
+
+def _conj(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.asarray(q * np.array([1.0, -1.0, -1.0, -1.0]))
+
+
+def _rotvec_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Body-frame rotation vectors [rad] taking rows of a to rows of b (small-angle: 2 x vector part)."""
+    d = quat_mul(_conj(a), b)
+    d *= np.where(d[:, :1] < 0, -1.0, 1.0)
+    return np.asarray(2.0 * d[:, 1:])
+
+
+def _rest_height(robot: RobotSpec, q: NDArray[np.float64], legs: NDArray[np.float64], terrain: Terrain,
+                 xy: NDArray[np.float64], k_n: float) -> float:
+    """Centre height [m] with the lowest foot on the ground, sunk by its share of the weight."""
+    d = robot.leg_directions @ quat_to_matrix(q).T
+    low = float(np.max(-d[:, 2] * (legs - robot.foot_radius))) + robot.foot_radius
+    g = terrain.ground_height(float(xy[0]), float(xy[1])) if len(terrain) else 0.0
+    return g + low - robot.mass * 9.81 / (3.0 * k_n)
+
+
+__all__ = ["ModelTable", "Params", "Problem", "decode", "param_names"]

@@ -1,0 +1,196 @@
+"""The optimiser of ``echinus calibrate``: CMA-ES (optional, global) then robust Gauss-Newton
+(SciPy least_squares, trust-region, soft-L1 loss), each population simulated at once on BatchWorld.
+
+Intervals: from the Gauss-Newton Hessian at the optimum, cov = s^2 (J^T W J)^-1 with W the robust
+weights and s^2 the weighted residual variance; a parameter is identifiable when its 95 % half-width
+is below ``IDENTIFIABLE`` (relative for scale parameters, absolute for gains and yaw terms).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.eval.calibration import Params, Problem, decode, param_names
+
+F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the other way count ~linearly
+
+
+# theta steps for the finite differences and the bounds of the search (see calibration.py for theta)
+STEP = {"mu_s": 0.01, "k_n": 0.05, "gain": 0.002, "imu_yaw_offset": 0.002, "imu_yaw_rate": 2e-5,
+        "restitution": 0.05, "k_s_ratio": 0.05}
+
+
+BOUND = {"mu_s": 0.7, "k_n": 2.0, "gain": 0.25, "imu_yaw_offset": 0.3, "imu_yaw_rate": 2e-3,
+         "restitution": 1.2, "k_s_ratio": 1.5}
+
+
+IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.radians(1.0),
+                "imu_yaw_rate": math.radians(1.0) / 60.0, "restitution": 0.25, "k_s_ratio": 0.25}
+
+
+def _kind(name: str) -> str:
+    return "gain" if name.startswith("leg_gain") else name
+
+
+@dataclass
+class FitResult:
+    theta: NDArray[np.float64]  # full theta (n + 6)
+    params: Params
+    names: list[str]
+    ci: dict[str, tuple[float, float]]  # 95 % intervals of the physical values
+    identifiable: dict[str, tuple[bool, str]]
+    cost0: float
+    cost: float
+    evaluations: int
+    history: list[float] = field(default_factory=list)
+
+
+class _Counter:
+    def __init__(self, problem: Problem, progress: Any) -> None:
+        self.pb, self.bar, self.n = problem, progress, 0
+
+    def residuals(self, thetas: NDArray[np.float64]) -> NDArray[np.float64]:
+        ps = [decode(t, self.pb.contact0, self.pb.n) for t in np.atleast_2d(thetas)]
+        r = self.pb.residuals(ps)
+        self.n += len(ps)
+        if self.bar is not None:
+            self.bar.update(len(ps))
+        return r
+
+
+def robust_cost(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Soft-L1 cost per row: sum of 2 f^2 (sqrt(1 + (r/f)^2) - 1) (= the squared residual when small)."""
+    return np.asarray(np.sum(2.0 * F_SCALE**2 * (np.sqrt(1.0 + (r / F_SCALE) ** 2) - 1.0), axis=-1))
+
+
+def _jac(ev: _Counter, th: NDArray[np.float64], free: list[int], steps: NDArray[np.float64]) -> NDArray[np.float64]:
+    pts = np.repeat(th[None], len(free) + 1, axis=0)
+    for c, i in enumerate(free):
+        pts[c + 1, i] += steps[i]
+    r = ev.residuals(pts)
+    return np.asarray(((r[1:] - r[0]) / steps[free][:, None]).T)
+
+
+def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int = 0, progress: Any = None,
+        free_extra: bool = True) -> FitResult:
+    """Fit theta to ``problem``; ``cma_generations`` > 0 runs CMA-ES first (seeded by ``seed``)."""
+    from scipy.optimize import least_squares
+
+    n = problem.n
+    names = param_names(n, extra=True)
+    steps = np.array([STEP[_kind(k)] for k in names])
+    bound = np.array([BOUND[_kind(k)] for k in names])
+    ev = _Counter(problem, progress)
+    th = np.zeros(len(names))
+    cost0 = float(robust_cost(ev.residuals(th[None]))[0])
+    history = [cost0]
+    base = list(range(n + 4))
+    if cma_generations > 0:
+        th = _cma(ev, th, base, bound, cma_generations, seed, history)
+
+    def run_lsq(th: NDArray[np.float64], free: list[int]) -> NDArray[np.float64]:
+        def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            t = th.copy()
+            t[free] = x
+            r = ev.residuals(t[None])[0]
+            history.append(float(robust_cost(r)))
+            return r
+
+        def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            t = th.copy()
+            t[free] = x
+            return _jac(ev, t, free, steps)
+
+        res = least_squares(fun, th[free], jac=jac, bounds=(-bound[free], bound[free]), loss="soft_l1",
+                            f_scale=F_SCALE, x_scale=steps[free] * 5, max_nfev=max_iter, method="trf")
+        out = th.copy()
+        out[free] = res.x
+        return out
+
+    th = run_lsq(th, base)
+    ci, ident = intervals(ev, th, names, steps, list(range(len(names))))
+    extra = [i for i in (n + 4, n + 5) if ident[names[i]][0]]
+    if free_extra and extra:  # restitution / k_s seen in the data: fit them too
+        th = run_lsq(th, base + extra)
+        ci, ident = intervals(ev, th, names, steps, base + extra)
+    cost = float(robust_cost(ev.residuals(th[None]))[0])
+    return FitResult(th, decode(th, problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history)
+
+
+def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],
+              free: list[int]) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[bool, str]]]:
+    """95 % intervals (Gauss-Newton, robust weights) for every parameter; parameters outside ``free``
+    are assessed with the others held (their own column only)."""
+    allidx = list(range(len(names)))
+    J = _jac(ev, th, allidx, steps)
+    r = ev.residuals(th[None])[0]
+    w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)  # soft-L1 IRLS weights
+    Jw = J * np.sqrt(w)[:, None]
+    s2 = float(np.sum(w * r * r) / max(1, len(r) - len(free)))
+    H = Jw[:, free].T @ Jw[:, free]
+    cov = np.linalg.pinv(H) * s2
+    sd = np.zeros(len(names))
+    sd[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    for i in allidx:
+        if i not in free:  # conditional on the fitted ones: 1 / the information not explained by them
+            a = Jw[:, i]
+            proj = Jw[:, free] @ (np.linalg.pinv(H) @ (Jw[:, free].T @ a))
+            info = float(a @ a - a @ proj)
+            sd[i] = math.sqrt(s2 / info) if info > 0 else math.inf
+    p = decode(th, ev.pb.contact0, ev.pb.n)
+    ci: dict[str, tuple[float, float]] = {}
+    ident: dict[str, tuple[bool, str]] = {}
+    for i, k in enumerate(names):
+        h = 1.96 * sd[i]
+        val = value_of(p, k)
+        if k in ("mu_s", "k_n", "restitution", "k_s_ratio"):
+            ci[k] = (val * math.exp(-h), val * math.exp(h)) if math.isfinite(h) else (0.0, math.inf)
+            width = math.expm1(h) if math.isfinite(h) else math.inf
+            what = f"95 % half-width {100 * width:.1f} % of the value"
+        else:
+            ci[k] = (val - h, val + h)
+            width = h
+            what = f"95 % half-width {width:.3g}"
+        lim = IDENTIFIABLE[_kind(k)]
+        ok = bool(width < lim)
+        reason = (f"{what} < {lim:.3g}" if ok else
+                  f"{what} >= {lim:.3g}: the recorded attitudes and positions barely change with it"
+                  + ("" if i in free else "; held at nominal"))
+        ident[k] = (ok, reason)
+    return ci, ident
+
+
+def value_of(p: Params, name: str) -> float:
+    if name.startswith("leg_gain_"):
+        return float(p.gains[int(name[9:])])
+    return float({"mu_s": p.mu_s, "k_n": p.k_n, "imu_yaw_offset": p.yaw0, "imu_yaw_rate": p.yaw_rate,
+                  "restitution": p.restitution, "k_s_ratio": p.k_s_ratio}[name])
+
+
+def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[np.float64], generations: int,
+         seed: int, history: list[float]) -> NDArray[np.float64]:
+    try:
+        import cma
+    except ImportError as e:  # pragma: no cover - the [calibrate] extra
+        raise ImportError("CMA-ES needs the 'cma' package: pip install 'echinus[calibrate]'") from e
+    scale = bound[free] / 4.0
+    es = cma.CMAEvolutionStrategy(np.zeros(len(free)), 0.5, {
+        "seed": int(seed) + 1, "bounds": [-4.0, 4.0], "verbose": -9, "maxiter": int(generations)})
+    while not es.stop():
+        xs = np.array(es.ask())
+        pts = np.repeat(th[None], len(xs), axis=0)
+        pts[:, free] = xs * scale
+        c = robust_cost(ev.residuals(pts))
+        es.tell(list(xs), list(c))
+        history.append(float(np.min(c)))
+    out = th.copy()
+    out[free] = np.asarray(es.result.xbest) * scale
+    return out
+
+
+__all__ = ["FitResult", "fit", "intervals", "robust_cost", "value_of"]

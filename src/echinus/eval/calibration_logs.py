@@ -1,0 +1,210 @@
+"""Recorded runs as a calibration sees them: only what a real robot records.
+
+A run folder (``echinus run``; docs/formats.md) holds trajectory.csv and summary.json. Of the CSV the
+calibration reads the tick times ``t`` [s], the commands ``cmd_i`` [m/s], the IMU attitudes
+``imu_quat_0..3`` (w, x, y, z; the reading at each tick's start) and the camera positions
+``camera_0..1`` [m] (nan where no frame arrived at that tick). The simulator's true state columns
+(pos_*, quat_*, leg_*) are never read. summary.json supplies the robot, terrain, dt and sensor timing
+(the setup a person would write down), or the defaults where it has none.
+
+Multiple shooting (docs/calibration.md): a run is cut into short windows starting at quasi-static
+instants; each window is re-initialised from the measured state (camera x, y; IMU attitude; leg lengths
+integrated from the commands; height from resting contact).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.control.sensors import SensorConfig
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.sim.world import DEFAULT_DT
+from echinus.util import validation as v
+from echinus.util.files import read_csv
+
+MIN_DURATION = 6.0  # [s] of recording below which a run cannot hold a window
+
+
+STATIC_TILT = math.radians(2.0)  # [rad] attitude change over 50 ms below which the robot is at rest
+
+
+@dataclass
+class RunLog:
+    """One recorded run. ``time[k]`` is the end of tick k; ``imu[k]`` the attitude read at its start;
+    ``camera[k]`` the frame that arrived at its start, captured at ``camera_time[k]`` [s]."""
+
+    source: str
+    tick: float  # [s] control period
+    commands: NDArray[np.float64]  # (T, N) [m/s]
+    imu: NDArray[np.float64]  # (T, 4)
+    camera: NDArray[np.float64]  # (T, 2) [m], nan where none
+    camera_time: NDArray[np.float64]  # (T,) [s] capture time, nan where none
+    robot: RobotSpec
+    terrain: Terrain
+    dt: float
+    summary: dict[str, Any]
+
+    @property
+    def ticks(self) -> int:
+        return len(self.commands)
+
+
+def load_run(folder: str | Path, robot: RobotSpec | None = None) -> RunLog:
+    """Read a run folder; ``robot`` (if given) must match its leg count. Bad logs raise ConfigError
+    naming the file and column."""
+    d = Path(folder)
+    csv, js = d / "trajectory.csv", d / "summary.json"
+    if not csv.is_file():
+        raise v.ConfigError(f"{csv}: no such file (a run folder holds trajectory.csv and summary.json)")
+    summary: dict[str, Any] = {}
+    if js.is_file():
+        try:
+            summary = json.loads(js.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as e:
+            raise v.ConfigError(f"{js}: not JSON ({e})") from None
+    cfg = summary.get("config", {})
+    spec = RobotSpec.from_dict(cfg["robot"], str(js)) if "robot" in cfg else RobotSpec.paper12()
+    if robot is not None and spec.n_legs != robot.n_legs:
+        raise v.ConfigError(f"{js}: robot has {spec.n_legs} legs; the other runs' robot has {robot.n_legs}")
+    terrain = Terrain.from_dict(cfg["terrain"], str(js)) if "terrain" in cfg else Terrain.flat()
+    sensors = SensorConfig.from_dict(cfg["sensors"], str(js)) if "sensors" in cfg else SensorConfig()
+    dt = float(cfg.get("run", {}).get("dt", DEFAULT_DT))
+    try:
+        names, data = read_csv(csv)
+    except ValueError as e:
+        raise v.ConfigError(f"{csv}: unreadable ({e})") from None
+    col = {n: i for i, n in enumerate(names)}
+
+    def take(keys: list[str]) -> NDArray[np.float64]:
+        for k in keys:
+            if k not in col:
+                raise v.ConfigError(f"{csv}: column {k!r} is missing (needed: t, cmd_0..cmd_{spec.n_legs - 1}, "
+                                    "imu_quat_0..3, camera_0..1)")
+        return np.asarray(data[:, [col[k] for k in keys]], dtype=np.float64)
+
+    extra = [n for n in names if n.startswith("cmd_") and n[4:].isdigit() and int(n[4:]) >= spec.n_legs]
+    if extra:
+        raise v.ConfigError(f"{csv}: column {extra[0]!r}: the log has more legs than the robot's {spec.n_legs} "
+                            f"(another robot's log?)")
+    t = take(["t"])[:, 0]
+    cmd = take([f"cmd_{i}" for i in range(spec.n_legs)])
+    imu = take([f"imu_quat_{i}" for i in range(4)])
+    cam = take(["camera_0", "camera_1"])
+    if len(t) < 3:
+        raise v.ConfigError(f"{csv}: {len(t)} rows; a calibration needs at least {MIN_DURATION:g} s of recording")
+    tick = float(np.median(np.diff(t)))
+    if not tick > 0 or len(t) * tick < MIN_DURATION:
+        raise v.ConfigError(f"{csv}: column 't' spans {len(t) * max(tick, 0):.2f} s; a calibration needs at "
+                            f"least {MIN_DURATION:g} s")
+    if not np.all(np.isfinite(imu)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(imu), axis=1))[0])
+        raise v.ConfigError(f"{csv}: column 'imu_quat_0' is not finite at row {bad} (an open-loop replay records "
+                            "no sensors; calibrate from closed-loop or robot runs)")
+    if not np.all(np.isfinite(cmd)):
+        raise v.ConfigError(f"{csv}: column 'cmd_*' has non-finite values")
+    if np.count_nonzero(np.isfinite(cam[:, 0])) < 10:
+        raise v.ConfigError(f"{csv}: column 'camera_0' has fewer than 10 frames")
+    start = t - tick  # tick k starts here; the frame read then was captured latency earlier, on the camera clock
+    have = np.isfinite(cam[:, 0])
+    ctime = np.full(len(t), np.nan)
+    ctime[have] = np.floor((start[have] - sensors.camera_latency) * sensors.camera_rate + 1e-9) / sensors.camera_rate
+    return RunLog(str(d), tick, cmd, imu / np.linalg.norm(imu, axis=1, keepdims=True), cam, ctime, spec, terrain,
+                  dt, summary)
+
+
+@dataclass(frozen=True)
+class Window:
+    """Ticks [start, start + length) of run ``run``, simulated from the state measured at ``start``."""
+
+    run: int
+    start: int
+    length: int
+
+
+def _mean_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    s = np.sign(q @ q[-1])[:, None]
+    m = np.sum(q * np.where(s == 0, 1.0, s), axis=0)
+    return np.asarray(m / np.linalg.norm(m))
+
+
+def _angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return 2.0 * math.acos(min(1.0, abs(float(a @ b))))
+
+
+def _static(log: RunLog, a: int, lag: int) -> bool:
+    qa, qb = _mean_quat(log.imu[a - 2 * lag:a - lag]), _mean_quat(log.imu[a - lag:a])
+    return _angle(qa, qb) < STATIC_TILT
+
+
+def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: float = 0.5,
+                   margin_s: float = 0.5) -> list[Window]:
+    """Up to ``per_run`` windows of at most ``length_s`` [s] per run, spread evenly. Each starts where the
+    IMU shows the robot at rest (two 50 ms averages within STATIC_TILT), since it is re-initialised with
+    zero velocity, and ends before the next roll: where the robot tips over, the outcome hangs on a
+    fraction of a degree of the measured start (chaos), while the slow phase before it carries the
+    sliding and the legs' speeds. A window stops ``margin_s`` [s] before the roll, where the robot is
+    not yet balanced on an edge; windows shorter than ``min_s`` are dropped."""
+    out: list[Window] = []
+    for r, log in enumerate(logs):
+        n, lag = int(round(length_s / log.tick)), max(1, int(round(0.05 / log.tick)))
+        n_min = int(round(min_s / log.tick))
+        found = []
+        a = 2 * lag
+        while a + n_min + 1 <= log.ticks:
+            if not (_static(log, a, lag) and np.isfinite(log.camera[max(0, a - 6 * lag):a, 0]).any()):
+                a += lag
+                continue
+            e = a + lag
+            while e < min(a + n, log.ticks - 1) and _static(log, e + lag, lag):
+                e += lag
+            roll = e < a + n and e < log.ticks - 1
+            end = min(e - (int(round(margin_s / log.tick)) if roll else 0), a + n, log.ticks - 1)
+            if end - a >= n_min:
+                found.append(Window(r, a, end - a))
+            a = e + lag
+        if not found:
+            raise v.ConfigError(f"{log.source}/trajectory.csv: no window of {min_s:g} s or more at rest "
+                                "(column 'imu_quat_*' never still)")
+        pick = np.unique(np.round(np.linspace(0, len(found) - 1, min(per_run, len(found)))).astype(int))
+        out += [found[i] for i in pick]
+    return out
+
+
+def measured_start(log: RunLog, w: Window) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(attitude (4,) as the IMU read it, averaged over 50 ms; camera x, y (2,) [m] averaged over the
+    frames captured in the 0.3 s before the window) at the window's start."""
+    lag = max(1, int(round(0.05 / log.tick)))
+    q = _mean_quat(log.imu[w.start - lag + 1:w.start + 1])
+    t0 = w.start * log.tick
+    near = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > t0 - 0.3) & (log.camera_time <= t0))
+    if near.size == 0:
+        before = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time <= t0))
+        near = before[-1:] if before.size else np.flatnonzero(np.isfinite(log.camera_time))[:1]
+    return q, np.mean(log.camera[near], axis=0)
+
+
+def integrate_legs(log: RunLog, gains: NDArray[np.float64], at: list[int]) -> NDArray[np.float64]:
+    """Leg lengths [m] at the starts of ticks ``at`` for each row of ``gains`` (C, N): the legs start
+    retracted and move at gain x command, stopping at the stroke ends (bang-bang commands make the
+    estimate exact whenever a leg has reached an end). Returns (C, len(at), N)."""
+    g = np.atleast_2d(gains)
+    lo, hi = log.robot.leg_length_min, log.robot.leg_length_max
+    L = np.full(g.shape, lo)
+    out = np.empty((g.shape[0], len(at), g.shape[1]))
+    want = {k: i for i, k in enumerate(at)}
+    for k in range(max(at) + 1):
+        if k in want:
+            out[:, want[k]] = L
+        np.clip(L + g * log.commands[k] * log.tick, lo, hi, out=L)
+    return out
+
+
+__all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start"]
