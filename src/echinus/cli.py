@@ -135,6 +135,18 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     return 0 if res.outcome == "reached" else 1
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from echinus.eval.calibration_report import calibrate
+
+    res, made = calibrate(args.runs, args.out, holdout=args.holdout, window_s=args.window, per_run=args.windows,
+                          cma_generations=args.cma, max_iter=args.iterations, progress=not args.quiet)
+    print(f"robust cost {res.cost0:.0f} (nominal) -> {res.cost:.0f}; mu_s {res.params.mu_s:.4g}, "
+          f"k_n {res.params.k_n:.4g} N/m")
+    for p in made:
+        print(f"  {p}")
+    return 0
+
+
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     from echinus.sim.mujoco_world import export_mjcf
     from echinus.sim.scenario import Scenario
@@ -198,6 +210,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's)")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
     p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("calibrate", help="fit contact and leg gains to recorded runs; write model.toml + fit.json")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="folders written by `echinus run` / `echinus robot`")
+    p.add_argument("--out", default="out/calibrate", help="output folder (default: %(default)s)")
+    p.add_argument("--holdout", help="a run folder not fitted on, to report the prediction error")
+    p.add_argument("--window", type=float, default=2.0, help="[s] longest window (default: %(default)s)")
+    p.add_argument("--windows", type=int, default=40, help="windows per run (default: %(default)s)")
+    p.add_argument("--cma", type=int, default=0, help="CMA-ES generations before Gauss-Newton (default: 0)")
+    p.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("export-mjcf", help="write the MuJoCo model (MJCF) of a scenario's robot and terrain")
     p.add_argument("config", nargs="?",
