@@ -196,7 +196,7 @@ class Problem:
         change, predicted minus recorded."""
         pos, ori = self.simulate(params)
         out = []
-        for i, p in enumerate(params):
+        for i in range(len(params)):
             parts = []
             for j, w in enumerate(self.windows):
                 log = self.logs[w.run]

@@ -123,7 +123,7 @@ def _figure(pb: Problem, params: list[Params], path: str) -> None:
         if w.run != 0:
             continue
         xy0 = pb.starts[j][1]
-        for i, (p, c) in enumerate(zip(params, ("tab:red", "tab:blue"), strict=True)):
+        for i, c in enumerate(("tab:red", "tab:blue")[:len(params)]):
             xy = pos[i, j, :w.length + 1, :2] - pos[i, j, 0, :2] + xy0
             a1.plot(xy[:, 0], xy[:, 1], color=c, lw=1, label=("nominal", "calibrated")[i] if j == 0 else None)
             t = (w.start + np.arange(w.length + 1)) * log.tick
@@ -162,7 +162,8 @@ def _report(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any], 
         b, a = held["nominal"], held["calibrated"]
         lines += [f"Held-out run {held['run']} ({held['windows']} windows), error at the windows' ends:", "",
                   "| model | attitude RMS [deg] | position RMS [cm] | robust cost |", "|---|---|---|---|",
-                  f"| nominal | {b['attitude_rms_deg']:.3f} | {100 * b['position_rms_m']:.2f} | {b['robust_cost']:.0f} |",
+                  f"| nominal | {b['attitude_rms_deg']:.3f} | {100 * b['position_rms_m']:.2f} | "
+                  f"{b['robust_cost']:.0f} |",
                   f"| calibrated | {a['attitude_rms_deg']:.3f} | {100 * a['position_rms_m']:.2f} | "
                   f"{a['robust_cost']:.0f} |", ""]
     else:

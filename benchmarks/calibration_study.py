@@ -1,0 +1,67 @@
+"""Proof by recovery (docs/calibration.md): calibrate prototypes never used elsewhere from two recorded
+closed-loop runs each and compare the fitted mu_s and leg gains with the drawn ones.
+
+    PYTHONPATH=src python benchmarks/calibration_study.py --first 1000 --count 10 --out out/calib_study
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from echinus.control.routes import Route
+from echinus.eval.calibration_report import calibrate
+from echinus.eval.runs import RunConfig, execute, write_run
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (c - h, c + h)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--first", type=int, default=1000)
+    ap.add_argument("--count", type=int, default=10)
+    ap.add_argument("--path", default="s")
+    ap.add_argument("--windows", type=int, default=20)
+    ap.add_argument("--iterations", type=int, default=4)
+    ap.add_argument("--out", default="out/calib_study")
+    a = ap.parse_args()
+    rows = []
+    for k in range(a.first, a.first + a.count):
+        dirs: list[str | Path] = []
+        for s in (1, 2):
+            cfg = RunConfig(controller="closed", plant="prototype", prototype=k, seed=s, path=Route.preset(a.path))
+            run, score, extra = execute(cfg, progress=False)
+            d = Path(a.out) / f"p{k}_s{s}"
+            write_run(d, cfg, run, score, extra, html=False)
+            dirs.append(d)
+        truth = extra["prototype"]
+        res, _ = calibrate(dirs, Path(a.out) / f"p{k}_fit", window_s=2.0, per_run=a.windows, max_iter=a.iterations,
+                           progress=False)
+        g = np.array(truth["leg_gains"])
+        row = {"prototype": k, "mu_true": truth["mu_s"], "mu_fit": res.params.mu_s,
+               "mu_err": res.params.mu_s / truth["mu_s"] - 1, "k_n_true": truth["k_n"], "k_n_fit": res.params.k_n,
+               "gain_rms_err": float(np.sqrt(np.mean((res.params.gains - g) ** 2))),
+               "gain_rms_nominal": float(np.sqrt(np.mean((1 - g) ** 2))), "cost0": res.cost0, "cost": res.cost}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    ok_mu = sum(abs(r["mu_err"]) <= 0.05 for r in rows)
+    ok_g = sum(r["gain_rms_err"] <= 0.01 for r in rows)
+    ok = sum(abs(r["mu_err"]) <= 0.05 and r["gain_rms_err"] <= 0.01 for r in rows)
+    for name, kk in (("mu_s within 5 %", ok_mu), ("gains within 1 % RMS", ok_g), ("both", ok)):
+        lo, hi = wilson(kk, len(rows))
+        print(f"{name}: {kk}/{len(rows)} (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %)")
+
+
+if __name__ == "__main__":
+    main()

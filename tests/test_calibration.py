@@ -1,0 +1,158 @@
+"""Calibration from recorded runs: robot vs deployment, the [model] table, log checks, the job's files."""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import echinus as ec
+from echinus.control.routes import Route
+from echinus.eval.calibration import ModelTable, Params, Problem
+from echinus.eval.calibration_logs import choose_windows, integrate_legs, load_run
+from echinus.eval.runs import RunConfig, execute, write_run
+from echinus.sim.plants import draw_prototype, make_plant
+from echinus.util.files import read_csv, write_csv
+
+SPEC = ec.RobotSpec.paper12()
+
+
+def test_prototype_picks_the_robot_and_seed_the_deployment() -> None:
+    c = ec.ContactParams()
+    # Without a prototype the seed draws both, exactly as before.
+    assert make_plant("prototype", SPEC, seed=5).draw.to_dict() == draw_prototype(SPEC, c, 5).to_dict()
+    a, b = make_plant("prototype", SPEC, seed=1, prototype=5), make_plant("prototype", SPEC, seed=2, prototype=5)
+    ref = draw_prototype(SPEC, c, 5)
+    for p in (a, b):
+        assert (p.draw.mu_s, p.draw.k_n, p.draw.leg_gains) == (ref.mu_s, ref.k_n, ref.leg_gains)
+        assert p.contact.mu_s == ref.mu_s
+    assert a.draw.yaw_offset_rad != b.draw.yaw_offset_rad  # two placements of one robot
+    assert a.draw.to_dict()["deployment"] == 1
+
+
+def test_run_prototype_key_and_bad_values() -> None:
+    cfg = RunConfig.from_dict({"run": {"prototype": 7, "seed": 2}})
+    assert cfg.prototype == 7 and cfg.make_plant().draw.seed == 7
+    with pytest.raises(ec.ConfigError, match="run.prototype"):
+        RunConfig.from_dict({"run": {"prototype": -1}}, "x.toml")
+
+
+def test_model_table_is_the_nominal_plant_and_is_validated() -> None:
+    gains = [1.02] * 6 + [0.98] * 6
+    cfg = RunConfig.from_dict({"model": {"mu_s": 0.5, "k_n": 3e4, "leg_gains": gains}})
+    p = cfg.make_plant("nominal")
+    assert p.contact.mu_s == 0.5 and p.contact.k_n == 3e4
+    np.testing.assert_allclose(p.leg_gains, gains)
+    # A gain above 1 must not be cut by the speed clamp: the leg moves at 1.02 x the command.
+    p.step(np.full(12, SPEC.leg_speed), 100)
+    moved = p.state.leg_lengths - SPEC.leg_length_min
+    np.testing.assert_allclose(moved[0], 1.02 * SPEC.leg_speed * 100 * p.dt, rtol=1e-9)
+    assert cfg.make_plant("prototype").contact.mu_s != 0.5  # prototypes are still drawn around [contact]
+    with pytest.raises(ec.ConfigError, match=r"model.leg_gains\[0\] = 2"):
+        RunConfig.from_dict({"model": {"leg_gains": [2.0] + [1.0] * 11}}, "m.toml")
+    with pytest.raises(ec.ConfigError, match="leg_gains"):
+        RunConfig.from_dict({"model": {"leg_gains": [1.0] * 5}}, "m.toml")
+    with pytest.raises(ec.ConfigError, match="mass_x"):
+        ModelTable.from_dict({"mass_x": 1}, SPEC, "m.toml")
+
+
+@cache
+def _run_dir(root: str, seed: int) -> Path:
+    d = Path(root) / f"run{seed}"
+    cfg = RunConfig(controller="closed", plant="prototype", prototype=3, seed=seed, path=Route.preset("line"),
+                    timeout=14.0)
+    run, score, extra = execute(cfg, progress=False)
+    write_run(d, cfg, run, score, extra, html=False)
+    return d
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    root = str(tmp_path_factory.mktemp("cal"))
+    return [_run_dir(root, 1), _run_dir(root, 2)]
+
+
+def _rewrite(src: Path, dst: Path, drop: str | None = None, rows: int | None = None) -> Path:
+    dst.mkdir()
+    names, data = read_csv(src / "trajectory.csv")
+    cols = {n: data[: rows or len(data), i] for i, n in enumerate(names) if n != drop}
+    write_csv(dst / "trajectory.csv", cols, {})
+    (dst / "summary.json").write_text((src / "summary.json").read_text())
+    return dst
+
+
+def test_bad_logs_are_named(runs: list[Path], tmp_path: Path) -> None:
+    with pytest.raises(ec.ConfigError, match=r"trajectory.csv: column 'imu_quat_2' is missing"):
+        load_run(_rewrite(runs[0], tmp_path / "a", drop="imu_quat_2"))
+    with pytest.raises(ec.ConfigError, match=r"trajectory.csv: column 't' spans 2.00 s"):
+        load_run(_rewrite(runs[0], tmp_path / "b", rows=200))
+    with pytest.raises(ec.ConfigError, match="robot has 12 legs; the other runs' robot has 32"):
+        load_run(runs[0], ec.RobotSpec.nozaki32())
+    with pytest.raises(ec.ConfigError, match="no such file"):
+        load_run(tmp_path / "none")
+
+
+def test_the_calibration_reads_no_true_state(runs: list[Path], tmp_path: Path) -> None:
+    d = tmp_path / "robot"
+    names, data = read_csv(runs[0] / "trajectory.csv")
+    keep = [n for n in names if not n.startswith(("pos_", "quat_", "leg_"))]
+    _rewrite(runs[0], d)
+    write_csv(d / "trajectory.csv", {n: data[:, names.index(n)] for n in keep}, {})
+    a, b = load_run(d), load_run(runs[0])
+    np.testing.assert_array_equal(a.imu, b.imu)
+    np.testing.assert_array_equal(a.commands, b.commands)
+
+
+def test_leg_estimate_and_windows(runs: list[Path]) -> None:
+    log = load_run(runs[0])
+    names, data = read_csv(runs[0] / "trajectory.csv")
+    ws = choose_windows([log], 2.0, 50)
+    assert ws and all(w.length >= 50 for w in ws)
+    true_legs = data[:, [names.index(f"leg_{i}") for i in range(12)]]
+    gains = np.array(json.loads((runs[0] / "summary.json").read_text())["prototype"]["leg_gains"])
+    est = integrate_legs(log, gains[None], [w.start for w in ws])[0]
+    # The state at tick k's start is the record of tick k - 1; the stroke is bang-bang, so the estimate
+    # is exact but for stalls under load: within 2 % of the 0.2 m stroke.
+    err = np.abs(est - true_legs[[w.start - 1 for w in ws]])
+    assert float(np.max(err)) < 0.004
+
+
+def test_residual_is_deterministic(runs: list[Path]) -> None:
+    logs = [load_run(runs[0])]
+    pb = Problem(logs, choose_windows(logs, 1.0, 4), ec.ContactParams())
+    nom = Params(0.6, 2e4, np.ones(12), 0.0, 0.0)
+    r = pb.residuals([nom, nom])
+    np.testing.assert_array_equal(r[0], r[1])  # BatchWorld is bit-identical whatever the threads
+    assert np.all(np.isfinite(r))
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation (docs/calibration.md): the re-initialised windows carry "
+                   "a start error that legs 10 % slow partly absorb")
+def test_true_robot_fits_better_than_slow_legs(runs: list[Path]) -> None:
+    logs = [load_run(runs[0])]
+    pb = Problem(logs, choose_windows(logs, 1.0, 4), ec.ContactParams())
+    d = json.loads((runs[0] / "summary.json").read_text())["prototype"]
+    truth = Params(d["mu_s"], d["k_n"], np.array(d["leg_gains"]), 0.0, 0.0)
+    slow = Params(d["mu_s"], d["k_n"], 0.9 * np.array(d["leg_gains"]), 0.0, 0.0)
+    r = pb.residuals([truth, slow])
+    assert float(np.sum(r[1] ** 2)) > float(np.sum(r[0] ** 2))
+
+
+def test_calibrate_cli_writes_model_fit_and_report(runs: list[Path], tmp_path: Path) -> None:
+    from echinus.cli import main
+
+    out = tmp_path / "fit"
+    rc = main(["calibrate", str(runs[0]), "--holdout", str(runs[1]), "--out", str(out), "--windows", "3",
+               "--window", "1.0", "--iterations", "1", "--quiet"])
+    assert rc == 0
+    fit = json.loads((out / "fit.json").read_text())
+    for k in ("mu_s", "k_n", "leg_gain_0", "imu_yaw_offset", "restitution"):
+        p = fit["parameters"][k]
+        assert p["ci95"][0] <= p["value"] <= p["ci95"][1] and isinstance(p["identifiable"], bool) and p["reason"]
+    cfg = RunConfig.from_toml(out / "model.toml")
+    assert math.isclose(cfg.make_plant("nominal").contact.mu_s, fit["parameters"]["mu_s"]["value"])
+    assert "Held-out" in (out / "report.md").read_text() and (out / "residuals.png").stat().st_size > 1000
