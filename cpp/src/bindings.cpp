@@ -4,6 +4,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -36,6 +37,17 @@ void check_len(const CArr& a, size_t n, const char* name) {
     if (a.size() != n)
         throw nb::value_error((std::string(name) + ": expected " + std::to_string(n) + " values, got " +
                                std::to_string(a.size())).c_str());
+}
+
+// Steps per GIL release in World.step: ~10 ms of stepping, so a signal is seen quickly at no measurable cost.
+constexpr long kStepChunk = 1L << 14;
+// Most steps one call may ask for (World.MAX_STEPS in Python): ~1e4 s simulated at dt = 5e-4 s.
+constexpr long kMaxSteps = 1L << 28;
+
+void check_steps(long n) {
+    if (n < 0 || n > kMaxSteps)
+        throw nb::value_error(("n = " + std::to_string(n) + " is outside the allowed range [0, " +
+                               std::to_string(kMaxSteps) + "] steps").c_str());
 }
 
 NpArr vec_out(Vec3 v) { return make_array({v.x, v.y, v.z}, {3}); }
@@ -211,14 +223,24 @@ NB_MODULE(_core, m) {
         .def("step",
              [](World& w, const CArr& speeds, long n) {
                  check_len(speeds, static_cast<size_t>(w.robot().n_legs()), "leg_speeds");
-                 nb::gil_scoped_release release;
-                 w.step(speeds.data(), n);
+                 check_steps(n);
+                 // Big n in chunks, the GIL retaken between them to let Ctrl-C (KeyboardInterrupt) stop it.
+                 for (long done = 0; done < n;) {
+                     const long k = std::min(kStepChunk, n - done);
+                     {
+                         nb::gil_scoped_release release;
+                         w.step(speeds.data(), k);
+                     }
+                     done += k;
+                     if (done < n && PyErr_CheckSignals() != 0) throw nb::python_error();
+                 }
              })
         .def("rollout",
              [](World& w, const CArr& commands, long substeps) {
                  const size_t nl = static_cast<size_t>(w.robot().n_legs());
                  if (commands.ndim() != 2 || commands.shape(1) != nl)
                      throw nb::value_error("commands must have shape (T, n_legs)");
+                 check_steps(substeps);
                  const size_t T = commands.shape(0);
                  Recorder rec(T, nl);
                  {
