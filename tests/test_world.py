@@ -295,6 +295,15 @@ def test_bad_reset_and_step_arguments() -> None:
 
 def test_non_finite_simulation_raises_with_time_and_leg() -> None:
     w = ec.World(robot=ec.RobotSpec.fibonacci(12, inertia=np.array([0.01, 0.02, 0.025])))
-    w.reset(position=(0, 0, 1.0), angular_velocity=(1e160, 1e160, 1e160))
+    w.reset(position=(0, 0, 1.0))
+    w.set_external_wrench(torque=(1e300, 1e300, 1e300))  # the spin overflows within the call
     with pytest.raises(ec.SimulationError, match=r"t = .* s \(leg \d+"):
         w.step(np.zeros(12), 10)
+
+
+def test_huge_initial_spin_is_blamed_on_the_start_not_on_dt() -> None:
+    w = ec.World(robot=ec.RobotSpec.fibonacci(12, inertia=np.array([0.01, 0.02, 0.025])))
+    w.reset(position=(0, 0, 1.0), angular_velocity=(1e160, 1e160, 1e160))
+    with pytest.raises(ec.SimulationError, match="initial velocity") as e:
+        w.step(np.zeros(12), 10)
+    assert "reduce dt" not in str(e.value)

@@ -18,6 +18,7 @@ from echinus import _core
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
+from echinus.sim import stability
 from echinus.util import validation as v
 
 SimulationError = _core.SimulationError
@@ -27,6 +28,16 @@ SimulationError = _core.SimulationError
 
 
 DEFAULT_DT = 5.0e-4  # [s]; see docs/model.md for the dt study
+
+
+MAX_STEPS = 2**28
+"""Most steps one ``step`` call may take (the compiled core's limit; about 37 h simulated at DEFAULT_DT)."""
+
+
+def _typed(value: Any, cls: type, key: str, hint: str) -> Any:
+    if not isinstance(value, cls):
+        raise TypeError(f"{key} = {v.show(value)} must be a {cls.__name__} ({hint}), not {type(value).__name__}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -60,7 +71,8 @@ class World:
         robot: the robot (default ``RobotSpec.paper12()``).
         terrain: the ground (default ``Terrain.flat()``).
         contact: contact parameters (default ``ContactParams()``).
-        dt: integrator time step [s], in (0, 0.01].
+        dt: integrator time step [s], in (0, 0.01] and at most ``stability.DT_SAFETY`` x the critical
+            step 2 sqrt(m_eff / k) of the contact (sim/stability.py; a stiffer contact needs a smaller dt).
         seed: recorded with the world, and used by plants and sensors built on it.
         gravity: world-frame gravity [m/s^2].
     """
@@ -74,19 +86,22 @@ class World:
         seed: int = 0,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
     ) -> None:
-        self.robot = robot if robot is not None else RobotSpec.paper12()
-        self.terrain = terrain if terrain is not None else Terrain.flat()
-        self.contact = contact if contact is not None else ContactParams()
+        self.robot = _typed(RobotSpec.paper12() if robot is None else robot, RobotSpec, "robot",
+                            "e.g. RobotSpec.preset('paper12')")
+        self.terrain = _typed(Terrain.flat() if terrain is None else terrain, Terrain, "terrain", "e.g. Terrain.flat()")
+        self.contact = _typed(ContactParams() if contact is None else contact, ContactParams, "contact",
+                              "e.g. ContactParams()")
         self.dt = v.in_range(dt, "dt", 0.0, 0.01, lo_open=True, unit="s")
-        if int(seed) != seed:
-            raise v.ConfigError(f"seed = {seed!r} must be an integer")
-        self.seed = int(seed)
+        stability.check_dt(self.dt, self.robot, self.contact)
+        self.seed = v.seed(seed)
         self.gravity = v.vector(gravity, "gravity", 3)
         if len(self.terrain) == 0:
             raise v.ConfigError("terrain has no primitives")
+        self._wrench = False
         self._w = _core.World(_robot_core(self.robot), self.terrain._to_core(), self.contact._to_core(), self.dt,
                               self.gravity)
-        self.reset()
+        self._start_checked = False
+        self.reset(_check=False)  # the default placement is checked at the first step, if not replaced
 
     # ------------------------------------------------------------------ state
     def default_position(self) -> tuple[float, float, float]:
@@ -100,12 +115,13 @@ class World:
         leg_lengths: Sequence[float] | NDArray[np.float64] | None = None,
         velocity: Sequence[float] = (0.0, 0.0, 0.0),
         angular_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+        _check: bool = True,
     ) -> None:
         """Place the robot; time, contact history and loads restart from zero.
 
         position [m] (default: resting on flat ground), orientation (w, x, y, z) unit quaternion,
         leg_lengths [m] within the stroke (default all retracted), velocity [m/s] world frame,
-        angular_velocity [rad/s] body frame.
+        angular_velocity [rad/s] body frame. A start inside the terrain is refused (sim/stability.py).
         """
         pos = v.vector(self.default_position() if position is None else position, "position", 3)
         q = v.unit_quaternion(orientation, "orientation")
@@ -115,22 +131,55 @@ class World:
         if leg_lengths is not None:
             legs = v.leg_lengths(leg_lengths, self.robot.n_legs, self.robot.leg_length_min, self.robot.leg_length_max)
         self._w.reset(pos, q, legs, vel, om)
+        self._start_checked = _check
+        if _check:
+            stability.check_start(self)
+        self._speed0 = (float(np.linalg.norm(vel)), float(np.linalg.norm(om)))
+        self._rebase()
+
+    # ------------------------------------------------------- energy balance
+    def _rebase(self) -> None:
+        self._e_ref, self._t_ref = self.energy(), self.time
+
+    def _run(self, call: Any, *args: Any) -> Any:
+        """A compiled call, then the energy balance (sim/stability.py): a blow-up is a SimulationError."""
+        if not self._start_checked:
+            stability.check_start(self)
+            self._start_checked = True
+        speed, spin = float(np.linalg.norm(self._w.velocity)), float(np.linalg.norm(self._w.angular_velocity))
+        why = stability.fast_start_message(self, speed, spin, initial=self.time == 0.0)
+        if why is not None:
+            raise SimulationError(why)
+        try:
+            out = call(*args)
+        except SimulationError as e:
+            why = stability.fast_start_message(self, *self._speed0, initial=True)
+            if why is not None:
+                raise SimulationError(f"{e}".split(";")[0] + f"; {why}") from None
+            raise
+        if self._wrench:  # an external wrench does work the budget does not bound: re-base instead
+            self._rebase()
+            return out
+        elapsed = self.time - self._t_ref
+        allowed = self._e_ref + 2.0 * stability.actuator_power(self.robot) * elapsed + stability.slack(
+            self.robot, self.gravity)
+        e = self.energy()
+        if not e <= allowed:
+            raise SimulationError(stability.blow_up_message(self, e, allowed, elapsed))
+        return out
 
     def step(self, leg_speeds: Sequence[float] | NDArray[np.float64], n: int = 1) -> None:
         """Advance n steps of dt holding the commanded leg speeds [m/s] (clamped to +-leg_speed)."""
         u = self._speeds(leg_speeds)
-        if int(n) != n or n < 0:
-            raise v.ConfigError(f"n = {n!r} is outside the allowed range [0, inf) (an integer)")
-        self._w.step(u, int(n))
+        self._run(self._w.step, u, v.integer(n, "n", 0, MAX_STEPS, unit="steps"))
 
     def rollout(self, commands: Any, substeps: int = 1) -> dict[str, NDArray[np.float64]]:
         """Apply each row of ``commands`` (T, N) [m/s] for ``substeps`` steps and record the state after
         each row: time, position, orientation, velocity, angular_velocity, leg_lengths, leg_loads,
         contact_forces. The loop stays in C++."""
         c = v.matrix(commands, "commands", self.robot.n_legs)
-        if int(substeps) != substeps or substeps < 1:
-            raise v.ConfigError(f"substeps = {substeps!r} is outside the allowed range [1, inf) (an integer)")
-        out: dict[str, NDArray[np.float64]] = self._w.rollout(np.ascontiguousarray(c), int(substeps))
+        k = v.integer(substeps, "substeps", 1, MAX_STEPS, unit="steps")
+        out: dict[str, NDArray[np.float64]] = self._run(self._w.rollout, np.ascontiguousarray(c), k)
         return out
 
     def _speeds(self, leg_speeds: Any) -> NDArray[np.float64]:
@@ -177,19 +226,24 @@ class World:
         IMU's left and right error quaternions per tick (the law sees l * q_true * r). Returns per-tick time, position,
         orientation, leg_lengths and the commands applied."""
         err = None if attitude_error is None else np.ascontiguousarray(attitude_error, dtype=np.float64)
-        out: dict[str, NDArray[np.float64]] = self._w.run_gait(
-            state, params, np.ascontiguousarray(self.robot.leg_directions), float(heading), int(steps_per_tick),
-            int(ticks), err)
+        out: dict[str, NDArray[np.float64]] = self._run(
+            self._w.run_gait, state, params, np.ascontiguousarray(self.robot.leg_directions), float(heading),
+            v.integer(steps_per_tick, "steps_per_tick", 1, MAX_STEPS), v.integer(ticks, "ticks", 0, MAX_STEPS), err)
         return out
 
     # ------------------------------------------------------------ disturbances
     def set_external_wrench(self, force: Sequence[float] = (0, 0, 0), torque: Sequence[float] = (0, 0, 0)) -> None:
         """A force [N] at the centre and a torque [N m], world frame, held until changed."""
-        self._w.set_external_wrench(v.vector(force, "force", 3), v.vector(torque, "torque", 3))
+        f, t = v.vector(force, "force", 3), v.vector(torque, "torque", 3)
+        self._w.set_external_wrench(f, t)
+        self._wrench = bool(np.any(f) or np.any(t))
+        self._rebase()
 
     def apply_impulse(self, impulse: Sequence[float], angular_impulse: Sequence[float] = (0, 0, 0)) -> None:
         """An instantaneous push: linear impulse [N s] at the centre, angular impulse [N m s], world frame."""
+        e0 = self.energy()
         self._w.apply_impulse(v.vector(impulse, "impulse", 3), v.vector(angular_impulse, "angular_impulse", 3))
+        self._e_ref += max(0.0, self.energy() - e0)  # the push's work is supplied from outside
 
     def copy(self) -> World:
         """An independent world in the same state (contact history included)."""
@@ -236,9 +290,7 @@ class BatchWorld:
         u = v.matrix(u, "leg_speeds", self.n_legs)
         if u.shape[0] != len(self):
             raise v.ConfigError(f"leg_speeds has {u.shape[0]} rows; the batch has {len(self)} worlds")
-        if int(n) != n or n < 0:
-            raise v.ConfigError(f"n = {n!r} is outside the allowed range [0, inf) (an integer)")
-        self._b.step(np.ascontiguousarray(u), int(n), self.threads)
+        self._b.step(np.ascontiguousarray(u), v.integer(n, "n", 0, MAX_STEPS, unit="steps"), self.threads)
 
     def world(self, i: int) -> World:
         """A copy of world i as a World."""

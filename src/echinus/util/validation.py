@@ -148,3 +148,32 @@ def known_keys(table: dict[str, Any], allowed: set[str], section: str, source: s
         raise ConfigError(
             f"{where(source, section)}: unknown key(s) {extra}; allowed: {sorted(allowed)}"
         )
+
+
+def seed(value: Any, key: str = "seed", source: str | None = None) -> int:
+    """A random seed: an integer in [0, 2**63) (numpy's generators take any such; bools are refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= int(value) < 2**63:
+        raise ConfigError(f"{where(source, key)} = {show(value)} must be an integer in [0, 2**63)")
+    return int(value)
+
+
+def integer(value: Any, key: str, lo: int | None = None, hi: int | None = None, source: str | None = None,
+            unit: str = "") -> int:
+    """An integer (a float with an integer value is accepted; bools, NaN and strings are not) in [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ConfigError(f"{where(source, key)} = {show(value)} is not an integer")
+    if isinstance(value, float | np.floating) and not (math.isfinite(value) and float(value).is_integer()):
+        raise ConfigError(f"{where(source, key)} = {show(value)} is not an integer")
+    n = int(value)
+    if (lo is not None and n < lo) or (hi is not None and n > hi):
+        u = f" {unit}" if unit else ""
+        raise ConfigError(f"{where(source, key)} = {show(value)} is outside the allowed range "
+                          f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]{u}")
+    return n
+
+
+def boolean(value: Any, key: str, source: str | None = None) -> bool:
+    """A TOML boolean: ``true`` or ``false`` (a string such as "no" is refused, not read as true)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigError(f"{where(source, key)} = {show(value)} must be true or false (a TOML boolean)")
+    return bool(value)
