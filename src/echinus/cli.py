@@ -9,6 +9,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from echinus.sim.world import SimulationError
+from echinus.util import files
 from echinus.util.meta import __version__
 from echinus.util.validation import ConfigError
 
@@ -17,11 +18,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from echinus.eval.passive import run_scenario
     from echinus.sim.scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
-    if args.duration is not None:
-        sc.duration = args.duration
-    if args.seed is not None:
-        sc.seed = args.seed
+    # The overrides go through the same checks as the file's values (Scenario.__post_init__).
+    over = {"duration": args.duration, "seed": args.seed}
+    sc = Scenario.from_toml(args.config, **over) if args.config else Scenario.from_dict({}, None, **over)
+    files.check_out_dir(args.out)  # before simulating: a bad --out fails in a second, not after the run
     for p in run_scenario(sc, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
@@ -32,6 +32,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     # The paper's closed loop (Fig. 7, right) on the S path, driving the "prototype" plant.
     cfg = RunConfig(controller="closed", plant="prototype", seed=args.seed)
+    files.check_out_dir(args.out)
     print(f"echinus demo: closed-loop tracking of the S path ({cfg.path.length:.2f} m) by the 12-legged robot on "
           f"the prototype plant, seed {cfg.seed}")
     run, score, extra = execute(cfg, progress=not args.quiet)
@@ -65,6 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from echinus.eval.runs import describe, execute, write_run
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     run, score, extra = execute(cfg, progress=not args.quiet)
     paths = write_run(FsPath(args.out), cfg, run, score, extra, html=not args.no_html)
     print(describe(score))
@@ -77,6 +79,7 @@ def _cmd_gait(args: argparse.Namespace) -> int:
     from echinus.eval.runs import gait_job
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
@@ -86,6 +89,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from echinus.eval.runs import describe, replay_job
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
     print(describe(score))
     for p in paths:
@@ -97,11 +101,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from echinus.eval.experiments import EXPERIMENTS, reproduce
 
     only = None
-    if args.only:
+    if args.only is not None:  # --only "" selects nothing: refused by reproduce(), not read as "all"
         only = []
         for tok in args.only.split(","):
             tok = tok.strip()
-            only.append(EXPERIMENTS[int(tok) - 1] if tok.isdigit() and 1 <= int(tok) <= len(EXPERIMENTS) else tok)
+            if tok:
+                only.append(EXPERIMENTS[int(tok) - 1] if tok.isdigit() and 1 <= int(tok) <= len(EXPERIMENTS)
+                            else tok)
     reproduce(args.out, only=only, trials=args.trials, quick=args.quick, workers=args.jobs, protocol=args.protocol,
               progress=not args.quiet)
     print(f"report: {FsPath(args.out) / 'report.md'}")
@@ -139,9 +145,10 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     from echinus.sim.mujoco_world import export_mjcf
     from echinus.sim.scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
+    over = {"dt": args.dt}
+    sc = Scenario.from_toml(args.config, **over) if args.config else Scenario.from_dict({}, None, **over)
     try:
-        path = export_mjcf(args.out, sc.robot, sc.terrain, sc.contact, sc.dt if args.dt is None else args.dt,
+        path = export_mjcf(args.out, sc.robot, sc.terrain, sc.contact, sc.dt,
                            hfield_files=args.hfield_files)
     except ImportError as e:  # the [mujoco] extra is missing
         print(f"echinus export-mjcf: error: {e}", file=sys.stderr)

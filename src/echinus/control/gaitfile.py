@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from echinus.model.robot import RobotSpec
 from echinus.util import validation as v
-from echinus.util.files import atomic_open, write_json
+from echinus.util.files import atomic_open, staged_dir, write_json
 from echinus.util.meta import __version__
 
 FORMAT = "echinus-gait"
@@ -60,10 +60,18 @@ class GaitFile:
         return csv_path.with_suffix(".json")
 
     def write(self, csv_path: str | os.PathLike[str]) -> tuple[Path, Path]:
-        """Write NAME.csv and NAME.json atomically; returns both paths."""
+        """Write NAME.csv and NAME.json together: staged inside their folder and moved in as a pair
+        (files.staged_dir), so a failure leaves the old pair or none; returns both paths."""
         p = Path(csv_path)
         if p.suffix != ".csv":
             raise v.ConfigError(f"gait file {p}: the name must end in .csv (the sidecar is .json)")
+        if p.is_dir():
+            raise v.ConfigError(f"gait file {p}: is a folder")
+        with staged_dir(p.parent, "gait file folder") as stage:
+            self._write(stage / p.name)
+        return p, self.sidecar_path(p)
+
+    def _write(self, p: Path) -> None:
         n = self.robot.n_legs
         header = ["t [s]"] + [f"cmd_{i} [m/s]" for i in range(n)] + [f"leg_{i} [m]" for i in range(n)]
         data = np.hstack([self.times()[:, None], self.commands, self.leg_lengths])
@@ -84,7 +92,6 @@ class GaitFile:
             "initial": {k: np.asarray(val).tolist() for k, val in self.initial.items()},
         }
         write_json(self.sidecar_path(p), side)
-        return p, self.sidecar_path(p)
 
     @classmethod
     def read(cls, csv_path: str | os.PathLike[str], robot: RobotSpec | None = None) -> GaitFile:
@@ -97,14 +104,17 @@ class GaitFile:
             raise v.ConfigError(f"gait file {p}: its sidecar {side_p.name} is missing")
         try:
             side = json.loads(side_p.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as e:
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise v.ConfigError(f"{side_p}: not valid JSON: {e}") from None
         if not isinstance(side, dict) or side.get("format") != FORMAT:
             raise v.ConfigError(f"{side_p}: format = {side.get('format') if isinstance(side, dict) else None!r}; "
                                 f"expected {FORMAT!r}")
         if side.get("version") != VERSION:
             raise v.ConfigError(f"{side_p}: version = {side.get('version')!r}; this echinus reads version {VERSION}")
-        text = p.read_text(encoding="utf-8")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise v.ConfigError(f"gait file {p}: not a text (UTF-8) CSV: {e}") from None
         if hashlib.sha256(text.encode()).hexdigest() != side.get("csv_sha256"):
             raise v.ConfigError(f"gait file {p}: contents do not match the checksum in {side_p.name} "
                                 "(truncated or edited)")
@@ -119,6 +129,7 @@ class GaitFile:
                                 "orientation, leg_lengths, velocity, angular_velocity")
         spec = RobotSpec.from_dict(side["robot"], str(side_p))
         n = spec.n_legs
+        initial = _check_initial(side["initial"], spec, str(side_p))
         lines = text.splitlines()
         want = ["t [s]"] + [f"cmd_{i} [m/s]" for i in range(n)] + [f"leg_{i} [m]" for i in range(n)]
         if not lines or lines[0].split(",") != want:
@@ -147,4 +158,26 @@ class GaitFile:
                 f"{robot.name!r} ({robot.n_legs} legs) with different parameters")
         meta = {k: val for k, val in side.items() if k not in
                 {"format", "version", "robot", "n_legs", "tick_period_s", "rows", "csv_sha256", "initial", "echinus"}}
-        return cls(spec, tick, cmds.copy(), data[:, 1 + n :].copy(), dict(side.get("initial", {})), meta)
+        return cls(spec, tick, cmds.copy(), data[:, 1 + n :].copy(), initial, meta)
+
+
+def _check_initial(table: dict[str, Any], spec: RobotSpec, source: str) -> dict[str, Any]:
+    """The sidecar's initial state, each value checked and named (``FILE: initial.position``)."""
+    out: dict[str, Any] = {}
+    for key, val in table.items():
+        name = v.where(source, f"initial.{key}")
+        if key == "orientation":
+            try:
+                q = v.unit_quaternion(val, "orientation")
+            except v.ConfigError as e:
+                raise v.ConfigError(f"{source}: initial.{e}") from None
+            out[key] = q.tolist()
+        elif key == "leg_lengths":
+            try:
+                legs = v.leg_lengths(val, n=spec.n_legs, lo=spec.leg_length_min, hi=spec.leg_length_max)
+            except v.ConfigError as e:
+                raise v.ConfigError(f"{source}: initial.{e}") from None
+            out[key] = legs.tolist()
+        else:
+            out[key] = v.vector(val, name, 3).tolist()
+    return out

@@ -51,6 +51,8 @@ class Route:
 
     def __init__(self, points: Any, name: str = "polyline", closed: bool = False) -> None:
         p = v.matrix(points, "path.points", 2)
+        if p.shape[0] < 2:
+            raise v.ConfigError(f"path.points has {p.shape[0]} point(s); at least 2 distinct points are needed")
         if closed and np.linalg.norm(p[-1] - p[0]) > 1e-12:
             p = np.vstack([p, p[:1]])
         keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-12])
@@ -233,7 +235,8 @@ class Route:
         if pts is None:
             raise v.ConfigError(f"{v.where(source, 'path')}: needs 'preset' or 'points'")
         try:
-            return cls(pts, name=str(table.get("name", "polyline")), closed=bool(table.get("closed", False)))
+            closed = v.boolean(table.get("closed", False), "path.closed")
+            return cls(pts, name=str(table.get("name", "polyline")), closed=closed)
         except v.ConfigError as e:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
@@ -250,16 +253,25 @@ class Route:
         if not p.is_file():
             raise v.ConfigError(f"{p}: no such waypoint file")
         rows: list[list[float]] = []
-        with p.open(newline="", encoding="utf-8") as f:
-            for n, row in enumerate(csv.reader(f), start=1):
-                if not row or row[0].lstrip().startswith("#"):
-                    continue
-                try:
-                    rows.append([float(row[0]), float(row[1])])
-                except (ValueError, IndexError):
-                    if n == 1 and not rows:
-                        continue  # header
-                    raise v.ConfigError(f"{p}: line {n} = {row!r} is not 'x, y' numbers") from None
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise v.ConfigError(f"{p}: not a text (UTF-8) waypoint file: {e}") from None
+        if "\0" in text:
+            raise v.ConfigError(f"{p}: not a text waypoint file (it holds NUL bytes)")
+        for n, line in enumerate(text.splitlines(), start=1):
+            try:
+                row = next(csv.reader([line]), [])
+            except csv.Error as e:
+                raise v.ConfigError(f"{p}: line {n} is not CSV: {e}") from None
+            if not row or row[0].lstrip().startswith("#"):
+                continue
+            try:
+                rows.append([float(row[0]), float(row[1])])
+            except (ValueError, IndexError):
+                if n == 1 and not rows:
+                    continue  # header
+                raise v.ConfigError(f"{p}: line {n} = {row[:3]!r} is not 'x, y' numbers") from None
         try:
             return cls(rows if rows else np.zeros((0, 2)), name=p.stem, closed=closed)
         except v.ConfigError as e:

@@ -9,6 +9,7 @@ import numpy as np
 
 from echinus.eval.plots import plot_drop
 from echinus.sim.scenario import Scenario
+from echinus.sim.world import World
 from echinus.util import files
 
 
@@ -17,8 +18,9 @@ def run_scenario(sc: Scenario, out: Path, progress: bool = True) -> list[Path]:
     trajectory.csv, summary.json and trajectory.png into ``out``. Returns the paths written."""
     from tqdm import tqdm
 
+    files.check_out_dir(out)  # before simulating: a bad folder fails now, not after the run
     w = sc.world()
-    n_rec = max(1, int(round(sc.duration / sc.record_every)))
+    n_rec = sc.records
     sub = max(1, int(round(sc.record_every / sc.dt)))
     zero = np.zeros((n_rec, sc.robot.n_legs))
     chunks = []
@@ -29,7 +31,12 @@ def run_scenario(sc: Scenario, out: Path, progress: bool = True) -> list[Path]:
         bar.update(min(step, n_rec - i))
     bar.close()
     rec = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
-    out.mkdir(parents=True, exist_ok=True)
+    with files.staged_dir(out) as tmp:
+        _write(tmp, sc, w, rec)
+    return [out / "trajectory.csv", out / "summary.json", out / "trajectory.png"]
+
+
+def _write(out: Path, sc: Scenario, w: World, rec: dict[str, np.ndarray]) -> None:
     csv_path, json_path, png_path = out / "trajectory.csv", out / "summary.json", out / "trajectory.png"
     files.write_csv(
         csv_path,
@@ -49,4 +56,3 @@ def run_scenario(sc: Scenario, out: Path, progress: bool = True) -> list[Path]:
         "scenario": sc.to_dict(),
     })
     files.write_with(png_path, lambda p: plot_drop(rec, sc.terrain, p))
-    return [csv_path, json_path, png_path]

@@ -17,6 +17,7 @@ from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Box, Terrain
 from echinus.util.files import write_text
 from echinus.util.quat import quat_to_matrix
+from echinus.util.validation import ConfigError
 
 MAX_FRAMES = 240
 
@@ -60,6 +61,8 @@ def replay_html(
     import plotly.graph_objects as go
 
     n = len(time)
+    if n == 0:
+        raise ConfigError(f"{title}: no samples to replay (0 rows)")
     idx = np.unique(np.linspace(0, n - 1, min(n, MAX_FRAMES)).round().astype(int))
     body = go.Scatter3d(x=[position[0, 0]], y=[position[0, 1]], z=[position[0, 2]], mode="markers",
                         marker={"size": 10, "color": "#444"}, name="body")

@@ -25,7 +25,9 @@ from echinus.eval.scoring import Score, score_run
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
+from echinus.sim import stability
 from echinus.sim.plants import make_plant
+from echinus.sim.scenario import MAX_RECORD_BYTES
 from echinus.sim.world import DEFAULT_DT
 from echinus.util import files
 from echinus.util import validation as v
@@ -35,6 +37,9 @@ CONTROLLERS = ("closed", "open")
 
 
 PLANTS = ("nominal", "prototype", "mujoco")
+
+
+MAX_TIMEOUT = 1e5  # [s] longest run, whether given or the path's default
 
 
 RUN_KEYS = {"path", "controller", "plant", "seed", "timeout", "dt", "fast"}
@@ -65,13 +70,30 @@ class RunConfig:
         if self.plant not in PLANTS and self.plant != "sil":
             raise v.ConfigError(f"{v.where(self.source, 'plant')} = {self.plant!r} is unknown; "
                                 f"allowed: {', '.join(PLANTS)}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise v.ConfigError(f"{v.where(self.source, 'run.seed')} = {self.seed!r} must be an integer >= 0")
-        if not isinstance(self.fast, bool):
-            raise v.ConfigError(f"{v.where(self.source, 'run.fast')} = {self.fast!r} must be true or false")
+        self.seed = v.seed(self.seed, "run.seed", self.source)
+        self.fast = v.boolean(self.fast, "run.fast", self.source)
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
+        stability.check_dt(self.dt, self.robot, self.contact, self.source)
         if self.timeout is not None:
-            self.timeout = v.in_range(self.timeout, "timeout", 0.0, 1e5, lo_open=True, source=self.source, unit="s")
+            self.timeout = v.in_range(self.timeout, "timeout", 0.0, MAX_TIMEOUT, lo_open=True, source=self.source,
+                                      unit="s")
+        elif self.timeout_s > MAX_TIMEOUT:
+            raise v.ConfigError(
+                f"{v.where(self.source, 'path')}: {self.path.name!r} is {self.path.length:.4g} m long, so its default "
+                f"timeout (3 x the length at 1 cm/s) is {self.timeout_s:.4g} s, above the limit {MAX_TIMEOUT:g} s; "
+                "give run.timeout (--timeout) or a shorter path")
+        tick = 1.0 / self.sensors.imu_rate
+        if round(tick / self.dt) < 1 or abs(round(tick / self.dt) * self.dt - tick) > 1e-9:
+            raise v.ConfigError(
+                f"{v.where(self.source, 'sensors.imu_rate')} = {self.sensors.imu_rate:g} Hz: its period {tick:g} s "
+                f"(the control tick) must be a whole number of steps of dt = {self.dt:g} s")
+        ticks = int(np.ceil(self.timeout_s * self.sensors.imu_rate))
+        need = ticks * 8 * (23 + 2 * self.robot.n_legs)  # the closed loop's per-tick record (control.loop)
+        if need > MAX_RECORD_BYTES:
+            raise v.ConfigError(
+                f"{v.where(self.source, 'timeout')}: {self.timeout_s:.4g} s at the {self.sensors.imu_rate:g} Hz "
+                f"control tick is {ticks} records, {need / 2**30:.3g} GiB of memory (the limit is "
+                f"{MAX_RECORD_BYTES / 2**30:g} GiB); give a shorter run.timeout (--timeout)")
 
     @property
     def timeout_s(self) -> float:
@@ -167,19 +189,10 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
 def write_run(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
               html: bool = True) -> list[FsPath]:
     """Write trajectory.csv, summary.json, trajectory.png (and replay.html) into ``out``. All are made
-    in a temporary folder first and moved in only when every one is complete, so a failure leaves the
-    previous outputs as they were."""
-    import shutil
-    import tempfile
-
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = FsPath(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    in a hidden staging folder inside ``out`` first and moved in only when every one is complete
+    (files.staged_dir), so a failure or a signal leaves the previous outputs as they were."""
+    with files.staged_dir(out) as tmp:
         made = _write_run_files(tmp, cfg, run, score, extra, html)
-        for p in made:
-            os.replace(p, out / p.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return [out / p.name for p in made]
 
 
@@ -215,13 +228,16 @@ def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True) -> list[FsPath]
     with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
         gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
                                 progress=bar)
-    csv_p, json_p = gait.write(out / "gait.csv")
-    return [csv_p, json_p]
+    with files.staged_dir(out) as tmp:
+        made = gait.write(tmp / "gait.csv")
+    return [out / p.name for p in made]
 
 
 def replay_job(gait_path: FsPath, cfg: RunConfig, out: FsPath, html: bool = True) -> tuple[list[FsPath], Score]:
     """Deploy a gait file on cfg.plant with no feedback; score against the gait's own path."""
     gait = GaitFile.read(gait_path, robot=cfg.robot)
+    if gait.ticks == 0:
+        raise v.ConfigError(f"gait file {gait_path}: 0 rows, nothing to replay")
     pinfo = gait.meta.get("path")
     path = cfg.path
     if isinstance(pinfo, dict) and "points" in pinfo:

@@ -292,7 +292,10 @@ class RobotSpec:
         t = dict(table)
         base: dict[str, Any] = {}
         if "preset" in t:
-            base = cls.preset(str(t.pop("preset"))).to_dict()
+            try:
+                base = cls.preset(str(t.pop("preset"))).to_dict()
+            except v.ConfigError as e:
+                raise v.ConfigError(f"{v.where(source, 'robot.preset')}: {e}") from None
         base.update(t)
         if "leg_directions" not in base:
             raise v.ConfigError(f"{v.where(source, 'robot')}: needs 'leg_directions' or 'preset'")

@@ -151,7 +151,7 @@ class Terrain:
         mh = v.positive(max_height, "max_height", unit="m")
         if int(count) != count or count < 0:
             raise v.ConfigError(f"count = {count!r} is outside the allowed range [0, inf) (an integer)")
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(v.seed(seed, "terrain.seed"))
         t = cls.flat()
         x0, x1, y0, y1 = (float(a) for a in area)
         for _ in range(int(count)):
@@ -246,7 +246,8 @@ class Terrain:
                 if name == "flat":
                     t = cls.flat()
                 elif name == "boards":
-                    t = cls.boards(int(table.get("seed", 0)), float(table.get("max_height", 0.2)))
+                    t = cls.boards(v.seed(table.get("seed", 0), "terrain.seed"),
+                                   v.positive(table.get("max_height", 0.2), "terrain.max_height", unit="m"))
                 else:
                     raise v.ConfigError(f"preset = {name!r} is unknown; allowed: flat, boards")
             elif "slope_deg" in table:

@@ -21,7 +21,7 @@ from echinus.model.terrain import Heightfield, Terrain
 from echinus.sim.mjcf import MjcfOptions, _check, _mujoco, mjcf_string
 from echinus.sim.world import DEFAULT_DT, SimulationError, State
 from echinus.util import validation as v
-from echinus.util.files import atomic_open, write_text
+from echinus.util.files import atomic_open, staged_dir, write_text
 
 __all__ = ["MujocoWorld", "get_state", "set_state"]
 
@@ -284,13 +284,25 @@ def export_mjcf(
     is written atomically, and the result is loaded back with ``MjModel.from_xml_path`` (the
     viewer's own loader) and checked against the in-memory model before returning.
     """
-    import re
-
     mujoco = _mujoco()
     spec, terrain, contact, dt = _check(robot, terrain, contact, DEFAULT_DT if dt is None else dt)
     path = Path(out_path)
     if path.suffix.lower() == ".mjb":
         raise v.ConfigError(f"{path}: export writes MJCF (XML); use a .xml name")
+    if path.is_dir():
+        raise v.ConfigError(f"--out {path}: is a folder; give the MJCF file to write, e.g. {path / 'echinus.xml'}")
+    # The XML and its heightfield files are made in a staging folder beside the target (inside the
+    # same folder, so one filesystem), checked by loading them back, and only then moved in together.
+    with staged_dir(path.parent) as stage:
+        _export_into(stage, path.name, spec, terrain, contact, dt, options, hfield_files, mujoco)
+    return path
+
+
+def _export_into(folder: Path, file_name: str, spec: RobotSpec, terrain: Terrain, contact: ContactParams, dt: float,
+                 options: MjcfOptions | None, hfield_files: bool, mujoco: Any) -> None:
+    import re
+
+    path = folder / file_name
     text = mjcf_string(spec, terrain, contact, dt, options)
     if hfield_files:
         for k, p in enumerate(terrain.primitives):
@@ -315,4 +327,3 @@ def export_mjcf(
     if (m.nq, m.nv, m.nu, m.ngeom, m.nhfield) != (ref.nq, ref.nv, ref.nu, ref.ngeom, ref.nhfield) or not np.allclose(
             m.hfield_data, ref.hfield_data, atol=1e-6):  # pragma: no cover - a broken export
         raise RuntimeError(f"{path}: the written model does not match the one echinus builds")
-    return path

@@ -100,8 +100,9 @@ class World:
         self._wrench = False
         self._w = _core.World(_robot_core(self.robot), self.terrain._to_core(), self.contact._to_core(), self.dt,
                               self.gravity)
-        self._start_checked = False
-        self.reset(_check=False)  # the default placement is checked at the first step, if not replaced
+        self._in_init = True  # the default placement is checked at the first step, if not replaced
+        self.reset()
+        self._in_init = False
 
     # ------------------------------------------------------------------ state
     def default_position(self) -> tuple[float, float, float]:
@@ -115,7 +116,6 @@ class World:
         leg_lengths: Sequence[float] | NDArray[np.float64] | None = None,
         velocity: Sequence[float] = (0.0, 0.0, 0.0),
         angular_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-        _check: bool = True,
     ) -> None:
         """Place the robot; time, contact history and loads restart from zero.
 
@@ -131,8 +131,8 @@ class World:
         if leg_lengths is not None:
             legs = v.leg_lengths(leg_lengths, self.robot.n_legs, self.robot.leg_length_min, self.robot.leg_length_max)
         self._w.reset(pos, q, legs, vel, om)
-        self._start_checked = _check
-        if _check:
+        self._start_checked = not self._in_init
+        if self._start_checked:
             stability.check_start(self)
         self._speed0 = (float(np.linalg.norm(vel)), float(np.linalg.norm(om)))
         self._rebase()
@@ -163,9 +163,9 @@ class World:
         elapsed = self.time - self._t_ref
         allowed = self._e_ref + 2.0 * stability.actuator_power(self.robot) * elapsed + stability.slack(
             self.robot, self.gravity)
-        e = self.energy()
-        if not e <= allowed:
-            raise SimulationError(stability.blow_up_message(self, e, allowed, elapsed))
+        energy = self.energy()
+        if not energy <= allowed:
+            raise SimulationError(stability.blow_up_message(self, energy, allowed, elapsed))
         return out
 
     def step(self, leg_speeds: Sequence[float] | NDArray[np.float64], n: int = 1) -> None:

@@ -10,6 +10,120 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+STAGE_PREFIX = ".echinus-staging-"
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where /proc allows (os.umask is racy in threads)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _as_created(path: str | os.PathLike[str], fd: int | None = None) -> None:
+    """Give a mkstemp file the mode open() would have: 0666 less the umask (mkstemp makes it 0600)."""
+    mode = 0o666 & ~_umask()
+    if fd is not None:
+        os.fchmod(fd, mode)
+    else:
+        os.chmod(path, mode)
+
+
+def check_out_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
+    """Make sure ``path`` is (or can be made) a folder this process can write, before any work is done.
+
+    An existing file, a path under a file, a read-only or immutable folder, or one without permission
+    is a ConfigError naming the path and the reason. The check writes and removes a hidden probe
+    folder, so it tests what the system really allows (root, ACLs, read-only mounts)."""
+    from echinus.util.validation import ConfigError
+
+    p = Path(path)
+    for parent in [p, *p.parents]:
+        if parent.exists() and not parent.is_dir():
+            what = "is a file, not a folder" if parent == p else f"is under {parent}, which is a file"
+            raise ConfigError(f"{flag} {p}: {what}")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=p))
+    except OSError as e:
+        raise ConfigError(f"{flag} {p}: cannot write there ({e.strerror or e})") from None
+    return p
+
+
+class _Terminated(SystemExit):
+    """SIGTERM as an exception, so that ``finally`` blocks remove staging folders; exit code 143."""
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise _Terminated(128 + signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextmanager
+def staged_dir(out: str | os.PathLike[str], flag: str = "--out") -> Iterator[Path]:
+    """A hidden staging folder inside ``out`` (same filesystem: no EXDEV on a mount point). Write every
+    output into it; when the block succeeds its entries are moved into ``out`` together. If a move
+    fails, the ones already moved are rolled back (``out`` keeps its old files, none of the new).
+    The staging folder is removed in every case: an error, Ctrl-C, or SIGTERM."""
+    import shutil
+
+    outp = check_out_dir(out, flag)
+    with _sigterm_raises():
+        stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=outp))
+        try:
+            os.chmod(stage, 0o777 & ~_umask())
+            yield stage
+            _commit(stage, outp)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _commit(stage: Path, out: Path) -> None:
+    """Move every entry of ``stage`` into ``out``; all or nothing (old entries parked in stage/.old)."""
+    names = sorted(e.name for e in os.scandir(stage))
+    old = stage / ".old"
+    old.mkdir()
+    done: list[tuple[str, bool]] = []  # (name, had an old one)
+    try:
+        for name in names:
+            had = os.path.lexists(out / name)
+            if had:
+                os.replace(out / name, old / name)
+            done.append((name, had))
+            os.replace(stage / name, out / name)
+    except BaseException:
+        for name, had in reversed(done):
+            try:
+                if os.path.lexists(out / name) and not os.path.lexists(stage / name):
+                    os.replace(out / name, stage / name)  # take the new one back out
+                if had:
+                    os.replace(old / name, out / name)
+            except OSError:  # pragma: no cover - the file system failed twice; keep going
+                pass
+        raise
+
 
 @contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
@@ -18,6 +132,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        _as_created(tmp, fd)
         f: IO[Any]
         with (os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")) as f:
             yield f
@@ -67,6 +182,7 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[str], None]) -> N
     os.close(fd)
     try:
         writer(tmp)
+        _as_created(tmp)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -122,13 +238,20 @@ def read_csv(path: str | os.PathLike[str]) -> tuple[list[str], Any]:
     """Read a CSV written by ``write_csv``: (column names without units, (T, k) array)."""
     import numpy as np
 
+    from echinus.util.validation import ConfigError
+
     p = Path(path)
-    with open(p, encoding="utf-8") as f:
-        header = f.readline().strip()
-    if not header:
-        raise ValueError(f"{p}: empty file (no header)")
-    names = [h.split(" [")[0] for h in header.split(",")]
-    data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        with open(p, encoding="utf-8") as f:
+            header = f.readline().strip()
+        if not header:
+            raise ConfigError(f"{p}: empty file (no header)")
+        names = [h.split(" [")[0] for h in header.split(",")]
+        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+    except (UnicodeDecodeError, ValueError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(f"{p}: not a CSV of numbers: {e}") from None
     if data.size and data.shape[1] != len(names):
-        raise ValueError(f"{p}: {data.shape[1]} columns of data but {len(names)} in the header")
+        raise ConfigError(f"{p}: {data.shape[1]} columns of data but {len(names)} in the header")
     return names, data

@@ -128,8 +128,12 @@ def load_toml(path: Any, what: str = "file") -> dict[str, Any]:
         raise ConfigError(f"{p}: no such {what}")
     try:
         return tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not a text (UTF-8) TOML file: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read: {e.strerror or e}") from None
 
 
 def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_lengths") -> NDArray[np.float64]:
@@ -143,6 +147,8 @@ def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_length
 
 
 def known_keys(table: dict[str, Any], allowed: set[str], section: str, source: str | None) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where(source, section)} = {show(table)[:60]} must be a table")
     extra = sorted(set(table) - allowed)
     if extra:
         raise ConfigError(

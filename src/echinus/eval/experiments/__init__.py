@@ -57,9 +57,10 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
               quick: bool = False, workers: int | None = None, protocol: str | None = None,
               progress: bool = True) -> dict[str, Any]:
     """Run the experiments and write report.md, results.json and the figures into ``out``."""
-    import time
-
-    names = list(only) if only else list(EXPERIMENTS)
+    names = list(EXPERIMENTS) if only is None else list(only)
+    if not names:
+        raise v.ConfigError(f"only = {list(only or [])!r} selects no experiment; allowed: {', '.join(EXPERIMENTS)} "
+                            f"(or 1-{len(EXPERIMENTS)}), or leave it out for all")
     for n in names:
         if n not in EXPERIMENTS:
             raise v.ConfigError(f"experiment {n!r} is unknown; allowed: {', '.join(EXPERIMENTS)} "
@@ -70,10 +71,20 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
         for key, field_ in (("open_loop", "repeats"), ("closed_vs_open", "repeats"), ("rough", "trials"),
                             ("disturbance", "trials")):
             proto[key][field_] = k
-    workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, 8))
-    outp = FsPath(out)
-    outp.mkdir(parents=True, exist_ok=True)
-    ctx = Context(outp, workers, progress)
+    workers = v.integer(workers, "jobs", 1, 1024) if workers is not None else max(1, min(os.cpu_count() or 1, 8))
+    outp = files.check_out_dir(out)
+    # Everything is written into a staging folder inside ``out`` and moved in at the end (all or nothing).
+    with files.staged_dir(outp) as stage:
+        results = _run_all(stage, names, proto, workers, progress, out, quick, only, trials, protocol)
+    return results
+
+
+def _run_all(stage: FsPath, names: list[str], proto: dict[str, Any], workers: int, progress: bool,
+             out: str | os.PathLike[str], quick: bool, only: Sequence[str] | None, trials: int | None,
+             protocol: str | None) -> dict[str, Any]:
+    import time
+
+    ctx = Context(stage, workers, progress)
     t0 = time.perf_counter()
     sections = [RUNNERS[n](ctx, proto[n]) for n in names]
     cmd = "echinus reproduce --out " + str(out) + (" --quick" if quick else "") + (
@@ -83,6 +94,6 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
             "workers": workers, "wall_s": time.perf_counter() - t0, "command": cmd}
     results = {"meta": meta, "protocol": {n: proto[n] for n in names},
                **{s.name: {"columns": s.columns, "rows": s.rows, "numbers": s.numbers} for s in sections}}
-    files.write_json(outp / "results.json", results)
-    files.write_text(outp / "report.md", render_report(sections, meta))
+    files.write_json(stage / "results.json", results)
+    files.write_text(stage / "report.md", render_report(sections, meta))
     return results
