@@ -144,6 +144,8 @@ class FrameDecoder:
     _buf: bytearray = field(default_factory=bytearray, repr=False)
 
     def feed(self, data: bytes | bytearray) -> list[Frame]:
+        if not isinstance(data, bytes | bytearray | memoryview):  # bytes(5) would be five zero bytes
+            raise TypeError(f"feed(data): data must be bytes, not {type(data).__name__}")
         out: list[Frame] = []
         for b in bytes(data):
             self._buf.append(b)
@@ -196,6 +198,11 @@ def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int
     code = {"paper": 0, "omni": 1}.get(law, -1) if isinstance(law, str) else int(law)
     if code not in (0, 1):
         raise ProtocolError(f"law = {law!r}: allowed 'paper', 'omni' (0, 1)")
+    for key, x in (("alpha", alpha), ("beta", beta), ("speed", speed), ("stall_time", stall_time),
+                   ("kick_duration", kick_duration), ("kick_angle", kick_angle), ("drift_gain", drift_gain),
+                   ("steer_max", steer_max)):
+        if not math.isfinite(x):  # a NaN would be encoded as-is and fail the robot's checks silently
+            raise ProtocolError(f"{key} = {x!r} must be finite")
     return encode_frame(MSG_GAIT, seq, struct.pack("<8fB", alpha, beta, speed, stall_time, kick_duration,
                                                    kick_angle, drift_gain, steer_max, code))
 
