@@ -126,8 +126,7 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     if kind == "csv":
         source = sources.CsvSource(arg, realtime=not args.follow, follow=args.follow)
     elif kind == "udp":
-        host, _, port = arg.rpartition(":")
-        source = sources.UdpSource(host or "0.0.0.0", int(port or 5005))
+        source = _udp_source(args, arg)
     elif kind == "aruco":
         if not args.camera:
             raise ConfigError("--position-source aruco:DEVICE needs --camera CALIB.toml (docs/firmware.md)")
@@ -138,7 +137,41 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     res = bridge.run_robot(args.port, path, source, timeout=args.timeout, baud=args.baud)
     print(f"outcome {res.outcome}, progress {res.progress:.2f} of {path.length:.2f} m, {len(res.time)} position "
           f"samples, {res.frames_sent} frames sent")
+    if isinstance(source, sources.UdpSource):
+        print(f"udp: {source.received} fixes accepted; dropped: "
+              + ", ".join(f"{k} {n}" for k, n in source.dropped.items()))
     return 0 if res.outcome == "reached" else 1
+
+
+def _udp_source(args: argparse.Namespace, arg: str) -> Any:
+    """The UDP position source the flags ask for: bound to localhost unless --bind (or udp:HOST:PORT)."""
+    from echinus.hw import sources
+    from echinus.model.robot import RobotSpec
+    from echinus.util import validation as v
+
+    host, _, port_s = arg.rpartition(":")
+    if host and args.bind and host != args.bind:
+        raise ConfigError(f"--position-source udp:{arg} and --bind {args.bind} name different addresses")
+    try:
+        port = v.integer(int(port_s) if port_s else 5005, "--position-source udp: PORT", 0, 65535)
+    except ValueError:
+        raise ConfigError(f"--position-source udp:{arg}: PORT = {port_s!r} is not a number") from None
+    key = None
+    if args.udp_key_file:
+        kp = FsPath(args.udp_key_file)
+        if not kp.is_file():
+            raise ConfigError(f"--udp-key-file {kp}: no such file")
+        key = kp.read_bytes().strip()
+        if not key:
+            raise ConfigError(f"--udp-key-file {kp}: the key is empty")
+    allow = [a.strip() for a in ",".join(args.allow_from or []).split(",") if a.strip()] or None
+    try:
+        return sources.UdpSource(host or args.bind or "127.0.0.1", port, allow_from=allow, key=key,
+                                 max_speed=sources.max_roll_speed(RobotSpec.paper12()))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    except OSError as e:
+        raise ConfigError(f"--position-source udp:{arg}: cannot bind: {e.strerror or e}") from None
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
@@ -217,6 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--position-source", required=True,
                    help="csv:FILE (t, x, y rows), udp:[HOST:]PORT (datagrams 't,x,y'), aruco:DEVICE")
     p.add_argument("--camera", help="camera calibration TOML for aruco (docs/firmware.md)")
+    p.add_argument("--bind", help="udp: the address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--allow-from", action="append",
+                   help="udp: accept fixes only from these senders (addresses or networks, comma-separated)")
+    p.add_argument("--udp-key-file", help="udp: a shared key; datagrams must carry HMAC-SHA256 (docs/formats.md)")
     p.add_argument("--follow", action="store_true", help="csv: keep reading as the file grows (live tracker)")
     p.add_argument("--timeout", type=float, default=600.0, help="[s] wall clock (default: %(default)s)")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default: %(default)s)")

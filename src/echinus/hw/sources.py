@@ -97,31 +97,92 @@ class CsvSource:
             self._f.close()
 
 
+def max_roll_speed(spec: Any, g: float = 9.81) -> float:
+    """[m/s] The fastest the robot's centre can plausibly move: its legs' extension speed plus a fall
+    through the whole leg stroke, sqrt(2 g (L_max - L_min)) (a tip-over from full extension)."""
+    return float(spec.leg_speed + math.sqrt(2.0 * g * max(spec.leg_length_max - spec.leg_length_min, 0.0)))
+
+
+DROP_KINDS = ("sender", "auth", "malformed", "back_in_time", "jump")
+
+
 class UdpSource:
     """(t, x, y) from UDP datagrams ``b"t,x,y"`` (text) on ``host:port``; poll() returns the newest
-    sample received since the last call. ``port=0`` picks a free port (see ``address``)."""
+    sample accepted since the last call. ``port=0`` picks a free port (see ``address``).
 
-    def __init__(self, host: str = "0.0.0.0", port: int = 5005) -> None:
+    Who may steer the robot: the socket binds ``127.0.0.1`` unless another ``host`` is given;
+    ``allow_from`` (addresses or networks, e.g. ``["10.0.0.7", "10.0.1.0/24"]``) accepts only those
+    senders; with ``key`` (bytes) every datagram must be ``t,x,y,HEX`` where HEX is
+    HMAC-SHA256(key, b"t,x,y") in hex. A fix whose t is not after the last accepted one, or that
+    moves faster than ``max_speed`` [m/s] (plus ``jump_tolerance`` [m] of tracker noise) from it, is
+    dropped. ``dropped`` counts each kind (DROP_KINDS); ``rejected`` is their total.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 5005, allow_from: Any = None, key: bytes | None = None,
+                 max_speed: float | None = None, jump_tolerance: float = 0.05) -> None:
+        import ipaddress
+
+        try:
+            self.allow = None if allow_from is None else [ipaddress.ip_network(str(a), strict=False)
+                                                         for a in allow_from]
+        except ValueError as e:
+            raise ValueError(f"--allow-from: {e}") from None
+        if key is not None and len(key) == 0:
+            raise ValueError("the UDP key is empty")
+        self.key = key
+        self.max_speed = None if max_speed is None else float(max_speed)
+        self.jump_tolerance = float(jump_tolerance)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.sock.setblocking(False)
         self.address: tuple[str, int] = self.sock.getsockname()
         self.received = 0
-        self.rejected = 0
+        self.dropped = dict.fromkeys(DROP_KINDS, 0)
+        self._last: tuple[float, float, float] | None = None
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.dropped.values())
 
     def poll(self) -> tuple[float, float, float] | None:
         out = None
         while True:
             try:
-                data = self.sock.recv(512)
+                data, sender = self.sock.recvfrom(512)
             except (BlockingIOError, InterruptedError):
                 return out
-            r = _parse_row(data.decode("ascii", "replace").strip().split(","))
+            kind, r = self._check(data, sender[0])
             if r is None:
-                self.rejected += 1
+                self.dropped[kind] += 1
             else:
                 self.received += 1
-                out = r
+                out = self._last = r
+
+    def _check(self, data: bytes, sender: str) -> tuple[str, tuple[float, float, float] | None]:
+        import hashlib
+        import hmac
+        import ipaddress
+
+        if self.allow is not None and not any(ipaddress.ip_address(sender) in n for n in self.allow):
+            return "sender", None
+        text = data.decode("ascii", "replace").strip()
+        if self.key is not None:
+            body, _, mac = text.rpartition(",")
+            want = hmac.new(self.key, body.encode("ascii", "replace"), hashlib.sha256).hexdigest()
+            if not hmac.compare_digest(mac.lower(), want):
+                return "auth", None
+            text = body
+        r = _parse_row(text.split(","))
+        if r is None:
+            return "malformed", None
+        if self._last is not None:
+            t0, x0, y0 = self._last
+            if r[0] <= t0:
+                return "back_in_time", None
+            if self.max_speed is not None and math.hypot(r[1] - x0, r[2] - y0) > (
+                    self.max_speed * (r[0] - t0) + self.jump_tolerance):
+                return "jump", None
+        return "", r
 
     def close(self) -> None:
         self.sock.close()
