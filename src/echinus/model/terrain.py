@@ -254,6 +254,10 @@ class Terrain:
                 t = cls.slope(table["slope_deg"])
             else:
                 t = cls()
+            for key in ("plane", "box", "heightfield"):
+                if not isinstance(table.get(key, []), list):
+                    raise v.ConfigError(f"terrain.{key} = {v.show(table[key])[:40]} must be an array of tables "
+                                        f"([[terrain.{key}]])")
             for i, p in enumerate(table.get("plane", [])):
                 v.known_keys(p, {"normal", "offset"}, f"terrain.plane[{i}]", source)
                 t = Terrain([*t.primitives, *cls.plane(p.get("normal", (0, 0, 1)), p.get("offset", 0.0)).primitives])

@@ -236,6 +236,8 @@ def write_csv(path: str | os.PathLike[str], columns: dict[str, Any], units: dict
 
 def read_csv(path: str | os.PathLike[str]) -> tuple[list[str], Any]:
     """Read a CSV written by ``write_csv``: (column names without units, (T, k) array)."""
+    import warnings
+
     import numpy as np
 
     from echinus.util.validation import ConfigError
@@ -247,7 +249,9 @@ def read_csv(path: str | os.PathLike[str]) -> tuple[list[str], Any]:
         if not header:
             raise ConfigError(f"{p}: empty file (no header)")
         names = [h.split(" [")[0] for h in header.split(",")]
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+        with warnings.catch_warnings():  # a header-only file is 0 rows, not a warning
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
     except (UnicodeDecodeError, ValueError) as e:
         if isinstance(e, ConfigError):
             raise
