@@ -7,6 +7,7 @@ unbounded by time, so the suite stays quick; hypothesis draws them from its own 
 
 from __future__ import annotations
 
+import os
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,9 @@ from echinus.sim.scenario import SIM_KEYS, Scenario
 from echinus.util.files import read_csv
 from echinus.util.validation import ConfigError
 
-SETTINGS = settings(max_examples=int(__import__("os").environ.get("ECHINUS_HYPOTHESIS_EXAMPLES", 60)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# ECHINUS_HYPOTHESIS_EXAMPLES=600 for a deeper search (about a minute); the suite uses 60.
+SETTINGS = settings(max_examples=int(os.environ.get("ECHINUS_HYPOTHESIS_EXAMPLES", 60)), deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
 
 scalars = st.one_of(
     st.none(), st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True, allow_infinity=True),
