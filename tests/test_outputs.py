@@ -23,12 +23,12 @@ def _staging(folder: Path) -> list[str]:
 
 def test_out_an_existing_file_is_refused_before_simulating(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
-    import echinus.eval.passive as passive
+    from echinus.sim.world import World
 
     f = tmp_path / "taken"
     f.write_text("x")
     ran = []
-    monkeypatch.setattr(passive.Scenario, "world", lambda self: ran.append(1))  # must not be reached
+    monkeypatch.setattr(World, "rollout", lambda self, *a: ran.append(1))  # the simulation: must not be reached
     assert main(["simulate", "--out", str(f), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert f"--out {f}: is a file" in err and "Traceback" not in err

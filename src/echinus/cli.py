@@ -21,7 +21,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     # The overrides go through the same checks as the file's values (Scenario.__post_init__).
     over = {"duration": args.duration, "seed": args.seed}
     sc = Scenario.from_toml(args.config, **over) if args.config else Scenario.from_dict({}, None, **over)
-    files.check_out_dir(args.out)  # before simulating: a bad --out fails in a second, not after the run
     for p in run_scenario(sc, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0

@@ -18,8 +18,8 @@ def run_scenario(sc: Scenario, out: Path, progress: bool = True) -> list[Path]:
     trajectory.csv, summary.json and trajectory.png into ``out``. Returns the paths written."""
     from tqdm import tqdm
 
+    w = sc.world()  # a bad start fails before the folder is made
     files.check_out_dir(out)  # before simulating: a bad folder fails now, not after the run
-    w = sc.world()
     n_rec = sc.records
     sub = max(1, int(round(sc.record_every / sc.dt)))
     zero = np.zeros((n_rec, sc.robot.n_legs))
