@@ -9,6 +9,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from echinus.sim.world import SimulationError
+from echinus.util import files
 from echinus.util.meta import __version__
 from echinus.util.validation import ConfigError
 
@@ -17,11 +18,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from echinus.eval.passive import run_scenario
     from echinus.sim.scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
-    if args.duration is not None:
-        sc.duration = args.duration
-    if args.seed is not None:
-        sc.seed = args.seed
+    # The overrides go through the same checks as the file's values (Scenario.__post_init__).
+    over = {"duration": args.duration, "seed": args.seed}
+    sc = Scenario.from_toml(args.config, **over) if args.config else Scenario.from_dict({}, None, **over)
     for p in run_scenario(sc, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
@@ -32,6 +31,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     # The paper's closed loop (Fig. 7, right) on the S path, driving the "prototype" plant.
     cfg = RunConfig(controller="closed", plant="prototype", seed=args.seed)
+    files.check_out_dir(args.out)
     print(f"echinus demo: closed-loop tracking of the S path ({cfg.path.length:.2f} m) by the 12-legged robot on "
           f"the prototype plant, seed {cfg.seed}")
     run, score, extra = execute(cfg, progress=not args.quiet)
@@ -65,6 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from echinus.eval.runs import describe, execute, write_run
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     run, score, extra = execute(cfg, progress=not args.quiet)
     paths = write_run(FsPath(args.out), cfg, run, score, extra, html=not args.no_html)
     print(describe(score))
@@ -77,6 +78,7 @@ def _cmd_gait(args: argparse.Namespace) -> int:
     from echinus.eval.runs import gait_job
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
@@ -86,6 +88,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from echinus.eval.runs import describe, replay_job
 
     cfg = _run_config(args)
+    files.check_out_dir(args.out)
     paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
     print(describe(score))
     for p in paths:
@@ -97,11 +100,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from echinus.eval.experiments import EXPERIMENTS, reproduce
 
     only = None
-    if args.only:
+    if args.only is not None:  # --only "" selects nothing: refused by reproduce(), not read as "all"
         only = []
         for tok in args.only.split(","):
             tok = tok.strip()
-            only.append(EXPERIMENTS[int(tok) - 1] if tok.isdigit() and 1 <= int(tok) <= len(EXPERIMENTS) else tok)
+            if tok:
+                only.append(EXPERIMENTS[int(tok) - 1] if tok.isdigit() and 1 <= int(tok) <= len(EXPERIMENTS)
+                            else tok)
     reproduce(args.out, only=only, trials=args.trials, quick=args.quick, workers=args.jobs, protocol=args.protocol,
               progress=not args.quiet)
     print(f"report: {FsPath(args.out) / 'report.md'}")
@@ -120,8 +125,7 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     if kind == "csv":
         source = sources.CsvSource(arg, realtime=not args.follow, follow=args.follow)
     elif kind == "udp":
-        host, _, port = arg.rpartition(":")
-        source = sources.UdpSource(host or "0.0.0.0", int(port or 5005))
+        source = _udp_source(args, arg)
     elif kind == "aruco":
         if not args.camera:
             raise ConfigError("--position-source aruco:DEVICE needs --camera CALIB.toml (docs/firmware.md)")
@@ -132,6 +136,9 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     res = bridge.run_robot(args.port, path, source, timeout=args.timeout, baud=args.baud)
     print(f"outcome {res.outcome}, progress {res.progress:.2f} of {path.length:.2f} m, {len(res.time)} position "
           f"samples, {res.frames_sent} frames sent")
+    if isinstance(source, sources.UdpSource):
+        print(f"udp: {source.received} fixes accepted; dropped: "
+              + ", ".join(f"{k} {n}" for k, n in source.dropped.items()))
     return 0 if res.outcome == "reached" else 1
 
 
@@ -147,13 +154,45 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _udp_source(args: argparse.Namespace, arg: str) -> Any:
+    """The UDP position source the flags ask for: bound to localhost unless --bind (or udp:HOST:PORT)."""
+    from echinus.hw import sources
+    from echinus.model.robot import RobotSpec
+    from echinus.util import validation as v
+
+    host, _, port_s = arg.rpartition(":")
+    if host and args.bind and host != args.bind:
+        raise ConfigError(f"--position-source udp:{arg} and --bind {args.bind} name different addresses")
+    try:
+        port = v.integer(int(port_s) if port_s else 5005, "--position-source udp: PORT", 0, 65535)
+    except ValueError:
+        raise ConfigError(f"--position-source udp:{arg}: PORT = {port_s!r} is not a number") from None
+    key = None
+    if args.udp_key_file:
+        kp = FsPath(args.udp_key_file)
+        if not kp.is_file():
+            raise ConfigError(f"--udp-key-file {kp}: no such file")
+        key = kp.read_bytes().strip()
+        if not key:
+            raise ConfigError(f"--udp-key-file {kp}: the key is empty")
+    allow = [a.strip() for a in ",".join(args.allow_from or []).split(",") if a.strip()] or None
+    try:
+        return sources.UdpSource(host or args.bind or "127.0.0.1", port, allow_from=allow, key=key,
+                                 max_speed=sources.max_roll_speed(RobotSpec.paper12()))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    except OSError as e:
+        raise ConfigError(f"--position-source udp:{arg}: cannot bind: {e.strerror or e}") from None
+
+
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     from echinus.sim.mujoco_world import export_mjcf
     from echinus.sim.scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
+    over = {"dt": args.dt}
+    sc = Scenario.from_toml(args.config, **over) if args.config else Scenario.from_dict({}, None, **over)
     try:
-        path = export_mjcf(args.out, sc.robot, sc.terrain, sc.contact, sc.dt if args.dt is None else args.dt,
+        path = export_mjcf(args.out, sc.robot, sc.terrain, sc.contact, sc.dt,
                            hfield_files=args.hfield_files)
     except ImportError as e:  # the [mujoco] extra is missing
         print(f"echinus export-mjcf: error: {e}", file=sys.stderr)
@@ -236,6 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--position-source", required=True,
                    help="csv:FILE (t, x, y rows), udp:[HOST:]PORT (datagrams 't,x,y'), aruco:DEVICE")
     p.add_argument("--camera", help="camera calibration TOML for aruco (docs/firmware.md)")
+    p.add_argument("--bind", help="udp: the address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--allow-from", action="append",
+                   help="udp: accept fixes only from these senders (addresses or networks, comma-separated)")
+    p.add_argument("--udp-key-file", help="udp: a shared key; datagrams must carry HMAC-SHA256 (docs/formats.md)")
     p.add_argument("--follow", action="store_true", help="csv: keep reading as the file grows (live tracker)")
     p.add_argument("--timeout", type=float, default=600.0, help="[s] wall clock (default: %(default)s)")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default: %(default)s)")

@@ -128,8 +128,12 @@ def load_toml(path: Any, what: str = "file") -> dict[str, Any]:
         raise ConfigError(f"{p}: no such {what}")
     try:
         return tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not a text (UTF-8) TOML file: {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read: {e.strerror or e}") from None
 
 
 def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_lengths") -> NDArray[np.float64]:
@@ -143,8 +147,39 @@ def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_length
 
 
 def known_keys(table: dict[str, Any], allowed: set[str], section: str, source: str | None) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where(source, section)} = {show(table)[:60]} must be a table")
     extra = sorted(set(table) - allowed)
     if extra:
         raise ConfigError(
             f"{where(source, section)}: unknown key(s) {extra}; allowed: {sorted(allowed)}"
         )
+
+
+def seed(value: Any, key: str = "seed", source: str | None = None) -> int:
+    """A random seed: an integer in [0, 2**63) (numpy's generators take any such; bools are refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= int(value) < 2**63:
+        raise ConfigError(f"{where(source, key)} = {show(value)} must be an integer in [0, 2**63)")
+    return int(value)
+
+
+def integer(value: Any, key: str, lo: int | None = None, hi: int | None = None, source: str | None = None,
+            unit: str = "") -> int:
+    """An integer (a float with an integer value is accepted; bools, NaN and strings are not) in [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ConfigError(f"{where(source, key)} = {show(value)} is not an integer")
+    if isinstance(value, float | np.floating) and not (math.isfinite(value) and float(value).is_integer()):
+        raise ConfigError(f"{where(source, key)} = {show(value)} is not an integer")
+    n = int(value)
+    if (lo is not None and n < lo) or (hi is not None and n > hi):
+        u = f" {unit}" if unit else ""
+        raise ConfigError(f"{where(source, key)} = {show(value)} is outside the allowed range "
+                          f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]{u}")
+    return n
+
+
+def boolean(value: Any, key: str, source: str | None = None) -> bool:
+    """A TOML boolean: ``true`` or ``false`` (a string such as "no" is refused, not read as true)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigError(f"{where(source, key)} = {show(value)} must be true or false (a TOML boolean)")
+    return bool(value)
