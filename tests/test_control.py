@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from functools import cache
 from pathlib import Path as FsPath
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,9 +13,11 @@ import pytest
 import echinus as ec
 from echinus.control.controller import ClosedLoopController
 from echinus.control.gaitfile import GaitFile
-from echinus.control.loop import generate_gait, replay_gait, run_closed_loop
+from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.loop import TrialSpec, generate_gait, replay_gait, run_closed_loop, run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
+from echinus.control.tracker import CircleObstacle
 from echinus.eval.scoring import score_run
 from echinus.sim.plants import draw_prototype, make_plant
 
@@ -66,18 +70,89 @@ def test_gait_file_replayed_on_the_same_nominal_plant_reproduces_the_run(tmp_pat
     np.testing.assert_array_equal(run.leg_lengths, back.leg_lengths)
 
 
-def test_compiled_loop_equals_the_python_controller_exactly() -> None:
-    path = Route.preset("s")
+def _both(plant_kind: str, path: Route, sensors: SensorConfig, timeout: float, seed: int, **kw: Any) -> list[Any]:
     runs = []
     for fast in (True, False):
-        plant = make_plant("prototype", SPEC, seed=3)
-        runs.append(run_closed_loop(plant, ClosedLoopController(SPEC, path), SensorConfig().scaled(2.0), 20.0, 3,
-                                    fast=fast))
+        plant = make_plant(plant_kind, SPEC, seed=seed)
+        runs.append(run_closed_loop(plant, ClosedLoopController(SPEC, path), sensors, timeout, seed, fast=fast, **kw))
     a, b = runs
-    np.testing.assert_array_equal(a.commands, b.commands)
-    np.testing.assert_array_equal(a.position, b.position)
-    np.testing.assert_allclose(a.imu, b.imu, atol=1e-15)
+    for key in ("time", "position", "orientation", "leg_lengths", "commands", "heading", "imu", "camera"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert a.outcome == b.outcome and a.progress == b.progress and a.extra == b.extra
+    return runs
+
+
+def test_compiled_loop_equals_the_python_controller_exactly() -> None:
+    a, _ = _both("prototype", Route.preset("s"), SensorConfig().scaled(2.0), 20.0, 3)
     assert np.linalg.norm(a.position[-1, :2]) > 0.1  # it moved
+
+
+def test_compiled_loop_equals_the_reference_with_pushes() -> None:
+    ev = Events(pushes=(Push(3.0, 0.5, 1.0), Push(6.0, 3.0, -1.0, "force", 1.0)))
+    a, _ = _both("nominal", Route.line(1.5), SensorConfig(), 10.0, 1, events=ev)
+    quiet = run_closed_loop(make_plant("nominal", SPEC, seed=1), ClosedLoopController(SPEC, Route.line(1.5)),
+                            SensorConfig(), 10.0, 1)
+    k = int(round(3.0 / a.tick_period))  # the impulse fires at the start of tick 300
+    np.testing.assert_array_equal(a.position[:k], quiet.position[:k])
+    assert not np.array_equal(a.position[k], quiet.position[k])
+
+
+def test_compiled_loop_equals_the_reference_with_an_obstacle_appearing() -> None:
+    obstacle = CircleObstacle((1.0, 0.05), 0.1)
+    ev = Events(obstacles=(ObstacleAppears(2.0, obstacle),))
+    a, _ = _both("nominal", Route.line(2.0), SensorConfig(), 25.0, 1, events=ev)
+    # it went round: no centre within the obstacle's radius + the robot's reach of its centre after 2 s
+    d = np.hypot(a.position[:, 0] - 1.0, a.position[:, 1] - 0.05)
+    assert d[a.time > 2.0].min() > 0.1 + SPEC.leg_length_min
+
+
+def test_compiled_loop_equals_the_reference_with_camera_dropout_and_latency() -> None:
+    cfg = SensorConfig(camera_rate=25.0, camera_dropout=0.3, camera_latency=0.12)
+    a, _ = _both("nominal", Route.preset("s"), cfg, 15.0, 2)
+    frames = np.flatnonzero(~np.isnan(a.camera[:, 0]))
+    assert 0.5 < len(frames) / (15.0 * 25.0) < 0.9  # ~30 % lost
+
+
+def test_stuck_watchdog_ends_the_run_in_both_loops() -> None:
+    ev = Events(stuck_time=1.0, stuck_progress=0.3)  # 0.3 m in 1 s is more than the robot rolls
+    a, _ = _both("nominal", Route.line(1.0), SensorConfig(), 20.0, 1, events=ev)
+    assert a.outcome == "stuck" and 1.0 < a.extra["stuck_at"] < 1.5
+
+
+def test_fell_is_the_centre_inside_the_terrain_in_both_loops() -> None:
+    # 30 kN straight down from t = 0.5 s drives the centre through the soft floor within a few ticks
+    ev = Events(pushes=(Push(0.5, 3e4, 0.0, "force", 1.0, elevation=-math.pi / 2),))
+    a, _ = _both("nominal", Route.line(1.0), SensorConfig(), 3.0, 1, events=ev)
+    assert a.outcome == "fell" and a.position[-1, 2] < 0.0 and np.all(a.position[:-1, 2] >= 0.0)
+    assert 0.5 < a.time[-1] < 0.6
+
+
+def test_disturbance_callback_is_called_at_the_same_ticks_in_both_loops() -> None:
+    seen: list[list[float]] = [[], []]
+
+    def make(i: int) -> Any:
+        def cb(_plant: Any, t: float) -> str | None:
+            seen[i].append(t)
+            return "stopped" if t >= 2.0 else None
+        return cb
+    runs = []
+    for i, fast in enumerate((True, False)):
+        runs.append(run_closed_loop(make_plant("nominal", SPEC), ClosedLoopController(SPEC, Route.line(1.0)),
+                                    SensorConfig(), 5.0, 0, fast=fast, disturbance=make(i)))
+    assert seen[0] == seen[1] and runs[0].outcome == runs[1].outcome == "stopped"
+    np.testing.assert_array_equal(runs[0].position, runs[1].position)
+
+
+def test_batch_equals_single_runs() -> None:
+    path = Route.preset("s")
+    specs = [TrialSpec(make_plant("prototype", SPEC, seed=s), ClosedLoopController(SPEC, path),
+                       SensorConfig().scaled(2.0), 8.0, s) for s in range(3)]
+    batch = run_closed_loop_batch(specs, threads=2)
+    for s, b in enumerate(batch):
+        one = run_closed_loop(make_plant("prototype", SPEC, seed=s), ClosedLoopController(SPEC, path),
+                              SensorConfig().scaled(2.0), 8.0, s)
+        np.testing.assert_array_equal(b.position, one.position)
+        np.testing.assert_array_equal(b.commands, one.commands)
 
 
 def test_controller_sees_only_sensors_at_their_rates() -> None:

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "echinus/driver.hpp"
+#include "echinus/loop.hpp"
 #include "echinus/world.hpp"
 
 namespace nb = nanobind;
@@ -17,6 +17,8 @@ using namespace echinus;
 
 using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 using NpArr = nb::ndarray<nb::numpy, double>;
+
+void bind_loop(nb::module_& m);  // bind_loop.cpp
 
 namespace {
 
@@ -87,6 +89,7 @@ struct Recorder {
 NB_MODULE(_core, m) {
     m.doc() = "echinus compiled core (C++17): rigid body Eq. 1-5, soft-sphere contact Eq. 6-16";
     nb::exception<SimulationError>(m, "SimulationError", PyExc_RuntimeError);
+    bind_loop(m);
 
     nb::class_<Robot>(m, "Robot")
         .def("__init__",
@@ -245,10 +248,17 @@ NB_MODULE(_core, m) {
                  if (ticks < 0 || steps_per_tick < 1) throw nb::value_error("run_gait: ticks >= 0, steps_per_tick >= 1");
                  const size_t T = static_cast<size_t>(ticks);
                  std::vector<double> t(T), pos(3 * T), quat(4 * T), legs(nl * T), cmd(nl * T), scratch(nl);
-                 TickRecord rec{t.data(), pos.data(), quat.data(), legs.data(), cmd.data()};
+                 loop::Records rec;
+                 rec.time = t.data(); rec.position = pos.data(); rec.orientation = quat.data();
+                 rec.leg_lengths = legs.data(); rec.commands = cmd.data();
                  {
                      nb::gil_scoped_release release;
-                     run_gait(w, st, p, dirs.data(), heading, steps_per_tick, ticks, err, scratch.data(), rec);
+                     loop::WorldPlant plant(w);
+                     loop::GaitDrive drive(p, dirs.data(), static_cast<int>(nl));
+                     drive.state() = st;
+                     loop::gait_ticks(plant, drive, static_cast<int>(nl), heading, steps_per_tick * w.dt(),
+                                      steps_per_tick, ticks, err, scratch.data(), rec);
+                     st = drive.state();
                  }
                  nb::dict d;
                  d["time"] = make_array(std::move(t), {T});
@@ -343,13 +353,18 @@ NB_MODULE(_core, m) {
                      nb::gil_scoped_release release;
                      b.threads(threads).run(static_cast<int>(B), [&](int i) {
                          std::vector<double> scratch(nl);
+                         loop::WorldPlant plant(b.worlds[i]);
+                         loop::GaitDrive drive(p, dirs.data(), static_cast<int>(nl));
+                         drive.state() = *states[i];
                          for (size_t r = 0; r < R; ++r) {
-                             run_gait(b.worlds[i], *states[i], p, dirs.data(), headings.data()[i], steps_per_tick,
-                                      record_every, nullptr, scratch.data(), TickRecord{});
+                             loop::gait_ticks(plant, drive, static_cast<int>(nl), headings.data()[i],
+                                              steps_per_tick * b.worlds[i].dt(), steps_per_tick, record_every,
+                                              nullptr, scratch.data(), loop::Records{});
                              const Vec3 q = b.worlds[i].state().position;
                              double* o = out.data() + (static_cast<size_t>(i) * R + r) * 3;
                              o[0] = q.x; o[1] = q.y; o[2] = q.z;
                          }
+                         *states[i] = drive.state();
                      });
                  }
                  return make_array(std::move(out), {B, R, 3});

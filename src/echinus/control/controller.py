@@ -1,15 +1,7 @@
-"""The two loops of Fig. 7: closed-loop control, open-loop gait generation and open-loop deployment.
-
-Timing (docs/control.md): the controller acts at every IMU sample (the control tick, default 100 Hz:
-the prototype's Arduino runs the law at every IMU update); the tracker replans the heading at every
-camera frame that arrives (default 30 Hz, with latency and dropouts). The controller sees only the
-sensor readings.
-
-Two equivalent implementations of the loop, tested against each other:
-- ``fast=True``: between camera frames the gait law runs in C++ (``World.run_gait``), with the IMU's
-  errors drawn in Python beforehand from the same random stream;
-- ``fast=False``: a Python ``ClosedLoopController`` is called at every IMU sample (any plant, e.g.
-  MuJoCo, and the place to plug in a controller of your own).
+"""The controller of Fig. 7 on sensor readings only: the tracker (Fig. 6), a heading deadband, a camera
+progress watchdog and the gait law. This Python class is the readable reference; the compiled loop
+(cpp/include/echinus/loop.hpp) does the same operations in the same order and is tested bit-equal
+against it (``run_closed_loop(..., fast=False)``).
 """
 
 from __future__ import annotations
@@ -110,7 +102,8 @@ class ClosedLoopController:
             a = 1.0 - math.exp(-(reading.time - self._smooth[0]) / self.stall_smoothing)
             self._smooth = (reading.time, self._smooth[1] + a * (raw - self._smooth[1]))
         p = self._smooth[1]
-        if self._anchor is None or np.linalg.norm(p - self._anchor[1]) > self.stall_distance:
+        dp = p - self._anchor[1] if self._anchor is not None else p
+        if self._anchor is None or math.sqrt(dp[0] * dp[0] + dp[1] * dp[1]) > self.stall_distance:
             self._anchor = (reading.time, p)
         elif reading.time - self._anchor[0] >= self.gait.stall_time and self.gait.law == "omni":
             self.kick_request = True

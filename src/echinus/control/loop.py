@@ -5,11 +5,12 @@ the prototype's Arduino runs the law at every IMU update); the tracker replans t
 camera frame that arrives (default 30 Hz, with latency and dropouts). The controller sees only the
 sensor readings.
 
-Two equivalent implementations of the loop, tested against each other:
-- ``fast=True``: between camera frames the gait law runs in C++ (``World.run_gait``), with the IMU's
-  errors drawn in Python beforehand from the same random stream;
-- ``fast=False``: a Python ``ClosedLoopController`` is called at every IMU sample (any plant, e.g.
-  MuJoCo, and the place to plug in a controller of your own).
+One loop, two implementations tested bit-equal against each other:
+- ``fast=True``: the compiled loop (cpp/include/echinus/loop.hpp, driven by echinus.control.engine):
+  sensors, tracker, watchdogs, events, gait law and plant steps all in C++; one run or a batch on threads
+  (``run_closed_loop_batch``); MuJoCo and the SIL firmware plug in through its Plant / Drive interfaces;
+- ``fast=False``: the Python reference (echinus.control.reference): ``ClosedLoopController`` called at
+  every IMU sample (the place to plug in a controller of your own).
 """
 
 from __future__ import annotations
@@ -21,13 +22,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus import _core
-from echinus.control.controller import ClosedLoopController, core_gait_params
-from echinus.control.gait import GaitParams
+from echinus.control.controller import ClosedLoopController
+from echinus.control.engine import LoopRun, run_many, tick_steps
+from echinus.control.events import Events
 from echinus.control.gaitfile import GaitFile
-from echinus.control.sensors import Camera, Imu, SensorConfig
+from echinus.control.reference import centre_clearance, run_reference
+from echinus.control.sensors import SensorConfig
 from echinus.util import validation as v
-from echinus.util.quat import quat_mul
 
 
 @dataclass
@@ -49,19 +50,45 @@ class Run:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _ticks_until_camera(camera: Camera, tick: float, k0: int) -> int:
-    """Ticks from tick k0 until (excluding) the next tick at whose start the camera has something to
-    do: a capture is due or a captured frame is delivered (after its latency)."""
-    nxt = camera._clock.k / camera.rate  # next capture time
-    if camera._queue:
-        nxt = min(nxt, camera._queue[0].received)
-    k = max(k0, int(math.ceil(nxt / tick - 1e-9)))
-    return max(1, k - k0)
+@dataclass
+class TrialSpec:
+    """One closed-loop run for ``run_closed_loop_batch``: the arguments of ``run_closed_loop``."""
+
+    plant: Any
+    controller: ClosedLoopController
+    sensors: SensorConfig
+    timeout: float
+    seed: int = 0
+    initial: dict[str, Any] | None = None
+    events: Events | None = None
 
 
-def _imu_errors(imu: Imu, times: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The IMU's (left, right) error quaternions per sample, as ``Imu.read`` would apply them."""
-    return imu.errors(times)
+def _start(plant: Any, controller: ClosedLoopController, initial: dict[str, Any] | None) -> dict[str, Any]:
+    """Reset plant and controller; the initial state defaults to resting on whatever terrain is under
+    the path's start."""
+    init = dict(initial or {})
+    terrain = getattr(plant, "terrain", None)
+    if "position" not in init:
+        x0, y0 = (float(c) for c in controller.path.start)
+        z0 = terrain.ground_height(x0, y0) if terrain is not None else 0.0
+        init["position"] = (x0, y0, z0 + controller.spec.rest_height())
+    plant.reset(**init)
+    controller.reset()
+    return init
+
+
+def _make_run(rec: dict[str, Any], k: int, outcome: str, init: dict[str, Any], tick: float,
+              controller: ClosedLoopController, extra: dict[str, Any]) -> Run:
+    r = {key: a[:k] for key, a in rec.items()}
+    return Run(r["time"], r["position"], r["orientation"], r["leg_lengths"], r["commands"], r["heading"], r["imu"],
+               r["camera"], outcome=outcome, initial=init, tick_period=tick,
+               progress=float(controller.tracker.progress), extra=extra)
+
+
+def _engine_extra(lr: LoopRun) -> dict[str, Any]:
+    if lr.error is not None:
+        return {"error": lr.error}
+    return {"stuck_at": float(lr.loop.stuck_at)} if lr.outcome == "stuck" else {}
 
 
 def run_closed_loop(
@@ -74,136 +101,58 @@ def run_closed_loop(
     initial: dict[str, Any] | None = None,
     disturbance: Any = None,
     progress: Any = None,
+    events: Events | None = None,
+    drive: Any = None,
 ) -> Run:
-    """Drive ``plant`` along the controller's path until it is reached or ``timeout`` [s] passes.
+    """Drive ``plant`` along the controller's path until an outcome (docs/control.md): ``reached``,
+    ``stuck`` (events.stuck_time), ``fell`` (the centre inside the terrain) or ``timeout`` [s].
 
-    ``initial`` = kwargs of plant.reset (default: resting at the path's start). ``disturbance(plant, t)``
-    is called at every camera event (pushes, forces, obstacles appearing); if it returns a string the
-    run ends with that outcome (e.g. ``"stuck"``). ``progress`` is a tqdm-like bar.
+    ``fast=True``: the compiled loop (loop.hpp); ``fast=False``: the Python reference (the controller
+    called at every IMU tick), bit-equal to it. ``initial`` = kwargs of plant.reset (default: resting at
+    the path's start). ``events``: pushes, obstacles appearing, the stuck watchdog (echinus.control.events).
+    ``disturbance(plant, t)``, if given, is called at the start of every tick with camera work; a string
+    it returns ends the run with that outcome. ``drive``: a law in place of the gait law (the SIL
+    firmware, echinus.hw.sil). ``progress`` is a tqdm-like bar (updated at the end).
     """
-    spec = controller.spec
-    imu, camera = sensors.build(seed)
-    tick = 1.0 / sensors.imu_rate
-    steps = int(round(tick / plant.dt))
-    if steps < 1 or abs(steps * plant.dt - tick) > 1e-9:
-        raise v.ConfigError(f"imu_rate = {sensors.imu_rate:g} Hz: its period must be a whole number of steps of "
-                            f"dt = {plant.dt:g} s")
-    init = dict(initial or {})
-    terrain = getattr(plant, "terrain", None)
-    if "position" not in init:  # resting on whatever terrain is under the path's start
-        x0, y0 = (float(c) for c in controller.path.start)
-        z0 = terrain.ground_height(x0, y0) if terrain is not None else 0.0
-        init["position"] = (x0, y0, z0 + spec.rest_height())
-    plant.reset(**init)
-    controller.reset()
-    init_q = plant.state.orientation.copy()
-    n_max = int(math.ceil(timeout / tick))
-    n = spec.n_legs
-    rec = {"time": np.empty(n_max), "position": np.empty((n_max, 3)), "orientation": np.empty((n_max, 4)),
-           "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)), "heading": np.empty(n_max),
-           "imu": np.empty((n_max, 4)), "camera": np.full((n_max, 2), np.nan)}
-    imu_err = np.empty((n_max, 8)) if fast else None  # the readings are formed once at the end
-    params = core_gait_params(controller.gait, spec)
-    gstate = _core.GaitState()
-    outcome = "timeout"
-    k = 0
-    # Fallen = the centre went into the terrain (through a board, under the floor). The centre may
-    # come close to a board it straddles, so nearness alone is not a fall.
-    clear_fell = 0.0
-    next_event = 0  # the next tick with camera work: the fast path steps from one to the next
-    while k < n_max:
-        t = k * tick
-        st = plant.state
-        frame = camera.read(t, st.position)
-        if frame is not None:
-            rec["camera"][k] = frame.value
-            controller.on_camera(frame)
-            if controller.kick_request:
-                _kick(gstate if fast else controller.law.state, controller.gait)
-                controller.kick_request = False
-        if k >= next_event:
-            next_event = k + _ticks_until_camera(camera, tick, k)
-            if disturbance is not None:  # at camera events only, in both implementations
-                stop = disturbance(plant, t)
-                if isinstance(stop, str):
-                    outcome = stop
-                    break
-                st = plant.state
-        if controller.done:
-            outcome = "reached"
-            break
-        k0 = k
-        if fast:
-            m = min(next_event - k, n_max - k)
-            times = (k + np.arange(m, dtype=np.float64)) * tick
-            err = _imu_errors(imu, times)
-            out = plant.run_gait(gstate, params, controller.heading, steps, m, err)
-            sl = slice(k, k + m)
-            for key in ("time", "position", "orientation", "leg_lengths", "commands"):
-                rec[key][sl] = out[key]
-            rec["heading"][sl] = controller.heading
-            assert imu_err is not None
-            imu_err[sl] = err
-            k += m
-        else:
-            reading = imu.read(t, st.orientation)
-            if reading is None:  # pragma: no cover - the clock always has a sample at a tick
-                raise RuntimeError("IMU produced no sample at a control tick")
-            u = controller.on_imu(reading, steps * plant.dt)  # the same tick length the compiled loop uses
-            plant.step(u, steps)
-            s2 = plant.state
-            rec["time"][k], rec["position"][k], rec["orientation"][k] = s2.time, s2.position, s2.orientation
-            rec["leg_lengths"][k], rec["commands"][k] = s2.leg_lengths, u
-            rec["heading"][k], rec["imu"][k] = controller.heading, reading.value
-            k += 1
-        if progress is not None:
-            progress.update(float(rec["time"][k - 1]) - progress.n if hasattr(progress, "n") else 0)
-        fell = _first_fall(terrain, rec["position"][k0:k], clear_fell)
-        if fell is not None:
-            k = k0 + fell + 1
-            outcome = "fell"
-            break
-    if imu_err is not None and k:
-        # The attitude each tick's law saw: the error quaternions around the attitude at the tick's start.
-        q_start = np.vstack([init_q[None], rec["orientation"][: k - 1]])
-        rec["imu"][:k] = _apply_errors(imu_err[:k], q_start)
-    r = {key: a[:k] for key, a in rec.items()}
-    return Run(r["time"], r["position"], r["orientation"], r["leg_lengths"], r["commands"], r["heading"], r["imu"],
-               r["camera"], outcome=outcome, initial=init, tick_period=tick,
-               progress=float(controller.tracker.progress))
+    init = _start(plant, controller, initial)
+    if not fast:
+        if drive is not None:
+            raise v.ConfigError("fast = False (the Python reference controller) cannot run a drive such as the "
+                                "SIL firmware; use fast = True")
+        tick, steps = tick_steps(sensors, plant.dt)
+        n_max = int(math.ceil(timeout / tick))
+        n = controller.spec.n_legs
+        rec = {"time": np.empty(n_max), "position": np.empty((n_max, 3)), "orientation": np.empty((n_max, 4)),
+               "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)), "heading": np.empty(n_max),
+               "imu": np.empty((n_max, 4)), "camera": np.full((n_max, 2), np.nan)}
+        k, outcome, stuck = run_reference(plant, controller, sensors, tick, steps, n_max, seed, events, disturbance,
+                                          rec)
+        run = _make_run(rec, k, outcome, init, tick, controller, {"stuck_at": stuck} if stuck is not None else {})
+    else:
+        lr = LoopRun(plant, controller, sensors, timeout, seed, events, drive, disturbance)
+        lr.run()
+        rec = lr.finish()
+        run = _make_run(rec, len(rec["time"]), lr.outcome or "timeout", init, lr.tick, controller, _engine_extra(lr))
+    if progress is not None and len(run.time):
+        progress.update(float(run.time[-1]) - getattr(progress, "n", 0.0))
+    return run
 
 
-def _first_fall(terrain: Any, positions: NDArray[np.float64], clearance: float) -> int | None:
-    """Index of the first centre closer than ``clearance`` to the terrain, i.e. inside it for 0 (flat
-    ground at z = 0 when the plant has none), or None."""
-    if len(positions) == 0:
-        return None
-    d = terrain.signed_distance(positions)[0] if terrain is not None else positions[:, 2]
-    low = np.flatnonzero(d < clearance)
-    return int(low[0]) if low.size else None
-
-
-def _kick(state: Any, gait: GaitParams) -> None:
-    """Start a heading kick in the law's state (C++ GaitState or the NumPy GaitState), as the law's
-    watchdog would: the sign alternates, the kick lasts gait.kick_duration."""
-    if isinstance(state, _core.GaitState):
-        if state.kick_time <= 0.0:
-            state.sign = -state.sign
-            state.kick_time = gait.kick_duration
-            state.still_time = 0.0
-            state.progress = 0.0
-        return
-    idle = state.kick_time <= 0.0
-    state.sign = np.where(idle, -state.sign, state.sign)
-    state.kick_time = np.where(idle, gait.kick_duration, state.kick_time)
-    state.still_time = np.where(idle, 0.0, state.still_time)
-    state.progress = np.where(idle, 0.0, state.progress)
-
-
-def _apply_errors(err: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The readings the IMU gave: left * q * right, normalised (for the record)."""
-    m = quat_mul(quat_mul(err[:, :4], q), err[:, 4:])
-    return m / np.linalg.norm(m, axis=1, keepdims=True)
+def run_closed_loop_batch(trials: list[TrialSpec], threads: int = 0) -> list[Run]:
+    """Many closed-loop runs at once on the compiled loop, on ``threads`` threads (0 = all cores); the
+    same records as ``run_closed_loop`` for each. A trial whose simulation diverged gets outcome
+    "diverged" (its records up to there, the error in ``run.extra["error"]``)."""
+    lrs, inits = [], []
+    for t in trials:
+        inits.append(_start(t.plant, t.controller, t.initial))
+        lrs.append(LoopRun(t.plant, t.controller, t.sensors, t.timeout, t.seed, t.events))
+    run_many(lrs, threads)
+    out = []
+    for t, lr, init in zip(trials, lrs, inits, strict=True):
+        rec = lr.finish()
+        out.append(_make_run(rec, len(rec["time"]), lr.outcome or "timeout", init, lr.tick, t.controller,
+                             _engine_extra(lr)))
+    return out
 
 
 def generate_gait(
@@ -243,7 +192,8 @@ def replay_gait(plant: Any, gait: GaitFile, initial: dict[str, Any] | None = Non
                "orientation": np.array([s.orientation for s in rows]),
                "leg_lengths": np.array([s.leg_lengths for s in rows])}
     k = gait.ticks
-    fell = _first_fall(getattr(plant, "terrain", None), np.asarray(out["position"]), 0.0)
+    terrain = getattr(plant, "terrain", None)
+    fell = any(centre_clearance(terrain, p) < 0.0 for p in np.asarray(out["position"]))
     return Run(time=np.asarray(out["time"]), position=np.asarray(out["position"]),
                orientation=np.asarray(out["orientation"]), leg_lengths=np.asarray(out["leg_lengths"]),
                commands=gait.commands.copy(), heading=np.full(k, np.nan), imu=np.full((k, 4), np.nan),

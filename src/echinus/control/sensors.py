@@ -10,7 +10,9 @@ the same seed and the same call sequence give the same readings.
   body-frame rotation vector and q_z a rotation about world z (the slow yaw drift [rad/s]).
 - ``Camera``: captures at ``rate`` [Hz]; x, y plus N(0, noise^2) [m] per axis; a capture is lost with
   probability ``dropout``; a kept capture is delivered ``latency`` [s] after its capture time.
-  Reading.time is the capture time, Reading.received the delivery time.
+  Reading.time is the capture time, Reading.received the delivery time. Dropout and noise come from
+  two sub-streams of their own (one uniform and two normals per capture, drawn or not), so that the
+  compiled loop can draw them for a whole run at once (``Camera.draws``) and get the same numbers.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.util import validation as v
-from echinus.util.quat import quat_exp, quat_exp_rows, quat_mul
+from echinus.util.quat import quat_exp_rows, quat_mul
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,7 @@ class Imu:
             return None
         q = np.asarray(true_orientation, dtype=np.float64)
         m = quat_mul(quat_mul(e[0], q), e[1])
-        m /= np.linalg.norm(m)
+        m = m / math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2] + m[3] * m[3])  # loop.hpp's norm, term for term
         return Reading(self._last, m, self._last)
 
     def errors(self, times: Any) -> NDArray[np.float64]:
@@ -108,13 +110,16 @@ class Imu:
             return None
         self._last = tk
         n = self.rng.normal(0.0, self.noise, 3) if self.noise > 0 else np.zeros(3)
-        return quat_exp([0.0, 0.0, self.yaw_drift * tk]), quat_exp(n)
+        # the row-wise exp of ``errors`` (NumPy's sin/cos), so that one sample equals the batched one bit for bit
+        rows = quat_exp_rows(np.array([[0.0, 0.0, self.yaw_drift * tk], n]))
+        return rows[0], rows[1]
 
 
 @dataclass
 class Camera:
     """Overhead camera for the centre's x, y. rate [Hz] > 0, noise [m] >= 0 (std per axis),
-    latency [s] >= 0, dropout in [0, 1): probability that a capture is lost; rng: the caller's Generator."""
+    latency [s] >= 0, dropout in [0, 1): probability that a capture is lost; rng: the caller's Generator
+    (split into a dropout and a noise sub-stream)."""
 
     rng: np.random.Generator
     rate: float = 30.0
@@ -133,6 +138,19 @@ class Camera:
         self.latency = v.nonneg(self.latency, "camera.latency", unit="s")
         self.dropout = v.in_range(self.dropout, "camera.dropout", 0.0, 1.0, hi_open=True)
         self._queue = deque()
+        self._drop_rng, self._noise_rng = self.rng.spawn(2)
+
+    def draws(self, n: int) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
+        """The random part of the next n captures at once: lost (n,) 0/1 and noise (n, 2) [m]; the same
+        numbers as n captures by ``read`` (for the compiled loop)."""
+        u = self._drop_rng.random(n)
+        noise = self._noise_rng.normal(0.0, self.noise, (n, 2)) if self.noise > 0 else np.zeros((n, 2))
+        return (u < self.dropout).astype(np.uint8), noise
+
+    def work_due(self, t: float) -> bool:
+        """Whether the camera has something to do at time t [s]: a capture or a delivery."""
+        return (math.floor(t * self._clock.rate + 1e-9) >= self._clock.k
+                or bool(self._queue and self._queue[0].received <= t + 1e-12))
 
     def read(self, t: float, true_position: Any) -> Reading | None:
         """Capture (if one is due at t) the true position (x, y[, z]) [m]; return the newest capture
@@ -144,8 +162,8 @@ class Camera:
         tk = self._clock.due(t)
         if tk is not None:
             p = np.asarray(true_position, dtype=np.float64)[:2]
-            lost = self.dropout > 0 and self.rng.random() < self.dropout
-            n = self.rng.normal(0.0, self.noise, 2) if self.noise > 0 else np.zeros(2)
+            lost = float(self._drop_rng.random()) < self.dropout
+            n = self._noise_rng.normal(0.0, self.noise, 2) if self.noise > 0 else np.zeros(2)
             if not lost:
                 self._queue.append(Reading(tk, p + n, tk + self.latency))
         out = None

@@ -34,13 +34,14 @@ def circle_segment_intersection(p1: Any, p2: Any, r: float) -> NDArray[np.float6
     (|p1| <= r) and p2 outside (|p2| >= r): the point p1 + t (p2 - p1), t in [0, 1], with |.| = r.
 
     Closed form (Nav2 RPP): t = (-b + sqrt(b^2 - a c)) / a with a = |d|^2, b = p1.d, c = |p1|^2 - r^2."""
+    # Scalar sums, in the order of loop.hpp (bit-equal to the compiled tracker).
     a1 = np.asarray(p1, dtype=np.float64)
     d = np.asarray(p2, dtype=np.float64) - a1
-    a = float(d @ d)
+    a = float(d[0] * d[0] + d[1] * d[1])
     if a == 0.0:
         return a1.copy()
-    b = float(a1 @ d)
-    c = float(a1 @ a1) - r * r
+    b = float(a1[0] * d[0] + a1[1] * d[1])
+    c = float(a1[0] * a1[0] + a1[1] * a1[1]) - r * r
     t = (-b + math.sqrt(max(b * b - a * c, 0.0))) / a
     return a1 + min(max(t, 0.0), 1.0) * d
 
@@ -184,7 +185,7 @@ class Tracker:
         block = 32
         while k < len(s_v):
             rel = path.points[k : k + block] - p
-            out = np.flatnonzero(np.einsum("ij,ij->i", rel, rel) >= L * L)
+            out = np.flatnonzero(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1] >= L * L)
             if out.size:
                 j = k + int(out[0])
                 before = prev if j == k0 else path.points[j - 1] - p
@@ -199,7 +200,8 @@ class Tracker:
         path, L = self.path, self.lookahead
         s_c, foot, d = path.closest(p, self.progress, self.progress + float(self.window or 0.0))
         self.progress = max(self.progress, s_c)
-        end_dist = float(np.linalg.norm(path.end - p))
+        e = path.end - p
+        end_dist = math.sqrt(e[0] * e[0] + e[1] * e[1])
         if self.progress >= path.length - L and end_dist <= self.goal_tolerance:
             return Command(self._heading_to(path.end - p, path.tangent_at(path.length)), path.end, self.progress, d,
                            "done", True)
@@ -217,7 +219,7 @@ class Tracker:
 
     @staticmethod
     def _heading_to(delta: NDArray[np.float64], fallback: NDArray[np.float64]) -> float:
-        if float(np.hypot(*delta)) < 1e-12:
+        if math.sqrt(delta[0] * delta[0] + delta[1] * delta[1]) < 1e-12:
             delta = fallback
         return float(math.atan2(delta[1], delta[0]))
 
@@ -227,7 +229,7 @@ class Tracker:
         for o in self.obstacles:
             c, r = o.bounding()
             w = c - p
-            dist = float(np.hypot(*w))
+            dist = math.sqrt(w[0] * w[0] + w[1] * w[1])
             if dist <= r + 0.5 * float(self.clearance or 0.0):
                 return math.atan2(-w[1], -w[0]) if dist > 1e-12 else heading
         return None

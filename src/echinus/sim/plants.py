@@ -147,32 +147,10 @@ def make_plant(
     raise v.ConfigError(f"plant = {kind!r} is unknown; allowed: nominal, prototype, mujoco")
 
 
-def stepwise_run_gait(plant: Any, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
-                      attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
-    """``run_gait`` for a plant without a compiled loop: the same C++ law (``_core.gait_step``) called
-    from Python at every tick, so every plant runs the identical controller."""
-    from echinus import _core
-
-    n = plant.robot.n_legs
-    dirs = np.ascontiguousarray(plant.robot.leg_directions)
-    out = {"time": np.empty(ticks), "position": np.empty((ticks, 3)), "orientation": np.empty((ticks, 4)),
-           "leg_lengths": np.empty((ticks, n)), "commands": np.empty((ticks, n))}
-    tick_dt = steps_per_tick * plant.dt
-    for k in range(ticks):
-        q = plant.state.orientation
-        if attitude_error is not None:
-            q = quat_mul(quat_mul(attitude_error[k, :4], q), attitude_error[k, 4:])
-            q = q / np.linalg.norm(q)
-        u = np.asarray(_core.gait_step(state, params, dirs, np.ascontiguousarray(q), float(heading), tick_dt))
-        plant.step(u, steps_per_tick)
-        s = plant.state
-        out["time"][k], out["position"][k], out["orientation"][k] = s.time, s.position, s.orientation
-        out["leg_lengths"][k], out["commands"][k] = s.leg_lengths, u
-    return out
-
-
 def make_mujoco_plant(robot: RobotSpec, terrain: Terrain | None, contact: ContactParams, dt: float, seed: int) -> Any:
-    """MuJoCo as a plant (``echinus.sim.mujoco_world.MujocoWorld`` + the stepwise gait loop)."""
+    """MuJoCo as a plant (``echinus.sim.mujoco_world.MujocoWorld``); its ``run_gait`` is the compiled
+    gait ticks of loop.hpp with MuJoCo behind the C++ Plant interface (``_core.run_gait_plant``)."""
+    from echinus import _core
     from echinus.sim.mujoco_world import MujocoWorld
 
     class MujocoPlant(MujocoWorld):
@@ -181,9 +159,33 @@ def make_mujoco_plant(robot: RobotSpec, terrain: Terrain | None, contact: Contac
 
         def run_gait(self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
                      attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
-            return stepwise_run_gait(self, state, params, heading, steps_per_tick, ticks, attitude_error)
+            err = None if attitude_error is None else np.ascontiguousarray(attitude_error, dtype=np.float64)
+            out: dict[str, NDArray[np.float64]] = _core.run_gait_plant(
+                _Adapter(self), state, params, np.ascontiguousarray(self.robot.leg_directions), float(heading),
+                steps_per_tick * self.dt, int(steps_per_tick), int(ticks), err)
+            return out
 
     return MujocoPlant(robot, terrain, contact, dt, seed)
+
+
+class _Adapter:
+    """A Python plant as loop.hpp's Plant interface sees it (view = [t, x, y, z, q, legs])."""
+
+    def __init__(self, plant: Any) -> None:
+        self.plant = plant
+
+    def step(self, u: NDArray[np.float64], n: int) -> None:
+        self.plant.step(u, n)
+
+    def view(self) -> NDArray[np.float64]:
+        s = self.plant.state
+        return np.ascontiguousarray(np.concatenate([[s.time], s.position, s.orientation, s.leg_lengths]))
+
+    def apply_impulse(self, j: NDArray[np.float64], h: NDArray[np.float64]) -> None:
+        self.plant.apply_impulse(j, h)
+
+    def set_external_wrench(self, f: NDArray[np.float64], t: NDArray[np.float64]) -> None:
+        self.plant.set_external_wrench(f, t)
 
 
 __all__ = ["Plant", "PrototypeDraw", "SimPlant", "draw_prototype", "make_plant"]

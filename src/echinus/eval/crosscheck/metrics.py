@@ -35,7 +35,7 @@ from echinus.control.gait import GaitParams
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
-from echinus.sim.plants import make_plant, stepwise_run_gait
+from echinus.sim.plants import make_plant
 from echinus.sim.world import DEFAULT_DT
 from echinus.util.quat import quat_to_matrix
 
@@ -107,8 +107,7 @@ def gait_trace(plant: Any, heading: float, duration: float, start: dict[str, Any
         rec["leg_lengths"][k] = s.leg_lengths
 
     put(0, plant.state)
-    run = plant.run_gait if hasattr(plant, "run_gait") else (
-        lambda *a: stepwise_run_gait(plant, *a))
+    run = plant.run_gait
     for k in range(1, ticks + 1):
         out = run(gstate, params, float(heading), spt, 1, None)
         rec["commands"][k] = np.asarray(out["commands"])[0]

@@ -1,0 +1,490 @@
+// echinus/loop.hpp -- the whole closed loop of Fig. 7, compiled (docs/control.md, "The loop").
+//
+// One control tick k (period tick = steps * dt, the IMU period) at t = k * tick, in this order:
+//   1. scheduled events with time <= t: impulse / wrench on the plant, or a pause that hands control
+//      back to Python (an obstacle appears: Python replans the path and calls set_route);
+//   2. camera (rate, noise, latency queue, dropout): a capture of the true x, y if one is due; the
+//      newest delivered frame, if any, goes to the tracker (Fig. 6), the heading deadband, the camera
+//      progress watchdog (-> kick) and the stuck watchdog; done -> "reached";
+//   3. IMU: the reading l (x) q_true (x) r, normalised (l = yaw drift, r = noise; drawn by Python);
+//   4. the drive: the gait law (gait.hpp) on that reading and the plant stepped `steps` times (or
+//      another law behind the Drive interface, e.g. the SIL firmware);
+//   5. record the tick; fell = the centre is inside the terrain (signed distance < 0).
+// Outcomes: reached, stuck, fell, timeout (n_max ticks). Every random number comes in from Python
+// (echinus.control.sensors), so the Python reference (echinus.control.reference) consumes the same.
+// The tick loop allocates nothing: buffers are sized in set_route / configure and by the caller.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "echinus/gait.hpp"
+#include "echinus/world.hpp"
+
+namespace echinus {
+namespace loop {
+
+// What the loop reads from a plant after each tick.
+struct PlantView {
+    Vec3 position;
+    Quat orientation;
+    double time;
+    const double* leg_lengths;
+};
+
+// A plant: the echinus World, MuJoCo (a Python object behind a trampoline in bindings.cpp), ...
+class Plant {
+  public:
+    virtual ~Plant() = default;
+    virtual void step(const double* speeds, long n) = 0;
+    virtual PlantView view() = 0;
+    virtual void apply_impulse(Vec3 impulse, Vec3 angular_impulse) = 0;
+    virtual void set_external_wrench(Vec3 force, Vec3 torque) = 0;
+};
+
+class WorldPlant final : public Plant {
+  public:
+    explicit WorldPlant(World& w) : w_(&w) {}
+    void step(const double* u, long n) override { w_->step(u, n); }
+    PlantView view() override {
+        const State& s = w_->state();
+        return {s.position, s.orientation, s.time, w_->leg_lengths().data()};
+    }
+    void apply_impulse(Vec3 j, Vec3 h) override { w_->apply_impulse(j, h); }
+    void set_external_wrench(Vec3 f, Vec3 t) override { w_->set_external_wrench(f, t); }
+    World& world() { return *w_; }
+
+  private:
+    World* w_;
+};
+
+// The law of one control tick: reads the IMU attitude q and the heading, writes the leg speeds it
+// applied and steps the plant through the tick.
+class Drive {
+  public:
+    virtual ~Drive() = default;
+    virtual void tick(Plant& plant, const double q[4], double heading, double tick_dt, long steps, double* u) = 0;
+    // The camera progress watchdog asks for a heading kick (as the law's own watchdog would start one).
+    virtual void kick(double duration) = 0;
+};
+
+class GaitDrive final : public Drive {
+  public:
+    GaitDrive(const gait::Params<double>& p, const double* dirs, int n) : p_(p), dirs_(dirs, dirs + 3 * n), n_(n) {
+        gait::reset_state(st_);
+    }
+    void tick(Plant& plant, const double q[4], double heading, double tick_dt, long steps, double* u) override {
+        gait::step(st_, p_, dirs_.data(), n_, q, heading, tick_dt, u);
+        plant.step(u, steps);
+    }
+    void kick(double duration) override {
+        if (st_.kick_time <= 0.0) {
+            st_.sign = static_cast<signed char>(-st_.sign);
+            st_.kick_time = duration;
+            st_.still_time = 0.0;
+            st_.progress = 0.0;
+        }
+    }
+    gait::State<double>& state() { return st_; }
+    const gait::Params<double>& params() const { return p_; }
+
+  private:
+    gait::Params<double> p_;
+    gait::State<double> st_;
+    std::vector<double> dirs_;
+    int n_;
+};
+
+// A polyline with the arrays of echinus.control.routes.Route (same floating-point operations).
+struct Polyline {
+    std::vector<double> pts, dir, s, seg_len;  // n x 2, (n-1) x 2, n, n-1
+    int n = 0;
+
+    void assign(const double* p, const double* d, const double* sv, const double* sl, int count) {
+        if (count < 2) throw std::invalid_argument("Polyline: at least 2 points");
+        n = count;
+        pts.assign(p, p + 2 * n);
+        dir.assign(d, d + 2 * (n - 1));
+        s.assign(sv, sv + n);
+        seg_len.assign(sl, sl + (n - 1));
+    }
+    double length() const { return s[n - 1]; }
+    int nseg() const { return n - 1; }
+    int upper(double x) const { return static_cast<int>(std::upper_bound(s.begin(), s.end(), x) - s.begin()); }
+    int lower(double x) const { return static_cast<int>(std::lower_bound(s.begin(), s.end(), x) - s.begin()); }
+    int clamp_seg(int k) const { return k < 0 ? 0 : (k > nseg() - 1 ? nseg() - 1 : k); }
+    int segment(double& x) const {  // x clamped to [0, length]; returns the segment of x
+        x = x < 0.0 ? 0.0 : (x > length() ? length() : x);
+        return clamp_seg(upper(x) - 1);
+    }
+    void point_at(double x, double out[2]) const {
+        const int k = segment(x);
+        const double u = x - s[k];
+        out[0] = pts[2 * k] + dir[2 * k] * u;
+        out[1] = pts[2 * k + 1] + dir[2 * k + 1] * u;
+    }
+    const double* tangent_at(double x) const { return &dir[2 * segment(x)]; }
+    // Route.closest: the nearest point within arc lengths [s_min, s_max]; ties to the smallest s.
+    void closest(const double q[2], double s_min, double s_max, double& s_out, double foot[2], double& d_out) const {
+        const double lo = s_min > 0.0 ? s_min : 0.0;
+        double hi = s_max < length() ? s_max : length();
+        if (hi < lo) hi = lo;
+        const int k0 = clamp_seg(upper(lo) - 1);
+        const int k1 = std::max(k0, clamp_seg(lower(hi) - 1));
+        d_out = std::numeric_limits<double>::infinity();
+        for (int k = k0; k <= k1; ++k) {
+            const double t = (q[0] - pts[2 * k]) * dir[2 * k] + (q[1] - pts[2 * k + 1]) * dir[2 * k + 1];
+            const double tc = std::min(std::max(t, 0.0), seg_len[k]);
+            const double ss = std::min(std::max(s[k] + tc, lo), hi);
+            double p[2];
+            point_at(ss, p);
+            const double dx = p[0] - q[0], dy = p[1] - q[1];
+            const double d = std::sqrt(dx * dx + dy * dy);
+            if (d < d_out) {
+                d_out = d;
+                s_out = ss;
+                foot[0] = p[0];
+                foot[1] = p[1];
+            }
+        }
+    }
+};
+
+enum Mode : int { none = 0, approach = 1, follow = 2, avoid = 3, done = 4 };
+
+struct Obstacle {
+    double x, y, r;  // bounding circle [m]
+};
+
+// The circle-drawing tracker of Fig. 6 (echinus.control.tracker.Tracker.update, operation for operation).
+struct Tracker {
+    Polyline path;
+    std::vector<Obstacle> obstacles;
+    double lookahead = 0.2, window = 0.8, goal_tolerance = 0.05, clearance = 0.3;
+    double progress = 0.0;
+
+    static double heading_to(double dx, double dy, const double* fallback) {
+        if (std::sqrt(dx * dx + dy * dy) < 1e-12) { dx = fallback[0]; dy = fallback[1]; }
+        return std::atan2(dy, dx);
+    }
+    // Tracker.lookahead_point
+    void lookahead_point(const double p[2], double s0, double out[2]) const {
+        const double L = lookahead;
+        const int k0 = path.upper(s0);
+        double prev[2];
+        path.point_at(s0, prev);
+        prev[0] -= p[0];
+        prev[1] -= p[1];
+        for (int j = k0; j < path.n; ++j) {
+            const double rx = path.pts[2 * j] - p[0], ry = path.pts[2 * j + 1] - p[1];
+            if (rx * rx + ry * ry >= L * L) {
+                double a1[2] = {prev[0], prev[1]};
+                if (j != k0) { a1[0] = path.pts[2 * j - 2] - p[0]; a1[1] = path.pts[2 * j - 1] - p[1]; }
+                // circle_segment_intersection(a1, r, L)
+                const double dx = rx - a1[0], dy = ry - a1[1];
+                const double a = dx * dx + dy * dy;
+                double cx = a1[0], cy = a1[1];
+                if (a != 0.0) {
+                    const double b = a1[0] * dx + a1[1] * dy;
+                    const double c = (a1[0] * a1[0] + a1[1] * a1[1]) - L * L;
+                    const double disc = b * b - a * c;
+                    const double t = (-b + std::sqrt(disc < 0.0 ? 0.0 : disc)) / a;
+                    const double tt = std::min(std::max(t, 0.0), 1.0);
+                    cx = a1[0] + tt * dx;
+                    cy = a1[1] + tt * dy;
+                }
+                out[0] = p[0] + cx;
+                out[1] = p[1] + cy;
+                return;
+            }
+        }
+        out[0] = path.pts[2 * path.n - 2];
+        out[1] = path.pts[2 * path.n - 1];
+    }
+    // Tracker.update: heading [rad] and mode for the centre at p; true when done.
+    bool update(const double p[2], double& heading, int& mode) {
+        const double L = lookahead;
+        double s_c = 0.0, foot[2] = {0.0, 0.0}, d = 0.0;
+        path.closest(p, progress, progress + window, s_c, foot, d);
+        if (s_c > progress) progress = s_c;
+        const double ex = path.pts[2 * path.n - 2], ey = path.pts[2 * path.n - 1];
+        const double edx = ex - p[0], edy = ey - p[1];
+        const double end_dist = std::sqrt(edx * edx + edy * edy);
+        const double len = path.length();
+        if (progress >= len - L && end_dist <= goal_tolerance) {
+            heading = heading_to(edx, edy, path.tangent_at(len));
+            mode = Mode::done;
+            return true;
+        }
+        double target[2];
+        if (d > L) {
+            target[0] = foot[0];
+            target[1] = foot[1];
+            mode = Mode::approach;
+        } else {
+            lookahead_point(p, s_c, target);
+            mode = Mode::follow;
+            if (progress >= len - L) { target[0] = ex; target[1] = ey; }
+        }
+        heading = heading_to(target[0] - p[0], target[1] - p[1], path.tangent_at(progress));
+        for (const Obstacle& o : obstacles) {  // Tracker._avoid: inside r + clearance / 2, head straight out
+            const double wx = o.x - p[0], wy = o.y - p[1];
+            const double dist = std::sqrt(wx * wx + wy * wy);
+            if (dist <= o.r + 0.5 * clearance) {
+                if (dist > 1e-12) heading = std::atan2(-wy, -wx);
+                mode = Mode::avoid;
+                break;
+            }
+        }
+        return false;
+    }
+};
+
+// Sensor figures and random draws (echinus.control.sensors; drawn in Python from the run's seed).
+struct CameraModel {
+    double rate = 30.0, latency = 0.0;
+    const std::uint8_t* lost = nullptr;  // per capture: 1 = dropped
+    const double* noise = nullptr;        // per capture: x, y noise [m]
+    long n_draws = 0;
+};
+
+struct ControllerConfig {
+    double deadband = 0.0;         // [rad] heading deadband
+    double stall_distance = 0.03;  // [m] camera watchdog
+    double stall_smoothing = 0.5;  // [s]
+    double stall_time = 3.0;       // [s]
+    bool watchdog = true;          // camera watchdog kicks (law "omni")
+    double kick_duration = 2.0;    // [s]
+    double stuck_time = -1.0;      // [s] stuck watchdog: tracker progress gained < stuck_progress for this long; < 0 = off
+    double stuck_progress = 0.05;  // [m]
+};
+
+enum EventKind : int { impulse = 0, wrench = 1, pause = 2 };
+struct Event {
+    double time;  // [s] fires at the first tick with t >= time
+    int kind;
+    Vec3 a, b;    // impulse [N s] + angular impulse [N m s], or force [N] + torque [N m]
+};
+
+enum Outcome : int { running = 0, reached = 1, stuck = 2, fell = 3, timeout = 4 };
+enum Stop : int { finished = 0, need_imu = 1, paused = 2, camera_due = 3 };
+
+// Per-tick records, caller-owned, n_max rows each (null = not recorded).
+struct Records {
+    double* time = nullptr;         // [s]
+    double* position = nullptr;     // x 3
+    double* orientation = nullptr;  // x 4
+    double* leg_lengths = nullptr;  // x N
+    double* commands = nullptr;     // x N [m/s]
+    double* heading = nullptr;      // [rad]
+    double* imu = nullptr;          // x 4, the attitude the law saw
+    double* camera = nullptr;       // x 2, the frame that arrived at the tick's start (left untouched if none)
+};
+
+class Engine {
+  public:
+    // tick [s] = the IMU period, t_k = k * tick; tick_dt [s] = steps * dt, the law's time step.
+    Engine(int n_legs, double tick, long steps, double tick_dt, long n_max, double heading0)
+        : n_(n_legs), tick_(tick), steps_(steps), n_max_(n_max), tick_dt_(tick_dt), heading_(heading0),
+          u_(n_legs, 0.0) {}
+
+    Tracker tracker;
+    CameraModel camera;
+    ControllerConfig ctl;
+    Records rec;
+    std::vector<Event> events;  // sorted by time
+    const Terrain* terrain = nullptr;  // fell rule; null = flat ground at z = 0
+    bool pause_on_camera = false;       // hand control back at every tick with camera work (Python callbacks)
+
+    // IMU error quaternions (l | r) for ticks [k0, k0 + count), caller-owned.
+    void set_imu(const double* err, long k0, long count) { imu_ = err; imu_k0_ = k0; imu_count_ = count; }
+    void configure_camera_queue() {
+        queue_.assign(static_cast<size_t>(std::ceil(camera.latency * camera.rate)) + 4, Frame{});
+        head_ = size_ = 0;
+    }
+
+    long tick_index() const { return k_; }
+    int outcome() const { return outcome_; }
+    double heading() const { return heading_; }
+    bool done() const { return done_; }
+    int mode() const { return mode_; }
+    long captures() const { return cap_; }
+    void finish(int outcome) { outcome_ = outcome; }
+
+    // Runs ticks until the run ends (returns finished), the IMU errors run out (need_imu), a pause
+    // event fires (paused) or, with pause_on_camera, a tick has camera work (camera_due; resuming
+    // continues that tick).
+    int run(Plant& plant, Drive& drive) {
+        while (outcome_ == Outcome::running) {
+            if (k_ >= n_max_) { outcome_ = Outcome::timeout; break; }
+            const double t = static_cast<double>(k_) * tick_;
+            if (pause_on_camera && paused_at_ != k_ && camera_work(t)) {
+                paused_at_ = k_;
+                return Stop::camera_due;
+            }
+            while (ev_ < events.size() && t >= events[ev_].time) {
+                const Event& e = events[ev_++];
+                if (e.kind == EventKind::impulse) plant.apply_impulse(e.a, e.b);
+                else if (e.kind == EventKind::wrench) plant.set_external_wrench(e.a, e.b);
+                else return Stop::paused;
+            }
+            if (k_ < imu_k0_ || k_ >= imu_k0_ + imu_count_) return Stop::need_imu;
+            PlantView v = plant.view();
+            double frame[3];
+            if (camera_read(t, v.position, frame)) {
+                if (rec.camera) { rec.camera[2 * k_] = frame[1]; rec.camera[2 * k_ + 1] = frame[2]; }
+                on_camera(frame[0], frame + 1, drive);
+                if (done_) { outcome_ = Outcome::reached; break; }
+                if (ctl.stuck_time >= 0.0) {  // stuck watchdog on the tracker's progress
+                    if (tracker.progress > stuck_s_ + ctl.stuck_progress) { stuck_t_ = t; stuck_s_ = tracker.progress; }
+                    else if (t - stuck_t_ > ctl.stuck_time) { stuck_at_ = t; outcome_ = Outcome::stuck; break; }
+                }
+            }
+            const double* e = imu_ + 8 * (k_ - imu_k0_);
+            const Quat& qt = v.orientation;
+            Quat q = (Quat{e[0], e[1], e[2], e[3]} * qt) * Quat{e[4], e[5], e[6], e[7]};
+            const double s = norm(q);
+            const double qa[4] = {q.w / s, q.x / s, q.y / s, q.z / s};
+            drive.tick(plant, qa, heading_, tick_dt_, steps_, u_.data());
+            v = plant.view();
+            record(v, qa);
+            ++k_;
+            const double dist = terrain ? terrain->nearest(v.position).distance : v.position.z;
+            if (dist < 0.0) { outcome_ = Outcome::fell; break; }
+        }
+        return Stop::finished;
+    }
+    double stuck_at() const { return stuck_at_; }
+    size_t next_event() const { return ev_; }
+
+  private:
+    struct Frame {
+        double time, x, y, received;
+    };
+
+    bool camera_work(double t) const {
+        if (std::floor(t * camera.rate + 1e-9) >= static_cast<double>(cam_k_)) return true;
+        return size_ > 0 && queue_[head_].received <= t + 1e-12;
+    }
+    // sensors.Camera.read: capture if due, then the newest delivered frame (time, x, y).
+    bool camera_read(double t, Vec3 p, double out[3]) {
+        const double kt = std::floor(t * camera.rate + 1e-9);
+        if (kt >= static_cast<double>(cam_k_)) {
+            cam_k_ = static_cast<long>(kt) + 1;
+            const double tk = kt / camera.rate;
+            if (cap_ >= camera.n_draws) throw std::runtime_error("loop: camera draws exhausted");
+            const long c = cap_++;
+            if (!camera.lost[c]) {
+                if (size_ == queue_.size()) throw std::runtime_error("loop: camera queue overflow");
+                queue_[(head_ + size_) % queue_.size()] =
+                    Frame{tk, p.x + camera.noise[2 * c], p.y + camera.noise[2 * c + 1], tk + camera.latency};
+                ++size_;
+            }
+        }
+        bool got = false;
+        while (size_ > 0 && queue_[head_].received <= t + 1e-12) {
+            const Frame& f = queue_[head_];
+            out[0] = f.time; out[1] = f.x; out[2] = f.y;
+            head_ = (head_ + 1) % queue_.size();
+            --size_;
+            got = true;
+        }
+        return got;
+    }
+    // ClosedLoopController.on_camera
+    void on_camera(double time, const double p[2], Drive& drive) {
+        double h = 0.0;
+        int mode = Mode::none;
+        done_ = tracker.update(p, h, mode);
+        const double turn = std::remainder(h - heading_, 2.0 * 3.141592653589793);
+        if (std::fabs(turn) > ctl.deadband || mode != mode_) heading_ = h;
+        mode_ = mode;
+        if (!have_smooth_) {
+            have_smooth_ = true;
+            smooth_t_ = time; smooth_[0] = p[0]; smooth_[1] = p[1];
+        } else {
+            const double a = 1.0 - std::exp(-(time - smooth_t_) / ctl.stall_smoothing);
+            smooth_t_ = time;
+            smooth_[0] = smooth_[0] + a * (p[0] - smooth_[0]);
+            smooth_[1] = smooth_[1] + a * (p[1] - smooth_[1]);
+        }
+        const double dx = smooth_[0] - anchor_[0], dy = smooth_[1] - anchor_[1];
+        if (!have_anchor_ || std::sqrt(dx * dx + dy * dy) > ctl.stall_distance) {
+            have_anchor_ = true;
+            anchor_t_ = time; anchor_[0] = smooth_[0]; anchor_[1] = smooth_[1];
+        } else if (time - anchor_t_ >= ctl.stall_time && ctl.watchdog) {
+            drive.kick(ctl.kick_duration);
+            anchor_t_ = time; anchor_[0] = smooth_[0]; anchor_[1] = smooth_[1];
+        }
+    }
+    void record(const PlantView& v, const double q[4]) {
+        const long k = k_;
+        if (rec.time) rec.time[k] = v.time;
+        if (rec.position) { double* r = rec.position + 3 * k; r[0] = v.position.x; r[1] = v.position.y; r[2] = v.position.z; }
+        if (rec.orientation) {
+            double* r = rec.orientation + 4 * k;
+            r[0] = v.orientation.w; r[1] = v.orientation.x; r[2] = v.orientation.y; r[3] = v.orientation.z;
+        }
+        if (rec.leg_lengths) for (int i = 0; i < n_; ++i) rec.leg_lengths[k * n_ + i] = v.leg_lengths[i];
+        if (rec.commands) for (int i = 0; i < n_; ++i) rec.commands[k * n_ + i] = u_[i];
+        if (rec.heading) rec.heading[k] = heading_;
+        if (rec.imu) for (int i = 0; i < 4; ++i) rec.imu[4 * k + i] = q[i];
+    }
+
+    int n_;
+    double tick_;
+    long steps_, n_max_;
+    double tick_dt_;
+    double heading_;
+    std::vector<double> u_;
+    long k_ = 0;
+    int outcome_ = Outcome::running;
+    long paused_at_ = -1;
+    size_t ev_ = 0;
+    const double* imu_ = nullptr;
+    long imu_k0_ = 0, imu_count_ = 0;
+    // camera
+    long cam_k_ = 0, cap_ = 0;
+    std::vector<Frame> queue_ = std::vector<Frame>(4);
+    size_t head_ = 0, size_ = 0;
+    // controller
+    bool done_ = false;
+    int mode_ = Mode::none;
+    bool have_smooth_ = false, have_anchor_ = false;
+    double smooth_t_ = 0.0, smooth_[2] = {0.0, 0.0}, anchor_t_ = 0.0, anchor_[2] = {0.0, 0.0};
+    double stuck_t_ = 0.0, stuck_s_ = 0.0, stuck_at_ = -1.0;
+};
+
+// Open-loop law ticks at a fixed heading (no camera): the omnidirectional trials and cross-checks.
+// err: ticks x 8 IMU error quaternions or null (ideal IMU).
+inline void gait_ticks(Plant& plant, GaitDrive& drive, int n, double heading, double tick_dt, long steps, long ticks,
+                       const double* err, double* u /* n */, const Records& rec) {
+    for (long k = 0; k < ticks; ++k) {
+        const PlantView v = plant.view();
+        Quat q = v.orientation;
+        if (err) {
+            const double* e = err + 8 * k;
+            q = (Quat{e[0], e[1], e[2], e[3]} * q) * Quat{e[4], e[5], e[6], e[7]};
+            const double s = norm(q);
+            q = {q.w / s, q.x / s, q.y / s, q.z / s};
+        }
+        const double qa[4] = {q.w, q.x, q.y, q.z};
+        drive.tick(plant, qa, heading, tick_dt, steps, u);
+        const PlantView w = plant.view();
+        if (rec.time) rec.time[k] = w.time;
+        if (rec.position) { double* r = rec.position + 3 * k; r[0] = w.position.x; r[1] = w.position.y; r[2] = w.position.z; }
+        if (rec.orientation) {
+            double* r = rec.orientation + 4 * k;
+            r[0] = w.orientation.w; r[1] = w.orientation.x; r[2] = w.orientation.y; r[3] = w.orientation.z;
+        }
+        if (rec.leg_lengths) for (int i = 0; i < n; ++i) rec.leg_lengths[k * n + i] = w.leg_lengths[i];
+        if (rec.commands) for (int i = 0; i < n; ++i) rec.commands[k * n + i] = u[i];
+    }
+}
+
+}  // namespace loop
+}  // namespace echinus

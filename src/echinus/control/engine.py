@@ -1,0 +1,162 @@
+"""Drives the compiled closed loop (cpp/include/echinus/loop.hpp) from Python: builds one ``_core.Loop``
+per run, feeds it the random draws (IMU errors in chunks, camera dropout and noise for the whole run),
+services its stops (more IMU draws, an obstacle appearing, a Python ``disturbance`` callback) and runs
+many loops at once on threads (``run_many``).
+
+Plants: an echinus ``World`` (``SimPlant``) runs entirely in C++ with the GIL released; any other plant
+(MuJoCo) sits behind the C++ ``Plant`` interface through ``PlantAdapter``; a ``drive`` object (the SIL
+firmware, echinus.hw.sil) replaces the gait law behind the C++ ``Drive`` interface.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus import _core
+from echinus.control.controller import ClosedLoopController, core_gait_params
+from echinus.control.events import OUTCOMES, PAUSE, Events
+from echinus.control.sensors import SensorConfig
+from echinus.sim.plants import _Adapter as PlantAdapter
+from echinus.util import validation as v
+
+CHUNK = 2048  # IMU samples drawn per refill [ticks]
+STOP_FINISHED, STOP_IMU, STOP_PAUSED, STOP_CAMERA = 0, 1, 2, 3
+
+
+def tick_steps(sensors: SensorConfig, dt: float) -> tuple[float, int]:
+    """(tick [s], plant steps per tick): the IMU period must be a whole number of steps."""
+    tick = 1.0 / sensors.imu_rate
+    steps = int(round(tick / dt))
+    if steps < 1 or abs(steps * dt - tick) > 1e-9:
+        raise v.ConfigError(f"imu_rate = {sensors.imu_rate:g} Hz: its period must be a whole number of steps of "
+                            f"dt = {dt:g} s")
+    return tick, steps
+
+
+def route_arrays(path: Any) -> tuple[NDArray[np.float64], ...]:
+    return (np.ascontiguousarray(path.points), np.ascontiguousarray(path._dir), np.ascontiguousarray(path._s),
+            np.ascontiguousarray(path._seg_len))
+
+
+def obstacle_array(obstacles: list[Any]) -> NDArray[np.float64]:
+    rows = [[*o.bounding()[0], o.bounding()[1]] for o in obstacles]
+    return np.ascontiguousarray(np.asarray(rows, dtype=np.float64).reshape(-1, 3))
+
+
+class LoopRun:
+    """One closed-loop run on the engine; ``rec`` holds the per-tick records (n_max rows)."""
+
+    def __init__(self, plant: Any, controller: ClosedLoopController, sensors: SensorConfig, timeout: float,
+                 seed: int, events: Events | None = None, drive: Any = None, disturbance: Any = None) -> None:
+        self.plant, self.ctl, self.drive, self.disturbance = plant, controller, drive, disturbance
+        self.tick, self.steps = tick_steps(sensors, plant.dt)
+        self.imu, camera = sensors.build(seed)
+        spec = controller.spec
+        self.n_max = n_max = int(math.ceil(timeout / self.tick))
+        n = spec.n_legs
+        tr = controller.tracker
+        # the heading before any camera frame: along the path's start (ClosedLoopController.reset)
+        self.loop = lp = _core.Loop(n, self.tick, self.steps, self.steps * plant.dt, n_max, controller.heading)
+        lp.set_route(*route_arrays(tr.path), float(tr.progress))
+        lp.set_obstacles(obstacle_array(tr.obstacles))
+        lp.set_tracker(tr.lookahead, float(tr.window or 0.0), tr.goal_tolerance, float(tr.clearance or 0.0))
+        lost, noise = camera.draws(int(math.floor(n_max * self.tick * camera.rate)) + 2)
+        lp.set_camera(camera.rate, camera.latency, np.ascontiguousarray(lost), np.ascontiguousarray(noise))
+        g = controller.gait
+        stuck = events.stuck_time if events is not None and events.stuck_time is not None else -1.0
+        lp.set_controller(math.radians(controller.heading_deadband_deg), controller.stall_distance,
+                          controller.stall_smoothing, g.stall_time, g.law == "omni", g.kick_duration, stuck,
+                          events.stuck_progress if events is not None else 0.05)
+        self.schedule = events.schedule() if events is not None else []
+        if self.schedule:
+            lp.set_events(np.array([e[0] for e in self.schedule], dtype=np.float64), [e[1] for e in self.schedule],
+                          np.ascontiguousarray([e[2] for e in self.schedule], dtype=np.float64),
+                          np.ascontiguousarray([e[3] for e in self.schedule], dtype=np.float64))
+        lp.set_gait(core_gait_params(g, spec), np.ascontiguousarray(spec.leg_directions))
+        terrain = getattr(plant, "terrain", None)
+        if terrain is not None:
+            lp.set_terrain(terrain._to_core())
+        self.rec = {"time": np.empty(n_max), "position": np.empty((n_max, 3)), "orientation": np.empty((n_max, 4)),
+                    "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)),
+                    "heading": np.empty(n_max), "imu": np.empty((n_max, 4)), "camera": np.full((n_max, 2), np.nan)}
+        r = self.rec
+        lp.set_records(n_max, r["time"], r["position"], r["orientation"], r["leg_lengths"], r["commands"],
+                       r["heading"], r["imu"], r["camera"])
+        lp.pause_on_camera = disturbance is not None
+        self.world = getattr(plant, "_w", None) if drive is None else None
+        self.target: Any = self.world if self.world is not None else (
+            plant._w if hasattr(plant, "_w") else PlantAdapter(plant))
+        self.outcome: str | None = None
+        self.error: str | None = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the whole run stays in C++ (an echinus World and the gait law)."""
+        return self.world is not None
+
+    def service(self, stop: int) -> bool:
+        """Handle a stop of the engine; False once the run is over."""
+        lp = self.loop
+        if stop == STOP_FINISHED:
+            self.outcome = self.outcome or OUTCOMES[lp.outcome]
+            return False
+        if stop == STOP_IMU:
+            k0 = lp.tick
+            m = min(CHUNK, self.n_max - k0)
+            err = self.imu.errors((k0 + np.arange(m, dtype=np.float64)) * self.tick)
+            lp.set_imu(np.ascontiguousarray(err), k0)
+        elif stop == STOP_PAUSED:
+            tr = self.ctl.tracker
+            tr.progress = lp.progress  # the engine's tracker state, then replan in Python
+            event = self.schedule[int(lp.events_fired) - 1]
+            assert event[1] == PAUSE
+            tr.add_obstacle(event[4])
+            lp.set_route(*route_arrays(tr.path), float(tr.progress))
+            lp.set_obstacles(obstacle_array(tr.obstacles))
+        elif stop == STOP_CAMERA:
+            r = self.disturbance(self.plant, lp.tick * self.tick)
+            if isinstance(r, str):
+                self.outcome = r
+                return False
+        return True
+
+    def step(self) -> int:
+        """Run the engine until its next stop (GIL released for a World with the gait law)."""
+        if self.world is not None:
+            return int(self.loop.run_world(self.world))
+        return int(self.loop.run_python(self.target, self.drive))
+
+    def run(self) -> None:
+        while self.service(self.step()):
+            pass
+
+    def finish(self) -> dict[str, Any]:
+        """Trim the records to the ticks run; sync the Python controller with the engine."""
+        k = int(self.loop.tick)
+        self.ctl.tracker.progress = float(self.loop.progress)
+        self.ctl.heading = float(self.loop.heading)
+        self.ctl.done = self.outcome == "reached"
+        return {key: a[:k] for key, a in self.rec.items()}
+
+
+def run_many(runs: list[LoopRun], threads: int = 0) -> None:
+    """Run every loop to its end: compiled ones together on ``threads`` threads (0 = all cores), each
+    until its next stop, with the stops serviced here in between; the others one after another."""
+    active = [r for r in runs if r.compiled]
+    for r in runs:
+        if not r.compiled:
+            r.run()
+    while active:
+        stops, errors = _core.run_loops([r.loop for r in active], [r.world for r in active], int(threads))
+        nxt = []
+        for r, s, e in zip(active, stops, errors, strict=True):
+            if s < 0:
+                r.error = e
+                r.outcome = "diverged"
+            elif r.service(int(s)):
+                nxt.append(r)
+        active = nxt

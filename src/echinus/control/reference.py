@@ -1,0 +1,94 @@
+"""The closed loop of Fig. 7 in Python: the readable reference of the compiled loop (loop.hpp).
+
+``run_reference`` calls ``ClosedLoopController`` at every IMU tick on any plant, in exactly the order of
+``loop::Engine::run`` (events, camera -> tracker / watchdogs, IMU -> law -> plant steps, record, fell
+rule), with the same random draws; tests/test_control.py checks that both give bit-equal records.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from echinus.control.controller import ClosedLoopController
+from echinus.control.events import Events, fire
+from echinus.control.sensors import SensorConfig
+
+
+def kick_state(state: Any, kick_duration: float) -> None:
+    """Start a heading kick in the NumPy law state, as loop.hpp's GaitDrive::kick: the sign alternates,
+    the kick lasts kick_duration [s]; nothing while a kick runs."""
+    idle = state.kick_time <= 0.0
+    state.sign = np.where(idle, -state.sign, state.sign)
+    state.kick_time = np.where(idle, kick_duration, state.kick_time)
+    state.still_time = np.where(idle, 0.0, state.still_time)
+    state.progress = np.where(idle, 0.0, state.progress)
+
+
+def centre_clearance(terrain: Any, position: Any) -> float:
+    """Signed distance [m] of the centre to the terrain (z above flat ground when there is none)."""
+    if terrain is None:
+        return float(position[2])
+    return float(terrain.signed_distance(np.asarray(position, dtype=np.float64)[None])[0][0])
+
+
+def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorConfig, tick: float, steps: int,
+                  n_max: int, seed: int, events: Events | None, disturbance: Any,
+                  rec: dict[str, Any]) -> tuple[int, str, float | None]:
+    """Fills ``rec`` (n_max rows); returns (ticks run, outcome, stuck time or None)."""
+    imu, camera = sensors.build(seed)
+    terrain = getattr(plant, "terrain", None)
+    schedule = events.schedule() if events is not None else []
+    stuck_time = events.stuck_time if events is not None else None
+    stuck_progress = events.stuck_progress if events is not None else 0.05
+    watch_t, watch_s = 0.0, 0.0
+    tick_dt = steps * plant.dt
+    ev, k, outcome, stuck_at = 0, 0, "timeout", None
+    while k < n_max:
+        t = k * tick
+        if disturbance is not None and camera.work_due(t):
+            r = disturbance(plant, t)
+            if isinstance(r, str):
+                outcome = r
+                break
+        while ev < len(schedule) and t >= schedule[ev][0]:
+            fire(schedule[ev], plant, controller.tracker)
+            ev += 1
+        st = plant.state
+        frame = camera.read(t, st.position)
+        if frame is not None:
+            rec["camera"][k] = frame.value
+            controller.on_camera(frame)
+            if controller.kick_request:
+                kick_state(controller.law.state, controller.gait.kick_duration)
+                controller.kick_request = False
+            if controller.done:
+                outcome = "reached"
+                break
+            if stuck_time is not None:
+                s = controller.tracker.progress
+                if s > watch_s + stuck_progress:
+                    watch_t, watch_s = t, s
+                elif t - watch_t > stuck_time:
+                    outcome, stuck_at = "stuck", t
+                    break
+        reading = imu.read(t, st.orientation)
+        if reading is None:  # pragma: no cover - the clock always has a sample at a tick
+            raise RuntimeError("IMU produced no sample at a control tick")
+        u = controller.on_imu(reading, tick_dt)
+        plant.step(u, steps)
+        s2 = plant.state
+        rec["time"][k], rec["position"][k], rec["orientation"][k] = s2.time, s2.position, s2.orientation
+        rec["leg_lengths"][k], rec["commands"][k] = s2.leg_lengths, u
+        rec["heading"][k], rec["imu"][k] = controller.heading, reading.value
+        k += 1
+        if centre_clearance(terrain, s2.position) < 0.0:
+            outcome = "fell"
+            break
+    if outcome == "timeout" and k < n_max:  # pragma: no cover - the loop only leaves early with an outcome
+        raise RuntimeError("reference loop ended early")
+    return k, outcome, stuck_at
+
+
+__all__ = ["centre_clearance", "kick_state", "run_reference"]
