@@ -29,6 +29,7 @@ from echinus.sim.plants import make_plant
 from echinus.sim.world import DEFAULT_DT
 from echinus.util import files
 from echinus.util import validation as v
+from echinus.util import validation as v
 from echinus.util.meta import __version__
 
 CONTROLLERS = ("closed", "open")
@@ -142,7 +143,14 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
         if cfg.plant == "sil":
             from echinus.hw.sil import run_sil
 
-            run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant="nominal",
+            if cfg.controller != "closed":
+                raise v.ConfigError(f"controller = {cfg.controller!r} with plant = 'sil': the firmware runs the "
+                                    "closed loop only (use controller = 'closed')")
+            if not cfg.fast:
+                raise v.ConfigError("fast = false with plant = 'sil': the firmware is the law, there is no Python "
+                                    "reference controller to run")
+            # the firmware against the nominal simulator with this run's dt, terrain, robot and contact
+            run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant=cfg.make_plant("nominal"),
                           gait=cfg.gait, progress=bar)
             extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen", "gait_ack")
                                  if k in run.extra}

@@ -9,8 +9,10 @@ The chain is the prototype's (paper Sec. 2.2, Fig. 3) with the hardware replaced
     harness (firmware/sil/harness.c) reads the pins back --> leg speeds = duty * leg_speed --> simulator
 
 The harness is a C shared library over libsimavr (the instruction loop stays in C) loaded with ctypes.
-``run_sil`` is the closed loop of ``echinus.control.loop.run_closed_loop`` with the gait law replaced by the
-firmware; it returns the same ``Run`` record. ``PtyRobot`` serves the firmware's host UART on a
+``run_sil`` is the one closed loop (``echinus.control.loop.run_closed_loop``, loop.hpp) with the gait law
+replaced by the firmware behind the loop's Drive interface (``SilDrive``): the same sensors, tracker,
+events, plant options (dt, terrain) and outcomes (the same fell rule) as every other plant; it returns
+the same ``Run`` record. ``PtyRobot`` serves the firmware's host UART on a
 pseudo-terminal in real time (for the bridge, echinus.hw.bridge, to talk to as if it were the robot).
 """
 
@@ -36,6 +38,7 @@ from echinus.hw import wire as P
 from echinus.hw import wit as W
 from echinus.hw.firmware import Firmware, update_cycles
 from echinus.model.robot import RobotSpec
+from echinus.util.validation import ConfigError
 
 
 # ------------------------------------------------------------------------------------- the loop
@@ -58,7 +61,11 @@ class SilRobot:
     def __post_init__(self) -> None:
         if self.firmware.cycle != 0:
             raise ValueError("SilRobot needs a freshly opened Firmware (its clock is the plant's)")
-        self._cpstep = int(round(self.plant.dt * self.firmware.frequency))
+        cycles = self.plant.dt * self.firmware.frequency
+        self._cpstep = int(round(cycles))
+        if self._cpstep < 1 or abs(self._cpstep - cycles) > 1e-6 * cycles:
+            raise ConfigError(f"dt = {self.plant.dt:g} s is not a whole number of firmware clock cycles at "
+                              f"{self.firmware.frequency} Hz (the chip runs dt per plant step)")
         self._t0 = 0.0
 
     @property
@@ -100,6 +107,20 @@ class SilRobot:
                 raise ValueError(f"imu_packets: {kind!r} is unknown; allowed: angle, quat")
         return out
 
+    def tick(self, q: NDArray[np.float64] | None, n: int) -> NDArray[np.float64]:
+        """One control tick driven from outside: the IMU sample q (if any) as WitMotion packets, then n
+        plant steps, the chip running dt before each and its pins giving that step's leg speeds."""
+        if q is not None:
+            self.last_imu = np.asarray(q, dtype=np.float64)
+            if self.imu_enabled:
+                self.firmware.write(1, self.imu_bytes(self.last_imu))
+        u = np.zeros(self.robot.n_legs)
+        for _ in range(n):
+            self.firmware.run(self._cpstep)
+            u = self.firmware.legs() * self.robot.leg_speed
+            self.plant.step(u, 1)
+        return u
+
     def step(self, n: int = 1) -> NDArray[np.float64]:
         """n plant steps; before each, an IMU sample if one is due, then the chip runs for dt and its pins
         become the leg speeds of the step. Returns the last leg speeds [m/s]."""
@@ -117,6 +138,47 @@ class SilRobot:
         return u
 
 
+class SilDrive:
+    """The firmware as the law of the one loop (loop.hpp's Drive interface): at every control tick a
+    HEADING frame when the tracker's heading changed, the GAIT frame once the chip has booted (after
+    the first tick), the IMU sample the loop formed, then ``steps`` plant steps with the chip's pins as
+    the leg speeds. The camera watchdog's kicks are not sent (the wire protocol has no KICK frame): the
+    firmware's own rolling-odometry watchdog (gait.hpp) is the one that kicks."""
+
+    def __init__(self, robot: SilRobot, gait_frame: bytes) -> None:
+        self.robot, self.gait_frame = robot, gait_frame
+        self.seq = 1  # the GAIT frame took 0
+        self.sent: float | None = None
+        self.ticks = 0
+        self.telemetry: list[dict[str, Any]] = []
+        self.acks: list[P.Ack] = []
+        self.faults = 0
+
+    def send(self, frame: bytes) -> None:
+        self.robot.send(frame)
+        self.seq = (self.seq + 1) & 0xFF
+
+    def tick(self, q: NDArray[np.float64], heading: float, tick_dt: float, steps: int) -> NDArray[np.float64]:
+        if self.ticks == 1:
+            self.robot.send(self.gait_frame)
+        if heading != self.sent:
+            self.send(P.heading_frame(self.seq, heading))
+            self.sent = heading
+        u = self.robot.tick(q, steps)
+        for m in self.robot.receive():
+            if isinstance(m, P.Telemetry):
+                self.faults |= m.faults if self.ticks > 20 else 0
+                if m.seq % 5 == 0:
+                    self.telemetry.append(m.to_dict())
+            elif isinstance(m, P.Ack):
+                self.acks.append(m)
+        self.ticks += 1
+        return np.ascontiguousarray(u, dtype=np.float64)
+
+    def kick(self, duration: float) -> None:
+        """Not sent: see the class docstring."""
+
+
 def run_sil(
     path: Route,
     timeout: float,
@@ -128,100 +190,44 @@ def run_sil(
     imu_packets: tuple[str, ...] = ("angle", "quat"),
     lookahead: float | None = None,
     progress: Any = None,
+    events: Any = None,
 ) -> Run:
-    """The closed loop of Fig. 7 with the firmware in place of the gait law: tracker on the host side
-    (HEADING frames at every camera frame), IMU packets at the IMU rate, leg speeds from the pins.
+    """The closed loop of Fig. 7 with the firmware in place of the gait law (``SilDrive``).
 
     path: the desired path; timeout [s]; seed: sensor noise (and the prototype's draw); sensors:
     SensorConfig (default: the nominal figures, scaled by the plant's noise_scale); plant: a plant object
-    or a kind for ``echinus.sim.plants.make_plant`` ("nominal", "prototype"); gait: sent to the firmware at
-    the start (default GaitParams()). Returns ``echinus.control.loop.Run``; ``run.extra`` has the telemetry
-    (list of dicts, every 5th), the cycles per control update (``update_cycles``) and the ACK of the
-    gait parameters.
+    (its dt and terrain are used) or a kind for ``echinus.sim.plants.make_plant`` ("nominal",
+    "prototype"); gait: sent to the firmware at the start (default GaitParams()); events: as for
+    run_closed_loop. Returns ``echinus.control.loop.Run``; ``run.extra`` has the telemetry (list of
+    dicts, every 5th), the cycles per control update (``update_cycles``) and the ACK of the gait
+    parameters.
     """
+    from echinus.control.loop import run_closed_loop
     from echinus.sim.plants import make_plant
 
     p = make_plant(plant, seed=seed) if isinstance(plant, str) else plant
+    if getattr(p, "kind", "") == "mujoco" or not hasattr(p, "_w"):
+        raise ConfigError(f"plant = {getattr(p, 'kind', p)!r}: the SIL firmware runs against the echinus "
+                          "simulator only (nominal, prototype)")
     spec = p.robot
     sensors = sensors if sensors is not None else SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
     gait = gait if gait is not None else GaitParams()
     fw = firmware if firmware is not None else Firmware()
-    imu, camera = sensors.build(seed)
-    tick = 1.0 / sensors.imu_rate
-    steps = int(round(tick / p.dt))
-    if steps < 1 or abs(steps * p.dt - tick) > 1e-9:
-        raise ValueError(f"imu_rate = {sensors.imu_rate:g} Hz: its period must be a whole number of plant steps")
-    ctl = ClosedLoopController(spec, path, gait, lookahead=lookahead)
-    robot = SilRobot(p, fw, imu, imu_packets=imu_packets)
-    init = {"position": (*path.start, spec.rest_height())}
-    robot.reset(**init)
-    ctl.reset()
-    seq = 0
-
-    def send(frame: bytes) -> None:
-        nonlocal seq
-        robot.send(frame)
-        seq = (seq + 1) & 0xFF
-
-    gait_frame = P.gait_params_frame(seq, gait, spec)
-    seq += 1  # sent once the chip has booted (after the first tick), as a host does after opening the port
-    n_max = int(math.ceil(timeout / tick))
-    n = spec.n_legs
-    rec: dict[str, NDArray[np.float64]] = {
-        "time": np.empty(n_max), "position": np.empty((n_max, 3)), "orientation": np.empty((n_max, 4)),
-        "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)), "heading": np.empty(n_max),
-        "imu": np.full((n_max, 4), np.nan), "camera": np.full((n_max, 2), np.nan)}
-    telemetry: list[dict[str, Any]] = []
-    acks: list[P.Ack] = []
-    faults_seen = 0
-    outcome = "timeout"
-    z_fell = 0.5 * spec.leg_length_min
-    k = 0
-    while k < n_max:
-        t = robot.time
-        st = robot.state
-        frame = camera.read(t, st.position)
-        if frame is not None:
-            rec["camera"][k] = frame.value
-            ctl.on_camera(frame)
-            if not ctl.done:
-                send(P.heading_frame(seq, ctl.heading))
-        if ctl.done:
-            outcome = "reached"
-            break
-        if k == 1:
-            robot.send(gait_frame)
-        u = robot.step(steps)
-        s2 = robot.state
-        rec["time"][k], rec["position"][k], rec["orientation"][k] = robot.time, s2.position, s2.orientation
-        rec["leg_lengths"][k], rec["commands"][k], rec["heading"][k] = s2.leg_lengths, u, ctl.heading
-        if robot.last_imu is not None:
-            rec["imu"][k] = robot.last_imu
-        for m in robot.receive():
-            if isinstance(m, P.Telemetry):
-                faults_seen |= m.faults if k > 20 else 0
-                if m.seq % 5 == 0:
-                    telemetry.append(m.to_dict())
-            elif isinstance(m, P.Ack):
-                acks.append(m)
-        k += 1
-        if progress is not None:
-            progress.update(tick)
-        if rec["position"][k - 1, 2] < z_fell:
-            outcome = "fell"
-            break
-    robot.send(P.stop_frame(seq))
-    r = {key: a[:k] for key, a in rec.items()}
-    cyc = update_cycles(*fw.markers())
-    extra = {"plant": "sil", "sil_plant": getattr(p, "kind", "nominal"), "firmware": str(fw.elf),
-             "telemetry": telemetry, "update_cycles": cyc, "faults_seen": [
-                 name for bit, name in P.FAULT_NAMES.items() if faults_seen & bit],
-             "gait_ack": [a.status for a in acks if a.type == P.MSG_GAIT]}
-    if firmware is None:
-        fw.close()
-    return Run(r["time"], r["position"], r["orientation"], r["leg_lengths"], r["commands"], r["heading"], r["imu"],
-               r["camera"], outcome=outcome, initial=init, tick_period=tick,
-               progress=float(ctl.tracker.progress), extra=extra)
+    try:
+        ctl = ClosedLoopController(spec, path, gait, lookahead=lookahead)
+        robot = SilRobot(p, fw, None, imu_packets=imu_packets)
+        drive = SilDrive(robot, P.gait_params_frame(0, gait, spec))
+        run = run_closed_loop(p, ctl, sensors, timeout, seed, progress=progress, events=events, drive=drive)
+        robot.send(P.stop_frame(drive.seq))
+        cyc = update_cycles(*fw.markers())
+    finally:
+        if firmware is None:
+            fw.close()
+    run.extra.update({"plant": "sil", "sil_plant": getattr(p, "kind", "nominal"), "firmware": str(fw.elf),
+                      "telemetry": drive.telemetry, "update_cycles": cyc, "faults_seen": [
+                          name for bit, name in P.FAULT_NAMES.items() if drive.faults & bit],
+                      "gait_ack": [a.status for a in drive.acks if a.type == P.MSG_GAIT]})
+    return run
 
 
 # ------------------------------------------------------------------------------------- on a pty
@@ -328,4 +334,4 @@ class PtyRobot:
                 sock.close()
 
 
-__all__ = ["PtyRobot", "SilRobot", "run_sil"]
+__all__ = ["PtyRobot", "SilDrive", "SilRobot", "run_sil"]

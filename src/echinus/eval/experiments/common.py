@@ -24,7 +24,8 @@ from numpy.typing import NDArray
 
 from echinus.control.controller import ClosedLoopController, default_timeout
 from echinus.control.gaitfile import GaitFile
-from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
+from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.loop import Run, TrialSpec, generate_gait, replay_gait, run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.control.tracker import CircleObstacle
@@ -133,59 +134,53 @@ def trial_replay_spread(gait: GaitFile, path: Route, seed: int, spread: float) -
     return _result(replay_gait(make_plant("prototype", SPEC, seed=seed, spread=spread), gait), path)
 
 
+def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
+                obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
+                stuck_time: float | None = None, spread: float = 1.0) -> TrialSpec:
+    """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
+    push (impulse, or a force for push["duration"] s) and the stuck watchdog (echinus.control.events)."""
+    p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
+    ctl = ClosedLoopController(SPEC, path)
+    obstacles: tuple[ObstacleAppears, ...] = ()
+    if obstacle is not None:
+        obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
+        obstacles = (ObstacleAppears(float(obstacle["appear_at"]), obs),)
+    pushes: tuple[Push, ...] = ()
+    if push is not None:
+        pushes = (Push(float(push["time"]), float(push["size"]), float(push["direction"]),
+                       "impulse" if push["kind"] == "impulse" else "force", float(push.get("duration", 0.0))),)
+    events = Events(pushes, obstacles, stuck_time)
+    sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
+    return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, events=events)
+
+
+def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
+    if run.outcome == "diverged":
+        return _diverged(str(run.extra.get("error", "")))
+    extra: dict[str, Any] = {}
+    if "stuck_at" in run.extra:
+        extra["stuck_at"] = run.extra["stuck_at"]
+    if spec.events is not None and spec.events.pushes:
+        k = int(np.searchsorted(np.arange(len(run.time)) * run.tick_period, spec.events.pushes[0].time))
+        if k < len(run.time):  # the centre where the push met it (the end of the tick before)
+            extra["push_position"] = (run.position[k - 1, :2] if k > 0 else np.asarray(run.initial["position"])[:2]
+                                      ).tolist()
+    return _result(run, spec.controller.path, **extra)
+
+
 def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                  stuck_time: float | None = None, spread: float = 1.0) -> TrialResult:
-    """One closed-loop run, optionally with an obstacle that appears, a push, or a stuck watchdog."""
-    p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
-    ctl = ClosedLoopController(SPEC, path)
-    extra: dict[str, Any] = {}
-    events: list[Callable[[Any, float], Any]] = []
-    if obstacle is not None:
-        obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
+    """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
+    spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread)
+    return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
-        def appear(_plant: Any, t: float) -> None:
-            if t >= obstacle["appear_at"] and not ctl.tracker.obstacles:
-                ctl.tracker.add_obstacle(obs)
-        events.append(appear)
-    if push is not None:
-        state = {"done": False}
 
-        def shove(plant_: Any, t: float) -> None:
-            if not state["done"] and t >= push["time"]:
-                d = np.array([math.cos(push["direction"]), math.sin(push["direction"]), 0.0])
-                if push["kind"] == "impulse":
-                    plant_.apply_impulse(push["size"] * d)
-                else:
-                    plant_.set_external_wrench(push["size"] * d)
-                state["done"] = True
-                extra["push_position"] = plant_.state.position[:2].tolist()
-            if push["kind"] == "force" and state["done"] and t >= push["time"] + push["duration"]:
-                plant_.set_external_wrench((0.0, 0.0, 0.0))
-        events.append(shove)
-    if stuck_time is not None:
-        watch = {"t": 0.0, "s": 0.0}
-
-        def stuck(_plant: Any, t: float) -> str | None:
-            s = ctl.tracker.progress
-            if s > watch["s"] + 0.05:
-                watch["t"], watch["s"] = t, s
-            elif t - watch["t"] > stuck_time:
-                extra["stuck_at"] = t
-                return "stuck"
-            return None
-        events.append(stuck)
-
-    def disturbance(plant_: Any, t: float) -> str | None:
-        for e in events:
-            r = e(plant_, t)
-            if isinstance(r, str):
-                return r
-        return None
-
-    sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
-    run = run_closed_loop(p, ctl, sensors, timeout or default_timeout(path), seed, disturbance=disturbance)
-    return _result(run, path, **extra)
+def _diverged(error: str) -> TrialResult:
+    nan = float("nan")
+    score = {"mean_cross_track_m": nan, "max_cross_track_m": nan, "path_error_m": nan,
+             "centroid_error_m": nan, "completion": 0.0, "duration_s": nan, "outcome": "diverged"}
+    return TrialResult(score, np.zeros((1, 2)), np.zeros(1), {"error": error})
 
 
 def _call(job: tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]) -> Any:
@@ -198,15 +193,23 @@ def _call(job: tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]) -> An
     except SimulationError as e:
         if fn in (trial_generate, trial_baseline):
             raise
-        nan = float("nan")
-        score = {"mean_cross_track_m": nan, "max_cross_track_m": nan, "path_error_m": nan,
-                 "centroid_error_m": nan, "completion": 0.0, "duration_s": nan, "outcome": "diverged"}
-        return TrialResult(score, np.zeros((1, 2)), np.zeros(1), {"error": str(e)})
+        return _diverged(str(e))
 
 
 def run_jobs(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]], workers: int,
              bar: Any = None) -> list[Any]:
-    """Run (fn, args, kwargs) jobs, in order, on ``workers`` processes (1 = in this process)."""
+    """Run (fn, args, kwargs) jobs, in order: closed-loop trials together on the compiled loop on
+    ``workers`` threads, the others on ``workers`` processes (1 = in this process)."""
+    closed = [i for i, j in enumerate(jobs) if j[0] is trial_closed]
+    if closed:
+        specs = [closed_spec(*jobs[i][1], **jobs[i][2]) for i in closed]
+        done = {i: closed_result(sp, r) for i, sp, r in
+                zip(closed, specs, run_closed_loop_batch(specs, threads=max(1, workers)), strict=True)}
+        if bar is not None:
+            bar.update(len(closed))
+        rest = [j for i, j in enumerate(jobs) if i not in done]
+        others = iter(run_jobs(rest, workers, bar) if rest else [])
+        return [done[i] if i in done else next(others) for i in range(len(jobs))]
     out: list[Any] = []
     if workers <= 1 or len(jobs) <= 1:
         for j in jobs:
