@@ -12,8 +12,8 @@ import pytest
 
 import echinus as ec
 from echinus.control.controller import ClosedLoopController
-from echinus.control.gaitfile import GaitFile
 from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import TrialSpec, generate_gait, replay_gait, run_closed_loop, run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig

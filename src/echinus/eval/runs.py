@@ -29,7 +29,6 @@ from echinus.sim.plants import make_plant
 from echinus.sim.world import DEFAULT_DT
 from echinus.util import files
 from echinus.util import validation as v
-from echinus.util import validation as v
 from echinus.util.meta import __version__
 
 CONTROLLERS = ("closed", "open")

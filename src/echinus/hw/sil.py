@@ -18,7 +18,6 @@ pseudo-terminal in real time (for the bridge, echinus.hw.bridge, to talk to as i
 
 from __future__ import annotations
 
-import math
 import os
 import socket
 import threading

@@ -8,7 +8,6 @@ so the same protocol and seeds give the same numbers. docs/experiments.md descri
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import tomllib
@@ -23,8 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.control.controller import ClosedLoopController, default_timeout
-from echinus.control.gaitfile import GaitFile
 from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, TrialSpec, generate_gait, replay_gait, run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig

@@ -1,0 +1,124 @@
+// The compiled closed loop (loop.hpp): tracker geometry against closed forms, the camera's latency and
+// dropout against their definitions, events and the fell rule. Bit-equality with the Python reference
+// is tested in tests/test_control.py.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "echinus/loop.hpp"
+
+using namespace echinus;
+
+namespace {
+// A straight polyline (0, 0) -> (len, 0) in `n` segments, with Route's arrays.
+loop::Polyline line(double len, int n) {
+    std::vector<double> p, d, s, sl;
+    for (int i = 0; i <= n; ++i) { p.push_back(len * i / n); p.push_back(0.0); s.push_back(len * i / n); }
+    for (int i = 0; i < n; ++i) { d.push_back(1.0); d.push_back(0.0); sl.push_back(len / n); }
+    loop::Polyline r;
+    r.assign(p.data(), d.data(), s.data(), sl.data(), n + 1);
+    return r;
+}
+Robot tripod() {
+    Robot r;
+    const double th = 37.38 * M_PI / 180.0;
+    for (int i = 0; i < 3; ++i) {
+        const double a = 2.0 * M_PI * i / 3.0;
+        r.dirs.push_back({std::sin(th) * std::cos(a), std::sin(th) * std::sin(a), -std::cos(th)});
+    }
+    r.dirs.push_back({0, 0, 1});
+    return r;
+}
+// A drive that commands nothing: the robot stands still.
+struct Still final : loop::Drive {
+    int kicks = 0;
+    void tick(loop::Plant& p, const double*, double, double, long steps, double* u) override {
+        for (int i = 0; i < 4; ++i) u[i] = 0.0;
+        p.step(u, steps);
+    }
+    void kick(double) override { ++kicks; }
+};
+}  // namespace
+
+TEST(Loop, ClosestPointOnALineIsTheFootOfThePerpendicular) {
+    const loop::Polyline r = line(2.0, 4);
+    double s = 0, foot[2], d = 0;
+    const double q[2] = {0.7, 0.3};
+    r.closest(q, 0.0, 2.0, s, foot, d);
+    EXPECT_DOUBLE_EQ(s, 0.7);
+    EXPECT_DOUBLE_EQ(foot[0], 0.7);
+    EXPECT_DOUBLE_EQ(d, 0.3);
+    r.closest(q, 1.0, 2.0, s, foot, d);  // the window starts ahead: the nearest point is its start
+    EXPECT_DOUBLE_EQ(s, 1.0);
+    EXPECT_NEAR(d, std::hypot(0.3, 0.3), 1e-15);
+}
+
+TEST(Loop, CircleRuleHeadsToTheLookaheadCircle) {
+    loop::Tracker t;
+    t.path = line(2.0, 20);
+    t.lookahead = 0.2;
+    double h = 0;
+    int mode = 0;
+    const double p[2] = {0.5, 0.1};  // 0.1 off the line, inside L: the target is where |x - p| = L on the line
+    EXPECT_FALSE(t.update(p, h, mode));
+    EXPECT_EQ(mode, loop::Mode::follow);
+    EXPECT_NEAR(h, std::atan2(-0.1, std::sqrt(0.04 - 0.01)), 1e-12);
+    const double far[2] = {1.0, 0.5};  // beyond L: straight to the closest point
+    t.update(far, h, mode);
+    EXPECT_EQ(mode, loop::Mode::approach);
+    EXPECT_NEAR(h, -M_PI / 2, 1e-12);
+    const double end[2] = {1.99, 0.0};
+    EXPECT_TRUE(t.update(end, h, mode));
+}
+
+TEST(Loop, ProgressNeverDecreases) {
+    loop::Tracker t;
+    t.path = line(2.0, 20);
+    double h = 0;
+    int mode = 0;
+    const double a[2] = {1.0, 0.0}, b[2] = {0.5, 0.0};
+    t.update(a, h, mode);
+    const double s = t.progress;
+    t.update(b, h, mode);
+    EXPECT_EQ(t.progress, s);
+    EXPECT_EQ(mode, loop::Mode::approach);  // behind its progress: straight to the path ahead of it
+    EXPECT_NEAR(h, 0.0, 1e-12);
+}
+
+TEST(Loop, CameraLatencyDropoutAndTheFellRule) {
+    const Robot r = tripod();
+    Terrain flat;
+    flat.add_plane({0, 0, 1}, 0.0);
+    World w(r, flat, ContactParams{}, 1e-3);
+    w.reset({0, 0, 0.3}, {1, 0, 0, 0}, nullptr, {0, 0, 0}, {0, 0, 0});
+    const long n_max = 100;  // 1 s of 10 ms ticks
+    loop::Engine e(4, 0.01, 10, 0.01, n_max, 0.0);
+    e.tracker.path = line(2.0, 2);
+    std::vector<std::uint8_t> lost(40, 0);
+    lost[2] = 1;  // the third capture is dropped
+    std::vector<double> noise(80, 0.0), imu(8 * n_max, 0.0), cam(2 * n_max, NAN), pos(3 * n_max);
+    for (long k = 0; k < n_max; ++k) imu[8 * k] = imu[8 * k + 4] = 1.0;  // identity errors
+    e.camera = loop::CameraModel{20.0, 0.1, lost.data(), noise.data(), 40};
+    e.configure_camera_queue();
+    e.set_imu(imu.data(), 0, n_max);
+    e.rec.camera = cam.data();
+    e.rec.position = pos.data();
+    e.terrain = &w.terrain();
+    e.events.push_back({0.5, loop::EventKind::wrench, {0, 0, -3e4}, {0, 0, 0}});
+    loop::WorldPlant plant(w);
+    Still drive;
+    EXPECT_EQ(e.run(plant, drive), loop::Stop::finished);
+    // 20 Hz captures at 0, 0.05, ... delivered 0.1 s later (tick 10, 15, ...), capture 2 (tick 20) lost
+    EXPECT_FALSE(std::isnan(cam[2 * 10]));
+    EXPECT_FALSE(std::isnan(cam[2 * 15]));
+    EXPECT_TRUE(std::isnan(cam[2 * 20]));
+    EXPECT_FALSE(std::isnan(cam[2 * 25]));
+    for (long k = 0; k < 10; ++k) EXPECT_TRUE(std::isnan(cam[2 * k]));
+    // the downward force from 0.5 s drives the centre into the floor: "fell" on the first tick below 0
+    EXPECT_EQ(e.outcome(), loop::Outcome::fell);
+    const long k = e.tick_index();
+    EXPECT_GT(k, 50);
+    EXPECT_LT(pos[3 * (k - 1) + 2], 0.0);
+    EXPECT_GE(pos[3 * (k - 2) + 2], 0.0);
+}
