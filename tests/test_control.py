@@ -233,3 +233,9 @@ def test_start_and_fall_are_measured_from_the_terrain() -> None:
         assert run.outcome != "fell"
         assert run.initial["position"][2] == pytest.approx(terrain.ground_height(0, 0) + SPEC.rest_height(), abs=1e-5)
         assert run.position[-1, 0] > 0.1  # it rolled
+
+
+def test_mujoco_behind_the_plant_interface_equals_the_reference() -> None:
+    pytest.importorskip("mujoco")
+    a, _ = _both("mujoco", Route.line(1.0), SensorConfig(), 3.0, 0)
+    assert a.position[-1, 0] - a.position[0, 0] > 0.05  # it rolled forward

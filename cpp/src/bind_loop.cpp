@@ -210,7 +210,8 @@ void bind_loop(nb::module_& m) {
                  }
                  PyDrive d(drive, l.n);
                  return l.eng.run(*p, d);
-             })
+             },
+             nb::arg("plant"), nb::arg("drive").none())
         .def("finish", [](Loop& l, int outcome) { l.eng.finish(outcome); })
         .def_prop_ro("tick", [](const Loop& l) { return l.eng.tick_index(); })
         .def_prop_ro("outcome", [](const Loop& l) { return l.eng.outcome(); })
@@ -255,7 +256,9 @@ void bind_loop(nb::module_& m) {
               d["leg_lengths"] = copy_out(legs.data(), n * T, n);
               d["commands"] = copy_out(cmd.data(), n * T, n);
               return d;
-          });
+          },
+          nb::arg("adapter"), nb::arg("state"), nb::arg("params"), nb::arg("dirs"), nb::arg("heading"),
+          nb::arg("tick_dt"), nb::arg("steps"), nb::arg("ticks"), nb::arg("attitude_error").none());
 
     // Many loops on their own worlds at once on `threads` threads, each loop until its next stop.
     // Returns (stops, errors): a loop whose simulation failed has stop -1 and its message.
