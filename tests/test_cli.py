@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -73,17 +76,90 @@ def test_bad_inputs_give_clear_errors_and_no_partial_output(tmp_path: Path, caps
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not found (apt-get install chromium)")
-def test_replay_page_renders_in_headless_chromium(tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    assert main(["run", "--path", "line", "--plant", "nominal", "--timeout", "15", "--out", str(out),
-                 "--quiet"]) == 0
+def _payload(html: Path) -> dict[str, Any]:
+    """The data block of a replay page (format echinus-replay/2, docs/formats.md)."""
+    m = re.search(r'<script type="application/json" id="echinus-data">(.*?)</script>', html.read_text(), re.S)
+    assert m is not None
+    data: dict[str, Any] = json.loads(m.group(1))
+    return data
+
+
+def _chromium_status(tmp_path: Path, url: str) -> tuple[dict[str, str], float]:
+    """Open ``url`` in headless Chromium; the page's status attributes (what it drew) and the wall time [s]
+    of the whole browser run (printed, never asserted)."""
     cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000", "--dump-dom",
-           (out / "replay.html").as_uri()]
+           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=15000", "--dump-dom", url]
+    t0 = time.perf_counter()
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
-    # plotly replaced the empty div by a rendered 3-D scene with its slider and play button.
-    assert 'class="plot-container plotly"' in dom
-    assert "gl-container" in dom or "scene" in dom
-    assert ">play<" in dom and "slider" in dom
+    wall = time.perf_counter() - t0
+    m = re.search(r'<div id="echinus-status"([^>]*)>', dom)
+    assert m is not None, dom[-2000:]
+    attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', m.group(1)))
+    assert 'class="plot-container plotly"' in dom and ">play<" in dom and "echinus-slider" in dom
+    return attrs, wall
+
+
+def test_replay_data_round_trips_within_its_fixed_point_steps(tmp_path: Path) -> None:
+    """Packed frames decode to the trajectory within half a quantisation step, at the playback rate."""
+    from echinus.eval.replay_html import FRAME_RATE, LENGTH_UNIT, QUAT_SCALE, decode
+
+    out = tmp_path / "run"
+    assert main(["run", "--path", "line", "--plant", "nominal", "--timeout", "12", "--out", str(out),
+                 "--quiet"]) == 0
+    d = _payload(out / "replay.html")
+    names, rows = read_csv(out / "trajectory.csv")
+    col = {n: i for i, n in enumerate(names)}
+    t = rows[:, col["t"]]
+    ft = decode(d, "t", "<i4") * d["time_unit"] + d["t0"]
+    idx = np.searchsorted(t, ft - 5e-4)  # the rows the frames were taken from (times to 1 ms)
+    assert d["frames"] == len(ft) and idx[0] == 0 and idx[-1] == len(t) - 1
+    assert np.max(np.diff(ft)) <= 1 / FRAME_RATE + 0.011 and len(ft) >= FRAME_RATE * (t[-1] - t[0])
+    tol = 0.5 * LENGTH_UNIT * (1 + 1e-6)
+    pos = decode(d, "pos", "<i4").reshape(-1, 3) * LENGTH_UNIT
+    assert np.max(np.abs(pos - rows[idx][:, [col["pos_0"], col["pos_1"], col["pos_2"]]])) <= tol + 1e-8
+    legs = decode(d, "leg", "<i4").reshape(len(ft), -1) * LENGTH_UNIT
+    assert np.max(np.abs(legs - rows[idx][:, [col[f"leg_{i}"] for i in range(12)]])) <= tol + 1e-8
+    q = decode(d, "quat", "<i2").reshape(-1, 4) / QUAT_SCALE
+    q_ref = rows[idx][:, [col[f"quat_{i}"] for i in range(4)]]
+    assert np.max(np.abs(q - q_ref / np.linalg.norm(q_ref, axis=1, keepdims=True))) <= 0.5 / QUAT_SCALE + 1e-8
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not found (apt-get install chromium)")
+def test_default_s_run_replay_is_small_and_renders_in_headless_chromium(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    assert main(["run", "--out", str(out), "--quiet"]) == 0  # the default job: S path, prototype plant
+    html = out / "replay.html"
+    size = html.stat().st_size
+    assert size <= 10_000_000  # issue 9: the S-run replay <= 10 MB (it was 63 MB)
+    names, rows = read_csv(out / "trajectory.csv")
+    d = _payload(html)
+    s, wall = _chromium_status(tmp_path, html.as_uri())
+    print(f"replay.html {size / 1e6:.2f} MB, {s['frames']} frames: drawn {s['load-ms']} ms after its script "
+          f"started, {s['since-page-start-ms']} ms after navigation; headless Chromium run {wall:.2f} s")
+    assert s["drawn"] == "1" and int(s["canvases"]) >= 1 and int(s["frames"]) == d["frames"]
+    assert s["planes"] == "1" and s["boxes"] == "0"  # flat ground
+    # The page's own decoding (DataView, little-endian) gives the run's last centre and leg length.
+    last = np.array([float(v) for v in s["last"].split(",")])
+    ref = rows[-1, [names.index("pos_0"), names.index("pos_1"), names.index("pos_2"), names.index("leg_11")]]
+    assert np.max(np.abs(last - ref)) <= 1.01e-4  # 0.05 mm packing + 0.05 mm printing to 4 decimals
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not found (apt-get install chromium)")
+def test_replay_draws_boards_and_heightfields(tmp_path: Path) -> None:
+    from echinus.eval.runs import RunConfig
+
+    heights = [[0.0, 0.02, 0.04, 0.02], [0.01, 0.05, 0.08, 0.03], [0.0, 0.03, 0.06, 0.01]]
+    cfg = tmp_path / "boards.toml"
+    cfg.write_text('[run]\nplant = "nominal"\npath = "line"\ntimeout = 6.0\n'
+                   '[terrain]\npreset = "boards"\nseed = 3\n'
+                   f"[[terrain.heightfield]]\nheights = {heights}\ncell_size = 0.1\norigin = [2.0, -1.5]\n")
+    out = tmp_path / "run"
+    assert main(["run", "--config", str(cfg), "--out", str(out), "--quiet"]) == 0
+    n_boxes = sum(p.kind == "box" for p in RunConfig.from_toml(cfg).terrain.primitives)
+    d = _payload(out / "replay.html")
+    assert n_boxes > 20 and d["terrain"]["boxes"] == n_boxes and d["terrain"]["planes"] == 1
+    s, wall = _chromium_status(tmp_path, (out / "replay.html").as_uri() + "#t=3")
+    print(f"boards replay: drawn {s['load-ms']} ms after its script started; Chromium run {wall:.2f} s")
+    assert s["drawn"] == "1" and int(s["boxes"]) == d["terrain"]["boxes"] and s["planes"] == "1"
+    assert int(s["heightfield-triangles"]) == 2 * (3 - 1) * (4 - 1)
