@@ -50,18 +50,39 @@ TEST(Contact, StickThenSlipAtCoulombLimit) {
     EXPECT_NEAR(xi.x, 5.0 / 1000.0, 1e-12);  // bounded: |k_s xi| = mu F_N
 }
 
-TEST(Contact, RestitutionFromDampingConvention) {
-    // With the no-tension clamp off (a spring-dashpot that may pull) the half-period solution gives
-    // e = exp(-pi zeta / sqrt(1 - zeta^2)); check the force law reproduces it by integration.
-    const double m = 1.0, k = 1e4, e = 0.5;
-    const double le = std::log(e), zeta = -le / std::sqrt(M_PI * M_PI + le * le);
-    const double c = 2 * zeta * std::sqrt(m * k);
-    double x = 0.0, v = -1.0;
-    const double dt = 1e-7;
-    do {
-        const double f = -k * x - c * v;  // linear, may pull
-        v += dt * f / m;
-        x += dt * v;
-    } while (x < 0.0);
-    EXPECT_NEAR(v, e, 2e-4);
+TEST(Contact, OneContactDropReboundsWithTheClampedDashpotRestitution) {
+    // A free sphere (no gravity) hits a plane at v0 and is pushed by overlap() / contact_velocity() /
+    // normal_force() alone. The no-tension clamp ends the push where k delta + c delta' = 0, i.e.
+    // delta'' = 0, before the overlap closes; from delta = (v0/wd) e^{-g t} sin(wd t) that is at
+    // phi = wd t = pi - atan(2 g wd / (wd^2 - g^2)) and the rebound is
+    // e = -e^{-g t} (cos phi - (g / wd) sin phi) (Schwager & Poeschel 2007), above the unclamped
+    // exp(-pi zeta / sqrt(1 - zeta^2)) the damping was chosen for.
+    const double m = 1.0, e_lin = 0.5, r_s = 0.015, v0 = 1.0;
+    const double le = std::log(e_lin), zeta = -le / std::sqrt(M_PI * M_PI + le * le);
+    ContactParams p;
+    p.k_n = 1e4;
+    p.c_n = 2 * zeta * std::sqrt(m * p.k_n);
+    const double w = std::sqrt(p.k_n / m), g = zeta * w, wd = w * std::sqrt(1 - zeta * zeta);
+    const double phi = M_PI - std::atan(2 * g * wd / (wd * wd - g * g));
+    const double e_clamped = -std::exp(-g * phi / wd) * (std::cos(phi) - g / wd * std::sin(phi));
+    ASSERT_GT(e_clamped - e_lin, 0.04);  // the two laws are told apart far beyond the tolerance
+
+    const Vec3 n{0, 0, 1};
+    Vec3 c{0, 0, r_s}, v{0, 0, -v0};  // touching the plane z = 0, moving in
+    const double dt = 1e-7;           // contact lasts ~ pi / wd = 32 ms: 3e5 steps
+    double f_last = -1.0;
+    for (int i = 0; i < 2000000 && !(c.z > r_s && v.z > 0); ++i) {
+        const double delta = overlap(c.z, r_s);
+        double f = 0.0;
+        if (delta > 0) {
+            const Vec3 pc = contact_point(c, n, r_s, delta);
+            f = normal_force(p, delta, dot(contact_velocity(v, {}, pc - c, {}), n));
+            f_last = f;
+        }
+        v += (dt * f / m) * n;  // semi-implicit Euler
+        c += dt * v;
+    }
+    EXPECT_EQ(f_last, 0.0);  // the push ended at the clamp while the sphere still overlapped
+    // Semi-implicit Euler errs by O(w dt) = 1e-5 of v0 over the contact (9e-7 measured).
+    EXPECT_NEAR(v.z / v0, e_clamped, 2e-5);
 }
