@@ -23,5 +23,16 @@ def test_paper_law_stalls_at_dead_points() -> None:
     # Eq. (19) as written (law="paper"): about half the starts stall (docs/gait.md), far from 100 %.
     r = omni_trials(GaitParams(law="paper"), n_attitudes=10, n_headings=8, seed=0, duration=40.0)
     assert 0.2 < r.rate < 0.8
+    # From the recorded centres, not from the success rule: every start that never reached 1 m is at
+    # rest (a stall, not a slow roll): its centre moved under 1 mm over the last 10 s, while the
+    # rolling robot covers ~0.6 m in 10 s.
     stalled = np.isnan(r.t_goal)
-    assert np.all(np.abs(r.along[stalled]) < 1.0)
+    assert r.track is not None and r.track.shape == (80, int(round(40.0 / r.record_period)), 2)
+    last = r.track[:, -int(round(10.0 / r.record_period)):, :]
+    moved = np.max(np.linalg.norm(last - last[:, -1:, :], axis=2), axis=1)
+    assert np.all(moved[stalled] < 1e-3), moved[stalled].max()
+    assert np.all(moved[~stalled] > 0.1)  # and the starts that rolled past 1 m were still rolling
+    # ... after one tip over a support edge (0.11 m) or two (0.25 m), as measured in docs/gait.md.
+    dist = np.linalg.norm(r.track[stalled, -1, :], axis=1)
+    tips = np.minimum(np.abs(dist - 0.11), np.abs(dist - 0.25))
+    assert np.all(tips < 0.015), dist[tips >= 0.015]

@@ -36,6 +36,9 @@ class OmniTrials:
     along: NDArray[np.float64]
     lateral: NDArray[np.float64]
     wall_s: float
+    # (starts, records, 2) centre x, y [m] relative to the settled start, every record_period [s]
+    track: NDArray[np.float64] | None = None
+    record_period: float = 0.0
 
     @property
     def rate(self) -> float:
@@ -94,7 +97,7 @@ def omni_trials(
     a_k, l_k = along[rows, k], lat[rows, k]
     t_goal = np.where(reached, (k + 1) * every * control_period, np.nan)
     success = reached & (np.abs(l_k) < max_lateral * np.maximum(a_k, 1e-12))
-    return OmniTrials(psi, success, t_goal, a_k, l_k, time.perf_counter() - t0)
+    return OmniTrials(psi, success, t_goal, a_k, l_k, time.perf_counter() - t0, xy, every * control_period)
 
 
 def _main(argv: Sequence[str] | None = None) -> None:  # pragma: no cover - a research helper
