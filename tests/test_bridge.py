@@ -8,6 +8,7 @@ import importlib.util
 import io
 import math
 import pathlib
+import select
 import socket
 import time
 
@@ -42,11 +43,16 @@ def test_csv_source_rows_header_and_follow(tmp_path: pathlib.Path) -> None:
 
 
 def test_csv_source_realtime_replay() -> None:
-    src = sources.CsvSource(io.StringIO("0,0,0\n0.05,1,1\n"), realtime=True)
-    assert src.poll() == (0.0, 0.0, 0.0)
-    assert src.poll() is None  # not yet 50 ms later
-    time.sleep(0.06)
-    assert src.poll() == (0.05, 1.0, 1.0)
+    now = [1000.0]  # a fake wall clock [s]: the replay's timing without sleeping (binary-exact steps)
+    src = sources.CsvSource(io.StringIO("2.0,0,0\n2.25,1,1\n2.5,2,2\n"), realtime=True, clock=lambda: now[0])
+    assert src.poll() == (2.0, 0.0, 0.0)
+    now[0] = 1000.2499
+    assert src.poll() is None  # not yet 0.25 s after the first poll
+    now[0] = 1000.25
+    assert src.poll() == (2.25, 1.0, 1.0)
+    now[0] = 1001.0  # late: the rows come one per poll, none skipped
+    assert src.poll() == (2.5, 2.0, 2.0)
+    assert src.poll() is None
 
 
 def test_udp_source_newest_and_rejects() -> None:
@@ -54,8 +60,16 @@ def test_udp_source_newest_and_rejects() -> None:
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for msg in (b"0.0,1.0,2.0", b"nonsense", b"0.1,1.1,2.1\n"):
         tx.sendto(msg, src.address)
-    time.sleep(0.05)
-    assert src.poll() == (0.1, 1.1, 2.1)
+    # Explicit polls until all three datagrams are in (each after select says one is there): however
+    # they were batched, the last sample returned is the newest and none comes twice.
+    got = []
+    for _ in range(3):
+        if src.received + src.rejected == 3:
+            break
+        assert select.select([src.sock], [], [], 10.0)[0], "no datagram within 10 s"
+        got.append(src.poll())
+    samples = [g for g in got if g is not None]
+    assert samples[-1] == (0.1, 1.1, 2.1) and samples in ([(0.1, 1.1, 2.1)], [(0.0, 1.0, 2.0), (0.1, 1.1, 2.1)])
     assert src.received == 2 and src.rejected == 1
     assert src.poll() is None
     tx.close()
@@ -124,10 +138,19 @@ def test_bridge_end_to_end_against_sil_through_a_pty() -> None:
     elf, lib = fwm.build(ROOT / "firmware")
     feed = sources.UdpSource("127.0.0.1", 0)
     with sil.PtyRobot(udp_target=feed.address, firmware=fwm.Firmware(elf, lib), seed=2) as robot:
-        res = bridge.run_robot(robot.port, Route.line(2.0), feed, timeout=3.0)
-        time.sleep(0.1)  # the final STOP arrives
-        with robot._lock:
-            legs = robot.firmware.legs()
+        wall_end = time.monotonic() + 120.0
+
+        def sim_clock() -> float:
+            # The bridge runs on the robot's simulated time: 3 s of robot however loaded the host is.
+            assert robot.error is None and time.monotonic() < wall_end, robot.error
+            return robot.time
+
+        res = bridge.run_robot(robot.port, Route.line(2.0), feed, timeout=3.0, clock=sim_clock)
+        t_stop = robot.time
+        legs = np.ones(1)
+        while np.any(legs != 0) and sim_clock() < t_stop + 0.5:  # the final STOP arrives and is obeyed
+            with robot._lock:
+                legs = robot.firmware.legs()
         assert robot.error is None
         x0, x1 = robot.positions[0][1], robot.positions[-1][1]
     feed.close()
@@ -136,5 +159,5 @@ def test_bridge_end_to_end_against_sil_through_a_pty() -> None:
     modes = [t["mode"] for t in res.telemetry]
     assert modes.count("run") > 0.8 * len(modes)
     assert not any("host_silent" in t["faults"] for t in res.telemetry if t["mode"] == "run")
-    assert x1 - x0 > 0.05  # [m] moved forward along the line in ~3 s
+    assert x1 - x0 > 0.05  # [m] moved forward along the line in 3 s
     assert np.all(legs == 0)  # run_robot's STOP

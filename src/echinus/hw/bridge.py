@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -102,7 +103,7 @@ class RobotLink:
 
 @dataclass
 class BridgeResult:
-    """What a robot run recorded: per position sample time [s, wall clock since start], position (x, y) [m]
+    """What a robot run recorded: per position sample time [s, ``clock`` since start], position (x, y) [m]
     and the heading sent [rad]; telemetry (one dict per received frame, every ``telemetry_every``-th);
     outcome "reached" / "timeout" / "interrupted"; tracker progress [m]; the gait ACK status."""
 
@@ -130,13 +131,16 @@ def run_robot(
     keepalive: float = 0.25,
     telemetry_every: int = 1,
     on_update: Any = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> BridgeResult:
     """Drive the real robot (or a PtyRobot) along ``path`` with positions from ``position_source``.
 
     port: device name or serial-like object; gait: sent first (GAIT frame, must be ACKed OK; default
     GaitParams()); spec: the robot (default RobotSpec.paper12()); timeout [s] wall clock; stale [s]:
     no position this long -> STOP until positions return; keepalive [s]: the heading is re-sent at least
-    this often; on_update(t, xy, heading, telemetry) is called at every position sample.
+    this often; on_update(t, xy, heading, telemetry) is called at every position sample. clock [s]: the
+    clock of timeout, stale, keepalive and the recorded times (a PtyRobot's simulated time makes a SIL
+    run as long in simulated seconds however loaded the host is); ACK waits stay on the wall clock.
     Always sends STOP at the end (also on Ctrl-C / errors).
     """
     spec = spec if spec is not None else RobotSpec.paper12()
@@ -163,12 +167,12 @@ def run_robot(
         ack_status = ack.status
         if not ack.ok:
             raise ValueError(f"the robot refused the gait parameters: {P.ACK_NAMES.get(ack.status, ack.status)}")
-        t0 = time.monotonic()
+        t0 = clock()
         last_pos: float | None = None
         last_sent = -1e9
         stopped = True
         while True:
-            now = time.monotonic() - t0
+            now = clock() - t0
             if now > timeout:
                 break
             sample = position_source.poll()

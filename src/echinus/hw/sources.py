@@ -25,6 +25,7 @@ import math
 import os
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -54,13 +55,14 @@ class CsvSource:
 
     realtime=True: a row is returned once the wall clock since the first poll reaches its t - t_first
     (a recorded feed replayed); False: one row per poll. follow=True: keep reading as the file grows
-    (a tracker writing it live); poll() returns None while no new row is there."""
+    (a tracker writing it live); poll() returns None while no new row is there. ``clock`` [s]: the
+    wall clock of the replay (a fake one in tests)."""
 
     def __init__(self, source: str | os.PathLike[str] | io.TextIOBase, realtime: bool = True,
-                 follow: bool = False) -> None:
+                 follow: bool = False, clock: Callable[[], float] = time.monotonic) -> None:
         self._f: Any = open(source, newline="") if isinstance(source, (str, os.PathLike)) else source  # noqa: SIM115
         self._own = isinstance(source, (str, os.PathLike))
-        self.realtime, self.follow = realtime, follow
+        self.realtime, self.follow, self.clock = realtime, follow, clock
         self._t0: float | None = None
         self._wall0 = 0.0
         self._next: tuple[float, float, float] | None = None
@@ -86,8 +88,8 @@ class CsvSource:
             if self._next is None:
                 return None
         if self._t0 is None:
-            self._t0, self._wall0 = self._next[0], time.monotonic()
-        if self.realtime and time.monotonic() - self._wall0 < self._next[0] - self._t0:
+            self._t0, self._wall0 = self._next[0], self.clock()
+        if self.realtime and self.clock() - self._wall0 < self._next[0] - self._t0:
             return None
         out, self._next = self._next, None
         return out
