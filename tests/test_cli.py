@@ -163,3 +163,25 @@ def test_replay_draws_boards_and_heightfields(tmp_path: Path) -> None:
     print(f"boards replay: drawn {s['load-ms']} ms after its script started; Chromium run {wall:.2f} s")
     assert s["drawn"] == "1" and int(s["boxes"]) == d["terrain"]["boxes"] and s["planes"] == "1"
     assert int(s["heightfield-triangles"]) == 2 * (3 - 1) * (4 - 1)
+
+
+def test_replay_payload_without_terrain_and_bad_input() -> None:
+    from echinus.eval.replay_html import decode, replay_payload
+    from echinus.model.robot import RobotSpec
+
+    spec = RobotSpec.paper12()
+    t = np.arange(5) * 0.5
+    pos = np.c_[0.1 * t, np.zeros(5), np.full(5, 0.2)]
+    quat = np.tile([2.0, 0.0, 0.0, 0.0], (5, 1))  # not unit: normalised when packed
+    legs = np.full((5, 12), 0.25)
+    d = replay_payload(spec, t, pos, quat, legs)
+    assert d["terrain"]["boxes"] == 0 and d["terrain"]["planes"] == 0 and d["path"] == []
+    assert d["frames"] == 5 and np.all(decode(d, "quat", "<i2").reshape(5, 4)[:, 0] == 32767)
+    with pytest.raises(ValueError, match="leg_lengths has 11 columns; the robot has 12 legs"):
+        replay_payload(spec, t, pos, quat, legs[:, :11])
+    with pytest.raises(ValueError, match="same number"):
+        replay_payload(spec, t, pos[:4], quat, legs)
+    bad = pos.copy()
+    bad[2, 0] = np.nan
+    with pytest.raises(ValueError, match="position has values that are not finite"):
+        replay_payload(spec, t, bad, quat, legs)

@@ -31,7 +31,7 @@ from echinus.util.files import write_text
 
 FORMAT = "echinus-replay/2"
 FRAME_RATE = 25.0  # [1/s] frames kept per simulated second: smooth at 1x, legs move ~1 mm per frame
-MAX_FRAMES = 20_000  # bounds the file (~1 MB of frames) for very long runs
+MAX_FRAMES = 20_000  # bounds the file (at most 1.9 MB of frames with 12 legs) for very long runs
 LENGTH_UNIT = 1e-4  # [m] fixed-point step of positions, leg lengths and terrain vertices
 QUAT_SCALE = 32767  # quaternion components in [-1, 1] as Int16 (angle step ~6e-5 rad)
 TIME_UNIT = 1e-3  # [s] frame times as Int32 milliseconds
@@ -164,6 +164,8 @@ def replay_payload(
         raise ValueError(f"replay: leg_lengths has {leg_lengths.shape[1]} columns; the robot has {spec.n_legs} legs")
     idx = frame_indices(time)
     q = orientation[idx] / np.linalg.norm(orientation[idx], axis=1, keepdims=True)
+    if not np.all(np.isfinite(q)):
+        raise ValueError("replay: orientation has rows that are not finite unit quaternions (w, x, y, z)")
     lo, hi = _view(spec, position, path_xy, terrain)
     span = hi - lo
     pxy = np.zeros((0, 2)) if path_xy is None else np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
