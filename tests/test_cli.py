@@ -163,6 +163,17 @@ def test_replay_draws_boards_and_heightfields(tmp_path: Path) -> None:
     print(f"boards replay: drawn {s['load-ms']} ms after its script started; Chromium run {wall:.2f} s")
     assert s["drawn"] == "1" and int(s["boxes"]) == d["terrain"]["boxes"] and s["planes"] == "1"
     assert int(s["heightfield-triangles"]) == 2 * (3 - 1) * (4 - 1)
+    # The player: "play" at 64x from the start runs the slider to the last frame and stops there.
+    clicks = ('<script>var w = setInterval(function () { var s = document.getElementById("echinus-status");'
+              ' if (s.dataset.drawn !== "1") return; clearInterval(w);'
+              ' document.getElementById("echinus-speed").value = "64"; document.getElementById("echinus-play").click();'
+              ' setTimeout(function () { s.dataset.played = document.getElementById("echinus-slider").value + "/" +'
+              ' document.getElementById("echinus-play").textContent; }, 3000); }, 50);</script></body>')
+    play = tmp_path / "play.html"
+    page = (out / "replay.html").read_text()
+    play.write_text(page[:page.rindex("</body>")] + clicks + "</html>\n")
+    s, _ = _chromium_status(tmp_path, play.as_uri())
+    assert s.get("played") == f"{d['frames'] - 1}/play"
 
 
 def test_replay_payload_without_terrain_and_bad_input() -> None:

@@ -110,19 +110,20 @@
 
   var playing = false, wall0 = 0, sim0 = 0;
   function stop() { playing = false; button.textContent = "play"; }
-  function tick(now) {
+  // A timer, not requestAnimationFrame: background tabs and headless browsers starve the latter.
+  function tick() {
     if (!playing) return;
-    var sim = sim0 + (now - wall0) / 1000 * (+speed.value), f = shown;
+    var sim = sim0 + (performance.now() - wall0) / 1000 * (+speed.value), f = shown;
     while (f + 1 < F && T[f + 1] <= sim) f++;
     if (f !== shown) show(f);
     if (f >= F - 1) { stop(); return; }
-    requestAnimationFrame(tick);
+    setTimeout(tick, 33);
   }
   button.addEventListener("click", function () {
     if (playing) { stop(); return; }
     if (shown >= F - 1) show(0);
     playing = true; button.textContent = "pause"; wall0 = performance.now(); sim0 = T[shown];
-    requestAnimationFrame(tick);
+    setTimeout(tick, 0);
   });
   speed.addEventListener("change", function () { if (playing) { wall0 = performance.now(); sim0 = T[shown]; } });
 
