@@ -130,8 +130,8 @@ def test_residual_is_deterministic(runs: list[Path]) -> None:
     assert np.all(np.isfinite(r))
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation (docs/calibration.md): the re-initialised windows carry "
-                   "a start error that legs 10 % slow partly absorb")
+# On the logs of the first engine this failed (the windows' start error let 10 %-slow legs fit better;
+# docs/calibration.md); with the engine's camera draws it holds. The study, not this test, is the evidence.
 def test_true_robot_fits_better_than_slow_legs(runs: list[Path]) -> None:
     logs = [load_run(runs[0])]
     pb = Problem(logs, choose_windows(logs, 1.0, 4), ec.ContactParams())

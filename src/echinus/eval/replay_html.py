@@ -155,11 +155,11 @@ def replay_payload(
 ) -> dict[str, Any]:
     """The JSON-able data block of the page (format ``FORMAT``, docs/formats.md)."""
     time = np.asarray(time, dtype=np.float64)
+    if len(time) == 0:
+        raise ConfigError(f"{title or 'replay'}: no samples to replay (0 rows)")
     position = np.asarray(position, dtype=np.float64).reshape(-1, 3)
     orientation = np.asarray(orientation, dtype=np.float64).reshape(-1, 4)
     leg_lengths = np.asarray(leg_lengths, dtype=np.float64).reshape(len(time), -1)
-    if len(time) == 0:
-        raise ConfigError(f"{title or 'replay'}: no samples to replay (0 rows)")
     if not (len(time) == len(position) == len(orientation) == len(leg_lengths)):
         raise ConfigError(f"replay: time, position, orientation and leg_lengths need the same number (>= 1) of "
                          f"rows; got {len(time)}, {len(position)}, {len(orientation)}, {len(leg_lengths)}")
