@@ -68,6 +68,10 @@ def test_gait_file_replayed_on_the_same_nominal_plant_reproduces_the_run(tmp_pat
     np.testing.assert_array_equal(run.position, gen.position)
     np.testing.assert_array_equal(run.orientation, gen.orientation)
     np.testing.assert_array_equal(run.leg_lengths, back.leg_lengths)
+    # The same run replayed is the same success: an open-loop replay that did not fall is scored on
+    # where it ended, never labelled a fall.
+    assert gen.outcome == "reached" and run.outcome == "open-loop"
+    assert score_run(run, path, SPEC).outcome == "reached"
 
 
 def _both(plant_kind: str, path: Route, sensors: SensorConfig, timeout: float, seed: int, **kw: Any) -> list[Any]:

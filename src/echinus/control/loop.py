@@ -197,5 +197,5 @@ def replay_gait(plant: Any, gait: GaitFile, initial: dict[str, Any] | None = Non
     return Run(time=np.asarray(out["time"]), position=np.asarray(out["position"]),
                orientation=np.asarray(out["orientation"]), leg_lengths=np.asarray(out["leg_lengths"]),
                commands=gait.commands.copy(), heading=np.full(k, np.nan), imu=np.full((k, 4), np.nan),
-               camera=np.full((k, 2), np.nan), outcome="fell" if fell is not None else "open-loop",
+               camera=np.full((k, 2), np.nan), outcome="fell" if fell else "open-loop",
                initial=init, tick_period=gait.tick_period)
