@@ -1,0 +1,72 @@
+"""The rough-terrain closed loop on the same board layouts in echinus (nominal, prototype) and MuJoCo.
+
+    python benchmarks/boards_physics.py [--layouts 10] [--first-seed 100] [--plants nominal,prototype,mujoco]
+
+Layouts are the experiment's boards (3 m line, boards up to 0.2 m, 24 boards per 6.4 m^2) with seeds
+from --first-seed on (the experiment itself uses seeds 0-19, so the default 100.. are layouts it never
+saw). Prints per plant: reached / layouts with a Wilson 95 % interval, and the mean completion. This
+is the physics cross-check on boards of docs/cross-check.md; it is a measurement, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from echinus.control.routes import Route
+from echinus.eval.experiments.common import trial_closed
+from echinus.model.terrain import Terrain
+
+LENGTH = 3.0  # [m]
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of k successes in n trials."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def layout(seed: int) -> Terrain:
+    area = (0.3, LENGTH, -0.6, 0.6)
+    count = max(1, round(3.75 * (area[1] - area[0]) * (area[3] - area[2])))
+    return Terrain.boards(seed=seed, max_height=0.2, count=count, area=area)
+
+
+def one(args: tuple[str, int]) -> tuple[str, int, str, float]:
+    plant, seed = args
+    r = trial_closed(Route.line(LENGTH), plant, seed, 300.0, terrain=layout(seed), stuck_time=30.0)
+    return plant, seed, str(r.score["outcome"]), float(r.score["completion"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--layouts", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=100)
+    ap.add_argument("--plants", default="nominal,prototype,mujoco")
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args()
+    plants = a.plants.split(",")
+    jobs = [(p, a.first_seed + i) for p in plants for i in range(a.layouts)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.jobs) as ex:
+        res = list(ex.map(one, jobs))
+    for p in plants:
+        rows = [r for r in res if r[0] == p]
+        k = sum(r[2] == "reached" for r in rows)
+        lo, hi = wilson(k, len(rows))
+        comp = sum(r[3] for r in rows) / len(rows)
+        outs = " ".join(f"{r[1]}:{r[2][0]}" for r in rows)
+        print(f"{p:10s} reached {k}/{len(rows)} (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %), "
+              f"mean completion {100 * comp:.0f} %   [{outs}]")
+    print(f"wall {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
