@@ -1,0 +1,96 @@
+"""The terrain benchmark: seeded generators, the fixed seed split and its guard, Wilson intervals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from echinus.eval import benchmark as b
+from echinus.eval.stats import format_rate, wilson_interval
+from echinus.model import terrain_gen as tg
+from echinus.util.validation import ConfigError
+
+
+@pytest.mark.parametrize(("k", "n", "lo", "hi"), [
+    (8, 20, 0.2188, 0.6134),  # hand-computed from the formula with z = 1.96
+    (0, 10, 0.0, 0.2775),  # the textbook zero-success case (Wald would give [0, 0])
+    (10, 10, 0.7225, 1.0),
+    (50, 100, 0.4038, 0.5962),
+])
+def test_wilson_interval_known_values(k: int, n: int, lo: float, hi: float) -> None:
+    a, c = wilson_interval(k, n)
+    assert a == pytest.approx(lo, abs=1e-4) and c == pytest.approx(hi, abs=1e-4)
+
+
+def test_wilson_interval_is_symmetric_contains_the_rate_and_shrinks_with_n() -> None:
+    for n in (5, 37, 100):
+        for k in range(n + 1):
+            lo, hi = wilson_interval(k, n)
+            lo2, hi2 = wilson_interval(n - k, n)
+            assert lo == pytest.approx(1 - hi2, abs=1e-12) and lo <= k / n <= hi
+    assert np.diff([np.subtract(*wilson_interval(n // 2, n)[::-1]) for n in (10, 100, 1000)]).max() < 0
+    assert format_rate(87, 100).startswith("87/100 = 87 % (95 % CI")
+    with pytest.raises(ConfigError, match="successes"):
+        wilson_interval(11, 10)
+
+
+def test_split_is_fixed_disjoint_and_near_60_20_20() -> None:
+    counts = {s: 0 for s in b.SPLITS}
+    for s in range(5000):
+        counts[b.split_of(s)] += 1
+    assert abs(counts["tuning"] / 5000 - 0.6) < 0.03 and abs(counts["test"] / 5000 - 0.2) < 0.03
+    test = b.seeds("test", 50)
+    tune = b.seeds("tuning", 150, purpose="tune")
+    assert not set(test) & set(tune) and all(b.split_of(s) == "test" for s in test)
+    assert b.seeds("test", 10) == test[:10]  # a prefix: drawing more seeds never reshuffles the split
+    with pytest.raises(ConfigError, match="never used for tuning"):
+        b.seeds("test", 5, purpose="tune")
+    with pytest.raises(ConfigError, match="test seeds"):
+        b.check_tuning_seeds([*tune[:3], test[0]])
+
+
+@pytest.mark.parametrize("family", tg.FAMILIES)
+def test_generators_are_reproducible_and_start_clear(family: str) -> None:
+    a, c = tg.generate(family, 7), tg.generate(family, 7)
+    assert a.terrain.to_dict() == c.terrain.to_dict() and a.params == c.params
+    assert tg.generate(family, 8).terrain.to_dict() != a.terrain.to_dict()
+    # The start is open ground: 5 cm above the surface there is outside every solid (by at most 5 cm:
+    # less on a slope, whose normal is tilted), 5 cm below is inside one.
+    z0 = a.terrain.ground_height(0.0, 0.0)
+    d = a.terrain.signed_distance([[0.0, 0.0, z0 + 0.05], [0.0, 0.0, z0 - 0.05]])[0]
+    assert 0.04 < d[0] <= 0.05 + 1e-6 and d[1] < 0
+
+
+def test_slope_and_steps_have_the_drawn_geometry() -> None:
+    for s in range(5):
+        d = tg.slope(s)
+        assert 5.0 <= d.params["angle_deg"] <= 25.0
+        n = d.terrain.primitives[0].normal
+        assert math.degrees(math.acos(n[2])) == pytest.approx(d.params["angle_deg"], abs=1e-9)
+        up = math.radians(d.params["uphill_deg"])
+        rise = d.terrain.ground_height(math.cos(up), math.sin(up)) - d.terrain.ground_height(0.0, 0.0)
+        assert rise == pytest.approx(math.tan(math.radians(d.params["angle_deg"])), abs=1e-5)
+        st = tg.steps(s)
+        h0, h1 = st.terrain.ground_height(0.0, 0.0), st.terrain.ground_height(3.0, 0.0)
+        total = st.params["total_rise_m"]
+        assert (h1 - h0) == pytest.approx(total if st.params["up"] else -total, abs=1e-5)
+
+
+def test_smooth_noise_has_the_set_rms_and_correlation_length() -> None:
+    # Gaussian-smoothed white noise of kernel s has autocorrelation exp(-d^2 / (4 s^2)): exp(-1) at d = 2 s.
+    cell, ell = 0.05, 0.3
+    z = tg.smooth_noise(np.random.default_rng(0), (400, 400), cell, 0.02, ell)
+    assert float(np.sqrt(np.mean(z**2))) == pytest.approx(0.02, rel=1e-12) and abs(z.mean()) < 1e-15
+    lag = int(round(2 * ell / cell))
+    r = float(np.mean(z[:-lag] * z[lag:]) / np.mean(z * z))
+    assert r == pytest.approx(math.exp(-1), abs=0.05)
+    assert tg.heightfield(3).terrain.ground_height(0.0, 0.0) == pytest.approx(0.0, abs=1e-5)
+
+
+def test_unknown_family_and_bad_seed_are_clear_errors() -> None:
+    with pytest.raises(ConfigError, match="unknown; allowed: boards"):
+        tg.generate("lava", 0)
+    with pytest.raises(ConfigError, match="seed"):
+        tg.generate("slope", -1)
