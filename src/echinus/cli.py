@@ -109,6 +109,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from echinus.eval.sweep import SweepSpec, run_sweep
+
+    st = run_sweep(SweepSpec.from_toml(args.sweep), args.out, args.executor, args.jobs, args.address, args.limit,
+                   progress=not args.quiet)
+    print(f"{st.computed} trials computed ({st.already_done} already done, {st.total} in the sweep) in "
+          f"{st.wall_s:.1f} s: {st.trials_per_s:.2f} trials/s on {args.executor}")
+    print(f"results: {st.results}" + (f"\nfigure: {st.figure}" if st.figure else " (incomplete: run again)"))
+    return 0 if st.complete else 1
+
+
 def _cmd_robot(args: argparse.Namespace) -> int:
     from echinus.control.routes import Route
     from echinus.hw import bridge, sources
@@ -225,6 +236,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--protocol", help="a protocol TOML instead of the packaged one")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="closed-loop runs over a grid / random draws of run parameters x seeds")
+    p.add_argument("sweep", help="sweep TOML (docs/experiments.md, Sweeps; examples/sweep-quick.toml)")
+    p.add_argument("--out", required=True, help="output folder: results.parquet, sweep.png (resumable)")
+    p.add_argument("--executor", default="local", choices=["local", "ray"], help="default: %(default)s")
+    p.add_argument("--address", help="ray: a cluster's address (default: start a local Ray instance)")
+    p.add_argument("--jobs", type=int, help="local workers / local Ray CPUs (default: all cores)")
+    p.add_argument("--limit", type=int, help="compute at most this many trials now (the rest on a later run)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("demo", help="the main job with embedded defaults; prints where the outputs are")
     p.add_argument("--out", default="out/demo", help="output folder (default: %(default)s)")

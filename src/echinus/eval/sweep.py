@@ -1,0 +1,344 @@
+"""``echinus sweep SWEEP.toml --out DIR``: closed-loop runs over a grid or random draws of any run
+parameter x seeds; one row per trial in ``DIR/results.parquet`` and a figure ``DIR/sweep.png``.
+
+A sweep file (docs/experiments.md, "Sweeps"; examples/sweep-quick.toml)::
+
+    base = "my-run.toml"               # optional: a run file (`echinus run --config`); or a [base] table
+    [sweep]
+    mode = "grid"                      # grid (every combination) | random (draws from [sweep.random])
+    seeds = 3                          # 0, 1, 2 | [4, 7] | {split = "validation", n = 5, purpose = "tune"}
+    stuck_time = 30.0                  # [s] no 5 cm of progress for this long ends a trial as "stuck"
+    [sweep.grid]                       # dotted keys into the run config
+    "gait.alpha_deg" = [20.0, 30.0]
+    "terrain.kind" = ["slope", "steps"]  # a benchmark family (echinus.model.terrain_gen), seeded by run.seed
+
+Resumable: a trial's identity is a hash of its resolved run config (base + parameters + seed).
+Finished trials are committed in small parquet parts (``DIR/parts/``, each written atomically) at
+least every 2 s and on Ctrl-C / SIGTERM; run the same command again and only the trials without a
+row are computed. At the end every part is merged into ``results.parquet``.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import signal
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from echinus.util import files
+from echinus.util import validation as v
+
+RESULT_COLUMNS = {"trial_id": "string", "seed": "int64", "outcome": "string", "completion": "float64",
+                  "duration_s": "float64", "mean_cross_track_m": "float64", "speed_m_s": "float64",
+                  "wall_s": "float64", "run_id": "string", "error": "string"}
+
+
+@dataclass
+class SweepSpec:
+    """A parsed sweep file: the base run config (nested tables), the axes and the seeds."""
+
+    base: dict[str, Any]
+    mode: str
+    axes: dict[str, Any]  # grid: key -> list of values; random: key -> {uniform|loguniform|choice|int}
+    seeds: list[int]
+    draws: int = 0
+    random_seed: int = 0
+    stuck_time: float | None = 30.0
+    plot: dict[str, str] = field(default_factory=dict)
+    source: str | None = None
+
+    @classmethod
+    def from_toml(cls, file: str | FsPath) -> SweepSpec:
+        return cls.from_dict(v.load_toml(file, "sweep file"), str(file), FsPath(file).parent)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str | None = None, root: FsPath | None = None) -> SweepSpec:
+        v.known_keys(data, {"base", "sweep", "plot"}, "top level", source)
+        base = data.get("base", {})
+        if isinstance(base, str):
+            base = v.load_toml((root or FsPath(".")) / base, "run file")
+        sw = dict(data.get("sweep", {}))
+        v.known_keys(sw, {"mode", "seeds", "draws", "random_seed", "stuck_time", "grid", "random"}, "sweep", source)
+        mode = sw.get("mode", "grid")
+        if mode not in ("grid", "random"):
+            raise v.ConfigError(f"{v.where(source, 'sweep.mode')} = {mode!r} is unknown; allowed: grid, random")
+        axes = dict(sw.get(mode, {}))
+        for k, val in axes.items():
+            if "." not in k:
+                raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, e.g. gait.alpha_deg")
+            if mode == "grid" and (not isinstance(val, list) or not val):
+                raise v.ConfigError(f"{v.where(source, f'sweep.grid.{k}')} = {val!r} must be a non-empty list")
+            if mode == "random":
+                _check_dist(val, f"sweep.random.{k}", source)
+        draws = int(sw.get("draws", 0 if mode == "grid" else 10))
+        if mode == "random" and draws < 1:
+            raise v.ConfigError(f"{v.where(source, 'sweep.draws')} = {draws!r} must be >= 1")
+        st = sw.get("stuck_time", 30.0)
+        return cls(dict(base), mode, axes, _seeds(sw.get("seeds", 1), source), draws, int(sw.get("random_seed", 0)),
+                   None if st in (0, False) else v.positive(st, "sweep.stuck_time", source=source, unit="s"),
+                   {k: str(x) for k, x in dict(data.get("plot", {})).items()}, source)
+
+
+def _seeds(s: Any, source: str | None) -> list[int]:
+    if isinstance(s, int) and not isinstance(s, bool) and s >= 1:
+        return list(range(s))
+    if isinstance(s, list) and s and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s):
+        return [int(x) for x in s]
+    if isinstance(s, dict):
+        from echinus.eval.benchmark import seeds
+
+        v.known_keys(s, {"split", "n", "purpose", "start"}, "sweep.seeds", source)
+        return seeds(str(s.get("split", "")), int(s.get("n", 1)), str(s.get("purpose", "evaluate")),
+                     int(s.get("start", 0)))
+    raise v.ConfigError(f"{v.where(source, 'sweep.seeds')} = {s!r}: give a count >= 1, a list of integers >= 0 "
+                        "or {split = ..., n = ...}")
+
+
+def _check_dist(d: Any, key: str, source: str | None) -> None:
+    ok = isinstance(d, dict) and len(d) == 1 and next(iter(d)) in ("uniform", "loguniform", "int", "choice")
+    if ok:
+        kind, a = next(iter(d.items()))
+        ok = isinstance(a, list) and (len(a) >= 1 if kind == "choice" else len(a) == 2)
+    if not ok:
+        raise v.ConfigError(f"{v.where(source, key)} = {d!r}: give one of {{uniform = [lo, hi]}}, "
+                            "{loguniform = [lo, hi]}, {int = [lo, hi]} or {choice = [a, b, ...]}")
+
+
+# ============================================================================ trials
+def expand(spec: SweepSpec) -> list[dict[str, Any]]:
+    """Every trial: {"params": {dotted key: value}, "seed": s, "id": hash of the resolved config}."""
+    keys = list(spec.axes)
+    combos: list[dict[str, Any]] = []
+    if spec.mode == "grid":
+        import itertools
+
+        combos = [dict(zip(keys, c, strict=True)) for c in itertools.product(*(spec.axes[k] for k in keys))]
+    else:
+        rng = np.random.default_rng([0x5357, spec.random_seed])  # every draw from the recorded random_seed
+        for _ in range(spec.draws):
+            combos.append({k: _draw(rng, spec.axes[k]) for k in keys})
+    out = []
+    for c in combos:
+        for s in spec.seeds:
+            out.append({"params": c, "seed": s, "id": trial_id(spec, c, s)})
+    return out
+
+
+def _draw(rng: np.random.Generator, d: dict[str, Any]) -> Any:
+    kind, a = next(iter(d.items()))
+    if kind == "uniform":
+        return float(rng.uniform(a[0], a[1]))
+    if kind == "loguniform":
+        return float(math.exp(rng.uniform(math.log(a[0]), math.log(a[1]))))
+    if kind == "int":
+        return int(rng.integers(int(a[0]), int(a[1]) + 1))
+    return a[int(rng.integers(0, len(a)))]
+
+
+def resolve(base: dict[str, Any], params: dict[str, Any], seed: int) -> dict[str, Any]:
+    """The run config (nested tables) of one trial: the base with each dotted key set, run.seed = seed."""
+    data = copy.deepcopy(base)
+    for k, val in {**params, "run.seed": seed}.items():
+        node = data
+        *head, last = k.split(".")
+        for h in head:
+            node = node.setdefault(h, {})
+            if not isinstance(node, dict):
+                raise v.ConfigError(f"sweep key {k!r}: {h!r} is not a table in the run config")
+        node[last] = val
+    return data
+
+
+def trial_id(spec: SweepSpec, params: dict[str, Any], seed: int) -> str:
+    cfg = resolve(spec.base, params, seed)
+    text = json.dumps({"config": cfg, "stuck_time": spec.stuck_time}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _build(data: dict[str, Any]) -> Any:
+    """A RunConfig from a resolved config; ``terrain.kind`` names a benchmark family."""
+    from echinus.eval.runs import RunConfig
+    from echinus.model.terrain_gen import generate
+
+    data = copy.deepcopy(data)
+    ter = data.get("terrain")
+    kind = ter.pop("kind", None) if isinstance(ter, dict) else None
+    cfg = RunConfig.from_dict({**data, "terrain": ter} if ter else {k: x for k, x in data.items() if k != "terrain"})
+    if kind is not None:
+        cfg.terrain = generate(str(kind), cfg.seed, **ter).terrain
+    return cfg
+
+
+def run_trial(job: tuple[dict[str, Any], float | None, str, str]) -> dict[str, Any]:
+    """One trial (in a worker): the closed loop (control.loop.run_closed_loop) on the configured plant,
+    ended early as "stuck" like experiment 5. Returns its result row."""
+    from echinus.control.loop import run_closed_loop
+    from echinus.eval.scoring import score_run
+    from echinus.sim.world import SimulationError
+
+    data, stuck_time, tid, run_id = job
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"trial_id": tid, "seed": int(data["run"]["seed"]), "run_id": run_id, "error": None,
+                           "completion": 0.0, "duration_s": math.nan, "mean_cross_track_m": math.nan,
+                           "speed_m_s": math.nan}
+    try:
+        cfg = _build(data)
+    except v.ConfigError as e:  # e.g. alpha >= beta in a grid: a row that says why, not an abort
+        return {**row, "outcome": "invalid", "error": str(e), "wall_s": time.perf_counter() - t0}
+    plant, ctl = cfg.make_plant(), cfg.make_controller()
+    watch = {"t": 0.0, "s": 0.0}
+
+    def stuck(_plant: Any, t: float) -> str | None:
+        s = ctl.tracker.progress
+        if s > watch["s"] + 0.05:
+            watch["t"], watch["s"] = t, s
+        elif stuck_time is not None and t - watch["t"] > stuck_time:
+            return "stuck"
+        return None
+
+    try:
+        run = run_closed_loop(plant, ctl, cfg.sensors.scaled(getattr(plant, "noise_scale", 1.0)), cfg.timeout_s,
+                              cfg.seed, fast=cfg.fast, disturbance=stuck)
+    except SimulationError as e:
+        return {**row, "outcome": "diverged", "error": str(e), "wall_s": time.perf_counter() - t0}
+    sc = score_run(run, cfg.path, cfg.robot)
+    speed = sc.completion * cfg.path.length / sc.duration if sc.duration > 0 else math.nan
+    return {**row, "outcome": sc.outcome, "completion": sc.completion, "duration_s": sc.duration,
+            "mean_cross_track_m": sc.mean_cross_track, "speed_m_s": speed, "wall_s": time.perf_counter() - t0}
+
+
+# ============================================================================ storage
+def _schema(spec: SweepSpec, trials: list[dict[str, Any]]) -> Any:
+    import pyarrow as pa
+
+    cols = []
+    for k in spec.axes:
+        vals = [t["params"][k] for t in trials]
+        num = all(isinstance(x, int | float) and not isinstance(x, bool) for x in vals)
+        cols.append((k, pa.float64() if num else pa.string()))
+    cols += [(k, getattr(pa, t)()) for k, t in RESULT_COLUMNS.items()]
+    return pa.schema(cols)
+
+
+def _read_done(out: FsPath) -> Any:
+    """Every committed row (results.parquet and the parts not yet merged), one per trial id."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(p) for p in [out / "results.parquet", *sorted((out / "parts").glob("*.parquet"))]
+              if p.is_file()]
+    if not tables:
+        return None
+    t = pa.concat_tables(tables, promote_options="default")
+    _, first = np.unique(np.asarray(t.column("trial_id").to_pylist(), dtype=object), return_index=True)
+    return t.take(np.sort(first))
+
+
+def _commit(out: FsPath, schema: Any, rows: list[dict[str, Any]]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if rows:
+        t = pa.Table.from_pylist(rows, schema=schema)
+        files.write_with(out / "parts" / f"part-{time.time_ns()}-{uuid.uuid4().hex[:6]}.parquet",
+                         lambda p: pq.write_table(t, p))
+
+
+@dataclass
+class SweepStats:
+    """What one invocation did: trials in the sweep, already done before it, computed by it."""
+
+    total: int
+    already_done: int
+    computed: int
+    wall_s: float
+    complete: bool
+    results: FsPath
+    figure: FsPath | None = None
+
+    @property
+    def trials_per_s(self) -> float:
+        return self.computed / self.wall_s if self.wall_s > 0 else math.nan
+
+
+def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs: int | None = None,
+              address: str | None = None, limit: int | None = None, progress: bool = False) -> SweepStats:
+    """Run every trial of ``spec`` not yet in ``out`` (at most ``limit`` of them), commit as they finish,
+    then merge and plot when all are done."""
+    import pyarrow.parquet as pq
+
+    from echinus.eval.executors import make_executor
+
+    out = FsPath(out)
+    (out / "parts").mkdir(parents=True, exist_ok=True)
+    trials = expand(spec)
+    schema = _schema(spec, trials)
+    done = _read_done(out)
+    have = set(done.column("trial_id").to_pylist()) if done is not None else set()
+    missing = [t for t in trials if t["id"] not in have]
+    todo = missing[:limit] if limit is not None else missing
+    run_id = uuid.uuid4().hex[:12]
+    jobs_ = [(resolve(spec.base, t["params"], t["seed"]), spec.stuck_time, t["id"], run_id) for t in todo]
+    buf: list[dict[str, Any]] = []
+    last = time.monotonic()
+    t0 = time.perf_counter()
+    old = signal.getsignal(signal.SIGTERM)
+
+    def on_term(*_a: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread: no handler, Ctrl-C still commits
+        old = None
+    from tqdm import tqdm
+
+    try:
+        with make_executor(executor, jobs, address) as ex, tqdm(total=len(jobs_), unit="trial",
+                                                                 disable=not progress) as bar:
+            for i, row in ex.imap_unordered(run_trial, jobs_):
+                buf.append({**todo[i]["params"], **row})
+                bar.update(1)
+                if time.monotonic() - last > 2.0 or len(buf) >= 64:
+                    _commit(out, schema, buf)
+                    buf, last = [], time.monotonic()
+    finally:  # Ctrl-C, SIGTERM or an error: what finished is committed before leaving
+        _commit(out, schema, buf)
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+    wall = time.perf_counter() - t0
+    complete = len(todo) == len(missing)
+    res = out / "results.parquet"
+    fig = None
+    table = _read_done(out)
+    if table is not None:
+        # Every committed row is kept (also rows of trials an edited sweep file no longer has).
+        files.write_with(res, lambda p: pq.write_table(table, p))
+        for p in (out / "parts").glob("*.parquet"):  # merged: results.parquet now holds them
+            p.unlink()
+        if complete:
+            ids = {t["id"] for t in trials}
+            fig = _figure(spec, [r for r in table.to_pylist() if r["trial_id"] in ids], out / "sweep.png")
+    return SweepStats(len(trials), len(have), len(todo), wall, complete, res, fig)
+
+
+def _figure(spec: SweepSpec, rows: list[dict[str, Any]], path: FsPath) -> FsPath:
+    """Success rate and mean speed of the reached trials over the plot's x (and y) parameters."""
+    from echinus.eval.sweep_plot import plot_sweep
+
+    num = [k for k in spec.axes if all(isinstance(r[k], float) for r in rows)]
+    x = spec.plot.get("x", num[0] if num else (next(iter(spec.axes)) if spec.axes else "seed"))
+    y = spec.plot.get("y", next((k for k in spec.axes if k != x), None))
+    files.write_with(path, lambda p: plot_sweep(rows, x, y, p, spec.mode == "grid"))
+    return path
+
+
+__all__ = ["SweepSpec", "SweepStats", "expand", "resolve", "run_sweep", "run_trial"]
