@@ -1,0 +1,117 @@
+"""The task shared by the Gymnasium environments: follow a straight route; batched numpy, no Gymnasium.
+
+Observation (9 float32, per robot):
+
+| index | what | unit |
+|---|---|---|
+| 0-3 | IMU attitude quaternion (w, x, y, z), body -> world, with the IMU's noise | - |
+| 4-5 | camera position of the centre, in the route frame (along, left of the route) | m |
+| 6-7 | cos, sin of the desired heading psi_d (world frame) | - |
+| 8 | heading error psi_d - route heading, wrapped to (-pi, pi] (the tracker's correction) | rad |
+
+psi_d points from the camera position to the carrot: the route point one ``lookahead`` [m] ahead
+of the robot's projection (clipped to the route's end), as the tracker's circle rule does.
+
+Reward per step: ``progress_weight`` x the gain in progress along the route [m] (forward only:
+going back is paid back first) - ``cross_weight`` x the cross-track distance [m] x the step's
+duration [s]; + ``reach_bonus`` when reached; - ``fall_penalty`` when fallen.
+Termination: reached (progress within ``reach_tolerance`` [m] of the end) or fell (the centre went
+into the terrain). Truncation: ``max_time`` [s] of simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.util import validation as v
+from echinus.util.quat import quat_mul
+
+OBS_SIZE = 9
+
+
+@dataclass(frozen=True)
+class RouteTask:
+    """A straight route of ``length`` [m] from ``start`` at ``heading`` [rad], and the reward terms."""
+
+    length: float = 2.0
+    heading: float = 0.0
+    start: tuple[float, float] = (0.0, 0.0)
+    lookahead: float = 0.20592  # [m] the tracker's (RobotSpec.radius of paper12)
+    reach_tolerance: float = 0.05  # [m]
+    max_time: float = 120.0  # [s]
+    progress_weight: float = 100.0  # per m
+    cross_weight: float = 10.0  # per m s
+    reach_bonus: float = 10.0
+    fall_penalty: float = 10.0
+    imu_noise: float = 0.005  # [rad] std of the attitude error about each axis
+    camera_noise: float = 0.002  # [m] std of each coordinate
+
+    def __post_init__(self) -> None:
+        v.positive(self.length, "length", unit="m")
+        v.positive(self.lookahead, "lookahead", unit="m")
+        v.positive(self.max_time, "max_time", unit="s")
+        v.nonneg(self.imu_noise, "imu_noise")
+        v.nonneg(self.camera_noise, "camera_noise")
+
+    @property
+    def direction(self) -> NDArray[np.float64]:
+        return np.array([math.cos(self.heading), math.sin(self.heading)])
+
+    def route_frame(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(along, left) [m] of (B, 2) world points."""
+        d = xy - np.asarray(self.start)
+        u = self.direction
+        return d @ u, d @ np.array([-u[1], u[0]])
+
+    def observe(self, rng: np.random.Generator, xy: NDArray[np.float64],
+                quats: NDArray[np.float64]) -> NDArray[np.float32]:
+        """The (B, 9) observations of robots at (B, 2) positions with (B, 4) attitudes (sensor noise
+        drawn from ``rng``)."""
+        b = xy.shape[0]
+        cam = xy + rng.normal(0.0, self.camera_noise, size=(b, 2)) if self.camera_noise else xy
+        q = quats
+        if self.imu_noise:  # a small rotation about a random axis, applied in the world frame
+            rv = rng.normal(0.0, self.imu_noise, size=(b, 3))
+            ang = np.linalg.norm(rv, axis=1, keepdims=True)
+            axis = rv / np.maximum(ang, 1e-300)
+            err = np.concatenate([np.cos(ang / 2), np.sin(ang / 2) * axis], axis=1)
+            q = quat_mul(err, q)
+            q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        along, left = self.route_frame(cam)
+        big = self.length + 10.0  # stay inside the observation space (obs_bounds)
+        along, left = np.clip(along, -big, big), np.clip(left, -big, big)
+        s = np.clip(along + self.lookahead, 0.0, self.length)
+        carrot = np.asarray(self.start) + s[:, None] * self.direction
+        delta = carrot - cam
+        psi = np.arctan2(delta[:, 1], delta[:, 0])
+        err_h = (psi - self.heading + math.pi) % (2 * math.pi) - math.pi
+        out = np.concatenate([q, along[:, None], left[:, None], np.cos(psi)[:, None], np.sin(psi)[:, None],
+                              err_h[:, None]], axis=1)
+        return out.astype(np.float32)
+
+    def reward(self, best: NDArray[np.float64], xy: NDArray[np.float64], fell: NDArray[np.bool_],
+               period: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """(reward, new best progress, reached) for robots now at ``xy`` whose best progress so far
+        [m] was ``best``."""
+        along, left = self.route_frame(xy)
+        prog = np.clip(along, 0.0, self.length)
+        new_best = np.maximum(best, prog)
+        reached = new_best >= self.length - self.reach_tolerance
+        r = (self.progress_weight * (new_best - best) - self.cross_weight * np.abs(left) * period
+             + self.reach_bonus * reached - self.fall_penalty * fell)
+        return r, new_best, reached & ~fell
+
+
+def obs_bounds(length: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The observation Box's bounds (positions: the route plus 10 m on every side)."""
+    big = length + 10.0
+    lo = np.array([-1, -1, -1, -1, -big, -big, -1, -1, -math.pi], dtype=np.float32)
+    hi = np.array([1, 1, 1, 1, big, big, 1, 1, math.pi], dtype=np.float32)
+    return lo, hi
+
+
+__all__ = ["OBS_SIZE", "RouteTask", "obs_bounds"]

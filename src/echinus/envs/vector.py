@@ -1,0 +1,113 @@
+"""``EchinusVectorEnv``: B robots in one ``BatchWorld``, stepped by one compiled call per step.
+
+The same task as ``EchinusEnv`` (``echinus.envs.task``) with leg-speed actions, batched: actions
+(B, N) in [-1, 1] x leg_speed, observations (B, 9). Episodes that end are reset at the next
+``step`` (Gymnasium's next-step autoreset: that step returns the reset observation, reward 0),
+each from the vector environment's own seeded random stream.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from echinus.envs.rolling import start_pose
+from echinus.envs.task import OBS_SIZE, RouteTask, obs_bounds
+from echinus.model.robot import RobotSpec
+from echinus.model.terrain import Terrain
+from echinus.model.terrain_gen import FAMILIES, generate
+from echinus.sim.world import DEFAULT_DT, BatchWorld, World
+from echinus.util import validation as v
+
+
+class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+    """``num_envs`` robots on ``terrain`` (a Terrain, None = flat, or a benchmark family: one new
+    terrain per episode and robot) stepped together on ``threads`` threads (0 = all cores)."""
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int, terrain: Terrain | str | None = None, task: RouteTask | None = None,
+                 robot: RobotSpec | None = None, action_period: float = 0.05, dt: float = DEFAULT_DT,
+                 random_attitude: bool = True, settle: float = 0.5, threads: int = 0) -> None:
+        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
+            raise v.ConfigError(f"num_envs = {num_envs!r} must be an integer >= 1")
+        if isinstance(terrain, str) and terrain not in FAMILIES:
+            raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
+        self.num_envs = int(num_envs)
+        self.robot = robot if robot is not None else RobotSpec.paper12()
+        self.task = task if task is not None else RouteTask()
+        self.terrain_spec, self.dt = terrain, float(dt)
+        self.steps = int(round(v.positive(action_period, "action_period", unit="s") / dt))
+        self.period = self.steps * self.dt
+        self.random_attitude = bool(random_attitude)
+        self.settle_steps = int(round(v.nonneg(settle, "settle") / dt))
+        n = self.robot.n_legs
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        lo, hi = obs_bounds(self.task.length)
+        self.single_observation_space = gym.spaces.Box(lo, hi, shape=(OBS_SIZE,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        fixed = terrain if isinstance(terrain, Terrain) else Terrain.flat()
+        self._terrains = [fixed] * self.num_envs
+        self._batch = BatchWorld([World(self.robot, fixed, dt=self.dt)], threads)  # replaced at reset
+        self._threads = threads
+        self._best = np.zeros(self.num_envs)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+        self._t = np.zeros(self.num_envs)  # [s] episode time (after the settling)
+        self._np_random: np.random.Generator = np.random.default_rng()
+
+    def _place(self, i: int) -> World:
+        """A fresh world for robot i: the terrain (a new draw for a family), the start pose, settled."""
+        if isinstance(self.terrain_spec, str):
+            self._terrains[i] = generate(self.terrain_spec, int(self._np_random.integers(0, 2**31 - 1))).terrain
+        w = World(self.robot, self._terrains[i], dt=self.dt)
+        pos, q = start_pose(self._np_random, self.robot, self._terrains[i], self.task.start, self.random_attitude)
+        w.reset(position=pos, orientation=q)
+        if self.settle_steps:
+            w.step(np.zeros(self.robot.n_legs), self.settle_steps)
+        return w
+
+    def _observe(self) -> NDArray[np.float32]:
+        return self.task.observe(self._np_random, self._batch.positions()[:, :2], self._batch.orientations())
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[
+            NDArray[np.float32], dict[str, Any]]:
+        if seed is not None:
+            self._np_random = np.random.default_rng(seed)
+        worlds = [self._place(i) for i in range(self.num_envs)]
+        self._batch = BatchWorld(worlds, self._threads)
+        self._best = np.clip(self.task.route_frame(self._batch.positions()[:, :2])[0], 0.0, None)
+        self._done[:] = False
+        self._t = np.zeros(self.num_envs)
+        return self._observe(), {}
+
+    def step(self, actions: NDArray[Any]) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
+                                                  NDArray[np.bool_], dict[str, Any]]:
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.robot.n_legs)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite")
+        # Next-step autoreset: robots whose episode ended last step start a new one now.
+        for i in np.flatnonzero(self._done):
+            self._batch._b.set_world(int(i), self._place(int(i))._w)
+        a[self._done] = 0.0
+        self._batch.step(np.clip(a, -1.0, 1.0) * self.robot.leg_speed, self.steps)  # one compiled call, B robots
+        pos = self._batch.positions()
+        fell = np.array([t.signed_distance(p[None, :])[0][0] < 0.0 for t, p in zip(self._terrains, pos, strict=True)])
+        r, best, reached = self.task.reward(self._best, pos[:, :2], fell, self.period)
+        reset_now = self._done.copy()
+        best[reset_now] = np.clip(self.task.route_frame(pos[reset_now, :2])[0], 0.0, None)
+        r[reset_now] = 0.0
+        self._best = best
+        self._t = np.where(reset_now, 0.0, self._t) + self.period
+        term = (reached | fell) & ~reset_now
+        trunc = (self._t >= self.task.max_time - 1e-9) & ~term & ~reset_now
+        self._done = term | trunc
+        return self._observe(), r, term, trunc, {"progress": best.copy(), "fell": fell & ~reset_now}
+
+
+__all__ = ["EchinusVectorEnv"]
