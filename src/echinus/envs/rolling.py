@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import GaitParams, random_quaternions
-from echinus.envs.task import OBS_SIZE, RouteTask, obs_bounds
+from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, obs_bounds, pose
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -112,8 +112,8 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return World(self.spec_robot, terrain, dt=self.dt)
 
     def _observe(self) -> NDArray[np.float32]:
-        st = self._world.state
-        self._obs = self.task.observe(self.np_random, st.position[None, :2], st.orientation[None, :])[0]
+        p, q = pose(self._world)
+        self._obs = self.task.observe(self.np_random, p[None, :2], q[None, :])[0]
         return self._obs
 
     # ------------------------------------------------------------------ gymnasium
@@ -131,13 +131,14 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.task = dataclasses.replace(self.task, heading=h)
         if self._world is None:
             self._world = self._make_world(self._terrain)
+            self._fell = FallCheck(self._terrain)
         pos, q = start_pose(self.np_random, self.spec_robot, self._terrain, self.task.start, self.random_attitude)
         self._world.reset(position=pos, orientation=q)
         if self.settle_steps:
             self._world.step(np.zeros(self.spec_robot.n_legs), self.settle_steps)
-        self._best = float(np.clip(self.task.route_frame(self._world.state.position[None, :2])[0][0], 0.0, None))
+        self._best = float(np.clip(self.task.route_frame(pose(self._world)[0][None, :2])[0][0], 0.0, None))
         self._gstate = _core.GaitState()
-        self._t0 = float(self._world.state.time)  # episode time counts from here (after the settling)
+        self._t0 = float(self._world.time)  # episode time counts from here (after the settling)
         return self._observe(), info
 
     def step(self, action: NDArray[Any]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -153,14 +154,14 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 self._run_law(law_params(a))
         except SimulationError as e:  # a diverged simulation ends the episode as a fall
             diverged, info["error"] = True, str(e)
-        st = self._world.state
-        fell = diverged or bool(self._terrain.signed_distance(st.position[None, :])[0][0] < 0.0)
-        r, best, reached = self.task.reward(np.array([self._best]), st.position[None, :2], np.array([fell]),
-                                            self.period)
+        p, _ = pose(self._world)
+        fell = diverged or bool(self._fell(p)[0])
+        r, best, reached = self.task.reward(np.array([self._best]), p[None, :2], np.array([fell]), self.period)
         self._best = float(best[0])
         obs = self._obs if diverged else self._observe()
-        truncated = bool(st.time - self._t0 >= self.task.max_time - 1e-9) and not (reached[0] or fell)
-        info.update(progress=self._best, fell=fell, reached=bool(reached[0]), time=float(st.time - self._t0))
+        t = float(self._world.time) - self._t0
+        truncated = bool(t >= self.task.max_time - 1e-9) and not (reached[0] or fell)
+        info.update(progress=self._best, fell=fell, reached=bool(reached[0]), time=t)
         return obs, float(r[0]), bool(reached[0] or fell), truncated, info
 
     def _run_law(self, params: GaitParams) -> None:

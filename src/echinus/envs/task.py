@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.model.terrain import Terrain
 from echinus.util import validation as v
 from echinus.util.quat import quat_mul
 
@@ -106,6 +108,31 @@ class RouteTask:
         return r, new_best, reached & ~fell
 
 
+class FallCheck:
+    """Fallen = the centre is inside the terrain (signed distance < 0), as the closed loop judges
+    it; the compiled terrain is built once, and a batch on one terrain is one query."""
+
+    def __init__(self, terrain: Terrain) -> None:
+        from echinus import _core
+
+        self._query = _core.terrain_query
+        self._core = terrain._to_core()
+
+    def __call__(self, centres: NDArray[np.float64]) -> NDArray[np.bool_]:
+        d, _ = self._query(self._core, np.ascontiguousarray(np.atleast_2d(centres), dtype=np.float64))
+        return np.asarray(d) < 0.0
+
+
+def pose(world: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(position [m], orientation quaternion) of a World (read straight from the core: no State
+    snapshot) or of any plant with ``state``."""
+    core = getattr(world, "_w", None)
+    if core is not None:
+        return np.asarray(core.position), np.asarray(core.orientation)
+    st = world.state
+    return st.position, st.orientation
+
+
 def obs_bounds(length: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """The observation Box's bounds (positions: the route plus 10 m on every side)."""
     big = length + 10.0
@@ -114,4 +141,4 @@ def obs_bounds(length: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]
     return lo, hi
 
 
-__all__ = ["OBS_SIZE", "RouteTask", "obs_bounds"]
+__all__ = ["OBS_SIZE", "FallCheck", "RouteTask", "obs_bounds", "pose"]

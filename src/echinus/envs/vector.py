@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from echinus.envs.rolling import start_pose
-from echinus.envs.task import OBS_SIZE, RouteTask, obs_bounds
+from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, obs_bounds
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -54,6 +54,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.floa
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         fixed = terrain if isinstance(terrain, Terrain) else Terrain.flat()
         self._terrains = [fixed] * self.num_envs
+        self._falls = [FallCheck(fixed)] * self.num_envs
         self._batch = BatchWorld([World(self.robot, fixed, dt=self.dt)], threads)  # replaced at reset
         self._threads = threads
         self._best = np.zeros(self.num_envs)
@@ -65,6 +66,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.floa
         """A fresh world for robot i: the terrain (a new draw for a family), the start pose, settled."""
         if isinstance(self.terrain_spec, str):
             self._terrains[i] = generate(self.terrain_spec, int(self._np_random.integers(0, 2**31 - 1))).terrain
+            self._falls[i] = FallCheck(self._terrains[i])
         w = World(self.robot, self._terrains[i], dt=self.dt)
         pos, q = start_pose(self._np_random, self.robot, self._terrains[i], self.task.start, self.random_attitude)
         w.reset(position=pos, orientation=q)
@@ -97,7 +99,10 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.floa
         a[self._done] = 0.0
         self._batch.step(np.clip(a, -1.0, 1.0) * self.robot.leg_speed, self.steps)  # one compiled call, B robots
         pos = self._batch.positions()
-        fell = np.array([t.signed_distance(p[None, :])[0][0] < 0.0 for t, p in zip(self._terrains, pos, strict=True)])
+        if isinstance(self.terrain_spec, str):
+            fell = np.array([f(p)[0] for f, p in zip(self._falls, pos, strict=True)])
+        else:  # one terrain: one query for the whole batch
+            fell = self._falls[0](pos)
         r, best, reached = self.task.reward(self._best, pos[:, :2], fell, self.period)
         reset_now = self._done.copy()
         best[reset_now] = np.clip(self.task.route_frame(pos[reset_now, :2])[0], 0.0, None)
