@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pq = pytest.importorskip("pyarrow.parquet", reason="the sweep writes parquet: pip install 'echinus[sweep]'")
@@ -33,6 +34,8 @@ def test_expand_resolve_and_ids() -> None:
     assert sw.trial_id(spec, trials[0]["params"], trials[0]["seed"]) == trials[0]["id"]  # a pure function
     bad = sw.run_trial((sw.resolve(spec.base, {"terrain.kind": "flat-is-not-a-family"}, 0), 5.0, "x", "r"))
     assert bad["outcome"] == "invalid" and "allowed: boards" in bad["error"]
+    steep = sw._build(sw.resolve(spec.base, {"terrain.kind": "slope", "terrain.angle_deg": [12.0, 12.0]}, 0))
+    assert steep.terrain.primitives[0].normal[2] == pytest.approx(np.cos(np.radians(12.0)))
     rnd = sw.SweepSpec.from_dict({"sweep": {"mode": "random", "draws": 5, "random_seed": 3, "random": {
         "gait.beta_deg": {"uniform": [60.0, 80.0]}, "contact.mu_s": {"choice": [0.5, 0.8]}}}})
     a, b = sw.expand(rnd), sw.expand(rnd)

@@ -171,9 +171,13 @@ def _build(data: dict[str, Any]) -> Any:
     data = copy.deepcopy(data)
     ter = data.get("terrain")
     kind = ter.pop("kind", None) if isinstance(ter, dict) else None
-    cfg = RunConfig.from_dict({**data, "terrain": ter} if ter else {k: x for k, x in data.items() if k != "terrain"})
-    if kind is not None:
+    if kind is None:
+        return RunConfig.from_dict(data)
+    cfg = RunConfig.from_dict({k: x for k, x in data.items() if k != "terrain"})
+    try:  # the rest of the table overrides the family's ranges
         cfg.terrain = generate(str(kind), cfg.seed, **ter).terrain
+    except TypeError as e:
+        raise v.ConfigError(f"terrain.kind = {kind!r}: {e}") from None
     return cfg
 
 
