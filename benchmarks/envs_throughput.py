@@ -70,9 +70,9 @@ def main() -> None:
         print(f"| {name} | {r:,.0f} | {r * a.period:,.0f} |")
     d = dict(rows)
     if not a.no_mujoco:
-        print(f"echinus / MuJoCo, one env, legs: {d['EchinusEnv, legs, echinus physics'] / d['EchinusEnv, legs, MuJoCo physics']:.1f} x")
-        vec = d[f"EchinusVectorEnv({a.batch}), legs, all cores"]
-        print(f"vector env (all cores) / MuJoCo env: {vec / d['EchinusEnv, legs, MuJoCo physics']:.1f} x")
+        mj = d["EchinusEnv, legs, MuJoCo physics"]
+        print(f"echinus / MuJoCo, one env, legs: {d['EchinusEnv, legs, echinus physics'] / mj:.1f} x")
+        print(f"vector env (all cores) / MuJoCo env: {d[f'EchinusVectorEnv({a.batch}), legs, all cores'] / mj:.1f} x")
 
 
 if __name__ == "__main__":

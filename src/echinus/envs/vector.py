@@ -25,7 +25,7 @@ from echinus.sim.world import DEFAULT_DT, BatchWorld, World
 from echinus.util import validation as v
 
 
-class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], NDArray[Any]]):
     """``num_envs`` robots on ``terrain`` (a Terrain, None = flat, or a benchmark family: one new
     terrain per episode and robot) stepped together on ``threads`` threads (0 = all cores)."""
 
@@ -69,7 +69,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.floa
             self._falls[i] = FallCheck(self._terrains[i])
         w = World(self.robot, self._terrains[i], dt=self.dt)
         pos, q = start_pose(self._np_random, self.robot, self._terrains[i], self.task.start, self.random_attitude)
-        w.reset(position=pos, orientation=q)
+        w.reset(position=pos, orientation=q.tolist())
         if self.settle_steps:
             w.step(np.zeros(self.robot.n_legs), self.settle_steps)
         return w
@@ -88,8 +88,8 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[np.floa
         self._t = np.zeros(self.num_envs)
         return self._observe(), {}
 
-    def step(self, actions: NDArray[Any]) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
-                                                  NDArray[np.bool_], dict[str, Any]]:
+    def step(self, actions: NDArray[Any]) -> tuple[NDArray[np.float32], NDArray[Any], NDArray[Any], NDArray[Any],
+                                                  dict[str, Any]]:
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.robot.n_legs)
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite")

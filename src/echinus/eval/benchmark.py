@@ -100,7 +100,8 @@ def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int = 1,
     for f in families:
         if f not in FAMILIES:
             raise v.ConfigError(f"family = {f!r} is unknown; allowed: {', '.join(FAMILIES)}")
-    work = [(_job, (f, s, plant, length), {}) for f in families for s in seeds(split, n)]
+    work: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = [
+        (_job, (f, s, plant, length), {}) for f in families for s in seeds(split, n)]
     out: list[dict[str, Any]] = run_jobs(work, jobs)
     return out
 

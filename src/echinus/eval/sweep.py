@@ -73,7 +73,8 @@ class SweepSpec:
         axes = dict(sw.get(mode, {}))
         for k, val in axes.items():
             if "." not in k:
-                raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, e.g. gait.alpha_deg")
+                raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, "
+                                    "e.g. gait.alpha_deg")
             if mode == "grid" and (not isinstance(val, list) or not val):
                 raise v.ConfigError(f"{v.where(source, f'sweep.grid.{k}')} = {val!r} must be a non-empty list")
             if mode == "random":
@@ -175,7 +176,7 @@ def _build(data: dict[str, Any]) -> Any:
         return RunConfig.from_dict(data)
     cfg = RunConfig.from_dict({k: x for k, x in data.items() if k != "terrain"})
     try:  # the rest of the table overrides the family's ranges
-        cfg.terrain = generate(str(kind), cfg.seed, **ter).terrain
+        cfg.terrain = generate(str(kind), cfg.seed, **(ter or {})).terrain
     except TypeError as e:
         raise v.ConfigError(f"terrain.kind = {kind!r}: {e}") from None
     return cfg
