@@ -95,3 +95,18 @@ def test_ray_sweep_gives_the_local_rows(tmp_path: Path) -> None:
     assert a.keys() == b.keys()
     for tid in a:  # every trial is seeded: the executor changes nothing
         assert {k: a[tid][k] for k in keep} == {k: b[tid][k] for k in keep}
+
+
+def test_the_example_and_the_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from echinus.cli import main
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "sweep-quick.toml"
+    spec = sw.SweepSpec.from_toml(ex)
+    assert len(sw.expand(spec)) == 18 and spec.plot == {"x": "gait.alpha_deg", "y": "gait.beta_deg"}
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[sweep]\nmode = "latin"\n')
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml: sweep.mode = 'latin' is unknown; allowed: grid, random" in err
+    assert main(["sweep", str(ex), "--out", str(tmp_path / "o"), "--address", "auto"]) == 2
+    assert "--address is for --executor ray only" in capsys.readouterr().err
