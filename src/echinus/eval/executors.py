@@ -8,6 +8,7 @@ trials finish, in any order, so the caller can commit each finished trial at onc
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -15,6 +16,12 @@ from typing import Any
 from echinus.util import validation as v
 
 EXECUTORS = ("local", "ray")
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: only the parent handles it (it commits, then stops us).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class LocalExecutor:
@@ -34,7 +41,10 @@ class LocalExecutor:
 
     def __exit__(self, *exc: Any) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            if exc[0] is not None:  # interrupted: the running trials' results would be dropped, stop them now
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
+            self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
             self._pool = None
 
     def imap_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
@@ -46,7 +56,7 @@ class LocalExecutor:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_worker_init)
         # Keep only a few trials queued per worker, so an interrupt leaves little to cancel.
         todo = iter(enumerate(items))
         running: dict[Any, int] = {}
