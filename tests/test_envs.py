@@ -22,6 +22,7 @@ def test_env_passes_gymnasiums_checker(kw: dict[str, object]) -> None:
 def test_mujoco_env_passes_the_checker() -> None:
     pytest.importorskip("mujoco", reason="the MuJoCo engine needs the mujoco extra")
     check_env(EchinusEnv(engine="mujoco", settle=0.1), skip_render_check=True)
+    check_env(EchinusEnv(engine="mujoco", action_mode="law", settle=0.1), skip_render_check=True)
 
 
 def test_seeded_reset_replays_exactly_and_rewards_add_up_to_progress() -> None:

@@ -105,10 +105,10 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # ------------------------------------------------------------------ helpers
     def _make_world(self, terrain: Terrain) -> Any:
-        if self.engine == "mujoco":
-            from echinus.sim.mujoco_world import MujocoWorld
+        if self.engine == "mujoco":  # MujocoWorld with the compiled gait ticks behind it (run_gait)
+            from echinus.sim.plants import make_plant
 
-            return MujocoWorld(self.spec_robot, terrain, dt=self.dt)
+            return make_plant("mujoco", self.spec_robot, terrain, dt=self.dt)
         return World(self.spec_robot, terrain, dt=self.dt)
 
     def _observe(self) -> NDArray[np.float32]:
@@ -169,12 +169,7 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         cp = core_gait_params(params, self.spec_robot)
         per_tick = int(round(LAW_TICK / self.dt))
         ticks = int(round(self.period / LAW_TICK))
-        if self.engine == "mujoco":
-            from echinus.sim.plants import stepwise_run_gait
-
-            stepwise_run_gait(self._world, self._gstate, cp, heading, per_tick, ticks)
-        else:
-            self._world.run_gait(self._gstate, cp, heading, per_tick, ticks)
+        self._world.run_gait(self._gstate, cp, heading, per_tick, ticks)
 
 
 __all__ = ["ALPHA_RANGE", "BETA_RANGE", "EchinusEnv", "law_params", "start_pose"]
