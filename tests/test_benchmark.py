@@ -69,9 +69,11 @@ def test_slope_and_steps_have_the_drawn_geometry() -> None:
         assert 5.0 <= d.params["angle_deg"] <= 25.0
         n = d.terrain.primitives[0].normal
         assert math.degrees(math.acos(n[2])) == pytest.approx(d.params["angle_deg"], abs=1e-9)
-        up = math.radians(d.params["uphill_deg"])
-        rise = d.terrain.ground_height(math.cos(up), math.sin(up)) - d.terrain.ground_height(0.0, 0.0)
-        assert rise == pytest.approx(math.tan(math.radians(d.params["angle_deg"])), abs=1e-5)
+        up, ta = math.radians(d.params["uphill_deg"]), math.tan(math.radians(d.params["angle_deg"]))
+        # A level landing of 0.35 m each way, then the slope rising uphill and falling downhill.
+        for dist, want in ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (1.0, 0.65 * ta), (-1.5, -1.15 * ta)):
+            h = d.terrain.ground_height(dist * math.cos(up), dist * math.sin(up))
+            assert h == pytest.approx(want, abs=1e-5)
         st = tg.steps(s)
         h0, h1 = st.terrain.ground_height(0.0, 0.0), st.terrain.ground_height(3.0, 0.0)
         total = st.params["total_rise_m"]

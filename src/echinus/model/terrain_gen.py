@@ -8,7 +8,7 @@ process and the families' streams are independent.
 | family | what one seed draws |
 |---|---|
 | ``boards`` | the paper's rough terrain: ``Terrain.boards`` piles up to 0.2 m (50 % of the robot) |
-| ``slope`` | a plane tilted by U(5, 25) deg, its uphill direction U(0, 360) deg from the route |
+| ``slope`` | U(5, 25) deg, uphill U(0, 360) deg from the route, from a level landing at the start |
 | ``heightfield`` | smoothed Gaussian noise: RMS height U(1, 4) cm, correlation length U(0.2, 0.6) m |
 | ``steps`` | 1-3 straight steps of U(2, 8) cm across the route, yawed U(-30, 30) deg, all up or all down |
 """
@@ -54,14 +54,28 @@ def boards(seed: int, length: float = 3.0, max_height: float = 0.2) -> TerrainDr
     return TerrainDraw("boards", int(seed), t, {"max_height_m": max_height, "piles": float(count)})
 
 
-def slope(seed: int, angle_deg: tuple[float, float] = (5.0, 25.0)) -> TerrainDraw:
-    """A plane through the origin at U(angle_deg) [deg]; ``uphill_deg`` is the uphill direction's
-    angle from the route (+x): 0 = climbing, 180 = descending, 90 = across."""
+def slope(seed: int, angle_deg: tuple[float, float] = (5.0, 25.0), landing: float = 0.35) -> TerrainDraw:
+    """A slope of U(angle_deg) [deg] whose uphill direction is ``uphill_deg`` from the route (+x):
+    0 = climbing, 180 = descending, 90 = across. The start is a level landing at z = 0 reaching
+    ``landing`` [m] up and down the slope (a robot resting on a steep slope presses its feet into
+    it); beyond it the ground rises (plane) and falls (a tilted slab 8 m long) at the same angle."""
     rng = _rng("slope", seed)
     a = float(rng.uniform(*angle_deg))
     up = float(rng.uniform(0.0, 360.0))
-    down = (-math.cos(math.radians(up)), -math.sin(math.radians(up)))
-    return TerrainDraw("slope", int(seed), Terrain.slope(a, down), {"angle_deg": a, "uphill_deg": up})
+    phi, ta, d = math.radians(up), math.radians(a), float(landing)
+    u = np.array([math.cos(phi), math.sin(phi)])
+    rise = Terrain.plane((-math.sin(ta) * u[0], -math.sin(ta) * u[1], math.cos(ta)), -math.sin(ta) * d)
+    t = rise.with_box((0.0, 0.0, -0.5), (d, 4.0, 0.5), phi)  # the landing, top at z = 0
+    # The falling side: a slab whose top face is the plane through (-d u, 0) tilted by a (local x uphill).
+    q = np.array([math.cos(phi / 2), 0.0, 0.0, math.sin(phi / 2)])
+    qy = np.array([math.cos(-ta / 2), 0.0, math.sin(-ta / 2), 0.0])
+    qq = np.array([q[0] * qy[0] - q[3] * qy[3], q[0] * qy[1] - q[3] * qy[2], q[0] * qy[2] + q[3] * qy[1],
+                   q[3] * qy[0] + q[0] * qy[3]])  # q * qy (qy has only y, q only z)
+    xl = np.array([math.cos(ta) * u[0], math.cos(ta) * u[1], math.sin(ta)])
+    zl = np.array([-math.sin(ta) * u[0], -math.sin(ta) * u[1], math.cos(ta)])
+    c = np.array([-d * u[0], -d * u[1], 0.0]) - 4.0 * xl - 0.5 * zl
+    t = t.with_box(c, (4.0, 4.0, 0.5), 0.0, qq)
+    return TerrainDraw("slope", int(seed), t, {"angle_deg": a, "uphill_deg": up, "landing_m": d})
 
 
 def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float, rms: float,
@@ -101,14 +115,15 @@ def steps(seed: int, length: float = 3.0, rise: tuple[float, float] = (0.02, 0.0
           max_yaw_deg: float = 30.0) -> TerrainDraw:
     """1-3 steps between x = 0.6 m and ``length`` - 0.4 m, each of U(rise) [m], yawed by
     U(-max_yaw_deg, max_yaw_deg) [deg] so the legs meet them one at a time; a flight goes all up or
-    all down (down: the robot starts on the top platform). Steps are boxes 4 m wide, on a floor."""
+    all down (down: the robot starts on the top platform, at z = 0). Steps are boxes 4 m wide, on a floor."""
     rng = _rng("steps", seed)
     n = int(rng.integers(1, 4))
     xs = np.sort(rng.uniform(0.6, length - 0.4, size=n))
     rises = rng.uniform(*rise, size=n)
     yaws = np.radians(rng.uniform(-max_yaw_deg, max_yaw_deg, size=n))
     up = bool(rng.integers(0, 2))
-    t = Terrain.flat()
+    base = 0.0 if up else -float(rises.sum())  # the start is at z = 0 either way (a down flight sinks)
+    t = Terrain.flat(base)
     far = 4.0  # [m] each box reaches this far beyond its edge (past the route's end and start)
     for k in range(n):
         # Up: step k is the solid from edge k onwards, as tall as the rises up to k.
@@ -117,7 +132,7 @@ def steps(seed: int, length: float = 3.0, rise: tuple[float, float] = (0.02, 0.0
         c, s = math.cos(yaws[k]), math.sin(yaws[k])
         sign = 1.0 if up else -1.0
         cx, cy = xs[k] + sign * far * c, sign * far * s
-        t = t.with_box((cx, cy, 0.5 * top), (far, 2.0, 0.5 * top), float(yaws[k]))
+        t = t.with_box((cx, cy, base + 0.5 * top), (far, 2.0, 0.5 * top), float(yaws[k]))
     return TerrainDraw("steps", int(seed), t, {"steps": float(n), "up": float(up), "total_rise_m": float(rises.sum()),
                                                "first_edge_m": float(xs[0])})
 
