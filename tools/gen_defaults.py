@@ -66,6 +66,7 @@ def defaults_hpp() -> str:
         ("", f"constexpr double gait_steer_max = {num(math.radians(g['steer_max_deg']))};",
          f"[rad] = {g['steer_max_deg']:g} deg"),
         ("", f"constexpr double gait_still_distance = {num(g['still_distance'])};", "[centre heights]"),
+        ("", f"constexpr int gait_dead_stalls = {int(g['dead_stalls'])};", "[stalls] dead-leg detection, 0 = off"),
         ("// [sensors] (angles converted to rad)", None, None),
         ("", f"constexpr double imu_rate = {num(s['imu_rate'])};", "[Hz]"),
         ("", f"constexpr double imu_noise = {num(math.radians(s['imu_noise_deg']))};",

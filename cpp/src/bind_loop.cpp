@@ -58,6 +58,9 @@ class PyPlant final : public loop::Plant {
         const double a[6] = {f.x, f.y, f.z, t.x, t.y, t.z};
         obj_.attr("set_external_wrench")(copy_out(a, 3), copy_out(a + 3, 3));
     }
+    void set_leg_fault(int leg, double factor, double force_limit) override {
+        obj_.attr("set_leg_fault")(leg, factor, force_limit);
+    }
 
   private:
     nb::object obj_;
@@ -163,6 +166,14 @@ void bind_loop(nb::module_& m) {
                      if (i && times.data()[i] < times.data()[i - 1]) throw nb::value_error("events: times must be sorted");
                      l.eng.events.push_back({times.data()[i], kinds[i], {x[0], x[1], x[2]}, {y[0], y[1], y[2]}});
                  }
+             })
+        .def("set_imu_faults",
+             [](Loop& l, const CArr& start, const CArr& end, const std::vector<int>& kinds, double failsafe) {
+                 const size_t k = start.size();
+                 if (end.size() != k || kinds.size() != k) throw nb::value_error("imu faults: one start, end, kind each");
+                 l.eng.imu_faults.clear();
+                 for (size_t i = 0; i < k; ++i) l.eng.imu_faults.push_back({start.data()[i], end.data()[i], kinds[i]});
+                 l.eng.imu_failsafe = failsafe;
              })
         .def("set_gait",
              [](Loop& l, const gait::Params<double>& p, const CArr& dirs) {

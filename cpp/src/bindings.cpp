@@ -169,10 +169,15 @@ NB_MODULE(_core, m) {
     nb::class_<GParams>(m, "GaitParams")
         .def("__init__",
              [](GParams* g, double alpha, double beta, double speed, double stall_time, double kick_duration,
-                double kick_angle, gait::Law law, double drift_gain, double steer_max, double still_distance) {
+                double kick_angle, gait::Law law, double drift_gain, double steer_max, double still_distance,
+                int dead_stalls) {
+                 if (dead_stalls < 0 || dead_stalls > 255) throw nb::value_error("dead_stalls must be in [0, 255]");
                  new (g) GParams{alpha, beta, speed, stall_time, kick_duration, kick_angle, law,
-                                 drift_gain, steer_max, still_distance};
-             })
+                                 drift_gain, steer_max, still_distance, static_cast<unsigned char>(dead_stalls)};
+             },
+             nb::arg("alpha"), nb::arg("beta"), nb::arg("speed"), nb::arg("stall_time"), nb::arg("kick_duration"),
+             nb::arg("kick_angle"), nb::arg("law"), nb::arg("drift_gain"), nb::arg("steer_max"),
+             nb::arg("still_distance"), nb::arg("dead_stalls") = 0)
         .def_rw("alpha", &GParams::alpha)
         .def_rw("beta", &GParams::beta)
         .def_rw("speed", &GParams::speed)
@@ -183,6 +188,7 @@ NB_MODULE(_core, m) {
         .def_rw("drift_gain", &GParams::drift_gain)
         .def_rw("steer_max", &GParams::steer_max)
         .def_rw("still_distance", &GParams::still_distance)
+        .def_rw("dead_stalls", &GParams::dead_stalls)
         .def("valid", [](const GParams& g) { return gait::params_valid(g); });
     nb::class_<GState>(m, "GaitState")
         .def("__init__", [](GState* g) { new (g) GState(); gait::reset_state(*g); })
@@ -191,7 +197,11 @@ NB_MODULE(_core, m) {
         .def_rw("still_time", &GState::still_time)
         .def_rw("kick_time", &GState::kick_time)
         .def_rw("sign", &GState::sign)
-        .def_rw("progress", &GState::progress);
+        .def_rw("progress", &GState::progress)
+        .def_prop_ro("blame", [](const GState& g) {
+            std::vector<double> b(g.blame, g.blame + gait::kMaxLegs);
+            return make_array(std::move(b), {static_cast<size_t>(gait::kMaxLegs)});
+        });
     m.def("gait_step", [](GState& st, const GParams& p, const CArr& dirs, const CArr& q, double psi, double dt) {
         if (dirs.ndim() != 2 || dirs.shape(1) != 3) throw nb::value_error("dirs must be (N, 3)");
         check_len(q, 4, "q");
@@ -297,6 +307,13 @@ NB_MODULE(_core, m) {
              [](World& w, const CArr& f, const CArr& t) { w.set_external_wrench(vec3(f, "force"), vec3(t, "torque")); })
         .def("apply_impulse",
              [](World& w, const CArr& j, const CArr& h) { w.apply_impulse(vec3(j, "impulse"), vec3(h, "angular_impulse")); })
+        .def("set_leg_fault",
+             [](World& w, int leg, double factor, double force_limit) {
+                 if (leg < 0 || leg >= w.robot().n_legs()) throw nb::value_error("set_leg_fault: no such leg");
+                 w.set_leg_fault(leg, factor, force_limit);
+             })
+        .def_prop_ro("leg_fault_gains", [](const World& w) { return legs_out(w.leg_fault_gains()); })
+        .def_prop_ro("leg_force_limits", [](const World& w) { return legs_out(w.leg_force_limits()); })
         .def("set_leg_gains",
              [](World& w, const CArr& g) {
                  check_len(g, static_cast<size_t>(w.robot().n_legs()), "leg_gains");

@@ -84,7 +84,12 @@ struct Params {
   T steer_max;      // [rad] omni: limit of that correction, in [0, pi/2)
   T still_distance;  // [centre heights] omni: rolled less than this = still; a kick that rolled the
                      // robot less than this along the heading did not work, > 0
+  unsigned char dead_stalls;  // omni: a leg that pushed through this many stalls and no roll is dead
+                              // (the push is re-planned onto a healthy leg); 0 = no detection
 };
+
+// Legs watched by the dead-leg detection (legs beyond it are never flagged).
+const int kMaxLegs = 32;
 
 // alpha, beta, speed and law as given, the omni parameters from echinus/defaults.hpp (generated from
 // src/echinus/data/defaults.toml, as GaitParams() is: stall 3 s, kick 2 s at 45 deg, drift gain 1,
@@ -102,6 +107,7 @@ inline Params<T> make_params(T alpha, T beta, T speed, Law law = static_cast<Law
   p.drift_gain = T(defaults::gait_drift_gain);
   p.steer_max = T(defaults::gait_steer_max);
   p.still_distance = T(defaults::gait_still_distance);
+  p.dead_stalls = static_cast<unsigned char>(defaults::gait_dead_stalls);
   return p;
 }
 
@@ -129,7 +135,26 @@ struct State {
   T drift[2];             // sideways displacement from the heading line, world-horizontal vector [h]
   T moved[2];             // rolling displacement since still_time was last reset, world [h]
   T progress;             // rolled distance along the heading since the last kick [h]; 1 before any
+  unsigned char blame[kMaxLegs];  // stalls leg n pushed through since it last pushed in a roll
+  unsigned long push;             // bit n: leg n was in the push role (region 2) at the last call
+  T turn[2];                      // re-planned frame: its x axis (world-horizontal) times rho
+  T turn_rho2;                    // rho^2 (rho = horizontal length of the pivot leg, <= 1)
+  T turn_time;                    // [s] time left in the re-planned frame
 };
+
+// A stall seen by any watchdog (the law's or the camera's, GaitDrive::kick): every leg that was
+// pushing at the last call is suspect.
+template <class T>
+inline void blame_pushers(State<T>& st) {
+  for (int a = 0; a < kMaxLegs; ++a)
+    if (((st.push >> a) & 1ul) && st.blame[a] < 255) ++st.blame[a];
+}
+
+// Whether the detection holds leg a for dead.
+template <class T>
+inline bool leg_dead(const State<T>& st, const Params<T>& p, int a) {
+  return p.dead_stalls > 0 && a < kMaxLegs && st.blame[a] >= p.dead_stalls;
+}
 
 template <class T>
 inline void reset_state(State<T>& st) {
@@ -140,6 +165,9 @@ inline void reset_state(State<T>& st) {
   for (int a = 0; a < 4; ++a) st.q_prev[a] = T(0);
   for (int a = 0; a < 2; ++a) st.drift[a] = st.moved[a] = T(0);
   st.progress = T(1);  // "rolled enough" before any kick: the first kick's side comes from the drift
+  for (int a = 0; a < kMaxLegs; ++a) st.blame[a] = 0;
+  st.push = 0ul;
+  st.turn[0] = st.turn[1] = st.turn_rho2 = st.turn_time = T(0);
 }
 
 // Rotation matrix of q = (w, x, y, z), body -> world, row-major.
@@ -236,10 +264,51 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   quat_matrix(q, m);
   const T c = T(cos(h)), s = T(sin(h));
   const T ca = T(cos(p.alpha)), cb = T(cos(p.beta));
+  const bool watch = omni && p.dead_stalls > 0;
+  unsigned long push = 0ul;      // bit a: region 2 at heading h (legs < kMaxLegs)
+  int pivot = -1;                // the most rear healthy steep leg
+  bool dead_push = false, live_push = false;
+  T pi = T(0), pj = T(0);
   for (int a = 0; a < n; ++a) {
     T r[3];
     forward_direction_m(m, c, s, dirs + 3 * a, r);
-    v_out[a] = region_speed(r, ca, cb, p.speed);
+    const int g = region(r, ca, cb);
+    v_out[a] = (g == 2 || g == 4) ? p.speed : -p.speed;
+    if (!watch || a >= kMaxLegs) continue;
+    if (g == 2) push |= 1ul << a;
+    const bool dead = leg_dead(st, p, a);
+    if (g == 2) {
+      if (dead) dead_push = true;
+      else live_push = true;
+    }
+    if (!dead && g <= 2 && (pivot < 0 || r[0] < pi)) {
+      pivot = a;
+      pi = r[0];
+      pj = r[1];
+    }
+  }
+  if (watch && st.turn_time <= T(0) && dead_push && !live_push && pivot >= 0) {
+    // 4. re-plan: only dead legs would push, so for kick_duration (or until the next roll) Eq. 19 is
+    // evaluated in the frame whose rear is the pivot leg: x' = -(pi, pj) / rho in the heading frame.
+    st.turn[0] = c * -pi + -s * -pj;  // x' in world-horizontal coordinates, times rho
+    st.turn[1] = s * -pi + c * -pj;
+    st.turn_rho2 = pi * pi + pj * pj;
+    st.turn_time = p.kick_duration;
+  }
+  if (watch && st.turn_time > T(0)) {
+    // Division- and sqrt-free: with (i', j') = rho (i, j)' the tests scale by rho (i' <= -cb rho as
+    // i' <= 0 and i'^2 >= cb^2 rho^2).
+    const T cx = st.turn[0], cy = st.turn[1], rho2 = st.turn_rho2;
+    for (int a = 0; a < n; ++a) {
+      const T* d = dirs + 3 * a;
+      const T wx = m[0] * d[0] + m[1] * d[1] + m[2] * d[2];
+      const T wy = m[3] * d[0] + m[4] * d[1] + m[5] * d[2];
+      const T wz = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
+      const T i2 = cx * wx + cy * wy, j2 = -cy * wx + cx * wy;
+      const bool steep = wz < T(0) && i2 * i2 + j2 * j2 < ca * ca * rho2;
+      const bool rear = i2 <= T(0) && i2 * i2 >= cb * cb * rho2;
+      v_out[a] = steep ? (rear ? p.speed : -p.speed) : (i2 > T(0) ? p.speed : -p.speed);
+    }
   }
   if (!omni) return;
   // 3. stall watchdog on the rolling odometry
@@ -248,10 +317,16 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   if (st.moved[0] * st.moved[0] + st.moved[1] * st.moved[1] > d * d) {
     st.moved[0] = st.moved[1] = T(0);
     st.still_time = T(0);
+    if (watch) {  // a roll: every leg that was pushing works (a leg held dead stays so); re-plan done
+      for (int a = 0; a < kMaxLegs; ++a)
+        if (((push >> a) & 1ul) && st.blame[a] < p.dead_stalls) st.blame[a] = 0;
+      st.turn_time = T(0);
+    }
   } else {
     st.still_time = st.still_time + dt;
   }
   st.kick_time = st.kick_time - dt > T(0) ? st.kick_time - dt : T(0);
+  st.turn_time = st.turn_time - dt > T(0) ? st.turn_time - dt : T(0);
   if (st.still_time >= p.stall_time && st.kick_time <= T(0)) {
     signed char side = lat > T(0) ? -1 : (lat < T(0) ? 1 : static_cast<signed char>(-st.sign));
     if (st.progress < d) side = static_cast<signed char>(-st.sign);  // the last kick did not work
@@ -259,7 +334,10 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.progress = T(0);
     st.kick_time = p.kick_duration;
     st.still_time = T(0);
+    st.push = push;
+    if (watch) blame_pushers(st);
   }
+  st.push = push;
 }
 
 }  // namespace gait

@@ -44,6 +44,8 @@ class Plant {
     virtual PlantView view() = 0;
     virtual void apply_impulse(Vec3 impulse, Vec3 angular_impulse) = 0;
     virtual void set_external_wrench(Vec3 force, Vec3 torque) = 0;
+    // A leg fault (echinus.sim.faults): leg moves at factor x its command, stalls above force_limit [N].
+    virtual void set_leg_fault(int leg, double factor, double force_limit) = 0;
 };
 
 class WorldPlant final : public Plant {
@@ -56,6 +58,9 @@ class WorldPlant final : public Plant {
     }
     void apply_impulse(Vec3 j, Vec3 h) override { w_->apply_impulse(j, h); }
     void set_external_wrench(Vec3 f, Vec3 t) override { w_->set_external_wrench(f, t); }
+    void set_leg_fault(int leg, double factor, double force_limit) override {
+        if (leg >= 0 && leg < w_->robot().n_legs()) w_->set_leg_fault(leg, factor, force_limit);
+    }
     World& world() { return *w_; }
 
   private:
@@ -87,6 +92,7 @@ class GaitDrive final : public Drive {
             st_.kick_time = duration;
             st_.still_time = 0.0;
             st_.progress = 0.0;
+            if (p_.dead_stalls > 0) gait::blame_pushers(st_);
         }
     }
     gait::State<double>& state() { return st_; }
@@ -263,11 +269,21 @@ struct ControllerConfig {
     double stuck_progress = 0.05;  // [m]
 };
 
-enum EventKind : int { impulse = 0, wrench = 1, pause = 2 };
+enum EventKind : int { impulse = 0, wrench = 1, pause = 2, leg_fault = 3 };
 struct Event {
     double time;  // [s] fires at the first tick with t >= time
     int kind;
-    Vec3 a, b;    // impulse [N s] + angular impulse [N m s], or force [N] + torque [N m]
+    Vec3 a, b;    // impulse [N s] + angular impulse [N m s], or force [N] + torque [N m], or a leg
+                  // fault: a = (leg, speed factor, force limit [N])
+};
+
+// An IMU fault window [start, end) [s] (echinus.sim.faults): frozen = the reading the law saw last is
+// repeated; outage = no reading: the law runs on the last one for `failsafe` [s] (the firmware's
+// IMU timeout), then every leg is stopped (speed 0, the law not called) until the IMU is back.
+enum ImuFaultKind : int { imu_frozen = 0, imu_outage = 1 };
+struct ImuFault {
+    double start, end;
+    int kind;
 };
 
 enum Outcome : int { running = 0, reached = 1, stuck = 2, fell = 3, timeout = 4 };
@@ -297,6 +313,8 @@ class Engine {
     ControllerConfig ctl;
     Records rec;
     std::vector<Event> events;  // sorted by time
+    std::vector<ImuFault> imu_faults;
+    double imu_failsafe = 0.1;  // [s]
     const Terrain* terrain = nullptr;  // fell rule; null = flat ground at z = 0
     bool pause_on_camera = false;       // hand control back at every tick with camera work (Python callbacks)
 
@@ -330,6 +348,7 @@ class Engine {
                 const Event& e = events[ev_++];
                 if (e.kind == EventKind::impulse) plant.apply_impulse(e.a, e.b);
                 else if (e.kind == EventKind::wrench) plant.set_external_wrench(e.a, e.b);
+                else if (e.kind == EventKind::leg_fault) plant.set_leg_fault(static_cast<int>(e.a.x), e.a.y, e.a.z);
                 else return Stop::paused;
             }
             if (k_ < imu_k0_ || k_ >= imu_k0_ + imu_count_) return Stop::need_imu;
@@ -348,8 +367,22 @@ class Engine {
             const Quat& qt = v.orientation;
             Quat q = (Quat{e[0], e[1], e[2], e[3]} * qt) * Quat{e[4], e[5], e[6], e[7]};
             const double s = norm(q);
-            const double qa[4] = {q.w / s, q.x / s, q.y / s, q.z / s};
-            drive.tick(plant, qa, heading_, tick_dt_, steps_, u_.data());
+            double qa[4] = {q.w / s, q.x / s, q.y / s, q.z / s};
+            bool stop = false;
+            for (const ImuFault& f : imu_faults) {
+                if (t < f.start || t >= f.end) continue;
+                if (have_q_) std::copy(q_last_, q_last_ + 4, qa);  // no new reading: the last one again
+                stop = f.kind == ImuFaultKind::imu_outage && t - f.start >= imu_failsafe;
+                break;
+            }
+            std::copy(qa, qa + 4, q_last_);
+            have_q_ = true;
+            if (stop) {
+                std::fill(u_.begin(), u_.end(), 0.0);
+                plant.step(u_.data(), steps_);
+            } else {
+                drive.tick(plant, qa, heading_, tick_dt_, steps_, u_.data());
+            }
             v = plant.view();
             record(v, qa);
             ++k_;
@@ -457,6 +490,9 @@ class Engine {
     bool have_smooth_ = false, have_anchor_ = false;
     double smooth_t_ = 0.0, smooth_[2] = {0.0, 0.0}, anchor_t_ = 0.0, anchor_[2] = {0.0, 0.0};
     double stuck_t_ = 0.0, stuck_s_ = 0.0, stuck_at_ = -1.0;
+    // IMU faults
+    bool have_q_ = false;
+    double q_last_[4] = {1.0, 0.0, 0.0, 0.0};
 };
 
 // Open-loop law ticks at a fixed heading (no camera): the omnidirectional trials and cross-checks.

@@ -54,6 +54,8 @@ class alignas(64) World {
         rate_.assign(n, 0.0);
         load_.assign(n, 0.0);
         gain_.assign(n, 1.0);
+        fault_gain_.assign(n, 1.0);
+        flim_.assign(n, robot_.force_limit);
         force_.assign(n, Vec3{});
         slots_.assign(static_cast<size_t>(n) * kSlots, Slot{});
         near_.assign(n, 0);
@@ -108,6 +110,14 @@ class alignas(64) World {
         for (int i = 0; i < robot_.n_legs(); ++i) gain_[i] = g[i];
     }
     const std::vector<double>& leg_gains() const { return gain_; }
+    // A leg fault (echinus.sim.faults): leg i moves at factor x its gain (0 = stuck where it is) and
+    // stalls above force_limit [N]. Kept across reset(); (1, robot force limit) = healthy.
+    void set_leg_fault(int i, double factor, double force_limit) {
+        fault_gain_[i] = factor;
+        flim_[i] = force_limit;
+    }
+    const std::vector<double>& leg_fault_gains() const { return fault_gain_; }
+    const std::vector<double>& leg_force_limits() const { return flim_; }
 
     // Constant external force (world frame, at the centre) [N] and torque (world frame) [N m].
     void set_external_wrench(Vec3 force, Vec3 torque) { ext_f_ = force; ext_t_ = torque; }
@@ -304,12 +314,14 @@ class alignas(64) World {
         // that can touch anything; contacts follow for those only.
         int nnear = 0;
         {
-            const ActuatorLimits lim(r);
+            ActuatorLimits lim(r);
             const double dt = dt_, inv_dt = inv_dt_;
             double* L = L_.data();
             double* rate = rate_.data();
             double* load = load_.data();
             const double* gain = gain_.data();
+            const double* fgain = fault_gain_.data();
+            const double* flim = flim_.data();
             const double* dx = dx_.data();
             const double* dy = dy_.data();
             const double* dz = dz_.data();
@@ -322,7 +334,8 @@ class alignas(64) World {
             const bool one_plane = n_planes == 1;
             const double top = cand_top_, xz = x.z;
             for (int i = 0; i < n; ++i) {
-                const double Li = advance_leg(lim, L[i], gain[i] * speeds[i], load[i], dt, inv_dt, rate[i]);
+                lim.force_limit = flim[i];  // x 1.0 and the robot's own limit when healthy: bit-identical
+                const double Li = advance_leg(lim, L[i], (gain[i] * fgain[i]) * speeds[i], load[i], dt, inv_dt, rate[i]);
                 L[i] = Li;
                 const double reach = Li - rs;
                 bool near;
@@ -457,7 +470,7 @@ class alignas(64) World {
     Vec3 g_;
     Vec3 inv_j_;
     State s_;
-    std::vector<double> L_, rate_, load_, gain_;
+    std::vector<double> L_, rate_, load_, gain_, fault_gain_, flim_;
     std::vector<Vec3> force_;
     std::vector<Slot> slots_;  // n_legs x kSlots
     std::vector<double> dx_, dy_, dz_;  // leg directions, body frame, by component

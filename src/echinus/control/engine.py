@@ -18,8 +18,9 @@ from numpy.typing import NDArray
 
 from echinus import _core
 from echinus.control.controller import ClosedLoopController, core_gait_params
-from echinus.control.events import OUTCOMES, PAUSE, Events
+from echinus.control.events import LEG_FAULT, OUTCOMES, PAUSE, Events
 from echinus.control.sensors import SensorConfig
+from echinus.sim.faults import IMU_FAILSAFE, Faults
 from echinus.sim.plants import _Adapter as PlantAdapter
 from echinus.util import validation as v
 
@@ -37,6 +38,29 @@ def tick_steps(sensors: SensorConfig, dt: float) -> tuple[float, int]:
     return tick, steps
 
 
+def build_sensors(sensors: SensorConfig, seed: int, faults: Faults | None) -> tuple[Any, Any]:
+    """The run's IMU and camera with the faults' yaw misalignment and camera blackouts in them."""
+    imu, camera = sensors.build(seed)
+    if faults is not None:
+        imu.yaw_offset = faults.yaw_offset
+        camera.blackouts = tuple(faults.camera_windows())
+    return imu, camera
+
+
+def fault_schedule(events: Events | None, faults: Faults | None, plant: Any,
+                   timeout: float) -> list[tuple[float, int, Any, Any, Any]]:
+    """The events' schedule with the leg faults' switchings merged in (stable: same-time order kept)."""
+    out = events.schedule() if events is not None else []
+    if faults is None or not faults.legs:
+        return out
+    faults.check(plant.robot.n_legs, getattr(plant, "kind", ""))
+    z = np.zeros(3)
+    fl = float(plant.robot.force_limit)
+    out += [(t, LEG_FAULT, np.array([float(leg), f, lim]), z, None)
+            for t, leg, f, lim in faults.leg_events(fl, timeout)]
+    return sorted(out, key=lambda e: e[0])
+
+
 def route_arrays(path: Any) -> tuple[NDArray[np.float64], ...]:
     return (np.ascontiguousarray(path.points), np.ascontiguousarray(path._dir), np.ascontiguousarray(path._s),
             np.ascontiguousarray(path._seg_len))
@@ -51,10 +75,11 @@ class LoopRun:
     """One closed-loop run on the engine; ``rec`` holds the per-tick records (n_max rows)."""
 
     def __init__(self, plant: Any, controller: ClosedLoopController, sensors: SensorConfig, timeout: float,
-                 seed: int, events: Events | None = None, drive: Any = None, disturbance: Any = None) -> None:
+                 seed: int, events: Events | None = None, drive: Any = None, disturbance: Any = None,
+                 faults: Faults | None = None) -> None:
         self.plant, self.ctl, self.drive, self.disturbance = plant, controller, drive, disturbance
         self.tick, self.steps = tick_steps(sensors, plant.dt)
-        self.imu, camera = sensors.build(seed)
+        self.imu, camera = build_sensors(sensors, seed, faults)
         spec = controller.spec
         self.n_max = n_max = int(math.ceil(timeout / self.tick))
         n = spec.n_legs
@@ -71,7 +96,11 @@ class LoopRun:
         lp.set_controller(math.radians(controller.heading_deadband_deg), controller.stall_distance,
                           controller.stall_smoothing, g.stall_time, g.law == "omni", g.kick_duration, stuck,
                           events.stuck_progress if events is not None else 0.05)
-        self.schedule = events.schedule() if events is not None else []
+        self.schedule = fault_schedule(events, faults, plant, timeout)
+        if faults is not None and faults.imu_windows():
+            w = faults.imu_windows()
+            lp.set_imu_faults(np.array([x[0] for x in w]), np.array([x[1] for x in w]), [x[2] for x in w],
+                              IMU_FAILSAFE)
         if self.schedule:
             lp.set_events(np.array([e[0] for e in self.schedule], dtype=np.float64), [e[1] for e in self.schedule],
                           np.ascontiguousarray([e[2] for e in self.schedule], dtype=np.float64),

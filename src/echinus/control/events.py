@@ -23,7 +23,7 @@ import numpy as np
 from echinus.control.tracker import BoxObstacle, CircleObstacle
 from echinus.util import validation as v
 
-IMPULSE, WRENCH, PAUSE = 0, 1, 2  # loop.hpp EventKind
+IMPULSE, WRENCH, PAUSE, LEG_FAULT = 0, 1, 2, 3  # loop.hpp EventKind
 OUTCOMES = ("running", "reached", "stuck", "fell", "timeout")  # loop.hpp Outcome
 
 
@@ -96,5 +96,7 @@ def fire(event: tuple[float, int, Any, Any, Any], plant: Any, tracker: Any) -> N
         plant.apply_impulse(a, b)
     elif kind == WRENCH:
         plant.set_external_wrench(a, b)
+    elif kind == LEG_FAULT:  # a = (leg, speed factor, force limit [N]): echinus.sim.faults
+        plant.set_leg_fault(int(a[0]), float(a[1]), float(a[2]))
     else:
         tracker.add_obstacle(obstacle)

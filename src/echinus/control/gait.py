@@ -95,6 +95,12 @@ DEFAULT_STEER_MAX_DEG: float = D.GAIT["steer_max_deg"]  # [deg] largest steering
 DEFAULT_STILL_DISTANCE: float = D.GAIT["still_distance"]  # [centre heights] rolled less = still
 
 
+DEFAULT_DEAD_STALLS: int = D.GAIT["dead_stalls"]  # stalls a leg pushed through, no roll since = dead; 0 = off
+
+
+MAX_LEGS = 32  # legs watched by the dead-leg detection (gait.hpp kMaxLegs)
+
+
 FNV_OFFSET = 2166136261
 
 
@@ -120,6 +126,9 @@ class GaitParams:
         still_distance: omni only [centre heights], > 0: the robot counts as still while its rolling
             odometry moves less than this; a kick after which it rolled less than this far along the
             heading did not work (the next one goes to the other side).
+        dead_stalls: omni only, in [0, 255]: a leg that was in the push role (region 2) at this many
+            stalls and has not pushed in a roll since is held dead, and a push that only dead legs
+            would make is re-planned onto the most rear healthy steep leg (module docstring); 0 = off.
     """
 
     alpha_deg: float = DEFAULT_ALPHA_DEG
@@ -132,6 +141,7 @@ class GaitParams:
     drift_gain: float = DEFAULT_DRIFT_GAIN
     steer_max_deg: float = DEFAULT_STEER_MAX_DEG
     still_distance: float = DEFAULT_STILL_DISTANCE
+    dead_stalls: int = DEFAULT_DEAD_STALLS
 
     def __post_init__(self) -> None:
         beta = v.in_range(self.beta_deg, "beta_deg", 0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
@@ -158,6 +168,7 @@ class GaitParams:
             self, "steer_max_deg", v.in_range(self.steer_max_deg, "steer_max_deg", 0.0, 90.0, hi_open=True, unit="deg")
         )
         object.__setattr__(self, "still_distance", v.positive(self.still_distance, "still_distance"))
+        object.__setattr__(self, "dead_stalls", v.integer(self.dead_stalls, "dead_stalls", 0, 255))
 
     @property
     def alpha(self) -> float:
@@ -266,9 +277,24 @@ class GaitState:
     drift: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     moved: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     progress: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    blame: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=np.int64))
+    push: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=bool))
+    turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    turn_rho2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    turn_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:  # omitted omni fields get their reset values
         b = np.shape(self.pattern)[0]
+        if len(self.blame) != b:
+            self.blame = np.zeros((b, MAX_LEGS), dtype=np.int64)
+        if len(self.push) != b:
+            self.push = np.zeros((b, MAX_LEGS), dtype=bool)
+        if len(self.turn) != b:
+            self.turn = np.zeros((b, 2))
+        if len(self.turn_rho2) != b:
+            self.turn_rho2 = np.zeros(b)
+        if len(self.turn_time) != b:
+            self.turn_time = np.zeros(b)
         if len(self.q_prev) != b:
             self.q_prev = np.zeros((b, 4))
         if len(self.drift) != b:
@@ -283,8 +309,16 @@ class GaitState:
         return cls(
             pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
             sign=np.ones(batch), q_prev=np.zeros((batch, 4)), drift=np.zeros((batch, 2)),
-            moved=np.zeros((batch, 2)), progress=np.ones(batch),
+            moved=np.zeros((batch, 2)), progress=np.ones(batch), blame=np.zeros((batch, MAX_LEGS), dtype=np.int64),
+            push=np.zeros((batch, MAX_LEGS), dtype=bool), turn=np.zeros((batch, 2)), turn_rho2=np.zeros(batch),
+            turn_time=np.zeros(batch),
         )
+
+    def blame_pushers(self, rows: Any = True) -> None:
+        """A stall seen by any watchdog (gait.hpp blame_pushers): the legs pushing at the last call
+        (``rows``: a mask of the robots that stalled) get one more stall of blame, up to 255."""
+        hit = self.push & np.asarray(rows, dtype=bool).reshape(-1, 1) & (self.blame < 255)
+        self.blame = np.where(hit, self.blame + 1, self.blame)
 
 
 def rolling_odometry(state: GaitState, q: NDArray[np.float64], c: NDArray[np.float64],
@@ -349,7 +383,13 @@ class Gait:
             h = psi + corr
             psi = np.where(st.kick_time > 0.0, h + st.sign * math.radians(p.kick_angle_deg), h)
         r = forward_frame_directions(self.spec.leg_directions, q2, psi)
-        out = region_speeds(r, p.alpha, p.beta, p.speed(self.spec))
+        reg = region(r, p.alpha, p.beta)
+        out = np.where((reg == 2) | (reg == 4), p.speed(self.spec), -p.speed(self.spec)).astype(np.float64)
+        watch = omni and p.dead_stalls > 0
+        nw = min(out.shape[1], MAX_LEGS)
+        if watch:
+            push = reg[:, :nw] == 2
+            out = replan_dead(self.spec.leg_directions, q2, psi, r, reg, st, p, out)
         if omni:
             st.pattern = pattern_hash(out)
             d = p.still_distance
@@ -357,6 +397,9 @@ class Gait:
             st.moved = np.where(moving[:, None], 0.0, st.moved)
             st.still_time = np.where(moving, 0.0, st.still_time + dt)
             st.kick_time = np.maximum(st.kick_time - dt, 0.0)
+            if watch:
+                st.turn_time = np.where(moving, 0.0, st.turn_time)  # a roll ends a re-plan
+            st.turn_time = np.maximum(st.turn_time - dt, 0.0)
             fire = (st.still_time >= p.stall_time) & (st.kick_time <= 0.0)
             # side of the kick: the other side if the last kick did not get the robot rolling along the
             # heading, else towards the heading line, else (no drift at all) alternate
@@ -366,7 +409,57 @@ class Gait:
             st.progress = np.where(fire, 0.0, st.progress)
             st.kick_time = np.where(fire, p.kick_duration, st.kick_time)
             st.still_time = np.where(fire, 0.0, st.still_time)
+            st.push = np.zeros((self.batch, MAX_LEGS), dtype=bool)
+            if watch:  # a roll clears the pushers (not a leg held dead); a stall blames them
+                st.push[:, :nw] = push
+                b = st.blame
+                st.blame = np.where(moving[:, None] & st.push & (b < p.dead_stalls), 0, b)
+                st.blame_pushers(fire)
         return out[0] if single else out
+
+
+def replan_dead(leg_directions: Any, q: NDArray[np.float64], psi: NDArray[np.float64], r: NDArray[np.float64],
+                reg: NDArray[np.int64], st: GaitState, p: GaitParams,
+                out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Omni step 4 (gait.hpp): where only legs held dead would push (region 2) and no re-plan runs, one
+    starts: for kick_duration (or until the next roll) Eq. 19 is evaluated in the frame whose rear is
+    the most rear healthy steep leg (the pivot, (i, j) = (pi, pj) at the heading): x' = -(pi, pj) / rho,
+    kept as a world-horizontal vector times rho, with the tests scaled by rho (no division, no sqrt)."""
+    nw = min(out.shape[1], MAX_LEGS)
+    dead = np.zeros(out.shape, dtype=bool)
+    dead[:, :nw] = st.blame[:, :nw] >= p.dead_stalls
+    watched = np.zeros(out.shape, dtype=bool)
+    watched[:, :nw] = True
+    dead_push = np.any(dead & (reg == 2), axis=1)
+    live_push = np.any(watched & ~dead & (reg == 2), axis=1)
+    cand = watched & ~dead & (reg <= 2)
+    pivot = np.argmin(np.where(cand, r[..., 0], np.inf), axis=1)
+    rows = np.flatnonzero((st.turn_time <= 0.0) & dead_push & ~live_push & np.any(cand, axis=1))
+    if len(rows):
+        c, s = np.cos(psi[rows]), np.sin(psi[rows])
+        pi, pj = r[rows, pivot[rows], 0], r[rows, pivot[rows], 1]
+        st.turn[rows, 0] = c * -pi + -s * -pj
+        st.turn[rows, 1] = s * -pi + c * -pj
+        st.turn_rho2[rows] = pi * pi + pj * pj
+        st.turn_time[rows] = p.kick_duration
+    rows = np.flatnonzero(st.turn_time > 0.0)
+    if not len(rows):
+        return out
+    out = out.copy()
+    d = np.asarray(leg_directions, dtype=np.float64)
+    m = quat_to_matrix(q[rows])
+    cx, cy, rho2 = st.turn[rows, 0, None], st.turn[rows, 1, None], st.turn_rho2[rows, None]
+    ca, cb = math.cos(p.alpha), math.cos(p.beta)
+    wx = m[:, None, 0, 0] * d[None, :, 0] + m[:, None, 0, 1] * d[None, :, 1] + m[:, None, 0, 2] * d[None, :, 2]
+    wy = m[:, None, 1, 0] * d[None, :, 0] + m[:, None, 1, 1] * d[None, :, 1] + m[:, None, 1, 2] * d[None, :, 2]
+    wz = m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2]
+    i2 = cx * wx + cy * wy
+    j2 = -cy * wx + cx * wy
+    steep = (wz < 0.0) & (i2 * i2 + j2 * j2 < ca * ca * rho2)
+    rear = (i2 <= 0.0) & (i2 * i2 >= cb * cb * rho2)
+    v0 = np.abs(out[rows, :1])
+    out[rows] = np.where(np.where(steep, rear, i2 > 0.0), v0, -v0)
+    return out
 
 
 # ----------------------------------------------------------------------------- evaluation

@@ -28,6 +28,7 @@ from echinus.control.events import Events
 from echinus.control.gaitfile import GaitFile
 from echinus.control.reference import centre_clearance, run_reference
 from echinus.control.sensors import SensorConfig
+from echinus.sim.faults import Faults
 from echinus.util import validation as v
 
 
@@ -61,6 +62,7 @@ class TrialSpec:
     seed: int = 0
     initial: dict[str, Any] | None = None
     events: Events | None = None
+    faults: Faults | None = None
 
 
 def _start(plant: Any, controller: ClosedLoopController, initial: dict[str, Any] | None) -> dict[str, Any]:
@@ -103,6 +105,7 @@ def run_closed_loop(
     progress: Any = None,
     events: Events | None = None,
     drive: Any = None,
+    faults: Faults | None = None,
 ) -> Run:
     """Drive ``plant`` along the controller's path until an outcome (docs/control.md): ``reached``,
     ``stuck`` (events.stuck_time), ``fell`` (the centre inside the terrain) or ``timeout`` [s].
@@ -112,7 +115,8 @@ def run_closed_loop(
     the path's start). ``events``: pushes, obstacles appearing, the stuck watchdog (echinus.control.events).
     ``disturbance(plant, t)``, if given, is called at the start of every tick with camera work; a string
     it returns ends the run with that outcome. ``drive``: a law in place of the gait law (the SIL
-    firmware, echinus.hw.sil). ``progress`` is a tqdm-like bar (updated at the end).
+    firmware, echinus.hw.sil). ``faults``: leg and sensor faults (echinus.sim.faults). ``progress`` is a
+    tqdm-like bar (updated at the end).
     """
     init = _start(plant, controller, initial)
     if not fast:
@@ -126,10 +130,10 @@ def run_closed_loop(
                "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)), "heading": np.empty(n_max),
                "imu": np.empty((n_max, 4)), "camera": np.full((n_max, 2), np.nan)}
         k, outcome, stuck = run_reference(plant, controller, sensors, tick, steps, n_max, seed, events, disturbance,
-                                          rec)
+                                          rec, faults)
         run = _make_run(rec, k, outcome, init, tick, controller, {"stuck_at": stuck} if stuck is not None else {})
     else:
-        lr = LoopRun(plant, controller, sensors, timeout, seed, events, drive, disturbance)
+        lr = LoopRun(plant, controller, sensors, timeout, seed, events, drive, disturbance, faults)
         lr.run()
         rec = lr.finish()
         run = _make_run(rec, len(rec["time"]), lr.outcome or "timeout", init, lr.tick, controller, _engine_extra(lr))
@@ -145,7 +149,7 @@ def run_closed_loop_batch(trials: list[TrialSpec], threads: int = 0) -> list[Run
     lrs, inits = [], []
     for t in trials:
         inits.append(_start(t.plant, t.controller, t.initial))
-        lrs.append(LoopRun(t.plant, t.controller, t.sensors, t.timeout, t.seed, t.events))
+        lrs.append(LoopRun(t.plant, t.controller, t.sensors, t.timeout, t.seed, t.events, faults=t.faults))
     run_many(lrs, threads)
     out = []
     for t, lr, init in zip(trials, lrs, inits, strict=True):

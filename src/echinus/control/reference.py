@@ -13,13 +13,17 @@ import numpy as np
 
 from echinus.control.controller import ClosedLoopController
 from echinus.control.events import Events, fire
-from echinus.control.sensors import SensorConfig
+from echinus.control.sensors import Reading, SensorConfig
+from echinus.sim.faults import IMU_FAILSAFE, IMU_OUTAGE, Faults
 
 
-def kick_state(state: Any, kick_duration: float) -> None:
+def kick_state(state: Any, kick_duration: float, dead_stalls: int = 0) -> None:
     """Start a heading kick in the NumPy law state, as loop.hpp's GaitDrive::kick: the sign alternates,
-    the kick lasts kick_duration [s]; nothing while a kick runs."""
+    the kick lasts kick_duration [s], the legs that were pushing are blamed (dead_stalls > 0); nothing
+    while a kick runs."""
     idle = state.kick_time <= 0.0
+    if dead_stalls > 0:
+        state.blame_pushers(idle)
     state.sign = np.where(idle, -state.sign, state.sign)
     state.kick_time = np.where(idle, kick_duration, state.kick_time)
     state.still_time = np.where(idle, 0.0, state.still_time)
@@ -35,11 +39,15 @@ def centre_clearance(terrain: Any, position: Any) -> float:
 
 def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorConfig, tick: float, steps: int,
                   n_max: int, seed: int, events: Events | None, disturbance: Any,
-                  rec: dict[str, Any]) -> tuple[int, str, float | None]:
+                  rec: dict[str, Any], faults: Faults | None = None) -> tuple[int, str, float | None]:
     """Fills ``rec`` (n_max rows); returns (ticks run, outcome, stuck time or None)."""
-    imu, camera = sensors.build(seed)
+    from echinus.control.engine import build_sensors, fault_schedule
+
+    imu, camera = build_sensors(sensors, seed, faults)
     terrain = getattr(plant, "terrain", None)
-    schedule = events.schedule() if events is not None else []
+    schedule = fault_schedule(events, faults, plant, n_max * tick)
+    windows = faults.imu_windows() if faults is not None else []
+    last = None
     stuck_time = events.stuck_time if events is not None else None
     stuck_progress = events.stuck_progress if events is not None else 0.05
     watch_t, watch_s = 0.0, 0.0
@@ -61,7 +69,7 @@ def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorC
             rec["camera"][k] = frame.value
             controller.on_camera(frame)
             if controller.kick_request:
-                kick_state(controller.law.state, controller.gait.kick_duration)
+                kick_state(controller.law.state, controller.gait.kick_duration, controller.gait.dead_stalls)
                 controller.kick_request = False
             if controller.done:
                 outcome = "reached"
@@ -76,12 +84,22 @@ def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorC
         reading = imu.read(t, st.orientation)
         if reading is None:  # pragma: no cover - the clock always has a sample at a tick
             raise RuntimeError("IMU produced no sample at a control tick")
-        u = controller.on_imu(reading, tick_dt)
+        value, stop = reading.value, False
+        for start, end, kind in windows:  # loop.hpp's IMU fault windows, in the same order
+            if start <= t < end:
+                value = last if last is not None else value
+                stop = kind == IMU_OUTAGE and t - start >= IMU_FAILSAFE
+                break
+        last = value
+        if stop:
+            u = np.zeros(controller.spec.n_legs)
+        else:
+            u = controller.on_imu(Reading(reading.time, value, reading.received), tick_dt)
         plant.step(u, steps)
         s2 = plant.state
         rec["time"][k], rec["position"][k], rec["orientation"][k] = s2.time, s2.position, s2.orientation
         rec["leg_lengths"][k], rec["commands"][k] = s2.leg_lengths, u
-        rec["heading"][k], rec["imu"][k] = controller.heading, reading.value
+        rec["heading"][k], rec["imu"][k] = controller.heading, value
         k += 1
         if centre_clearance(terrain, s2.position) < 0.0:
             outcome = "fell"

@@ -64,6 +64,7 @@ class Imu:
     rate: float = 100.0
     noise: float = 0.0
     yaw_drift: float = 0.0
+    yaw_offset: float = 0.0  # [rad] IMU yaw off the camera frame (faults.YawMisalignment)
     _clock: _Clock = field(init=False, repr=False)
     _last: float = field(init=False, repr=False, default=0.0)
 
@@ -99,7 +100,7 @@ class Imu:
         tk = kt / self._clock.rate
         n = self.rng.normal(0.0, self.noise, (len(t), 3)) if self.noise > 0 else np.zeros((len(t), 3))
         drift = np.zeros((len(t), 3))
-        drift[:, 2] = self.yaw_drift * tk
+        drift[:, 2] = self.yaw_drift * tk + self.yaw_offset
         return np.hstack([quat_exp_rows(drift), quat_exp_rows(n)])
 
     def error(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
@@ -112,7 +113,7 @@ class Imu:
         self._last = tk
         n = self.rng.normal(0.0, self.noise, 3) if self.noise > 0 else np.zeros(3)
         # the row-wise exp of ``errors`` (NumPy's sin/cos), so that one sample equals the batched one bit for bit
-        rows = quat_exp_rows(np.array([[0.0, 0.0, self.yaw_drift * tk], n]))
+        rows = quat_exp_rows(np.array([[0.0, 0.0, self.yaw_drift * tk + self.yaw_offset], n]))
         return rows[0], rows[1]
 
 
@@ -127,6 +128,7 @@ class Camera:
     noise: float = 0.0
     latency: float = 0.0
     dropout: float = 0.0
+    blackouts: tuple[tuple[float, float], ...] = ()  # [s] (start, end): every capture inside is lost
     _clock: _Clock = field(init=False, repr=False)
     _queue: deque[Reading] = field(init=False, repr=False)
 
@@ -140,13 +142,19 @@ class Camera:
         self.dropout = v.in_range(self.dropout, "camera.dropout", 0.0, 1.0, hi_open=True)
         self._queue = deque()
         self._drop_rng, self._noise_rng = self.rng.spawn(2)
+        self._drawn = 0
 
     def draws(self, n: int) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
         """The random part of the next n captures at once: lost (n,) 0/1 and noise (n, 2) [m]; the same
         numbers as n captures by ``read`` (for the compiled loop)."""
         u = self._drop_rng.random(n)
         noise = self._noise_rng.normal(0.0, self.noise, (n, 2)) if self.noise > 0 else np.zeros((n, 2))
-        return (u < self.dropout).astype(np.uint8), noise
+        lost = u < self.dropout
+        tk = (self._drawn + np.arange(n, dtype=np.float64)) / self._clock.rate
+        for start, end in self.blackouts:
+            lost |= (tk >= start) & (tk < end)
+        self._drawn += n
+        return lost.astype(np.uint8), noise
 
     def work_due(self, t: float) -> bool:
         """Whether the camera has something to do at time t [s]: a capture or a delivery."""
@@ -164,6 +172,7 @@ class Camera:
         if tk is not None:
             p = np.asarray(true_position, dtype=np.float64)[:2]
             lost = float(self._drop_rng.random()) < self.dropout
+            lost = lost or any(start <= tk < end for start, end in self.blackouts)
             n = self._noise_rng.normal(0.0, self.noise, 2) if self.noise > 0 else np.zeros(2)
             if not lost:
                 self._queue.append(Reading(tk, p + n, tk + self.latency))

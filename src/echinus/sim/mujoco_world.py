@@ -167,7 +167,8 @@ class MujocoWorld:
         if n == 0:
             return
         s = self.robot.leg_speed
-        self.data.ctrl[:] = np.clip(u, -s, s)
+        self.data.ctrl[:] = np.clip(u, -s, s) * self._fault_factor if hasattr(self, "_fault_factor") else np.clip(
+            u, -s, s)
         before = int(self.data.warning[self._bad].number)
         self._mj.mj_step(self.model, self.data, int(n))
         if int(self.data.warning[self._bad].number) != before or not np.all(np.isfinite(self.data.qpos)):
@@ -182,6 +183,16 @@ class MujocoWorld:
     @property
     def time(self) -> float:
         return float(self.data.time)
+
+    def set_leg_fault(self, leg: int, factor: float, force_limit: float) -> None:
+        """A leg fault (echinus.sim.faults): the velocity servo of leg i is commanded factor [0, 1] x the
+        command and its force range is +-force_limit [N]. Kept across reset()."""
+        i = v.integer(leg, "leg", 0, self.robot.n_legs - 1)
+        if not hasattr(self, "_fault_factor"):
+            self._fault_factor = np.ones(self.robot.n_legs)
+        self._fault_factor[i] = v.in_range(factor, "factor", 0.0, 1.0)
+        f = v.positive(force_limit, "force_limit", unit="N")
+        self.model.actuator_forcerange[i] = (-f, f)
 
     def set_external_wrench(self, force: Sequence[float] = (0, 0, 0), torque: Sequence[float] = (0, 0, 0)) -> None:
         """A force [N] at the centre and a torque [N m], world frame, held until changed."""

@@ -200,5 +200,12 @@ class _Adapter:
     def set_external_wrench(self, f: NDArray[np.float64], t: NDArray[np.float64]) -> None:
         self.plant.set_external_wrench(f, t)
 
+    def set_leg_fault(self, leg: int, factor: float, force_limit: float) -> None:
+        if not hasattr(self.plant, "set_leg_fault"):
+            from echinus.util import validation as v
+
+            raise v.ConfigError(f"plant {type(self.plant).__name__} has no set_leg_fault: it cannot honour leg faults")
+        self.plant.set_leg_fault(leg, factor, force_limit)
+
 
 __all__ = ["Plant", "PrototypeDraw", "SimPlant", "draw_prototype", "make_plant"]

@@ -220,6 +220,13 @@ class World:
     def leg_gains(self) -> NDArray[np.float64]:
         return np.asarray(self._w.leg_gains)
 
+    def set_leg_fault(self, leg: int, factor: float, force_limit: float) -> None:
+        """A leg fault (echinus.sim.faults): leg moves at factor [0, 1] x its gain x its command and
+        stalls above force_limit [N]; (1, robot.force_limit) is healthy. Kept across reset()."""
+        i = v.integer(leg, "leg", 0, self.robot.n_legs - 1)
+        self._w.set_leg_fault(i, v.in_range(factor, "factor", 0.0, 1.0), v.positive(force_limit, "force_limit",
+                                                                                      unit="N"))
+
     def run_gait(
         self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
         attitude_error: NDArray[np.float64] | None = None,

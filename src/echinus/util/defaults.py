@@ -23,7 +23,8 @@ SOURCE = "echinus/data/defaults.toml"
 # Every key of every section with its type: float (finite), int, str or a list of str.
 SCHEMA: dict[str, dict[str, type]] = {
     "gait": {"law": str, "alpha_deg": float, "beta_deg": float, "stall_time": float, "kick_duration": float,
-             "kick_angle_deg": float, "drift_gain": float, "steer_max_deg": float, "still_distance": float},
+             "kick_angle_deg": float, "drift_gain": float, "steer_max_deg": float, "still_distance": float,
+             "dead_stalls": int},
     "sensors": {"imu_rate": float, "imu_noise_deg": float, "imu_yaw_drift_deg_per_min": float,
                 "camera_rate": float, "camera_noise": float, "camera_latency": float, "camera_dropout": float},
     "robot": {"preset": str, "leg_length_min": float, "leg_length_max": float, "leg_speed": float,
