@@ -17,7 +17,7 @@ constexpr double gait_kick_angle = 0.7853981633974483;  // [rad] = 45 deg
 constexpr double gait_drift_gain = 1.0;  // [rad per centre height]
 constexpr double gait_steer_max = 0.3490658503988659;  // [rad] = 20 deg
 constexpr double gait_still_distance = 0.2;  // [centre heights]
-constexpr int gait_dead_stalls = 2;  // [stalls] dead-leg detection, 0 = off
+constexpr int gait_dead_stalls = 0;  // [stalls] dead-leg detection, 0 = off
 // [sensors] (angles converted to rad)
 constexpr double imu_rate = 100.0;  // [Hz]
 constexpr double imu_noise = 0.008726646259971648;  // [rad] std per axis = 0.5 deg

@@ -140,14 +140,23 @@ struct State {
   T turn[2];                      // re-planned frame: its x axis (world-horizontal) times rho
   T turn_rho2;                    // rho^2 (rho = horizontal length of the pivot leg, <= 1)
   T turn_time;                    // [s] time left in the re-planned frame
+  T next_turn[3];                 // the frame a stall now would start (x' times rho, rho^2) ...
+  bool turn_ok;                   // ... if only dead legs were pushing at the last call
 };
 
 // A stall seen by any watchdog (the law's or the camera's, GaitDrive::kick): every leg that was
-// pushing at the last call is suspect.
+// pushing at the last call is suspect; if only legs held dead were pushing, the re-planned frame
+// starts for kick_duration (step 4).
 template <class T>
-inline void blame_pushers(State<T>& st) {
+inline void on_stall(State<T>& st, T kick_duration) {
   for (int a = 0; a < kMaxLegs; ++a)
     if (((st.push >> a) & 1ul) && st.blame[a] < 255) ++st.blame[a];
+  if (st.turn_ok) {
+    st.turn[0] = st.next_turn[0];
+    st.turn[1] = st.next_turn[1];
+    st.turn_rho2 = st.next_turn[2];
+    st.turn_time = kick_duration;
+  }
 }
 
 // Whether the detection holds leg a for dead.
@@ -168,6 +177,8 @@ inline void reset_state(State<T>& st) {
   for (int a = 0; a < kMaxLegs; ++a) st.blame[a] = 0;
   st.push = 0ul;
   st.turn[0] = st.turn[1] = st.turn_rho2 = st.turn_time = T(0);
+  st.next_turn[0] = st.next_turn[1] = st.next_turn[2] = T(0);
+  st.turn_ok = false;
 }
 
 // Rotation matrix of q = (w, x, y, z), body -> world, row-major.
@@ -287,13 +298,13 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
       pj = r[1];
     }
   }
-  if (watch && st.turn_time <= T(0) && dead_push && !live_push && pivot >= 0) {
-    // 4. re-plan: only dead legs would push, so for kick_duration (or until the next roll) Eq. 19 is
+  if (watch) {
+    // 4. re-plan, armed here and started by a stall (on_stall): only dead legs push, so Eq. 19 is
     // evaluated in the frame whose rear is the pivot leg: x' = -(pi, pj) / rho in the heading frame.
-    st.turn[0] = c * -pi + -s * -pj;  // x' in world-horizontal coordinates, times rho
-    st.turn[1] = s * -pi + c * -pj;
-    st.turn_rho2 = pi * pi + pj * pj;
-    st.turn_time = p.kick_duration;
+    st.turn_ok = dead_push && !live_push && pivot >= 0;
+    st.next_turn[0] = c * -pi + -s * -pj;  // x' in world-horizontal coordinates, times rho
+    st.next_turn[1] = s * -pi + c * -pj;
+    st.next_turn[2] = pi * pi + pj * pj;
   }
   if (watch && st.turn_time > T(0)) {
     // Division- and sqrt-free: with (i', j') = rho (i, j)' the tests scale by rho (i' <= -cb rho as
@@ -335,7 +346,7 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.kick_time = p.kick_duration;
     st.still_time = T(0);
     st.push = push;
-    if (watch) blame_pushers(st);
+    if (watch) on_stall(st, p.kick_duration);
   }
   st.push = push;
 }

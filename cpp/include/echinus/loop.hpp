@@ -92,7 +92,7 @@ class GaitDrive final : public Drive {
             st_.kick_time = duration;
             st_.still_time = 0.0;
             st_.progress = 0.0;
-            if (p_.dead_stalls > 0) gait::blame_pushers(st_);
+            if (p_.dead_stalls > 0) gait::on_stall(st_, duration);
         }
     }
     gait::State<double>& state() { return st_; }

@@ -282,6 +282,8 @@ class GaitState:
     turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     turn_rho2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     turn_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    next_turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    turn_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     def __post_init__(self) -> None:  # omitted omni fields get their reset values
         b = np.shape(self.pattern)[0]
@@ -295,6 +297,10 @@ class GaitState:
             self.turn_rho2 = np.zeros(b)
         if len(self.turn_time) != b:
             self.turn_time = np.zeros(b)
+        if len(self.next_turn) != b:
+            self.next_turn = np.zeros((b, 3))
+        if len(self.turn_ok) != b:
+            self.turn_ok = np.zeros(b, dtype=bool)
         if len(self.q_prev) != b:
             self.q_prev = np.zeros((b, 4))
         if len(self.drift) != b:
@@ -311,14 +317,20 @@ class GaitState:
             sign=np.ones(batch), q_prev=np.zeros((batch, 4)), drift=np.zeros((batch, 2)),
             moved=np.zeros((batch, 2)), progress=np.ones(batch), blame=np.zeros((batch, MAX_LEGS), dtype=np.int64),
             push=np.zeros((batch, MAX_LEGS), dtype=bool), turn=np.zeros((batch, 2)), turn_rho2=np.zeros(batch),
-            turn_time=np.zeros(batch),
+            turn_time=np.zeros(batch), next_turn=np.zeros((batch, 3)), turn_ok=np.zeros(batch, dtype=bool),
         )
 
-    def blame_pushers(self, rows: Any = True) -> None:
-        """A stall seen by any watchdog (gait.hpp blame_pushers): the legs pushing at the last call
-        (``rows``: a mask of the robots that stalled) get one more stall of blame, up to 255."""
-        hit = self.push & np.asarray(rows, dtype=bool).reshape(-1, 1) & (self.blame < 255)
+    def on_stall(self, rows: Any, kick_duration: float) -> None:
+        """A stall seen by any watchdog (gait.hpp on_stall; ``rows``: a mask of the robots that stalled):
+        the legs pushing at the last call get one more stall of blame (up to 255); where only legs held
+        dead were pushing, the re-planned frame starts for kick_duration [s]."""
+        r = np.asarray(rows, dtype=bool).reshape(-1)
+        hit = self.push & r[:, None] & (self.blame < 255)
         self.blame = np.where(hit, self.blame + 1, self.blame)
+        go = r & self.turn_ok
+        self.turn = np.where(go[:, None], self.next_turn[:, :2], self.turn)
+        self.turn_rho2 = np.where(go, self.next_turn[:, 2], self.turn_rho2)
+        self.turn_time = np.where(go, kick_duration, self.turn_time)
 
 
 def rolling_odometry(state: GaitState, q: NDArray[np.float64], c: NDArray[np.float64],
@@ -414,17 +426,18 @@ class Gait:
                 st.push[:, :nw] = push
                 b = st.blame
                 st.blame = np.where(moving[:, None] & st.push & (b < p.dead_stalls), 0, b)
-                st.blame_pushers(fire)
+                st.on_stall(fire, p.kick_duration)
         return out[0] if single else out
 
 
 def replan_dead(leg_directions: Any, q: NDArray[np.float64], psi: NDArray[np.float64], r: NDArray[np.float64],
                 reg: NDArray[np.int64], st: GaitState, p: GaitParams,
                 out: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Omni step 4 (gait.hpp): where only legs held dead would push (region 2) and no re-plan runs, one
-    starts: for kick_duration (or until the next roll) Eq. 19 is evaluated in the frame whose rear is
-    the most rear healthy steep leg (the pivot, (i, j) = (pi, pj) at the heading): x' = -(pi, pj) / rho,
-    kept as a world-horizontal vector times rho, with the tests scaled by rho (no division, no sqrt)."""
+    """Omni step 4 (gait.hpp): arms the re-plan (``turn_ok``: only legs held dead push (region 2);
+    ``next_turn``: the frame whose rear is the most rear healthy steep leg, the pivot, (i, j) = (pi, pj)
+    at the heading: x' = -(pi, pj) / rho, a world-horizontal vector times rho, and rho^2), which a stall
+    starts (``GaitState.on_stall``); while one runs (for kick_duration or until the next roll) Eq. 19 is
+    evaluated in that frame, the tests scaled by rho (no division, no sqrt)."""
     nw = min(out.shape[1], MAX_LEGS)
     dead = np.zeros(out.shape, dtype=bool)
     dead[:, :nw] = st.blame[:, :nw] >= p.dead_stalls
@@ -434,14 +447,13 @@ def replan_dead(leg_directions: Any, q: NDArray[np.float64], psi: NDArray[np.flo
     live_push = np.any(watched & ~dead & (reg == 2), axis=1)
     cand = watched & ~dead & (reg <= 2)
     pivot = np.argmin(np.where(cand, r[..., 0], np.inf), axis=1)
-    rows = np.flatnonzero((st.turn_time <= 0.0) & dead_push & ~live_push & np.any(cand, axis=1))
-    if len(rows):
-        c, s = np.cos(psi[rows]), np.sin(psi[rows])
-        pi, pj = r[rows, pivot[rows], 0], r[rows, pivot[rows], 1]
-        st.turn[rows, 0] = c * -pi + -s * -pj
-        st.turn[rows, 1] = s * -pi + c * -pj
-        st.turn_rho2[rows] = pi * pi + pj * pj
-        st.turn_time[rows] = p.kick_duration
+    any_cand = np.any(cand, axis=1)
+    st.turn_ok = dead_push & ~live_push & any_cand
+    c, s = np.cos(psi), np.sin(psi)
+    b = np.arange(len(psi))
+    pi = np.where(any_cand, r[b, pivot, 0], 0.0)  # gait.hpp: (0, 0) without a pivot
+    pj = np.where(any_cand, r[b, pivot, 1], 0.0)
+    st.next_turn = np.stack([c * -pi + -s * -pj, s * -pi + c * -pj, pi * pi + pj * pj], axis=1)
     rows = np.flatnonzero(st.turn_time > 0.0)
     if not len(rows):
         return out

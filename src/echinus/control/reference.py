@@ -23,7 +23,7 @@ def kick_state(state: Any, kick_duration: float, dead_stalls: int = 0) -> None:
     while a kick runs."""
     idle = state.kick_time <= 0.0
     if dead_stalls > 0:
-        state.blame_pushers(idle)
+        state.on_stall(idle, kick_duration)
     state.sign = np.where(idle, -state.sign, state.sign)
     state.kick_time = np.where(idle, kick_duration, state.kick_time)
     state.still_time = np.where(idle, 0.0, state.still_time)
