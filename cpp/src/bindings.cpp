@@ -201,7 +201,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("blame", [](const GState& g) {
             std::vector<double> b(g.blame, g.blame + gait::kMaxLegs);
             return make_array(std::move(b), {static_cast<size_t>(gait::kMaxLegs)});
-        });
+        }, nb::rv_policy::automatic);
     m.def("gait_step", [](GState& st, const GParams& p, const CArr& dirs, const CArr& q, double psi, double dt) {
         if (dirs.ndim() != 2 || dirs.shape(1) != 3) throw nb::value_error("dirs must be (N, 3)");
         check_len(q, 4, "q");
@@ -312,8 +312,8 @@ NB_MODULE(_core, m) {
                  if (leg < 0 || leg >= w.robot().n_legs()) throw nb::value_error("set_leg_fault: no such leg");
                  w.set_leg_fault(leg, factor, force_limit);
              })
-        .def_prop_ro("leg_fault_gains", [](const World& w) { return legs_out(w.leg_fault_gains()); })
-        .def_prop_ro("leg_force_limits", [](const World& w) { return legs_out(w.leg_force_limits()); })
+        .def_prop_ro("leg_fault_gains", [](const World& w) { return legs_out(w.leg_fault_gains()); }, nb::rv_policy::automatic)
+        .def_prop_ro("leg_force_limits", [](const World& w) { return legs_out(w.leg_force_limits()); }, nb::rv_policy::automatic)
         .def("set_leg_gains",
              [](World& w, const CArr& g) {
                  check_len(g, static_cast<size_t>(w.robot().n_legs()), "leg_gains");

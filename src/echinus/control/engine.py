@@ -53,7 +53,6 @@ def fault_schedule(events: Events | None, faults: Faults | None, plant: Any,
     out = events.schedule() if events is not None else []
     if faults is None or not faults.legs:
         return out
-    faults.check(plant.robot.n_legs, getattr(plant, "kind", ""))
     z = np.zeros(3)
     fl = float(plant.robot.force_limit)
     out += [(t, LEG_FAULT, np.array([float(leg), f, lim]), z, None)
@@ -79,6 +78,8 @@ class LoopRun:
                  faults: Faults | None = None) -> None:
         self.plant, self.ctl, self.drive, self.disturbance = plant, controller, drive, disturbance
         self.tick, self.steps = tick_steps(sensors, plant.dt)
+        if faults is not None:
+            faults.check(controller.spec.n_legs, "sil" if drive is not None else getattr(plant, "kind", ""))
         self.imu, camera = build_sensors(sensors, seed, faults)
         spec = controller.spec
         self.n_max = n_max = int(math.ceil(timeout / self.tick))

@@ -26,6 +26,7 @@ from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim import stability
+from echinus.sim.faults import Faults
 from echinus.sim.plants import make_plant
 from echinus.sim.scenario import MAX_RECORD_BYTES
 from echinus.sim.world import DEFAULT_DT
@@ -64,6 +65,7 @@ class RunConfig:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     source: str | None = None
     model: Any = None  # a [model] table: the calibrated model (eval.calibration.ModelTable)
+    faults: Faults = field(default_factory=Faults)  # a [faults] table (echinus.sim.faults)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -78,6 +80,13 @@ class RunConfig:
         self.fast = v.boolean(self.fast, "run.fast", self.source)
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
+        try:
+            self.faults.check(self.robot.n_legs, self.plant)
+        except v.ConfigError as e:
+            raise v.ConfigError(f"{self.source}: {e}" if self.source else str(e)) from None
+        if self.faults and self.controller != "closed":
+            raise v.ConfigError(f"{v.where(self.source, 'faults')}: controller = {self.controller!r} replays a gait "
+                                "without sensors or events; faults need controller = 'closed'")
         if self.timeout is not None:
             self.timeout = v.in_range(self.timeout, "timeout", 0.0, MAX_TIMEOUT, lo_open=True, source=self.source,
                                       unit="s")
@@ -109,8 +118,8 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
-        v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model"}, "top level",
-                     source)
+        v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model", "faults"},
+                     "top level", source)
         run = dict(data.get("run", {}))
         v.known_keys(run, RUN_KEYS, "run", source)
         kw: dict[str, Any] = {"source": source}
@@ -134,6 +143,8 @@ class RunConfig:
             kw["gait"] = GaitParams.from_dict(data["gait"], source)
         if "sensors" in data:
             kw["sensors"] = SensorConfig.from_dict(data["sensors"], source)
+        if "faults" in data:
+            kw["faults"] = Faults.from_dict(data["faults"], source)
         if "model" in data:
             from echinus.eval.calibration import ModelTable
 
@@ -150,6 +161,7 @@ class RunConfig:
             "robot": self.robot.to_dict(), "terrain": self.terrain.to_dict(), "contact": self.contact.to_dict(),
             "gait": self.gait.to_dict(), "sensors": self.sensors.to_dict(),
             **({} if self.model is None else {"model": self.model.to_dict()}),
+            **({"faults": self.faults.to_dict()} if self.faults else {}),
         }
 
     # ---------------------------------------------------------------- pieces
@@ -186,14 +198,14 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
                                     "reference controller to run")
             # the firmware against the nominal simulator with this run's dt, terrain, robot and contact
             run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant=cfg.make_plant("nominal"),
-                          gait=cfg.gait, progress=bar)
+                          gait=cfg.gait, progress=bar, faults=cfg.faults or None)
             extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen", "gait_ack")
                                  if k in run.extra}
         elif cfg.controller == "closed":
             plant = cfg.make_plant()
             sensors = cfg.sensors.scaled(getattr(plant, "noise_scale", 1.0))
             run = run_closed_loop(plant, cfg.make_controller(), sensors, cfg.timeout_s, cfg.seed, fast=cfg.fast,
-                                  progress=bar)
+                                  progress=bar, faults=cfg.faults or None)
             if getattr(plant, "draw", None) is not None:
                 extra["prototype"] = plant.draw.to_dict()
         else:

@@ -190,6 +190,7 @@ def run_sil(
     lookahead: float | None = None,
     progress: Any = None,
     events: Any = None,
+    faults: Any = None,
 ) -> Run:
     """The closed loop of Fig. 7 with the firmware in place of the gait law (``SilDrive``).
 
@@ -197,7 +198,8 @@ def run_sil(
     SensorConfig (default: the nominal figures, scaled by the plant's noise_scale); plant: a plant object
     (its dt and terrain are used) or a kind for ``echinus.sim.plants.make_plant`` ("nominal",
     "prototype"); gait: sent to the firmware at the start (default GaitParams()); events: as for
-    run_closed_loop. Returns ``echinus.control.loop.Run``; ``run.extra`` has the telemetry (list of
+    run_closed_loop; faults: echinus.sim.faults (an IMU outage is refused: the firmware's own failsafe
+    answers a silent IMU). Returns ``echinus.control.loop.Run``; ``run.extra`` has the telemetry (list of
     dicts, every 5th), the cycles per control update (``update_cycles``) and the ACK of the gait
     parameters.
     """
@@ -216,7 +218,8 @@ def run_sil(
         ctl = ClosedLoopController(spec, path, gait, lookahead=lookahead)
         robot = SilRobot(p, fw, None, imu_packets=imu_packets)
         drive = SilDrive(robot, P.gait_params_frame(0, gait, spec))
-        run = run_closed_loop(p, ctl, sensors, timeout, seed, progress=progress, events=events, drive=drive)
+        run = run_closed_loop(p, ctl, sensors, timeout, seed, progress=progress, events=events, drive=drive,
+                              faults=faults)
         robot.send(P.stop_frame(drive.seq))
         cyc = update_cycles(*fw.markers())
     finally:

@@ -166,8 +166,15 @@ class Faults:
             if f.leg >= n_legs:
                 raise v.ConfigError(f"faults.legs.leg = {f.leg} is outside the allowed range [0, {n_legs - 1}]")
         if plant_kind == "sil" and any(isinstance(f, ImuOutage) for f in self.items):
-            raise v.ConfigError("faults: imu outage with plant = 'sil': the firmware's own failsafe handles a "
-                                "silent IMU there; use plant = 'nominal' or 'prototype' (or an imu 'frozen' fault)")
+            raise v.ConfigError("faults: imu outage with plant = 'sil' (or any drive in place of the gait law): the "
+                                "firmware's own failsafe answers a silent IMU there; use plant = 'nominal' or "
+                                "'prototype' (or an imu 'frozen' fault)")
+        if plant_kind == "scenario":
+            bad = [f for f in self.items if not isinstance(f, LEG_FAULTS) or isinstance(f, LegIntermittent)
+                   or f.at > 0]
+            if bad:
+                raise v.ConfigError(f"faults: {bad[0]!r} in a scenario: a passive simulation has no sensors and "
+                                    "no events; only leg faults from t = 0 (stuck, slow, force) apply there")
 
     def leg_state(self, leg: int, t: float, force_limit: float) -> tuple[float, float]:
         """(speed factor, force limit [N]) of ``leg`` at time t: the faults active then, combined."""

@@ -16,6 +16,7 @@ from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim import stability
+from echinus.sim.faults import Faults
 from echinus.sim.world import DEFAULT_DT, World
 from echinus.util import validation as v
 
@@ -46,11 +47,16 @@ class Scenario:
     record_every: float = 0.01  # [s]
     initial: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
+    faults: Faults = field(default_factory=Faults)  # leg faults from t = 0 (echinus.sim.faults)
 
     def __post_init__(self) -> None:
         src = self.source
         self.dt = v.in_range(self.dt, "sim.dt", 0.0, 0.01, lo_open=True, source=src, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, src)
+        try:
+            self.faults.check(self.robot.n_legs, "scenario")
+        except v.ConfigError as e:
+            raise v.ConfigError(f"{src}: {e}" if src else str(e)) from None
         self.duration = v.in_range(self.duration, "sim.duration", 0.0, 1e6, lo_open=True, source=src, unit="s")
         self.record_every = v.in_range(self.record_every, "sim.record_every", self.dt, self.duration,
                                        source=src, unit="s")
@@ -73,7 +79,7 @@ class Scenario:
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> Scenario:
         """Build from a TOML document; ``overrides`` (duration, seed, dt, record_every: command-line
         flags) replace the [sim] values before the one check of all of them."""
-        v.known_keys(data, {"robot", "terrain", "contact", "sim"}, "top level", source)
+        v.known_keys(data, {"robot", "terrain", "contact", "sim", "faults"}, "top level", source)
         kw: dict[str, Any] = {"source": source}
         if "robot" in data:
             kw["robot"] = RobotSpec.from_dict(data["robot"], source)
@@ -81,6 +87,8 @@ class Scenario:
             kw["terrain"] = Terrain.from_dict(data["terrain"], source)
         if "contact" in data:
             kw["contact"] = ContactParams.from_dict(data["contact"], source)
+        if "faults" in data:
+            kw["faults"] = Faults.from_dict(data["faults"], source)
         sim = data.get("sim", {})
         if not isinstance(sim, dict):
             raise v.ConfigError(f"{v.where(source, 'sim')} must be a table")
@@ -103,6 +111,7 @@ class Scenario:
             w.reset(**init)
         except v.ConfigError as e:
             raise v.ConfigError(f"{v.where(self.source, 'sim')}: {e}") from None
+        self.faults.apply_now(w)
         return w
 
     def to_dict(self) -> dict[str, Any]:
@@ -112,4 +121,5 @@ class Scenario:
             "contact": self.contact.to_dict(),
             "sim": {"dt": self.dt, "duration": self.duration, "seed": self.seed, "record_every": self.record_every,
                     **{k: np.asarray(val).tolist() for k, val in self.initial.items()}},
+            **({"faults": self.faults.to_dict()} if self.faults else {}),
         }
