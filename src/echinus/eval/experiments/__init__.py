@@ -16,6 +16,7 @@ from typing import Any
 from echinus.eval.experiments.closed_vs_open import exp_closed_vs_open
 from echinus.eval.experiments.common import EXPERIMENTS, TITLES, Context, Section, _fmt, load_protocol
 from echinus.eval.experiments.disturbance import exp_disturbance
+from echinus.eval.experiments.faults import exp_faults
 from echinus.eval.experiments.mismatch import exp_mismatch
 from echinus.eval.experiments.obstacle import exp_obstacle
 from echinus.eval.experiments.omni import exp_omni
@@ -27,7 +28,7 @@ from echinus.util.meta import __version__
 
 RUNNERS: dict[str, Callable[[Context, dict[str, Any]], Section]] = {
     "omni": exp_omni, "obstacle": exp_obstacle, "open_loop": exp_open_loop, "closed_vs_open": exp_closed_vs_open,
-    "rough": exp_rough, "disturbance": exp_disturbance, "mismatch": exp_mismatch,
+    "rough": exp_rough, "disturbance": exp_disturbance, "mismatch": exp_mismatch, "faults": exp_faults,
 }
 
 

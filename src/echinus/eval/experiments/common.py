@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from echinus.control.controller import ClosedLoopController, default_timeout
 from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.gait import GaitParams
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, TrialSpec, generate_gait, replay_gait, run_closed_loop_batch
 from echinus.control.routes import Route
@@ -27,6 +28,7 @@ from echinus.control.tracker import CircleObstacle
 from echinus.eval.scoring import score_run
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
+from echinus.sim.faults import Faults
 from echinus.sim.plants import make_plant
 from echinus.util import files
 from echinus.util import validation as v
@@ -39,6 +41,7 @@ TITLES = {
     "rough": "5. Rough terrain (Fig. 12)",
     "disturbance": "6. External disturbance (Fig. 13)",
     "mismatch": "7. Extension: accuracy against model mismatch (open loop, discrete, closed loop)",
+    "faults": "8. Extension: faults survived (dead legs, IMU and camera outages)",
 }
 
 
@@ -131,11 +134,13 @@ def trial_replay_spread(gait: GaitFile, path: Route, seed: int, spread: float) -
 
 def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
-                stuck_time: float | None = None, spread: float = 1.0) -> TrialSpec:
+                stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
+                gait: dict[str, Any] | None = None) -> TrialSpec:
     """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
-    push (impulse, or a force for push["duration"] s) and the stuck watchdog (echinus.control.events)."""
+    push (impulse, or a force for push["duration"] s), the stuck watchdog (echinus.control.events), a
+    [faults] table (echinus.sim.faults) and [gait] overrides."""
     p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
-    ctl = ClosedLoopController(SPEC, path)
+    ctl = ClosedLoopController(SPEC, path, GaitParams.from_dict(gait) if gait else GaitParams())
     obstacles: tuple[ObstacleAppears, ...] = ()
     if obstacle is not None:
         obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
@@ -146,7 +151,8 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                        "impulse" if push["kind"] == "impulse" else "force", float(push.get("duration", 0.0))),)
     events = Events(pushes, obstacles, stuck_time)
     sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
-    return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, events=events)
+    return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, events=events,
+                     faults=Faults.from_dict(faults) if faults else None)
 
 
 def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
@@ -165,9 +171,10 @@ def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
 
 def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
-                 stuck_time: float | None = None, spread: float = 1.0) -> TrialResult:
+                 stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
+                 gait: dict[str, Any] | None = None) -> TrialResult:
     """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
-    spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread)
+    spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread, faults, gait)
     return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
 
@@ -293,4 +300,4 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
-EXPERIMENTS = ("omni", "obstacle", "open_loop", "closed_vs_open", "rough", "disturbance", "mismatch")
+EXPERIMENTS = ("omni", "obstacle", "open_loop", "closed_vs_open", "rough", "disturbance", "mismatch", "faults")
