@@ -32,6 +32,8 @@ def test_frames_byte_exact(v: dict) -> None:
         b = P.gait_frame(**a)
     elif v["kind"] == "stop":
         b = P.stop_frame(a["seq"])
+    elif v["kind"] == "yaw_align":
+        b = P.yaw_align_frame(a["seq"], a["yaw"])
     else:
         b = P.ping_frame(a["seq"], bytes.fromhex(a["payload_hex"]))
     assert b.hex() == v["hex"]

@@ -312,3 +312,55 @@ def test_closed_loop_sil_moves_the_robot_forward(artifacts: tuple[pathlib.Path, 
     assert run.extra["gait_ack"] == [P.ACK_OK]
     assert run.extra["faults_seen"] == []
     assert np.all(np.isin(np.abs(run.commands[50:]), [0.0, spec.leg_speed]))
+
+
+def _wit_q(q: np.ndarray) -> np.ndarray:
+    """The attitude the firmware decodes from a WIT quaternion packet of q (quantised, normalised)."""
+    r = np.array([round(float(c) * 32768.0) for c in q]) / 32768.0
+    return r / np.linalg.norm(r)
+
+
+def test_dead_leg_detection_on_the_firmware_matches_the_law_and_fits_the_cycle_budget(rig: Rig) -> None:
+    """GAIT dead_stalls = 1 and the robot held still: at each stall the firmware blames the legs that were
+    pushing (the NumPy law on the same attitude, at the firmware's 100 Hz, names the same legs), reports
+    them in TELEMETRY's dead-leg mask, and the update with detection and the re-planned frame stays within
+    the 16,000-cycle budget (1 ms at 16 MHz)."""
+    spec = ec.RobotSpec.paper12()
+    g = G.GaitParams(dead_stalls=1)
+    rig.send(P.gait_params_frame(rig.seq, g, spec))
+    rig.q = W.wit_angles_to_quat(0.2, -0.1, 0.5)
+    rig.run(8.0)
+    law = G.Gait(spec, g)
+    for _ in range(800):
+        law(_wit_q(rig.q), 0.0, 0.01)
+    want = {n for n in range(12) if law.state.blame[0, n] >= 1}
+    got = set(rig.telemetry().to_dict()["dead_legs"])
+    assert want and got == want
+    c = fwm.update_cycles(*rig.fw.markers())
+    print(f"\ncycles per control update with dead-leg detection: {c}")
+    assert c["update"]["max"] <= 16000
+
+
+def test_yaw_align_turns_the_law_into_the_imu_frame(artifacts: tuple[pathlib.Path, pathlib.Path]) -> None:
+    """An IMU reading q_z(yaw) q with YAW_ALIGN yaw drives the legs as the reading q without it; an
+    out-of-range yaw is refused (ACK bad value) and changes nothing."""
+    yaw = 0.3
+    q = W.wit_angles_to_quat(0.25, -0.15, 0.4)
+    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    a, b = Rig(artifacts), Rig(artifacts)
+    try:
+        a.q = q
+        b.q = np.array([qz[0] * q[0] - qz[3] * q[3], qz[0] * q[1] - qz[3] * q[2], qz[0] * q[2] + qz[3] * q[1],
+                        qz[0] * q[3] + qz[3] * q[0]])
+        b.send(P.encode_frame(P.MSG_YAW_ALIGN, 30, np.float32(4.0).tobytes()))
+        b.send(P.yaw_align_frame(31, yaw))
+        a.heading = b.heading = 0.7
+        a.run(0.3)
+        b.run(0.3)
+        acks = [P.decode_ack(f) for f in b.frames if f.type == P.MSG_ACK]
+        assert [(k.seq, k.status) for k in acks] == [(30, P.ACK_BAD_VALUE), (31, P.ACK_OK)]
+        np.testing.assert_array_equal(np.sign(a.fw.legs()), np.sign(b.fw.legs()))
+        assert np.any(a.fw.legs() != 0)
+    finally:
+        a.close()
+        b.close()

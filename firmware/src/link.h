@@ -20,6 +20,7 @@
                             // [h], u8 law (0 paper, 1 omni) (len GAIT_LEN = 37, gait_wire.h) -> ACK
 #define MSG_STOP 0x03       // (len 0) -> ACK
 #define MSG_PING 0x04       // any payload, len <= 32 -> PONG
+#define MSG_YAW_ALIGN 0x05  // f32 the IMU's yaw misalignment [rad], |.| < pi -> ACK     (len 4)
 // robot -> host
 #define MSG_TELEMETRY 0x81  // see TelemetryLayout in docs/protocol.md            (len 48)
 #define MSG_ACK 0x82        // u8 type, u8 status                                 (len 2)
@@ -42,7 +43,7 @@
 #define MODE_RUN 1   // legs follow the gait law
 #define MODE_FAILSAFE 2  // a failsafe fault is active: legs stopped
 
-#define TELEMETRY_LEN 48
+#define TELEMETRY_LEN 50
 
 struct LinkFrame {
   uint8_t type;

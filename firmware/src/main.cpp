@@ -61,7 +61,8 @@ static int16_t g_duty[N];      // applied PWM counts, signed
 static float g_q[4] = {1.f, 0.f, 0.f, 0.f};   // attitude (w, x, y, z), body -> world
 static Scalar g_qs[4];        // the same in the law's scalar
 static float g_heading;        // [rad]
-static Scalar g_heading_s;     // the same in the law's scalar
+static Scalar g_heading_s;     // + g_yaw_offset, in the law's scalar
+static float g_yaw_offset;     // [rad] YAW_ALIGN: the IMU reads q_z(yaw) q_true; kept until the next one
 static int16_t g_counts;       // PWM counts of the law's speed
 static int32_t g_margin_us;    // [us] ECHINUS_END_MARGIN of a full-stroke time at the law's speed
 static bool g_run_requested;   // a HEADING arrived and no STOP / host silence since
@@ -117,8 +118,11 @@ static void on_wit(const WitPacket& p, void*) {
   g_attitude_new = true;
 }
 
+static uint32_t g_speed_q16;  // g_speed [m/s = um/us] x 65536, for legs_integrate
+
 static void set_speed(float v) {
   g_speed = v;
+  g_speed_q16 = (uint32_t)(v * 65536.f + 0.5f);
   g_counts = (int16_t)(v * (ECHINUS_PWM_TOP / ECHINUS_LEG_SPEED_FULL) + 0.5f);
   g_margin_us = (int32_t)(ECHINUS_END_MARGIN * ECHINUS_STROKE_M / v * 1e6f);
 }
@@ -144,6 +148,13 @@ static void ack(uint8_t seq, uint8_t type, uint8_t status) {
 
 static bool finite_small(float x, float lim) { return x == x && x > -lim && x < lim; }
 
+// The law's heading: the host's (camera frame) plus the IMU's yaw in that frame (YAW_ALIGN), wrapped to
+// [-pi, pi): H(psi + yaw)^T R(q_z(yaw) q) = H(psi)^T R(q), so the law sees the true geometry.
+static void set_law_heading() {
+  const float h = g_heading + g_yaw_offset;
+  g_heading_s = S(h - 6.28318531f * floorf((h + 3.14159265f) * 0.159154943f));
+}
+
 static void on_frame(const LinkFrame& f, void*) {
   g_host_seen = true;
   g_last_host_ms = g_now_ms;
@@ -154,7 +165,7 @@ static void on_frame(const LinkFrame& f, void*) {
       const float h = get_f32(f.payload);
       if (!finite_small(h, 1000.f)) { ack(f.seq, f.type, ACK_BAD_VALUE); return; }
       g_heading = h - 6.28318531f * floorf((h + 3.14159265f) * 0.159154943f);  // wrap to [-pi, pi)
-      g_heading_s = S(g_heading);
+      set_law_heading();
       if (!g_run_requested) {
         gait::reset_state(g_gait);
         g_run_requested = true;
@@ -175,12 +186,15 @@ static void on_frame(const LinkFrame& f, void*) {
       p.drift_gain = S(x[GAIT_I_DRIFT_GAIN]);
       p.steer_max = S(x[GAIT_I_STEER_MAX]);
       p.still_distance = S(x[GAIT_I_STILL_DISTANCE]);
+      const float ds = x[GAIT_I_DEAD_STALLS];
+      p.dead_stalls = (ds >= 0.f && ds <= 255.f) ? (uint8_t)ds : 0;
       const float v = x[GAIT_I_SPEED];
       bool ok = law <= 1 && v <= ECHINUS_LEG_SPEED_FULL * 1.0001f && v >= GAIT_SPEED_MIN_FRACTION * ECHINUS_LEG_SPEED_FULL &&
                 x[GAIT_I_KICK_ANGLE] < GAIT_KICK_ANGLE_MAX && x[GAIT_I_STALL_TIME] < GAIT_TIME_MAX &&
                 x[GAIT_I_KICK_DURATION] < GAIT_TIME_MAX &&      // Q3.12 holds times < 8 s
                 x[GAIT_I_DRIFT_GAIN] <= GAIT_DRIFT_GAIN_MAX &&  // drift_gain * drift stays inside Q3.12
-                x[GAIT_I_STILL_DISTANCE] <= GAIT_STILL_DISTANCE_MAX;  // still_distance^2 too
+                x[GAIT_I_STILL_DISTANCE] <= GAIT_STILL_DISTANCE_MAX &&  // still_distance^2 too
+                ds >= 0.f && ds <= 255.f && ds == floorf(ds);            // dead_stalls: an integer count
       for (uint8_t i = 0; i < GAIT_N_F32; ++i) ok = ok && finite_small(x[i], 1000.f);
       if (!ok || !gait::params_valid(p)) {
         ack(f.seq, f.type, ACK_BAD_VALUE);
@@ -189,6 +203,15 @@ static void on_frame(const LinkFrame& f, void*) {
       set_speed(v);
       g_params = p;
       gait::reset_state(g_gait);
+      ack(f.seq, f.type, ACK_OK);
+      return;
+    }
+    case MSG_YAW_ALIGN: {
+      if (f.len != 4) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
+      const float y = get_f32(f.payload);
+      if (!finite_small(y, 3.14159265f)) { ack(f.seq, f.type, ACK_BAD_VALUE); return; }
+      g_yaw_offset = y;
+      set_law_heading();
       ack(f.seq, f.type, ACK_OK);
       return;
     }
@@ -211,7 +234,8 @@ static bool running() { return g_run_requested && !(g_faults & (FAULT_IMU_SILENT
 
 // Advance each leg's length estimate over dt [us] with the duty applied during that interval.
 static void legs_integrate(int32_t dt_us) {
-  const int32_t step_um = (int32_t)(g_speed * (float)dt_us + 0.5f);  // [um] at the law's speed
+  // [um] at the law's speed: an integer product (speed in Q16 um/us), not a soft-float one
+  const int32_t step_um = (int32_t)(((uint32_t)dt_us * g_speed_q16 + 32768ul) >> 16);
   for (uint8_t n = 0; n < N; ++n) {
     Leg& l = g_legs[n];
     if (g_duty[n] == 0) continue;
@@ -288,6 +312,10 @@ static void telemetry() {
   put_u16(p + 42, g_wit.good);
   put_u16(p + 44, (uint16_t)(g_wit.bad + g_imu_rejected));
   put_u16(p + 46, g_link.bad);
+  uint16_t dead = 0;  // the law's dead-leg verdicts (gait::leg_dead)
+  for (uint8_t n = 0; n < N && n < 16; ++n)
+    if (gait::leg_dead(g_gait, g_params, n)) dead |= (uint16_t)(1u << n);
+  put_u16(p + 48, dead);
   send(MSG_TELEMETRY, g_tel_seq++, p, TELEMETRY_LEN);
 }
 

@@ -17,6 +17,7 @@ import argparse
 import json
 import math
 import pathlib
+import struct
 
 import numpy as np
 
@@ -33,11 +34,16 @@ def main(path: pathlib.Path | None = None) -> None:
         {"name": "gait defaults", "kind": "gait",
          "args": {"seq": 1, "alpha": math.radians(15), "beta": math.radians(75), "speed": 0.056, "law": "omni",
                   "stall_time": 3.0, "kick_duration": 2.0, "kick_angle": math.radians(45), "drift_gain": 1.0,
-                  "steer_max": math.radians(20), "still_distance": 0.2}},
+                  "steer_max": math.radians(20), "still_distance": 0.2, "dead_stalls": 0}},
         {"name": "gait paper law, still_distance 0.5, seq 13", "kind": "gait",
          "args": {"seq": 13, "alpha": math.radians(20), "beta": math.radians(70), "speed": 0.028, "law": "paper",
                   "stall_time": 4.0, "kick_duration": 1.5, "kick_angle": math.radians(30), "drift_gain": 0.5,
-                  "steer_max": math.radians(10), "still_distance": 0.5}},
+                  "steer_max": math.radians(10), "still_distance": 0.5, "dead_stalls": 0}},
+        {"name": "gait dead_stalls 2, seq 17", "kind": "gait",
+         "args": {"seq": 17, "alpha": math.radians(15), "beta": math.radians(75), "speed": 0.056, "law": "omni",
+                  "stall_time": 3.0, "kick_duration": 2.0, "kick_angle": math.radians(45), "drift_gain": 1.0,
+                  "steer_max": math.radians(20), "still_distance": 0.2, "dead_stalls": 2}},
+        {"name": "yaw align 0.05 rad, seq 4", "kind": "yaw_align", "args": {"seq": 4, "yaw": 0.05}},
         {"name": "stop, seq 2", "kind": "stop", "args": {"seq": 2}},
         {"name": "ping 'echinus', seq 3", "kind": "ping", "args": {"seq": 3, "payload_hex": b"echinus".hex()}},
     ]
@@ -49,6 +55,8 @@ def main(path: pathlib.Path | None = None) -> None:
             b = P.gait_frame(**a)
         elif f["kind"] == "stop":
             b = P.stop_frame(a["seq"])
+        elif f["kind"] == "yaw_align":
+            b = P.yaw_align_frame(a["seq"], a["yaw"])
         else:
             b = P.ping_frame(a["seq"], bytes.fromhex(a["payload_hex"]))
         f["hex"] = b.hex()
@@ -64,6 +72,23 @@ def main(path: pathlib.Path | None = None) -> None:
          "reply": P.encode_frame(P.MSG_ACK, 10, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
         {"name": "gait short payload", "request": P.encode_frame(P.MSG_GAIT, 11, b"\x00" * 12).hex(),
          "reply": P.encode_frame(P.MSG_ACK, 11, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+        {"name": "gait of protocol version 2 (37 bytes, no dead_stalls) refused",
+         "request": P.encode_frame(P.MSG_GAIT, 18, bytes.fromhex(frames[3]["hex"])[5:5 + 36] + b"\x01").hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 18, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+        {"name": "gait dead_stalls 2 accepted", "request": frames[5]["hex"],
+         "reply": P.encode_frame(P.MSG_ACK, 17, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+        {"name": "gait dead_stalls 1.5 refused",
+         "request": P.encode_frame(P.MSG_GAIT, 19, bytes.fromhex(frames[5]["hex"])[5:5 + 36] +
+                                   struct.pack("<f", 1.5) + b"\x01").hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 19, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+        {"name": "yaw align accepted", "request": frames[6]["hex"],
+         "reply": P.encode_frame(P.MSG_ACK, 4, bytes((P.MSG_YAW_ALIGN, P.ACK_OK))).hex()},
+        {"name": "yaw align 4 rad refused",
+         "request": P.encode_frame(P.MSG_YAW_ALIGN, 20, struct.pack("<f", 4.0)).hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 20, bytes((P.MSG_YAW_ALIGN, P.ACK_BAD_VALUE))).hex()},
+        {"name": "yaw align short payload",
+         "request": P.encode_frame(P.MSG_YAW_ALIGN, 21, b"\x00\x00").hex(),
+         "reply": P.encode_frame(P.MSG_ACK, 21, bytes((P.MSG_YAW_ALIGN, P.ACK_BAD_LENGTH))).hex()},
         {"name": "gait of protocol version 1 (33 bytes, no still_distance) refused",
          "request": P.encode_frame(P.MSG_GAIT, 14, bytes.fromhex(frames[3]["hex"])[5:5 + 32] + b"\x01").hex(),
          "reply": P.encode_frame(P.MSG_ACK, 14, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
@@ -84,7 +109,7 @@ def main(path: pathlib.Path | None = None) -> None:
                       attitude=np.array([32767, 0, 0, 0]) / 32767.0, heading=1.5708,
                       duty=np.array([1, -1, 0, 1, -1, 0, 1, -1, 0, 1, -1, 0.5]),
                       leg_extension=np.array([0.0, 0.2, np.nan, 0.1, 0.0, 0.2, 0.0, 0.2, 0.0, 0.2, 0.0, 0.2]),
-                      imu_good=1000, imu_bad=3, host_bad=1)
+                      imu_good=1000, imu_bad=3, host_bad=1, dead_legs=(1 << 2) | (1 << 11))
     telemetry = [{"name": "failsafe example", "hex": P.encode_frame(P.MSG_TELEMETRY, 5, P.encode_telemetry(tel)).hex(),
                   "fields": tel.to_dict()}]
     wit = [

@@ -89,7 +89,7 @@ struct Params {
 };
 
 // Legs watched by the dead-leg detection (legs beyond it are never flagged).
-const int kMaxLegs = 32;
+const int kMaxLegs = 16;  // a 16-bit mask on the AVR
 
 // alpha, beta, speed and law as given, the omni parameters from echinus/defaults.hpp (generated from
 // src/echinus/data/defaults.toml, as GaitParams() is: stall 3 s, kick 2 s at 45 deg, drift gain 1,
@@ -136,7 +136,7 @@ struct State {
   T moved[2];             // rolling displacement since still_time was last reset, world [h]
   T progress;             // rolled distance along the heading since the last kick [h]; 1 before any
   unsigned char blame[kMaxLegs];  // stalls leg n pushed through since it last pushed in a roll
-  unsigned long push;             // bit n: leg n was in the push role (region 2) at the last call
+  unsigned int push;              // bit n: leg n was in the push role (region 2) at the last call
   T turn[2];                      // re-planned frame: its x axis (world-horizontal) times rho
   T turn_rho2;                    // rho^2 (rho = horizontal length of the pivot leg, <= 1)
   T turn_time;                    // [s] time left in the re-planned frame
@@ -149,8 +149,9 @@ struct State {
 // starts for kick_duration (step 4).
 template <class T>
 inline void on_stall(State<T>& st, T kick_duration) {
-  for (int a = 0; a < kMaxLegs; ++a)
-    if (((st.push >> a) & 1ul) && st.blame[a] < 255) ++st.blame[a];
+  unsigned int b = st.push;
+  for (int a = 0; b; ++a, b >>= 1)
+    if ((b & 1u) && st.blame[a] < 255) ++st.blame[a];
   if (st.turn_ok) {
     st.turn[0] = st.next_turn[0];
     st.turn[1] = st.next_turn[1];
@@ -175,7 +176,7 @@ inline void reset_state(State<T>& st) {
   for (int a = 0; a < 2; ++a) st.drift[a] = st.moved[a] = T(0);
   st.progress = T(1);  // "rolled enough" before any kick: the first kick's side comes from the drift
   for (int a = 0; a < kMaxLegs; ++a) st.blame[a] = 0;
-  st.push = 0ul;
+  st.push = 0u;
   st.turn[0] = st.turn[1] = st.turn_rho2 = st.turn_time = T(0);
   st.next_turn[0] = st.next_turn[1] = st.next_turn[2] = T(0);
   st.turn_ok = false;
@@ -184,16 +185,26 @@ inline void reset_state(State<T>& st) {
 // Rotation matrix of q = (w, x, y, z), body -> world, row-major.
 template <class T>
 inline void quat_matrix(const T q[4], T m[9]) {
+  // 2 a as a + a: exact (and equal) in floating point, and one add instead of a multiply in fixed point
   const T w = q[0], x = q[1], y = q[2], z = q[3];
-  m[0] = T(1) - T(2) * (y * y + z * z);
-  m[1] = T(2) * (x * y - w * z);
-  m[2] = T(2) * (x * z + w * y);
-  m[3] = T(2) * (x * y + w * z);
-  m[4] = T(1) - T(2) * (x * x + z * z);
-  m[5] = T(2) * (y * z - w * x);
-  m[6] = T(2) * (x * z - w * y);
-  m[7] = T(2) * (y * z + w * x);
-  m[8] = T(1) - T(2) * (x * x + y * y);
+  T a = y * y + z * z;
+  m[0] = T(1) - (a + a);
+  a = x * y - w * z;
+  m[1] = a + a;
+  a = x * z + w * y;
+  m[2] = a + a;
+  a = x * y + w * z;
+  m[3] = a + a;
+  a = x * x + z * z;
+  m[4] = T(1) - (a + a);
+  a = y * z - w * x;
+  m[5] = a + a;
+  a = x * z - w * y;
+  m[6] = a + a;
+  a = y * z + w * x;
+  m[7] = a + a;
+  a = x * x + y * y;
+  m[8] = T(1) - (a + a);
 }
 
 // Eq. (17) with a precomputed matrix and heading cos/sin.
@@ -236,7 +247,8 @@ inline unsigned long pattern_hash(const T* v, int n) {
   unsigned long h = 2166136261ul;
   for (int a = 0; a < n; ++a) {
     h ^= (v[a] > T(0)) ? 1ul : 0ul;
-    h = (h * 16777619ul) & 0xFFFFFFFFul;
+    // h * 16777619 (= 2^24 + 403) mod 2^32 in shifts and adds: no 32-bit multiply call on the AVR
+    h = (h + (h << 1) + (h << 4) + (h << 7) + (h << 8) + (h << 24)) & 0xFFFFFFFFul;
   }
   return h;
 }
@@ -256,8 +268,8 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     const T dw = q[0] * o[0] + q[1] * o[1] + q[2] * o[2] + q[3] * o[3];
     const T dx = -q[0] * o[1] + q[1] * o[0] - q[2] * o[3] + q[3] * o[2];
     const T dy = -q[0] * o[2] + q[1] * o[3] + q[2] * o[0] - q[3] * o[1];
-    const T t = dw < T(0) ? T(-2) : T(2);
-    const T ax = t * dx, ay = t * dy;  // rotation about world x, y [rad]
+    const T ax = dw < T(0) ? -(dx + dx) : dx + dx;  // 2 sgn(dw) dx: rotation about world x [rad]
+    const T ay = dw < T(0) ? -(dy + dy) : dy + dy;  // ... about world y
     lat = (-s0 * st.drift[0] + c0 * st.drift[1]) + -(c0 * ax + s0 * ay);
     st.drift[0] = -s0 * lat;
     st.drift[1] = c0 * lat;
@@ -274,51 +286,59 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   T m[9];
   quat_matrix(q, m);
   const T c = T(cos(h)), s = T(sin(h));
-  const T ca = T(cos(p.alpha)), cb = T(cos(p.beta));
+  const T sa = T(sin(p.alpha)), cb = T(cos(p.beta));
   const bool watch = omni && p.dead_stalls > 0;
-  unsigned long push = 0ul;      // bit a: region 2 at heading h (legs < kMaxLegs)
-  int pivot = -1;                // the most rear healthy steep leg
+  const bool turning = watch && st.turn_time > T(0);
+  // Eq. 19 needs only i and k of Eq. 17: for a unit r, i^2 + j^2 < cos^2(alpha) is k < -sin(alpha)
+  // (i^2 + j^2 = 1 - k^2). So one row of H(h)^T R(q) (e) and the last row of R(q): 6 multiplies a leg.
+  // While a re-plan runs (step 4) the row is that of its frame, x' times rho, and the rear test
+  // i <= -cos(beta) becomes i' <= 0 and i'^2 >= cos^2(beta) rho^2 (no division, no sqrt).
+  const T fx = turning ? st.turn[0] : c, fy = turning ? st.turn[1] : s;
+  const T e0 = fx * m[0] + fy * m[3], e1 = fx * m[1] + fy * m[4], e2 = fx * m[2] + fy * m[5];
+  const T cb2 = turning ? cb * cb * st.turn_rho2 : T(0);
+  unsigned int push = 0u, bit = 1u;  // push bit a: leg a in the push role (steep and extending)
+  int pivot = -1;                       // the most rear healthy steep leg (heading frame only)
   bool dead_push = false, live_push = false;
-  T pi = T(0), pj = T(0);
-  for (int a = 0; a < n; ++a) {
-    T r[3];
-    forward_direction_m(m, c, s, dirs + 3 * a, r);
-    const int g = region(r, ca, cb);
-    v_out[a] = (g == 2 || g == 4) ? p.speed : -p.speed;
-    if (!watch || a >= kMaxLegs) continue;
-    if (g == 2) push |= 1ul << a;
-    const bool dead = leg_dead(st, p, a);
-    if (g == 2) {
-      if (dead) dead_push = true;
-      else live_push = true;
+  T pi = T(0);
+  if (!watch) {
+    for (int a = 0; a < n; ++a) {
+      const T* d = dirs + 3 * a;
+      const T i = e0 * d[0] + e1 * d[1] + e2 * d[2];
+      const T k = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
+      v_out[a] = (k < -sa ? i <= -cb : i > T(0)) ? p.speed : -p.speed;  // regions 2 and 4 extend
     }
-    if (!dead && g <= 2 && (pivot < 0 || r[0] < pi)) {
-      pivot = a;
-      pi = r[0];
-      pj = r[1];
+  } else {
+    for (int a = 0; a < n; ++a, bit <<= 1) {
+      const T* d = dirs + 3 * a;
+      const T i = e0 * d[0] + e1 * d[1] + e2 * d[2];
+      const T k = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
+      const bool steep = k < -sa;
+      const bool extend = steep ? (turning ? i <= T(0) && i * i >= cb2 : i <= -cb) : i > T(0);
+      v_out[a] = extend ? p.speed : -p.speed;
+      if (a >= kMaxLegs) continue;
+      const bool dead = st.blame[a] >= p.dead_stalls;
+      if (steep && extend) {
+        push |= bit;
+        if (dead) dead_push = true;
+        else live_push = true;
+      }
+      if (!dead && steep && (pivot < 0 || i < pi)) {
+        pivot = a;
+        pi = i;
+      }
     }
   }
   if (watch) {
-    // 4. re-plan, armed here and started by a stall (on_stall): only dead legs push, so Eq. 19 is
-    // evaluated in the frame whose rear is the pivot leg: x' = -(pi, pj) / rho in the heading frame.
-    st.turn_ok = dead_push && !live_push && pivot >= 0;
-    st.next_turn[0] = c * -pi + -s * -pj;  // x' in world-horizontal coordinates, times rho
-    st.next_turn[1] = s * -pi + c * -pj;
-    st.next_turn[2] = pi * pi + pj * pj;
-  }
-  if (watch && st.turn_time > T(0)) {
-    // Division- and sqrt-free: with (i', j') = rho (i, j)' the tests scale by rho (i' <= -cb rho as
-    // i' <= 0 and i'^2 >= cb^2 rho^2).
-    const T cx = st.turn[0], cy = st.turn[1], rho2 = st.turn_rho2;
-    for (int a = 0; a < n; ++a) {
-      const T* d = dirs + 3 * a;
-      const T wx = m[0] * d[0] + m[1] * d[1] + m[2] * d[2];
-      const T wy = m[3] * d[0] + m[4] * d[1] + m[5] * d[2];
-      const T wz = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
-      const T i2 = cx * wx + cy * wy, j2 = -cy * wx + cx * wy;
-      const bool steep = wz < T(0) && i2 * i2 + j2 * j2 < ca * ca * rho2;
-      const bool rear = i2 <= T(0) && i2 * i2 >= cb * cb * rho2;
-      v_out[a] = steep ? (rear ? p.speed : -p.speed) : (i2 > T(0) ? p.speed : -p.speed);
+    // 4. re-plan, armed here (not while one runs) and started by a stall (on_stall): only dead legs
+    // push, so Eq. 19 is evaluated in the frame whose rear is the pivot leg: x' = -(pi, pj) / rho in
+    // the heading frame, kept as a world-horizontal vector times rho.
+    st.turn_ok = !turning && dead_push && !live_push && pivot >= 0;
+    if (st.turn_ok) {
+      const T* d = dirs + 3 * pivot;
+      const T pj = (-s * m[0] + c * m[3]) * d[0] + (-s * m[1] + c * m[4]) * d[1] + (-s * m[2] + c * m[5]) * d[2];
+      st.next_turn[0] = c * -pi + -s * -pj;
+      st.next_turn[1] = s * -pi + c * -pj;
+      st.next_turn[2] = pi * pi + pj * pj;
     }
   }
   if (!omni) return;
@@ -329,8 +349,9 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.moved[0] = st.moved[1] = T(0);
     st.still_time = T(0);
     if (watch) {  // a roll: every leg that was pushing works (a leg held dead stays so); re-plan done
-      for (int a = 0; a < kMaxLegs; ++a)
-        if (((push >> a) & 1ul) && st.blame[a] < p.dead_stalls) st.blame[a] = 0;
+      unsigned int b = push;
+      for (int a = 0; b; ++a, b >>= 1)
+        if ((b & 1u) && st.blame[a] < p.dead_stalls) st.blame[a] = 0;
       st.turn_time = T(0);
     }
   } else {

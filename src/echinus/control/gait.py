@@ -98,7 +98,7 @@ DEFAULT_STILL_DISTANCE: float = D.GAIT["still_distance"]  # [centre heights] rol
 DEFAULT_DEAD_STALLS: int = D.GAIT["dead_stalls"]  # stalls a leg pushed through, no roll since = dead; 0 = off
 
 
-MAX_LEGS = 32  # legs watched by the dead-leg detection (gait.hpp kMaxLegs)
+MAX_LEGS = 16  # legs watched by the dead-leg detection (gait.hpp kMaxLegs: a 16-bit mask on the AVR)
 
 
 FNV_OFFSET = 2166136261
@@ -394,14 +394,23 @@ class Gait:
             corr = np.where(corr < -m, -m, np.where(corr > m, m, corr))
             h = psi + corr
             psi = np.where(st.kick_time > 0.0, h + st.sign * math.radians(p.kick_angle_deg), h)
-        r = forward_frame_directions(self.spec.leg_directions, q2, psi)
-        reg = region(r, p.alpha, p.beta)
-        out = np.where((reg == 2) | (reg == 4), p.speed(self.spec), -p.speed(self.spec)).astype(np.float64)
         watch = omni and p.dead_stalls > 0
+        turning = (st.turn_time > 0.0) if watch else np.zeros(self.batch, dtype=bool)
+        c, s = np.cos(psi), np.sin(psi)
+        # the re-planned frame while one runs (step 4): its x axis times rho, the rear test scaled by rho
+        fx, fy = np.where(turning, st.turn[:, 0], c), np.where(turning, st.turn[:, 1], s)
+        m, i, k = law_frame(self.spec.leg_directions, q2, fx, fy)
+        steep = k < -math.sin(p.alpha)  # = Eq. 19's i^2 + j^2 < cos^2(alpha) for a unit r (gait.hpp)
+        cb = math.cos(p.beta)
+        cb2 = np.where(turning, cb * cb * st.turn_rho2, 0.0)[:, None]
+        rear = np.where(turning[:, None], (i <= 0.0) & (i * i >= cb2), i <= -cb)
+        extend = np.where(steep, rear, i > 0.0)  # regions 2 and 4
+        v0 = p.speed(self.spec)
+        out = np.where(extend, v0, -v0).astype(np.float64)
         nw = min(out.shape[1], MAX_LEGS)
         if watch:
-            push = reg[:, :nw] == 2
-            out = replan_dead(self.spec.leg_directions, q2, psi, r, reg, st, p, out)
+            push = (steep & extend)[:, :nw]
+            arm_replan(self.spec.leg_directions, m, c, s, i, steep, push, turning, st, p)
         if omni:
             st.pattern = pattern_hash(out)
             d = p.still_distance
@@ -430,48 +439,43 @@ class Gait:
         return out[0] if single else out
 
 
-def replan_dead(leg_directions: Any, q: NDArray[np.float64], psi: NDArray[np.float64], r: NDArray[np.float64],
-                reg: NDArray[np.int64], st: GaitState, p: GaitParams,
-                out: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Omni step 4 (gait.hpp): arms the re-plan (``turn_ok``: only legs held dead push (region 2);
-    ``next_turn``: the frame whose rear is the most rear healthy steep leg, the pivot, (i, j) = (pi, pj)
-    at the heading: x' = -(pi, pj) / rho, a world-horizontal vector times rho, and rho^2), which a stall
-    starts (``GaitState.on_stall``); while one runs (for kick_duration or until the next roll) Eq. 19 is
-    evaluated in that frame, the tests scaled by rho (no division, no sqrt)."""
-    nw = min(out.shape[1], MAX_LEGS)
-    dead = np.zeros(out.shape, dtype=bool)
-    dead[:, :nw] = st.blame[:, :nw] >= p.dead_stalls
-    watched = np.zeros(out.shape, dtype=bool)
-    watched[:, :nw] = True
-    dead_push = np.any(dead & (reg == 2), axis=1)
-    live_push = np.any(watched & ~dead & (reg == 2), axis=1)
-    cand = watched & ~dead & (reg <= 2)
-    pivot = np.argmin(np.where(cand, r[..., 0], np.inf), axis=1)
-    any_cand = np.any(cand, axis=1)
-    st.turn_ok = dead_push & ~live_push & any_cand
-    c, s = np.cos(psi), np.sin(psi)
-    b = np.arange(len(psi))
-    pi = np.where(any_cand, r[b, pivot, 0], 0.0)  # gait.hpp: (0, 0) without a pivot
-    pj = np.where(any_cand, r[b, pivot, 1], 0.0)
-    st.next_turn = np.stack([c * -pi + -s * -pj, s * -pi + c * -pj, pi * pi + pj * pj], axis=1)
-    rows = np.flatnonzero(st.turn_time > 0.0)
-    if not len(rows):
-        return out
-    out = out.copy()
+def law_frame(leg_directions: Any, q: NDArray[np.float64], fx: NDArray[np.float64],
+              fy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """What the law evaluates of Eq. 17, as gait.hpp does: R(q) (B, 3, 3) and each leg's i and k (B, N),
+    i through the row fx R_0 + fy R_1 (fx, fy = cos, sin of the heading: the i row of H^T R) and k
+    through the last row of R(q): 6 multiplies a leg."""
     d = np.asarray(leg_directions, dtype=np.float64)
-    m = quat_to_matrix(q[rows])
-    cx, cy, rho2 = st.turn[rows, 0, None], st.turn[rows, 1, None], st.turn_rho2[rows, None]
-    ca, cb = math.cos(p.alpha), math.cos(p.beta)
-    wx = m[:, None, 0, 0] * d[None, :, 0] + m[:, None, 0, 1] * d[None, :, 1] + m[:, None, 0, 2] * d[None, :, 2]
-    wy = m[:, None, 1, 0] * d[None, :, 0] + m[:, None, 1, 1] * d[None, :, 1] + m[:, None, 1, 2] * d[None, :, 2]
-    wz = m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2]
-    i2 = cx * wx + cy * wy
-    j2 = -cy * wx + cx * wy
-    steep = (wz < 0.0) & (i2 * i2 + j2 * j2 < ca * ca * rho2)
-    rear = (i2 <= 0.0) & (i2 * i2 >= cb * cb * rho2)
-    v0 = np.abs(out[rows, :1])
-    out[rows] = np.where(np.where(steep, rear, i2 > 0.0), v0, -v0)
-    return out
+    m = quat_to_matrix(q)
+    e = fx[:, None] * m[:, 0, :] + fy[:, None] * m[:, 1, :]
+    i = e[:, None, 0] * d[None, :, 0] + e[:, None, 1] * d[None, :, 1] + e[:, None, 2] * d[None, :, 2]
+    k = m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2]
+    return m, i, k
+
+
+def arm_replan(leg_directions: Any, m: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64],
+               i: NDArray[np.float64], steep: NDArray[np.bool_], push: NDArray[np.bool_],
+               turning: NDArray[np.bool_], st: GaitState, p: GaitParams) -> None:
+    """Omni step 4 (gait.hpp), armed when no re-plan runs: ``turn_ok`` where only legs held dead push;
+    then ``next_turn`` = the frame whose rear is the most rear healthy steep leg (the pivot, (i, j) =
+    (pi, pj) at the heading): x' = -(pi, pj) / rho as a world-horizontal vector times rho, and rho^2.
+    A stall starts it (``GaitState.on_stall``)."""
+    d = np.asarray(leg_directions, dtype=np.float64)
+    nw = push.shape[1]
+    dead = st.blame[:, :nw] >= p.dead_stalls
+    st_w, i_w = steep[:, :nw], i[:, :nw]
+    dead_push = np.any(dead & push, axis=1)
+    live_push = np.any(~dead & push, axis=1)
+    cand = ~dead & st_w
+    any_cand = np.any(cand, axis=1)
+    pivot = np.argmin(np.where(cand, i_w, np.inf), axis=1)
+    st.turn_ok = ~turning & dead_push & ~live_push & any_cand
+    b = np.arange(len(c))
+    pi = i_w[b, pivot]
+    dp = d[pivot]
+    pj = ((-s * m[:, 0, 0] + c * m[:, 1, 0]) * dp[:, 0] + (-s * m[:, 0, 1] + c * m[:, 1, 1]) * dp[:, 1]
+          + (-s * m[:, 0, 2] + c * m[:, 1, 2]) * dp[:, 2])
+    new = np.stack([c * -pi + -s * -pj, s * -pi + c * -pj, pi * pi + pj * pj], axis=1)
+    st.next_turn = np.where(st.turn_ok[:, None], new, st.next_turn)
 
 
 # ----------------------------------------------------------------------------- evaluation

@@ -60,6 +60,9 @@ MSG_STOP = 0x03  # no payload -> ACK
 MSG_PING = 0x04  # any payload (<= 32 bytes) -> PONG
 
 
+MSG_YAW_ALIGN = 0x05  # f32 the IMU's yaw misalignment [rad], |.| < pi -> ACK
+
+
 # robot -> host
 MSG_TELEMETRY = 0x81
 
@@ -98,7 +101,7 @@ MODE_IDLE, MODE_RUN, MODE_FAILSAFE = 0, 1, 2
 MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe"}
 
 
-TELEMETRY_LEN = 48
+TELEMETRY_LEN = 50
 
 
 N_LEGS = 12
@@ -208,10 +211,11 @@ def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int
                stall_time: float = D.GAIT["stall_time"], kick_duration: float = D.GAIT["kick_duration"],
                kick_angle: float = math.radians(D.GAIT["kick_angle_deg"]), drift_gain: float = D.GAIT["drift_gain"],
                steer_max: float = math.radians(D.GAIT["steer_max_deg"]),
-               still_distance: float = D.GAIT["still_distance"]) -> bytes:
+               still_distance: float = D.GAIT["still_distance"], dead_stalls: int = D.GAIT["dead_stalls"]) -> bytes:
     """GAIT: every parameter of the law: alpha, beta [rad], leg speed [m/s], the omni law's stall_time,
     kick_duration [s], kick_angle [rad], drift_gain [rad per centre height], steer_max [rad] and
-    still_distance [centre heights], law ("paper" = 0 or "omni" = 1); defaults: echinus/data/defaults.toml.
+    still_distance [centre heights], dead_stalls (an integer 0..255, sent as f32), law ("paper" = 0 or
+    "omni" = 1); defaults: echinus/data/defaults.toml.
     The robot checks them (gait::params_valid and the [wire] limits of defaults.toml: 0.01 v_full <= speed
     <= v_full, times < 7.9 s, kick_angle < pi, drift_gain <= 1, still_distance <= 2) and answers with an
     ACK; rejected values change nothing."""
@@ -220,7 +224,9 @@ def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int
         raise ProtocolError(f"law = {law!r}: allowed 'paper', 'omni' (0, 1)")
     vals = {"alpha": alpha, "beta": beta, "speed": speed, "stall_time": stall_time, "kick_duration": kick_duration,
             "kick_angle": kick_angle, "drift_gain": drift_gain, "steer_max": steer_max,
-            "still_distance": still_distance}
+            "still_distance": still_distance, "dead_stalls": dead_stalls}
+    if isinstance(dead_stalls, bool) or not float(dead_stalls).is_integer() or not 0 <= dead_stalls <= 255:
+        raise ProtocolError(f"dead_stalls = {dead_stalls!r} must be an integer in [0, 255]")
     for key, x in vals.items():
         if not math.isfinite(x):  # a NaN would be encoded as-is and fail the robot's checks silently
             raise ProtocolError(f"{key} = {x!r} must be finite")
@@ -231,7 +237,16 @@ def gait_params_frame(seq: int, gait: Any, spec: Any) -> bytes:
     """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``: every field of the law."""
     return gait_frame(seq, gait.alpha, gait.beta, gait.speed(spec), gait.law, gait.stall_time, gait.kick_duration,
                       math.radians(gait.kick_angle_deg), gait.drift_gain, math.radians(gait.steer_max_deg),
-                      gait.still_distance)
+                      gait.still_distance, gait.dead_stalls)
+
+
+def yaw_align_frame(seq: int, yaw: float) -> bytes:
+    """YAW_ALIGN: the IMU's yaw misalignment [rad], |yaw| < pi: the IMU reads q_z(yaw) (x) q_true
+    (echinus.sim.faults.YawMisalignment(yaw)); the robot adds it to every heading, so that the law sees
+    the true geometry, and answers with an ACK. Kept until the next YAW_ALIGN (reset: 0)."""
+    if not (math.isfinite(yaw) and abs(yaw) < math.pi):
+        raise ProtocolError(f"yaw = {yaw!r} must be finite and within (-pi, pi) rad")
+    return encode_frame(MSG_YAW_ALIGN, seq, struct.pack("<f", yaw))
 
 
 def stop_frame(seq: int) -> bytes:
@@ -249,13 +264,14 @@ def ping_frame(seq: int, payload: bytes = b"") -> bytes:
 # ------------------------------------------------------------------------------------- robot messages
 @dataclass(frozen=True)
 class Telemetry:
-    """Decoded TELEMETRY (48-byte payload, docs/protocol.md).
+    """Decoded TELEMETRY (50-byte payload, docs/protocol.md).
 
     time_ms [ms] since reset; faults (FAULT_* bits); mode (MODE_*); last_seq: seq of the newest good
     host frame; attitude (w, x, y, z) the law used; heading [rad]; duty (12,) applied PWM [-1, 1]
     (+ = extend; 0 = off or held at a stop); leg_extension (12,) [m] estimated extension from the
     retracted stop (nan = not known yet); imu_good / imu_bad (checksum or content) packets;
-    host_bad: bad host frames. seq: the robot's telemetry counter.
+    host_bad: bad host frames; dead_legs: bit n = the law holds leg n dead (GAIT dead_stalls > 0).
+    seq: the robot's telemetry counter.
     """
 
     seq: int
@@ -270,6 +286,7 @@ class Telemetry:
     imu_good: int
     imu_bad: int
     host_bad: int
+    dead_legs: int = 0
 
     @property
     def fault_names(self) -> list[str]:
@@ -284,10 +301,11 @@ class Telemetry:
                 "last_seq": self.last_seq, "attitude": self.attitude.tolist(), "heading": self.heading,
                 "duty": self.duty.tolist(),
                 "leg_extension_m": [None if math.isnan(x) else x for x in self.leg_extension.tolist()],
-                "imu_good": self.imu_good, "imu_bad": self.imu_bad, "host_bad": self.host_bad}
+                "imu_good": self.imu_good, "imu_bad": self.imu_bad, "host_bad": self.host_bad,
+                "dead_legs": [n for n in range(N_LEGS) if self.dead_legs >> n & 1]}
 
 
-_TEL = struct.Struct("<IHBB4hh12b12BHHH")
+_TEL = struct.Struct("<IHBB4hh12b12BHHHH")
 
 
 assert _TEL.size == TELEMETRY_LEN
@@ -301,7 +319,7 @@ def decode_telemetry(frame: Frame) -> Telemetry:
     return Telemetry(seq=frame.seq, time_ms=f[0], faults=f[1], mode=f[2], last_seq=f[3],
                      attitude=np.array(f[4:8], dtype=np.float64) / 32767.0, heading=f[8] * 1e-4,
                      duty=np.array(f[9:21], dtype=np.float64) / 100.0, leg_extension=lengths,
-                     imu_good=f[33], imu_bad=f[34], host_bad=f[35])
+                     imu_good=f[33], imu_bad=f[34], host_bad=f[35], dead_legs=f[36])
 
 
 def encode_telemetry(t: Telemetry) -> bytes:
@@ -310,7 +328,7 @@ def encode_telemetry(t: Telemetry) -> bytes:
     q = [int(round(c * 32767.0)) for c in t.attitude]
     duty = [int(round(d * 100.0)) for d in t.duty]
     return _TEL.pack(t.time_ms, t.faults, t.mode, t.last_seq, *q, int(round(t.heading * 1e4)), *duty, *ext,
-                     t.imu_good, t.imu_bad, t.host_bad)
+                     t.imu_good, t.imu_bad, t.host_bad, t.dead_legs)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ SCHEMA: dict[str, dict[str, type]] = {
 
 # The GAIT frame must carry every parameter of the law (else a host-side setting is silently ignored).
 GAIT_FIELDS = ("alpha", "beta", "speed", "stall_time", "kick_duration", "kick_angle", "drift_gain", "steer_max",
-               "still_distance")
+               "still_distance", "dead_stalls")
 
 
 def parse(text: str, source: str = SOURCE) -> dict[str, dict[str, Any]]:
