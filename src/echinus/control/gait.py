@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.control.gait_steps import arm_replan, law_frame, rolling_odometry
 from echinus.model.robot import RobotSpec
 from echinus.util import defaults as D
 from echinus.util import validation as v
@@ -72,8 +73,6 @@ DEFAULT_LAW: str = D.GAIT["law"]
 
 
 DEFAULT_ALPHA_DEG: float = D.GAIT["alpha_deg"]  # [deg]
-
-
 DEFAULT_BETA_DEG: float = D.GAIT["beta_deg"]  # [deg]
 
 
@@ -93,17 +92,11 @@ DEFAULT_STEER_MAX_DEG: float = D.GAIT["steer_max_deg"]  # [deg] largest steering
 
 
 DEFAULT_STILL_DISTANCE: float = D.GAIT["still_distance"]  # [centre heights] rolled less = still
-
-
 DEFAULT_DEAD_STALLS: int = D.GAIT["dead_stalls"]  # stalls a leg pushed through, no roll since = dead; 0 = off
-
-
 MAX_LEGS = 16  # legs watched by the dead-leg detection (gait.hpp kMaxLegs: a 16-bit mask on the AVR)
 
 
 FNV_OFFSET = 2166136261
-
-
 FNV_PRIME = 16777619
 
 
@@ -257,6 +250,13 @@ def pattern_hash(speeds: Any) -> NDArray[np.int64]:
     return h
 
 
+_OMNI_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
+    "q_prev": ((4,), np.float64), "drift": ((2,), np.float64), "moved": ((2,), np.float64),
+    "progress": ((), np.float64), "blame": ((MAX_LEGS,), np.int64), "push": ((MAX_LEGS,), bool),
+    "turn": ((2,), np.float64), "turn_rho2": ((), np.float64), "turn_time": ((), np.float64),
+    "next_turn": ((3,), np.float64), "turn_ok": ((), bool)}
+
+
 @dataclass
 class GaitState:
     """The law's memory (omni only), per robot in a batch: the C++ ``GaitState<T>``.
@@ -285,40 +285,16 @@ class GaitState:
     next_turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     turn_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
-    def __post_init__(self) -> None:  # omitted omni fields get their reset values
+    def __post_init__(self) -> None:  # omitted omni fields get their reset values (progress: 1)
         b = np.shape(self.pattern)[0]
-        if len(self.blame) != b:
-            self.blame = np.zeros((b, MAX_LEGS), dtype=np.int64)
-        if len(self.push) != b:
-            self.push = np.zeros((b, MAX_LEGS), dtype=bool)
-        if len(self.turn) != b:
-            self.turn = np.zeros((b, 2))
-        if len(self.turn_rho2) != b:
-            self.turn_rho2 = np.zeros(b)
-        if len(self.turn_time) != b:
-            self.turn_time = np.zeros(b)
-        if len(self.next_turn) != b:
-            self.next_turn = np.zeros((b, 3))
-        if len(self.turn_ok) != b:
-            self.turn_ok = np.zeros(b, dtype=bool)
-        if len(self.q_prev) != b:
-            self.q_prev = np.zeros((b, 4))
-        if len(self.drift) != b:
-            self.drift = np.zeros((b, 2))
-        if len(self.moved) != b:
-            self.moved = np.zeros((b, 2))
-        if len(self.progress) != b:
-            self.progress = np.ones(b)
+        for name, (shape, dtype) in _OMNI_FIELDS.items():
+            if len(getattr(self, name)) != b:
+                setattr(self, name, (np.ones if name == "progress" else np.zeros)((b, *shape), dtype=dtype))
 
     @classmethod
     def zeros(cls, batch: int = 1) -> GaitState:
-        return cls(
-            pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
-            sign=np.ones(batch), q_prev=np.zeros((batch, 4)), drift=np.zeros((batch, 2)),
-            moved=np.zeros((batch, 2)), progress=np.ones(batch), blame=np.zeros((batch, MAX_LEGS), dtype=np.int64),
-            push=np.zeros((batch, MAX_LEGS), dtype=bool), turn=np.zeros((batch, 2)), turn_rho2=np.zeros(batch),
-            turn_time=np.zeros(batch), next_turn=np.zeros((batch, 3)), turn_ok=np.zeros(batch, dtype=bool),
-        )
+        return cls(pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
+                   sign=np.ones(batch))
 
     def on_stall(self, rows: Any, kick_duration: float) -> None:
         """A stall seen by any watchdog (gait.hpp on_stall; ``rows``: a mask of the robots that stalled):
@@ -331,30 +307,6 @@ class GaitState:
         self.turn = np.where(go[:, None], self.next_turn[:, :2], self.turn)
         self.turn_rho2 = np.where(go, self.next_turn[:, 2], self.turn_rho2)
         self.turn_time = np.where(go, kick_duration, self.turn_time)
-
-
-def rolling_odometry(state: GaitState, q: NDArray[np.float64], c: NDArray[np.float64],
-                     s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Omni step 1: the rotation between ``state.q_prev`` and ``q`` (B, 4) as a rolling move (heading
-    cos, sin = c, s); updates drift (projected on the heading's left axis), moved, progress and q_prev.
-    Returns the sideways drift [centre heights, left of the heading +] per robot."""
-    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    p = state.q_prev
-    w0, x0, y0, z0 = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
-    # dq = q (x) conj(q_prev): the world-frame rotation since the previous call (w and x, y only)
-    dw = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0
-    dx = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0
-    dy = -w1 * y0 + x1 * z0 + y1 * w0 - z1 * x0
-    t = np.where(dw < 0.0, -2.0, 2.0)
-    ax = t * dx  # rotation angle about world x [rad]
-    ay = t * dy  # about world y
-    # rolling on the ground: the centre moves by h * (a_y, -a_x)
-    lat = (-s * state.drift[:, 0] + c * state.drift[:, 1]) + -(c * ax + s * ay)
-    state.drift = np.stack([-s * lat, c * lat], axis=1)
-    state.moved = np.stack([state.moved[:, 0] + ay, state.moved[:, 1] - ax], axis=1)
-    state.progress = state.progress + (-s * ax + c * ay)
-    state.q_prev = q.copy()
-    return lat
 
 
 @dataclass
@@ -399,7 +351,7 @@ class Gait:
         c, s = np.cos(psi), np.sin(psi)
         # the re-planned frame while one runs (step 4): its x axis times rho, the rear test scaled by rho
         fx, fy = np.where(turning, st.turn[:, 0], c), np.where(turning, st.turn[:, 1], s)
-        m, i, k = law_frame(self.spec.leg_directions, q2, fx, fy)
+        rot, i, k = law_frame(self.spec.leg_directions, q2, fx, fy)
         steep = k < -math.sin(p.alpha)  # = Eq. 19's i^2 + j^2 < cos^2(alpha) for a unit r (gait.hpp)
         cb = math.cos(p.beta)
         cb2 = np.where(turning, cb * cb * st.turn_rho2, 0.0)[:, None]
@@ -410,7 +362,7 @@ class Gait:
         nw = min(out.shape[1], MAX_LEGS)
         if watch:
             push = (steep & extend)[:, :nw]
-            arm_replan(self.spec.leg_directions, m, c, s, i, steep, push, turning, st, p)
+            arm_replan(self.spec.leg_directions, rot, c, s, i, steep, push, turning, st, p)
         if omni:
             st.pattern = pattern_hash(out)
             d = p.still_distance
@@ -437,45 +389,6 @@ class Gait:
                 st.blame = np.where(moving[:, None] & st.push & (b < p.dead_stalls), 0, b)
                 st.on_stall(fire, p.kick_duration)
         return out[0] if single else out
-
-
-def law_frame(leg_directions: Any, q: NDArray[np.float64], fx: NDArray[np.float64],
-              fy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """What the law evaluates of Eq. 17, as gait.hpp does: R(q) (B, 3, 3) and each leg's i and k (B, N),
-    i through the row fx R_0 + fy R_1 (fx, fy = cos, sin of the heading: the i row of H^T R) and k
-    through the last row of R(q): 6 multiplies a leg."""
-    d = np.asarray(leg_directions, dtype=np.float64)
-    m = quat_to_matrix(q)
-    e = fx[:, None] * m[:, 0, :] + fy[:, None] * m[:, 1, :]
-    i = e[:, None, 0] * d[None, :, 0] + e[:, None, 1] * d[None, :, 1] + e[:, None, 2] * d[None, :, 2]
-    k = m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2]
-    return m, i, k
-
-
-def arm_replan(leg_directions: Any, m: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64],
-               i: NDArray[np.float64], steep: NDArray[np.bool_], push: NDArray[np.bool_],
-               turning: NDArray[np.bool_], st: GaitState, p: GaitParams) -> None:
-    """Omni step 4 (gait.hpp), armed when no re-plan runs: ``turn_ok`` where only legs held dead push;
-    then ``next_turn`` = the frame whose rear is the most rear healthy steep leg (the pivot, (i, j) =
-    (pi, pj) at the heading): x' = -(pi, pj) / rho as a world-horizontal vector times rho, and rho^2.
-    A stall starts it (``GaitState.on_stall``)."""
-    d = np.asarray(leg_directions, dtype=np.float64)
-    nw = push.shape[1]
-    dead = st.blame[:, :nw] >= p.dead_stalls
-    st_w, i_w = steep[:, :nw], i[:, :nw]
-    dead_push = np.any(dead & push, axis=1)
-    live_push = np.any(~dead & push, axis=1)
-    cand = ~dead & st_w
-    any_cand = np.any(cand, axis=1)
-    pivot = np.argmin(np.where(cand, i_w, np.inf), axis=1)
-    st.turn_ok = ~turning & dead_push & ~live_push & any_cand
-    b = np.arange(len(c))
-    pi = i_w[b, pivot]
-    dp = d[pivot]
-    pj = ((-s * m[:, 0, 0] + c * m[:, 1, 0]) * dp[:, 0] + (-s * m[:, 0, 1] + c * m[:, 1, 1]) * dp[:, 1]
-          + (-s * m[:, 0, 2] + c * m[:, 1, 2]) * dp[:, 2])
-    new = np.stack([c * -pi + -s * -pj, s * -pi + c * -pj, pi * pi + pj * pj], axis=1)
-    st.next_turn = np.where(st.turn_ok[:, None], new, st.next_turn)
 
 
 # ----------------------------------------------------------------------------- evaluation

@@ -84,7 +84,8 @@ def exp_faults(ctx: Context, p: dict[str, Any]) -> Section:
     res2 = ctx.run(jobs, "faults: sensors")
     for (kind, name, d), i in zip(sens, range(len(sens)), strict=True):
         by[(f"{kind} {d:g} s", name)] = res2[i * seeds:(i + 1) * seeds]
-    rows, nums = [], {}
+    rows: list[list[Any]] = []
+    nums: dict[str, Any] = {}
     for (case, name), rs in by.items():
         h = healthy[name]
         ht = float(np.mean([r.score["duration_s"] for r in h if r.score["outcome"] == "reached"] or [np.nan]))
@@ -96,7 +97,8 @@ def exp_faults(ctx: Context, p: dict[str, Any]) -> Section:
                      round(st["mean_time_s"], 1), round(st["time_vs_healthy"], 2), _cm(st["mean_error_m"]),
                      round(float(np.mean(st["progress"])), 2)])
     legs_line = by[("one dead leg", paths[0])]
-    per_leg = [sum(r.score["outcome"] == "reached" for r in legs_line[k * seeds:(k + 1) * seeds]) for k in range(n_legs)]
+    per_leg = [sum(r.score["outcome"] == "reached" for r in legs_line[k * seeds:(k + 1) * seeds])
+               for k in range(n_legs)]
     nums["one dead leg per leg / " + paths[0]] = per_leg
 
     def draw(fig: Any) -> None:
