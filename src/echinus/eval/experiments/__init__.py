@@ -70,7 +70,7 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
     if trials is not None:
         k = int(v.in_range(trials, "trials", 1, 10_000))
         for key, field_ in (("open_loop", "repeats"), ("closed_vs_open", "repeats"), ("rough", "trials"),
-                            ("disturbance", "trials")):
+                            ("disturbance", "trials"), ("faults", "seeds")):
             proto[key][field_] = k
     workers = v.integer(workers, "jobs", 1, 1024) if workers is not None else max(1, min(os.cpu_count() or 1, 8))
     outp = files.check_out_dir(out)
