@@ -40,7 +40,7 @@ def test_report_numbers_match_results_json(quick: tuple[Path, dict]) -> None:
     report = (out / "report.md").read_text()
     on_disk = json.loads((out / "results.json").read_text())
     tables = _tables(report)
-    assert sorted(tables) == ["1", "2", "3", "4", "5", "6", "7"]
+    assert sorted(tables) == ["1", "2", "3", "4", "5", "6", "7", "8"]
     for n, name in enumerate(EXPERIMENTS, start=1):
         rows = on_disk[name]["rows"]
         header, *body = tables[str(n)]
@@ -141,3 +141,21 @@ def test_open_loop_accuracy_degrades_with_model_mismatch(quick: tuple[Path, dict
     assert n["proposed@0"]["mean_error_m"] < n["discrete@0"]["mean_error_m"]
     assert n["proposed@0"]["std_error_m"] == 0.0  # the same plant for every seed
     assert n["closed@1"]["mean_error_m"] < n["proposed@1"]["mean_error_m"]
+
+
+def test_faults_experiment_rates_and_intervals(quick: tuple[Path, dict]) -> None:
+    """The faults section: every case has its Wilson 95 % interval around its rate, the healthy robot
+    reaches, and the sensor outages are scored against it."""
+    from echinus.eval.experiments.faults import wilson
+
+    assert wilson(0, 60)[0] == 0.0 and wilson(60, 60)[1] == 1.0
+    lo, hi = wilson(11, 12)
+    assert lo < 11 / 12 < hi and hi - lo < 0.5  # the textbook value: (0.646, 0.985)
+    assert abs(lo - 0.646) < 1e-3 and abs(hi - 0.985) < 1e-3
+    n = quick[1]["faults"]["numbers"]
+    for key, st in n.items():
+        if isinstance(st, dict):
+            assert st["wilson95"][0] <= st["rate"] <= st["wilson95"][1], key
+            assert st["reached"] <= st["trials"]
+    assert n["healthy / line@1.0"]["reached"] == n["healthy / line@1.0"]["trials"]
+    assert "camera blackout 3 s / line@1.0" in n and "one dead leg / line@1.0" in n

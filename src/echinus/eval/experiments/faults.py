@@ -93,9 +93,10 @@ def exp_faults(ctx: Context, p: dict[str, Any]) -> Section:
         st = _stats(rs, ht, he)
         nums[f"{case} / {name}"] = st
         lo, hi = st["wilson95"]
+        ok = st["reached"] > 0  # time and error only over the runs that reached
         rows.append([case, name, f"{st['reached']}/{st['trials']}", f"{100 * lo:.0f}-{100 * hi:.0f} %",
-                     round(st["mean_time_s"], 1), round(st["time_vs_healthy"], 2), _cm(st["mean_error_m"]),
-                     round(float(np.mean(st["progress"])), 2)])
+                     round(st["mean_time_s"], 1) if ok else "-", round(st["time_vs_healthy"], 2) if ok else "-",
+                     _cm(st["mean_error_m"]) if ok else "-", round(float(np.mean(st["progress"])), 2)])
     legs_line = by[("one dead leg", paths[0])]
     per_leg = [sum(r.score["outcome"] == "reached" for r in legs_line[k * seeds:(k + 1) * seeds])
                for k in range(n_legs)]
