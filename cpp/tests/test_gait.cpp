@@ -368,3 +368,65 @@ TEST(GaitParams, DefaultsFromTheGeneratedHeader) {
   EXPECT_EQ(ed::robot_legs, 12);
   EXPECT_LT(ed::gait_alpha, ed::gait_beta);
 }
+
+// Dead-leg detection: held still, every stall blames the legs that were pushing (steep and extending);
+// dead_stalls of them make a leg dead; a roll clears the pushers' blame; off (0) touches nothing.
+TEST(GaitStep, DeadLegBlameAndReplan) {
+  eg::Params<double> p = eg::make_params(deg(15), deg(75), 0.056);
+  p.stall_time = 1.0;
+  p.kick_duration = 0.5;
+  p.dead_stalls = 2;
+  const double q[4] = {0.9, 0.3, -0.2, 0.25};
+  const double s = std::sqrt(0.81 + 0.09 + 0.04 + 0.0625);
+  const double qn[4] = {q[0] / s, q[1] / s, q[2] / s, q[3] / s};
+  eg::State<double> st;
+  eg::reset_state(st);
+  double v[12];
+  int stalls = 0;
+  unsigned pushed = 0;
+  for (int t = 0; t < 200 && stalls < 4; ++t) {
+    const double before = st.kick_time + st.turn_time;
+    eg::step(st, p, &kDirs[0][0], 12, qn, 0.0, 0.125, v);
+    pushed |= st.push;
+    if ((st.kick_time > 0.0 || st.turn_time > 0.0) && before <= 0.0) ++stalls;
+  }
+  EXPECT_GE(stalls, 2);
+  int dead = 0, blamed = 0;
+  for (int a = 0; a < 12; ++a) {
+    if (st.blame[a] > 0) {
+      ++blamed;
+      EXPECT_TRUE((pushed >> a) & 1u) << a;  // only legs that pushed are ever blamed
+    }
+    dead += eg::leg_dead(st, p, a);
+  }
+  EXPECT_GT(blamed, 0);
+  EXPECT_GT(dead, 0);
+  // a roll (0.3 rad about world y in one call) clears the blame of every pushing leg not yet dead
+  eg::State<double> r = st;
+  for (int a = 0; a < 12; ++a) r.blame[a] = r.blame[a] >= 2 ? r.blame[a] : 1;
+  const double c = std::cos(0.15), sn = std::sin(0.15);
+  const double rolled[4] = {c * qn[0] - sn * qn[2], c * qn[1] + sn * qn[3], c * qn[2] + sn * qn[0],
+                            c * qn[3] - sn * qn[1]};
+  eg::step(r, p, &kDirs[0][0], 12, rolled, 0.0, 0.125, v);
+  for (int a = 0; a < 12; ++a)
+    if ((r.push >> a) & 1u) {
+      EXPECT_TRUE(r.blame[a] == 0 || r.blame[a] >= 2) << a;
+    }
+  // detection off: the state's detection fields never change, the commands are those of the law
+  eg::Params<double> off = p;
+  off.dead_stalls = 0;
+  eg::State<double> a0, b0;
+  eg::reset_state(a0);
+  eg::reset_state(b0);
+  double va[12], vb[12];
+  for (int t = 0; t < 100; ++t) {
+    eg::step(a0, off, &kDirs[0][0], 12, qn, 0.0, 0.125, va);
+    eg::step(b0, p, &kDirs[0][0], 12, qn, 0.0, 0.125, vb);
+    if (t < 7) {  // before any stall: the same commands
+      for (int n = 0; n < 12; ++n) EXPECT_EQ(va[n], vb[n]);
+    }
+  }
+  for (int a = 0; a < eg::kMaxLegs; ++a) EXPECT_EQ(a0.blame[a], 0);
+  EXPECT_EQ(a0.push, 0u);
+  EXPECT_EQ(a0.turn_time, 0.0);
+}

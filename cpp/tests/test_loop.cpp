@@ -122,3 +122,68 @@ TEST(Loop, CameraLatencyDropoutAndTheFellRule) {
     EXPECT_LT(pos[3 * (k - 1) + 2], 0.0);
     EXPECT_GE(pos[3 * (k - 2) + 2], 0.0);
 }
+
+// A drive that extends every leg and counts its calls (the law is not called while the legs are stopped).
+struct Extend final : loop::Drive {
+    int calls = 0;
+    double last_q[4] = {0, 0, 0, 0};
+    void tick(loop::Plant& p, const double* q, double, double, long steps, double* u) override {
+        ++calls;
+        for (int i = 0; i < 4; ++i) { u[i] = 0.05; last_q[i] = q[i]; }
+        p.step(u, steps);
+    }
+    void kick(double) override {}
+};
+
+TEST(Loop, ImuFaultWindowsAndLegFaultEvents) {
+    const Robot r = tripod();
+    Terrain flat;
+    flat.add_plane({0, 0, 1}, 0.0);
+    World w(r, flat, ContactParams{}, 1e-3);
+    w.reset({0, 0, 0.3}, {1, 0, 0, 0}, nullptr, {0, 0, 0}, {0, 0, 0});
+    const long n_max = 100;
+    loop::Engine e(4, 0.01, 10, 0.01, n_max, 0.0);
+    e.tracker.path = line(2.0, 2);
+    std::vector<std::uint8_t> lost(40, 1);  // no camera at all
+    std::vector<double> noise(80, 0.0), imu(8 * n_max, 0.0), cmd(4 * n_max), legs(4 * n_max), q(4 * n_max);
+    for (long k = 0; k < n_max; ++k) {  // a reading turning about z by 0.01 rad a tick: every tick differs
+        imu[8 * k] = std::cos(0.005 * k);
+        imu[8 * k + 3] = std::sin(0.005 * k);
+        imu[8 * k + 4] = 1.0;
+    }
+    e.camera = loop::CameraModel{20.0, 0.0, lost.data(), noise.data(), 40};
+    e.configure_camera_queue();
+    e.set_imu(imu.data(), 0, n_max);
+    e.rec.commands = cmd.data();
+    e.rec.leg_lengths = legs.data();
+    e.rec.imu = q.data();
+    e.imu_faults.push_back({0.2, 0.3, loop::ImuFaultKind::imu_frozen});
+    e.imu_faults.push_back({0.5, 0.8, loop::ImuFaultKind::imu_outage});
+    e.events.push_back({0.0, loop::EventKind::leg_fault, {1, 0.0, 25.0}, {0, 0, 0}});  // leg 1 stuck
+    e.events.push_back({0.0, loop::EventKind::leg_fault, {2, 0.5, 25.0}, {0, 0, 0}});  // leg 2 at half speed
+    loop::WorldPlant plant(w);
+    Extend drive;
+    e.run(plant, drive);
+    ASSERT_EQ(e.tick_index(), n_max);
+    // frozen [0.2, 0.3): ticks 20..29 see tick 19's reading
+    for (long k = 20; k < 30; ++k)
+        for (int i = 0; i < 4; ++i) EXPECT_EQ(q[4 * k + i], q[4 * 19 + i]) << k;
+    EXPECT_NE(q[4 * 30], q[4 * 19]);
+    // outage [0.5, 0.8): the law on the last reading for the 0.1 s failsafe, then legs stopped (the
+    // times as the loop computes them: t = k * tick; 0.6 - 0.5 < 0.1 in binary, so tick 60 still runs)
+    int stopped = 0;
+    for (long k = 50; k < 80; ++k) {
+        const bool stop = static_cast<double>(k) * 0.01 - 0.5 >= 0.1;
+        stopped += stop;
+        for (int i = 0; i < 4; ++i) EXPECT_EQ(q[4 * k + i], q[4 * 49 + i]) << k;
+        for (int i = 0; i < 4; ++i) EXPECT_EQ(cmd[4 * k + i], stop ? 0.0 : 0.05) << k;
+    }
+    EXPECT_GE(stopped, 19);
+    EXPECT_LE(stopped, 20);
+    EXPECT_EQ(drive.calls, n_max - stopped);
+    // leg faults: leg 1 never moved, leg 2 at half of leg 0's rate (both free in the air: leg 3 points up)
+    EXPECT_EQ(legs[4 * (n_max - 1) + 1], r.leg_min);
+    const double up = legs[3 * 4 + 3] - r.leg_min, half = legs[3 * 4 + 2] - r.leg_min;  // after 4 ticks
+    EXPECT_GT(up, 0.0);
+    EXPECT_NEAR(half, 0.5 * up, 1e-12);
+}
