@@ -84,7 +84,12 @@ struct Params {
   T steer_max;      // [rad] omni: limit of that correction, in [0, pi/2)
   T still_distance;  // [centre heights] omni: rolled less than this = still; a kick that rolled the
                      // robot less than this along the heading did not work, > 0
+  unsigned char dead_stalls;  // omni: a leg that pushed through this many stalls and no roll is dead
+                              // (the push is re-planned onto a healthy leg); 0 = no detection
 };
+
+// Legs watched by the dead-leg detection (legs beyond it are never flagged).
+const int kMaxLegs = 16;  // a 16-bit mask on the AVR
 
 // alpha, beta, speed and law as given, the omni parameters from echinus/defaults.hpp (generated from
 // src/echinus/data/defaults.toml, as GaitParams() is: stall 3 s, kick 2 s at 45 deg, drift gain 1,
@@ -102,6 +107,7 @@ inline Params<T> make_params(T alpha, T beta, T speed, Law law = static_cast<Law
   p.drift_gain = T(defaults::gait_drift_gain);
   p.steer_max = T(defaults::gait_steer_max);
   p.still_distance = T(defaults::gait_still_distance);
+  p.dead_stalls = static_cast<unsigned char>(defaults::gait_dead_stalls);
   return p;
 }
 
@@ -129,7 +135,36 @@ struct State {
   T drift[2];             // sideways displacement from the heading line, world-horizontal vector [h]
   T moved[2];             // rolling displacement since still_time was last reset, world [h]
   T progress;             // rolled distance along the heading since the last kick [h]; 1 before any
+  unsigned char blame[kMaxLegs];  // stalls leg n pushed through since it last pushed in a roll
+  unsigned int push;              // bit n: leg n was in the push role (region 2) at the last call
+  T turn[2];                      // re-planned frame: its x axis (world-horizontal) times rho
+  T turn_rho2;                    // rho^2 (rho = horizontal length of the pivot leg, <= 1)
+  T turn_time;                    // [s] time left in the re-planned frame
+  T next_turn[3];                 // the frame a stall now would start (x' times rho, rho^2) ...
+  bool turn_ok;                   // ... if only dead legs were pushing at the last call
 };
+
+// A stall seen by any watchdog (the law's or the camera's, GaitDrive::kick): every leg that was
+// pushing at the last call is suspect; if only legs held dead were pushing, the re-planned frame
+// starts for kick_duration (step 4).
+template <class T>
+inline void on_stall(State<T>& st, T kick_duration) {
+  unsigned int b = st.push;
+  for (int a = 0; b; ++a, b >>= 1)
+    if ((b & 1u) && st.blame[a] < 255) ++st.blame[a];
+  if (st.turn_ok) {
+    st.turn[0] = st.next_turn[0];
+    st.turn[1] = st.next_turn[1];
+    st.turn_rho2 = st.next_turn[2];
+    st.turn_time = kick_duration;
+  }
+}
+
+// Whether the detection holds leg a for dead.
+template <class T>
+inline bool leg_dead(const State<T>& st, const Params<T>& p, int a) {
+  return p.dead_stalls > 0 && a < kMaxLegs && st.blame[a] >= p.dead_stalls;
+}
 
 template <class T>
 inline void reset_state(State<T>& st) {
@@ -140,21 +175,36 @@ inline void reset_state(State<T>& st) {
   for (int a = 0; a < 4; ++a) st.q_prev[a] = T(0);
   for (int a = 0; a < 2; ++a) st.drift[a] = st.moved[a] = T(0);
   st.progress = T(1);  // "rolled enough" before any kick: the first kick's side comes from the drift
+  for (int a = 0; a < kMaxLegs; ++a) st.blame[a] = 0;
+  st.push = 0u;
+  st.turn[0] = st.turn[1] = st.turn_rho2 = st.turn_time = T(0);
+  st.next_turn[0] = st.next_turn[1] = st.next_turn[2] = T(0);
+  st.turn_ok = false;
 }
 
 // Rotation matrix of q = (w, x, y, z), body -> world, row-major.
 template <class T>
 inline void quat_matrix(const T q[4], T m[9]) {
+  // 2 a as a + a: exact (and equal) in floating point, and one add instead of a multiply in fixed point
   const T w = q[0], x = q[1], y = q[2], z = q[3];
-  m[0] = T(1) - T(2) * (y * y + z * z);
-  m[1] = T(2) * (x * y - w * z);
-  m[2] = T(2) * (x * z + w * y);
-  m[3] = T(2) * (x * y + w * z);
-  m[4] = T(1) - T(2) * (x * x + z * z);
-  m[5] = T(2) * (y * z - w * x);
-  m[6] = T(2) * (x * z - w * y);
-  m[7] = T(2) * (y * z + w * x);
-  m[8] = T(1) - T(2) * (x * x + y * y);
+  T a = y * y + z * z;
+  m[0] = T(1) - (a + a);
+  a = x * y - w * z;
+  m[1] = a + a;
+  a = x * z + w * y;
+  m[2] = a + a;
+  a = x * y + w * z;
+  m[3] = a + a;
+  a = x * x + z * z;
+  m[4] = T(1) - (a + a);
+  a = y * z - w * x;
+  m[5] = a + a;
+  a = x * z - w * y;
+  m[6] = a + a;
+  a = y * z + w * x;
+  m[7] = a + a;
+  a = x * x + y * y;
+  m[8] = T(1) - (a + a);
 }
 
 // Eq. (17) with a precomputed matrix and heading cos/sin.
@@ -197,7 +247,8 @@ inline unsigned long pattern_hash(const T* v, int n) {
   unsigned long h = 2166136261ul;
   for (int a = 0; a < n; ++a) {
     h ^= (v[a] > T(0)) ? 1ul : 0ul;
-    h = (h * 16777619ul) & 0xFFFFFFFFul;
+    // h * 16777619 (= 2^24 + 403) mod 2^32 in shifts and adds: no 32-bit multiply call on the AVR
+    h = (h + (h << 1) + (h << 4) + (h << 7) + (h << 8) + (h << 24)) & 0xFFFFFFFFul;
   }
   return h;
 }
@@ -217,8 +268,8 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     const T dw = q[0] * o[0] + q[1] * o[1] + q[2] * o[2] + q[3] * o[3];
     const T dx = -q[0] * o[1] + q[1] * o[0] - q[2] * o[3] + q[3] * o[2];
     const T dy = -q[0] * o[2] + q[1] * o[3] + q[2] * o[0] - q[3] * o[1];
-    const T t = dw < T(0) ? T(-2) : T(2);
-    const T ax = t * dx, ay = t * dy;  // rotation about world x, y [rad]
+    const T ax = dw < T(0) ? -(dx + dx) : dx + dx;  // 2 sgn(dw) dx: rotation about world x [rad]
+    const T ay = dw < T(0) ? -(dy + dy) : dy + dy;  // ... about world y
     lat = (-s0 * st.drift[0] + c0 * st.drift[1]) + -(c0 * ax + s0 * ay);
     st.drift[0] = -s0 * lat;
     st.drift[1] = c0 * lat;
@@ -235,11 +286,60 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   T m[9];
   quat_matrix(q, m);
   const T c = T(cos(h)), s = T(sin(h));
-  const T ca = T(cos(p.alpha)), cb = T(cos(p.beta));
-  for (int a = 0; a < n; ++a) {
-    T r[3];
-    forward_direction_m(m, c, s, dirs + 3 * a, r);
-    v_out[a] = region_speed(r, ca, cb, p.speed);
+  const T sa = T(sin(p.alpha)), cb = T(cos(p.beta));
+  const bool watch = omni && p.dead_stalls > 0;
+  const bool turning = watch && st.turn_time > T(0);
+  // Eq. 19 needs only i and k of Eq. 17: for a unit r, i^2 + j^2 < cos^2(alpha) is k < -sin(alpha)
+  // (i^2 + j^2 = 1 - k^2). So one row of H(h)^T R(q) (e) and the last row of R(q): 6 multiplies a leg.
+  // While a re-plan runs (step 4) the row is that of its frame, x' times rho, and the rear test
+  // i <= -cos(beta) becomes i' <= 0 and i'^2 >= cos^2(beta) rho^2 (no division, no sqrt).
+  const T fx = turning ? st.turn[0] : c, fy = turning ? st.turn[1] : s;
+  const T e0 = fx * m[0] + fy * m[3], e1 = fx * m[1] + fy * m[4], e2 = fx * m[2] + fy * m[5];
+  const T cb2 = turning ? cb * cb * st.turn_rho2 : T(0);
+  unsigned int push = 0u, bit = 1u;  // push bit a: leg a in the push role (steep and extending)
+  int pivot = -1;                       // the most rear healthy steep leg (heading frame only)
+  bool dead_push = false, live_push = false;
+  T pi = T(0);
+  if (!watch) {
+    for (int a = 0; a < n; ++a) {
+      const T* d = dirs + 3 * a;
+      const T i = e0 * d[0] + e1 * d[1] + e2 * d[2];
+      const T k = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
+      v_out[a] = (k < -sa ? i <= -cb : i > T(0)) ? p.speed : -p.speed;  // regions 2 and 4 extend
+    }
+  } else {
+    for (int a = 0; a < n; ++a, bit <<= 1) {
+      const T* d = dirs + 3 * a;
+      const T i = e0 * d[0] + e1 * d[1] + e2 * d[2];
+      const T k = m[6] * d[0] + m[7] * d[1] + m[8] * d[2];
+      const bool steep = k < -sa;
+      const bool extend = steep ? (turning ? i <= T(0) && i * i >= cb2 : i <= -cb) : i > T(0);
+      v_out[a] = extend ? p.speed : -p.speed;
+      if (a >= kMaxLegs) continue;
+      const bool dead = st.blame[a] >= p.dead_stalls;
+      if (steep && extend) {
+        push |= bit;
+        if (dead) dead_push = true;
+        else live_push = true;
+      }
+      if (!dead && steep && (pivot < 0 || i < pi)) {
+        pivot = a;
+        pi = i;
+      }
+    }
+  }
+  if (watch) {
+    // 4. re-plan, armed here (not while one runs) and started by a stall (on_stall): only dead legs
+    // push, so Eq. 19 is evaluated in the frame whose rear is the pivot leg: x' = -(pi, pj) / rho in
+    // the heading frame, kept as a world-horizontal vector times rho.
+    st.turn_ok = !turning && dead_push && !live_push && pivot >= 0;
+    if (st.turn_ok) {
+      const T* d = dirs + 3 * pivot;
+      const T pj = (-s * m[0] + c * m[3]) * d[0] + (-s * m[1] + c * m[4]) * d[1] + (-s * m[2] + c * m[5]) * d[2];
+      st.next_turn[0] = c * -pi + -s * -pj;
+      st.next_turn[1] = s * -pi + c * -pj;
+      st.next_turn[2] = pi * pi + pj * pj;
+    }
   }
   if (!omni) return;
   // 3. stall watchdog on the rolling odometry
@@ -248,10 +348,17 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   if (st.moved[0] * st.moved[0] + st.moved[1] * st.moved[1] > d * d) {
     st.moved[0] = st.moved[1] = T(0);
     st.still_time = T(0);
+    if (watch) {  // a roll: every leg that was pushing works (a leg held dead stays so); re-plan done
+      unsigned int b = push;
+      for (int a = 0; b; ++a, b >>= 1)
+        if ((b & 1u) && st.blame[a] < p.dead_stalls) st.blame[a] = 0;
+      st.turn_time = T(0);
+    }
   } else {
     st.still_time = st.still_time + dt;
   }
   st.kick_time = st.kick_time - dt > T(0) ? st.kick_time - dt : T(0);
+  st.turn_time = st.turn_time - dt > T(0) ? st.turn_time - dt : T(0);
   if (st.still_time >= p.stall_time && st.kick_time <= T(0)) {
     signed char side = lat > T(0) ? -1 : (lat < T(0) ? 1 : static_cast<signed char>(-st.sign));
     if (st.progress < d) side = static_cast<signed char>(-st.sign);  // the last kick did not work
@@ -259,7 +366,10 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.progress = T(0);
     st.kick_time = p.kick_duration;
     st.still_time = T(0);
+    st.push = push;
+    if (watch) on_stall(st, p.kick_duration);
   }
+  st.push = push;
 }
 
 }  // namespace gait

@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from echinus.control.gait_steps import arm_replan, law_frame, rolling_odometry
 from echinus.model.robot import RobotSpec
 from echinus.util import defaults as D
 from echinus.util import validation as v
@@ -72,8 +73,6 @@ DEFAULT_LAW: str = D.GAIT["law"]
 
 
 DEFAULT_ALPHA_DEG: float = D.GAIT["alpha_deg"]  # [deg]
-
-
 DEFAULT_BETA_DEG: float = D.GAIT["beta_deg"]  # [deg]
 
 
@@ -93,11 +92,11 @@ DEFAULT_STEER_MAX_DEG: float = D.GAIT["steer_max_deg"]  # [deg] largest steering
 
 
 DEFAULT_STILL_DISTANCE: float = D.GAIT["still_distance"]  # [centre heights] rolled less = still
+DEFAULT_DEAD_STALLS: int = D.GAIT["dead_stalls"]  # stalls a leg pushed through, no roll since = dead; 0 = off
+MAX_LEGS = 16  # legs watched by the dead-leg detection (gait.hpp kMaxLegs: a 16-bit mask on the AVR)
 
 
 FNV_OFFSET = 2166136261
-
-
 FNV_PRIME = 16777619
 
 
@@ -120,6 +119,9 @@ class GaitParams:
         still_distance: omni only [centre heights], > 0: the robot counts as still while its rolling
             odometry moves less than this; a kick after which it rolled less than this far along the
             heading did not work (the next one goes to the other side).
+        dead_stalls: omni only, in [0, 255]: a leg that was in the push role (region 2) at this many
+            stalls and has not pushed in a roll since is held dead, and a push that only dead legs
+            would make is re-planned onto the most rear healthy steep leg (module docstring); 0 = off.
     """
 
     alpha_deg: float = DEFAULT_ALPHA_DEG
@@ -132,6 +134,7 @@ class GaitParams:
     drift_gain: float = DEFAULT_DRIFT_GAIN
     steer_max_deg: float = DEFAULT_STEER_MAX_DEG
     still_distance: float = DEFAULT_STILL_DISTANCE
+    dead_stalls: int = DEFAULT_DEAD_STALLS
 
     def __post_init__(self) -> None:
         beta = v.in_range(self.beta_deg, "beta_deg", 0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
@@ -158,6 +161,7 @@ class GaitParams:
             self, "steer_max_deg", v.in_range(self.steer_max_deg, "steer_max_deg", 0.0, 90.0, hi_open=True, unit="deg")
         )
         object.__setattr__(self, "still_distance", v.positive(self.still_distance, "still_distance"))
+        object.__setattr__(self, "dead_stalls", v.integer(self.dead_stalls, "dead_stalls", 0, 255))
 
     @property
     def alpha(self) -> float:
@@ -246,6 +250,13 @@ def pattern_hash(speeds: Any) -> NDArray[np.int64]:
     return h
 
 
+_OMNI_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
+    "q_prev": ((4,), np.float64), "drift": ((2,), np.float64), "moved": ((2,), np.float64),
+    "progress": ((), np.float64), "blame": ((MAX_LEGS,), np.int64), "push": ((MAX_LEGS,), bool),
+    "turn": ((2,), np.float64), "turn_rho2": ((), np.float64), "turn_time": ((), np.float64),
+    "next_turn": ((3,), np.float64), "turn_ok": ((), bool)}
+
+
 @dataclass
 class GaitState:
     """The law's memory (omni only), per robot in a batch: the C++ ``GaitState<T>``.
@@ -266,49 +277,36 @@ class GaitState:
     drift: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     moved: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     progress: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    blame: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=np.int64))
+    push: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=bool))
+    turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    turn_rho2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    turn_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    next_turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    turn_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
-    def __post_init__(self) -> None:  # omitted omni fields get their reset values
+    def __post_init__(self) -> None:  # omitted omni fields get their reset values (progress: 1)
         b = np.shape(self.pattern)[0]
-        if len(self.q_prev) != b:
-            self.q_prev = np.zeros((b, 4))
-        if len(self.drift) != b:
-            self.drift = np.zeros((b, 2))
-        if len(self.moved) != b:
-            self.moved = np.zeros((b, 2))
-        if len(self.progress) != b:
-            self.progress = np.ones(b)
+        for name, (shape, dtype) in _OMNI_FIELDS.items():
+            if len(getattr(self, name)) != b:
+                setattr(self, name, (np.ones if name == "progress" else np.zeros)((b, *shape), dtype=dtype))
 
     @classmethod
     def zeros(cls, batch: int = 1) -> GaitState:
-        return cls(
-            pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
-            sign=np.ones(batch), q_prev=np.zeros((batch, 4)), drift=np.zeros((batch, 2)),
-            moved=np.zeros((batch, 2)), progress=np.ones(batch),
-        )
+        return cls(pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
+                   sign=np.ones(batch))
 
-
-def rolling_odometry(state: GaitState, q: NDArray[np.float64], c: NDArray[np.float64],
-                     s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Omni step 1: the rotation between ``state.q_prev`` and ``q`` (B, 4) as a rolling move (heading
-    cos, sin = c, s); updates drift (projected on the heading's left axis), moved, progress and q_prev.
-    Returns the sideways drift [centre heights, left of the heading +] per robot."""
-    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    p = state.q_prev
-    w0, x0, y0, z0 = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
-    # dq = q (x) conj(q_prev): the world-frame rotation since the previous call (w and x, y only)
-    dw = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0
-    dx = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0
-    dy = -w1 * y0 + x1 * z0 + y1 * w0 - z1 * x0
-    t = np.where(dw < 0.0, -2.0, 2.0)
-    ax = t * dx  # rotation angle about world x [rad]
-    ay = t * dy  # about world y
-    # rolling on the ground: the centre moves by h * (a_y, -a_x)
-    lat = (-s * state.drift[:, 0] + c * state.drift[:, 1]) + -(c * ax + s * ay)
-    state.drift = np.stack([-s * lat, c * lat], axis=1)
-    state.moved = np.stack([state.moved[:, 0] + ay, state.moved[:, 1] - ax], axis=1)
-    state.progress = state.progress + (-s * ax + c * ay)
-    state.q_prev = q.copy()
-    return lat
+    def on_stall(self, rows: Any, kick_duration: float) -> None:
+        """A stall seen by any watchdog (gait.hpp on_stall; ``rows``: a mask of the robots that stalled):
+        the legs pushing at the last call get one more stall of blame (up to 255); where only legs held
+        dead were pushing, the re-planned frame starts for kick_duration [s]."""
+        r = np.asarray(rows, dtype=bool).reshape(-1)
+        hit = self.push & r[:, None] & (self.blame < 255)
+        self.blame = np.where(hit, self.blame + 1, self.blame)
+        go = r & self.turn_ok
+        self.turn = np.where(go[:, None], self.next_turn[:, :2], self.turn)
+        self.turn_rho2 = np.where(go, self.next_turn[:, 2], self.turn_rho2)
+        self.turn_time = np.where(go, kick_duration, self.turn_time)
 
 
 @dataclass
@@ -348,8 +346,23 @@ class Gait:
             corr = np.where(corr < -m, -m, np.where(corr > m, m, corr))
             h = psi + corr
             psi = np.where(st.kick_time > 0.0, h + st.sign * math.radians(p.kick_angle_deg), h)
-        r = forward_frame_directions(self.spec.leg_directions, q2, psi)
-        out = region_speeds(r, p.alpha, p.beta, p.speed(self.spec))
+        watch = omni and p.dead_stalls > 0
+        turning = (st.turn_time > 0.0) if watch else np.zeros(self.batch, dtype=bool)
+        c, s = np.cos(psi), np.sin(psi)
+        # the re-planned frame while one runs (step 4): its x axis times rho, the rear test scaled by rho
+        fx, fy = np.where(turning, st.turn[:, 0], c), np.where(turning, st.turn[:, 1], s)
+        rot, i, k = law_frame(self.spec.leg_directions, q2, fx, fy)
+        steep = k < -math.sin(p.alpha)  # = Eq. 19's i^2 + j^2 < cos^2(alpha) for a unit r (gait.hpp)
+        cb = math.cos(p.beta)
+        cb2 = np.where(turning, cb * cb * st.turn_rho2, 0.0)[:, None]
+        rear = np.where(turning[:, None], (i <= 0.0) & (i * i >= cb2), i <= -cb)
+        extend = np.where(steep, rear, i > 0.0)  # regions 2 and 4
+        v0 = p.speed(self.spec)
+        out = np.where(extend, v0, -v0).astype(np.float64)
+        nw = min(out.shape[1], MAX_LEGS)
+        if watch:
+            push = (steep & extend)[:, :nw]
+            arm_replan(self.spec.leg_directions, rot, c, s, i, steep, push, turning, st, p)
         if omni:
             st.pattern = pattern_hash(out)
             d = p.still_distance
@@ -357,6 +370,9 @@ class Gait:
             st.moved = np.where(moving[:, None], 0.0, st.moved)
             st.still_time = np.where(moving, 0.0, st.still_time + dt)
             st.kick_time = np.maximum(st.kick_time - dt, 0.0)
+            if watch:
+                st.turn_time = np.where(moving, 0.0, st.turn_time)  # a roll ends a re-plan
+            st.turn_time = np.maximum(st.turn_time - dt, 0.0)
             fire = (st.still_time >= p.stall_time) & (st.kick_time <= 0.0)
             # side of the kick: the other side if the last kick did not get the robot rolling along the
             # heading, else towards the heading line, else (no drift at all) alternate
@@ -366,6 +382,12 @@ class Gait:
             st.progress = np.where(fire, 0.0, st.progress)
             st.kick_time = np.where(fire, p.kick_duration, st.kick_time)
             st.still_time = np.where(fire, 0.0, st.still_time)
+            st.push = np.zeros((self.batch, MAX_LEGS), dtype=bool)
+            if watch:  # a roll clears the pushers (not a leg held dead); a stall blames them
+                st.push[:, :nw] = push
+                b = st.blame
+                st.blame = np.where(moving[:, None] & st.push & (b < p.dead_stalls), 0, b)
+                st.on_stall(fire, p.kick_duration)
         return out[0] if single else out
 
 
