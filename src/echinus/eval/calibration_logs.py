@@ -29,11 +29,21 @@ from echinus.model.terrain import Terrain
 from echinus.sim.world import DEFAULT_DT
 from echinus.util import validation as v
 from echinus.util.files import read_csv
+from echinus.util.quat import quat_exp, quat_mul
 
 MIN_DURATION = 6.0  # [s] of recording below which a run cannot hold a window
 
 
 STATIC_TILT = math.radians(2.0)  # [rad] attitude change over 50 ms below which the robot is at rest
+
+
+REST_TILT = STATIC_TILT  # [rad] 50 ms averages this close count as one rest phase (start estimate)
+
+
+REST_DEGREE = 1  # polynomial in time fitted to the rest phase's readings (1: a slow tilt costs no bias)
+
+
+REST_MAX_S = 1.0  # [s] of rest before a window that its start attitude is estimated from
 
 
 @dataclass
@@ -178,11 +188,37 @@ def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: flo
     return out
 
 
-def measured_start(log: RunLog, w: Window) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(attitude (4,) as the IMU read it, averaged over 50 ms; camera x, y (2,) [m] averaged over the
-    frames captured in the 0.3 s before the window) at the window's start."""
+def rest_attitude(log: RunLog, end: int) -> tuple[NDArray[np.float64], int]:
+    """The attitude at tick ``end``'s start estimated from the rest phase before it, and the number of
+    IMU readings used. The rest phase runs back in 50 ms blocks while consecutive block averages stay
+    within REST_TILT (at most REST_MAX_S [s]); a straight line in time is fitted to the readings'
+    rotation vectors and evaluated at ``end``, so the IMU's white noise averages down as about
+    2 / sqrt(readings) while a slow tilt of the resting robot (a leg pushing) costs no bias. Phases
+    shorter than 0.2 s use the 50 ms average (a line through few points is noisier than the mean)."""
     lag = max(1, int(round(0.05 / log.tick)))
-    q = _mean_quat(log.imu[w.start - lag + 1:w.start + 1])
+    b = end + 1
+    s = max(0, b - lag)
+    lo = max(0, b - int(round(REST_MAX_S / log.tick)))
+    while s - lag >= lo and _angle(_mean_quat(log.imu[s - lag:s]), _mean_quat(log.imu[s:s + lag])) < REST_TILT:
+        s -= lag
+    ref = _mean_quat(log.imu[b - lag:b])
+    if b - s < int(round(0.2 / log.tick)):
+        return ref, b - s
+    d = quat_mul(ref * np.array([1.0, -1.0, -1.0, -1.0]), log.imu[s:b])
+    d *= np.where(d[:, :1] < 0, -1.0, 1.0)
+    rv = 2.0 * d[:, 1:]  # small angles [rad] about the reference
+    t = np.arange(s - end, 1, dtype=np.float64)  # ticks, 0 at ``end``
+    A = np.stack([t**i for i in range(REST_DEGREE + 1)], axis=1)
+    coef = np.linalg.lstsq(A, rv, rcond=None)[0]
+    q = quat_mul(ref, quat_exp(coef[0]))
+    return np.asarray(q / np.linalg.norm(q)), b - s
+
+
+def measured_start(log: RunLog, w: Window) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(attitude (4,) estimated from the IMU over the rest phase before the window (``rest_attitude``);
+    camera x, y (2,) [m] averaged over the frames captured in the 0.3 s before the window) at the
+    window's start."""
+    q = rest_attitude(log, w.start)[0]
     t0 = w.start * log.tick
     near = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > t0 - 0.3) & (log.camera_time <= t0))
     if near.size == 0:
@@ -207,4 +243,4 @@ def integrate_legs(log: RunLog, gains: NDArray[np.float64], at: list[int]) -> ND
     return out
 
 
-__all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start"]
+__all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start", "rest_attitude"]
