@@ -27,7 +27,7 @@ from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim.world import BatchWorld, World
 from echinus.util import validation as v
-from echinus.util.quat import quat_mul, quat_to_matrix
+from echinus.util.quat import quat_exp, quat_mul, quat_to_matrix
 
 SIGMA_ATT = math.radians(1.0)  # [rad] residual unit for attitude (the prototype IMU's noise)
 
@@ -42,6 +42,12 @@ SETTLE = 0.2  # [s] legs held before a window, so the re-initialised robot rests
 
 
 RESTITUTION0 = 0.3  # the nominal contact's restitution (model/contact.py)
+
+
+START_SIGMA = math.radians(0.5)  # [rad] start tilt error assumed by the sensitivity screen (rest-phase IMU line)
+
+
+FLIP = math.radians(5.0)  # [rad] attitude change between start tilts -START_SIGMA..+START_SIGMA that marks a flip
 
 
 # -------------------------------------------------------------------------- the model table
@@ -137,6 +143,7 @@ class Problem:
     windows: list[Window]
     contact0: ContactParams
     threads: int = 0
+    dropped: int = 0  # windows left out by the start-sensitivity screen (calibration_report.calibrate)
 
     def __post_init__(self) -> None:
         self.robot = self.logs[0].robot
@@ -189,6 +196,28 @@ class Problem:
             batch.step(cmds[:, k], steps)
             pos[:, k + 1], ori[:, k + 1] = batch.positions(), batch.orientations()
         return pos.reshape(len(params), W, L + 1, 3), ori.reshape(len(params), W, L + 1, 4)
+
+    def start_sensitive(self, params: Params, sigma: float = START_SIGMA) -> NDArray[np.bool_]:
+        """Per window: True where the prediction with ``params`` changes its attitude by more than FLIP
+        at some sample when the start is tilted by +-``sigma`` [rad] about the world x or y axis, i.e.
+        where the robot tips or not on the start's measurement error. Such a window's residual says
+        more about that error than about the parameters, and a fit to it trades k_n, restitution and
+        k_s for it (docs/calibration.md)."""
+        base = self.starts
+        _, o0 = self.simulate([params])
+        d0 = [quat_mul(_conj(o0[0, j, 0]), o0[0, j, 1:w.length + 1]) for j, w in enumerate(self.windows)]
+        flip = np.zeros(len(self.windows), dtype=bool)
+        try:
+            for axis in ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0)):
+                tilt = quat_exp(sigma * np.array(axis))
+                self.starts = [(quat_mul(tilt, q), xy) for q, xy in base]
+                _, o = self.simulate([params])
+                for j, w in enumerate(self.windows):
+                    d = quat_mul(_conj(o[0, j, 0]), o[0, j, 1:w.length + 1])
+                    flip[j] |= bool(np.max(np.linalg.norm(_rotvec_between(d0[j], d), axis=1)) > FLIP)
+        finally:
+            self.starts = base
+        return flip
 
     def residuals(self, params: list[Params]) -> NDArray[np.float64]:
         """(P, M) residuals, in units of SIGMA_ATT and SIGMA_POS: the attitude change since the window's

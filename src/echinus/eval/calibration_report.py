@@ -60,6 +60,15 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
         logs.append(load_run(r, logs[0].robot if logs else None))
     contact0 = _contact0(logs[0])
     pb = Problem(logs, choose_windows(logs, window_s, per_run), contact0, threads)
+    # Windows whose nominal outcome flips with the start's measurement error are dropped (kept if
+    # fewer than 3 would remain): they pull the fit towards parameters that damp tipping.
+    flip = pb.start_sensitive(_nominal(pb))
+    dropped = int(np.count_nonzero(flip))
+    if dropped and len(pb.windows) - dropped >= 3:
+        pb = Problem(logs, [w for w, f in zip(pb.windows, flip) if not f], contact0, threads)
+    else:
+        dropped = 0
+    pb.dropped = dropped
     with tqdm(unit="sims", desc=f"calibrate ({len(pb.windows)} windows, {pb.sim_seconds:.0f} sim s each)",
               disable=not (progress and sys.stderr.isatty())) as bar:
         res = fit(pb, cma_generations, max_iter, seed, bar)
@@ -101,7 +110,8 @@ def fit_json(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any],
         ok, why = res.identifiable[k]
         params[k] = {"value": value_of(res.params, k), "ci95": list(res.ci[k]), "nominal": value_of(nominal, k),
                      "identifiable": ok, "reason": why}
-    return {"echinus": __version__, "runs": runs, "windows": len(pb.windows), "simulated_s_per_evaluation":
+    return {"echinus": __version__, "runs": runs, "windows": len(pb.windows),
+            "windows_dropped_start_sensitive": pb.dropped, "simulated_s_per_evaluation":
             pb.sim_seconds, "evaluations": res.evaluations, "cost_nominal": res.cost0, "cost": res.cost,
             "parameters": params, "units": {"k_n": "N/m", "imu_yaw_offset": "rad", "imu_yaw_rate": "rad/s"},
             "holdout": held}
