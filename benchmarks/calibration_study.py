@@ -46,13 +46,15 @@ def main() -> None:
             write_run(d, cfg, run, score, extra, html=False)
             dirs.append(d)
         truth = extra["prototype"]
-        res, _ = calibrate(dirs, Path(a.out) / f"p{k}_fit", window_s=2.0, per_run=a.windows, max_iter=a.iterations,
+        res, made = calibrate(dirs, Path(a.out) / f"p{k}_fit", window_s=2.0, per_run=a.windows, max_iter=a.iterations,
                            progress=False)
         g = np.array(truth["leg_gains"])
         row = {"prototype": k, "mu_true": truth["mu_s"], "mu_fit": res.params.mu_s,
                "mu_err": res.params.mu_s / truth["mu_s"] - 1, "k_n_true": truth["k_n"], "k_n_fit": res.params.k_n,
                "gain_rms_err": float(np.sqrt(np.mean((res.params.gains - g) ** 2))),
                "gain_rms_nominal": float(np.sqrt(np.mean((1 - g) ** 2))), "cost0": res.cost0, "cost": res.cost}
+        fj = json.loads(made[1].read_text())
+        row["windows"], row["dropped"] = fj["windows"], fj.get("windows_dropped_start_sensitive", 0)
         rows.append(row)
         print(json.dumps(row), flush=True)
     ok_mu = sum(abs(r["mu_err"]) <= 0.05 for r in rows)

@@ -13,10 +13,11 @@ import pytest
 import echinus as ec
 from echinus.control.routes import Route
 from echinus.eval.calibration import ModelTable, Params, Problem
-from echinus.eval.calibration_logs import choose_windows, integrate_legs, load_run
+from echinus.eval.calibration_logs import RunLog, choose_windows, integrate_legs, load_run, rest_attitude
 from echinus.eval.runs import RunConfig, execute, write_run
 from echinus.sim.plants import draw_prototype, make_plant
 from echinus.util.files import read_csv, write_csv
+from echinus.util.quat import quat_angle, quat_exp, quat_mul
 
 SPEC = ec.RobotSpec.paper12()
 
@@ -156,3 +157,53 @@ def test_calibrate_cli_writes_model_fit_and_report(runs: list[Path], tmp_path: P
     cfg = RunConfig.from_toml(out / "model.toml")
     assert math.isclose(cfg.make_plant("nominal").contact.mu_s, fit["parameters"]["mu_s"]["value"])
     assert "Held-out" in (out / "report.md").read_text() and (out / "residuals.png").stat().st_size > 1000
+
+
+def _tilting_log(noise: float, rng: np.random.Generator,
+                 rate: float = math.radians(0.5)) -> tuple[RunLog, list[np.ndarray]]:
+    """A 3 s synthetic log at 100 Hz: the robot tilts steadily at ``rate`` [rad/s] about x (a leg
+    pushing), read with white IMU noise ``noise`` [rad] per axis. Returns the log and the true attitudes."""
+    T, tick = 300, 0.01
+    true = [quat_exp([rate * k * tick, 0.0, 0.0]) for k in range(T)]
+    imu = np.array([quat_mul(q, quat_exp(rng.normal(0.0, noise, 3))) for q in true])
+    cam = np.zeros((T, 2))
+    times = np.arange(T, dtype=np.float64) * tick
+    return RunLog("synthetic", tick, np.zeros((T, 12)), imu, cam, times, SPEC, ec.Terrain.flat(), 1e-3, {}), true
+
+
+def test_rest_phase_start_is_unbiased_and_averages_the_noise_down() -> None:
+    # No noise: a straight line through a steady tilt is exact (the 50 ms mean lags it by 2 ticks).
+    log, true = _tilting_log(0.0, np.random.default_rng(0))
+    q, used = rest_attitude(log, 250)
+    assert used == 100  # REST_MAX_S = 1 s of readings at 100 Hz
+    assert quat_angle(q, true[250]) < 1e-6
+    # 1 deg noise: 100 readings on a line give sd ~ 2 sigma / sqrt(100) = 0.2 sigma against the 50 ms
+    # mean's sigma / sqrt(5) = 0.45 sigma (ratio 0.44); but the 2 deg rest test between 50 ms blocks
+    # ends the rest phase early on noise alone in about a quarter of the trials, so the seeded ratio
+    # is about 0.62: still well below 1 (the old 50 ms mean), above the ideal 0.44.
+    rng = np.random.default_rng(11)
+    e_line, e_mean = [], []
+    for _ in range(200):
+        log, true = _tilting_log(math.radians(1.0), rng)
+        e_line.append(quat_angle(rest_attitude(log, 250)[0], true[250]))
+        e_mean.append(quat_angle(_mean5(log.imu[246:251]), true[250]))
+    ratio = float(np.sqrt(np.mean(np.square(e_line))) / np.sqrt(np.mean(np.square(e_mean))))
+    assert 0.4 < ratio < 0.7
+
+
+def _mean5(q: np.ndarray) -> np.ndarray:
+    m = q.sum(axis=0)
+    return m / np.linalg.norm(m)
+
+
+def test_start_screen_flags_nothing_without_a_tilt(runs: list[Path]) -> None:
+    logs = [load_run(runs[0])]
+    pb = Problem(logs, choose_windows(logs, 1.0, 4), ec.ContactParams())
+    before = [q.copy() for q, _ in pb.starts]
+    nom = Params(0.6, 2e4, np.ones(12), 0.0, 0.0)
+    # A zero tilt re-simulates the same windows bit for bit, so no window may count as a flip.
+    assert not np.any(pb.start_sensitive(nom, sigma=0.0))
+    flips = pb.start_sensitive(nom)
+    assert flips.shape == (len(pb.windows),)
+    for (q, _), b in zip(pb.starts, before, strict=True):  # the screen leaves the measured starts as they were
+        np.testing.assert_array_equal(q, b)

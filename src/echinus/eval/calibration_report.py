@@ -65,7 +65,7 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     flip = pb.start_sensitive(_nominal(pb))
     dropped = int(np.count_nonzero(flip))
     if dropped and len(pb.windows) - dropped >= 3:
-        pb = Problem(logs, [w for w, f in zip(pb.windows, flip) if not f], contact0, threads)
+        pb = Problem(logs, [w for w, f in zip(pb.windows, flip, strict=True) if not f], contact0, threads)
     else:
         dropped = 0
     pb.dropped = dropped
