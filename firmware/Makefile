@@ -4,6 +4,8 @@
 #   make -C firmware sil      the software-in-the-loop harness firmware/build/libechinus_sil.so (libsimavr)
 #   make -C firmware flash PORT=/dev/ttyACM0   upload with avrdude (stk500v2, the Mega's bootloader)
 #   make -C firmware LAW=float BUILD=build/float   the same with the gait law in float (for comparison)
+#   make -C firmware GAIT=../out/tune/gait.toml   the gait law's reset defaults from that [gait] table
+#                     (`echinus tune`'s output; tools/gen_defaults.py --gait writes $(BUILD)/gen first)
 #   make -C firmware clean
 #
 # Needs: apt-get install gcc-avr avr-libc            (firmware)
@@ -18,15 +20,19 @@ F_CPU       ?= 16000000UL
 BUILD       ?= build
 PORT        ?= /dev/ttyACM0
 LAW         ?= fixed
+GAIT        ?=
+PYTHON      ?= python3
 
 SRC   := src/main.cpp src/hw.cpp src/wit.cpp src/link.cpp
 HDR   := $(wildcard src/*.h) ../cpp/include/echinus/gait.hpp ../cpp/include/echinus/defaults.hpp
 ELF   := $(BUILD)/echinus.elf
 HEX   := $(BUILD)/echinus.hex
 SIL   := $(BUILD)/libechinus_sil.so
+# GAIT=FILE: a generated defaults.hpp under $(BUILD)/gen, found before ../cpp/include's.
+GEN_HDR := $(if $(GAIT),$(BUILD)/gen/cpp/include/echinus/defaults.hpp)
 
 CXXFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -O2 -std=gnu++11 -Wall -Wextra -Werror -fno-exceptions -fno-rtti \
-            -fno-threadsafe-statics -ffunction-sections -fdata-sections -Isrc -I../cpp/include \
+            -fno-threadsafe-statics -ffunction-sections -fdata-sections -Isrc $(if $(GAIT),-I$(BUILD)/gen/cpp/include) -I../cpp/include \
             $(if $(filter float,$(LAW)),-DECHINUS_LAW_FLOAT)
 LDFLAGS  := -mmcu=$(MCU) -Wl,--gc-sections -lm
 
@@ -36,9 +42,12 @@ all: firmware
 firmware: $(HEX)
 	@$(MAKE) --no-print-directory size
 
-$(ELF): $(SRC) $(HDR) Makefile
+$(ELF): $(SRC) $(HDR) $(GEN_HDR) Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) $(SRC) -o $@ $(LDFLAGS)
+
+$(BUILD)/gen/cpp/include/echinus/defaults.hpp: $(GAIT) ../tools/gen_defaults.py ../src/echinus/data/defaults.toml
+	PYTHONPATH=../src $(PYTHON) ../tools/gen_defaults.py --gait $(GAIT) --out $(BUILD)/gen
 
 $(HEX): $(ELF)
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@

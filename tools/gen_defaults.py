@@ -3,6 +3,9 @@
     PYTHONPATH=src python tools/gen_defaults.py            rewrite the generated files in place
     PYTHONPATH=src python tools/gen_defaults.py --check    exit 1 (listing them) if any is stale
     PYTHONPATH=src python tools/gen_defaults.py --out DIR  write them under DIR instead (same layout)
+    PYTHONPATH=src python tools/gen_defaults.py --gait FILE --out DIR
+        ... with the gait law's reset defaults (defaults.hpp) from FILE's [gait] table, e.g. `echinus tune`'s
+        gait.toml; `make -C firmware GAIT=FILE` does this and builds the firmware with them
 
 Source: src/echinus/data/defaults.toml (gait law, sensors, robot, GAIT frame layout), read through
 echinus.util.defaults, plus the NumPy reference law src/echinus/control/gait.py for the golden tables.
@@ -47,8 +50,8 @@ def hexf(x: float) -> str:
 
 
 # ------------------------------------------------------------------------------ echinus/defaults.hpp
-def defaults_hpp() -> str:
-    g, s, r = D.GAIT, D.SENSORS, D.ROBOT
+def defaults_hpp(gait: dict[str, object] | None = None) -> str:
+    g, s, r = {**D.GAIT, **(gait or {})}, D.SENSORS, D.ROBOT
     spec = RobotSpec.preset(r["preset"])
     law = {"paper": 0, "omni": 1}[g["law"]]
     rows = [
@@ -253,10 +256,39 @@ static const double kOmniFinal[5] = {arr([hexf(float(c)) for c in odo[-1]])};
 
 
 # ------------------------------------------------------------------------------ driver
-def generate() -> dict[str, str]:
-    """Every generated file: repository-relative path -> its exact text."""
+def load_gait(file: pathlib.Path) -> dict[str, object]:
+    """The [gait] table of ``file``, checked by GaitParams and against what the firmware accepts ([wire])."""
+    import tomllib
+
+    from echinus.util.validation import ConfigError
+
+    try:
+        table = tomllib.loads(file.read_text(encoding="utf-8")).get("gait")
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ConfigError(f"{file}: cannot read it as TOML ({e})") from None
+    if not isinstance(table, dict):
+        raise ConfigError(f"{file}: no [gait] table")
+    if "leg_speed" in table:
+        raise ConfigError(f"{file}: gait.leg_speed is not a firmware default (the firmware runs at full duty)")
+    p = G.GaitParams.from_dict(table, str(file))
+    w = D.WIRE
+    # As firmware/src/main.cpp accepts a GAIT frame: times and the kick angle strictly below, the rest <=.
+    for key, x, hi, strict in (("stall_time", p.stall_time, w["time_max"], True),
+                               ("kick_duration", p.kick_duration, w["time_max"], True),
+                               ("kick_angle_deg", math.radians(p.kick_angle_deg), w["kick_angle_max"], True),
+                               ("drift_gain", p.drift_gain, w["drift_gain_max"], False),
+                               ("still_distance", p.still_distance, w["still_distance_max"], False)):
+        if x > hi or (strict and x == hi):
+            raise ConfigError(f"{file}: gait.{key} = {getattr(p, key)!r} is beyond the firmware's limit "
+                              f"({hi:g}{' rad' if key == 'kick_angle_deg' else ''}, defaults.toml [wire])")
+    return {k: x for k, x in p.to_dict().items() if k in D.GAIT}
+
+
+def generate(gait: dict[str, object] | None = None) -> dict[str, str]:
+    """Every generated file: repository-relative path -> its exact text (``gait`` overrides [gait] in
+    defaults.hpp only: the golden tables stay those of the packaged defaults)."""
     return {
-        "cpp/include/echinus/defaults.hpp": defaults_hpp(),
+        "cpp/include/echinus/defaults.hpp": defaults_hpp(gait),
         "firmware/src/robot_config.h": robot_config_h(),
         "firmware/src/gait_wire.h": gait_wire_h(),
         "cpp/tests/gait_golden.hpp": gait_golden_hpp(),
@@ -273,9 +305,9 @@ def stale(root: pathlib.Path = ROOT) -> list[str]:
     return out
 
 
-def write(root: pathlib.Path) -> list[pathlib.Path]:
+def write(root: pathlib.Path, gait: dict[str, object] | None = None) -> list[pathlib.Path]:
     written = []
-    for rel, text in generate().items():
+    for rel, text in generate(gait).items():
         p = root / rel
         p.parent.mkdir(parents=True, exist_ok=True)
         write_text(p, text)  # atomic: a build never sees half a header
@@ -287,13 +319,26 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if a generated file is stale")
     ap.add_argument("--out", type=pathlib.Path, default=None, help="write under this directory instead")
+    ap.add_argument("--gait", type=pathlib.Path, default=None,
+                    help="the gait law's defaults from this TOML's [gait] table (needs --out)")
     a = ap.parse_args(argv)
+    gait = None
+    if a.gait is not None:
+        if a.out is None or a.check:
+            ap.error("--gait needs --out DIR (the committed headers stay those of defaults.toml)")
+        from echinus.util.validation import ConfigError
+
+        try:
+            gait = load_gait(a.gait)
+        except ConfigError as e:
+            print(f"gen_defaults: error: {e}", file=sys.stderr)
+            return 2
     if a.check:
         bad = stale()
         for rel in bad:
             print(f"stale: {rel} (regenerate: PYTHONPATH=src python tools/gen_defaults.py)", file=sys.stderr)
         return 1 if bad else 0
-    for p in write(a.out if a.out is not None else ROOT):
+    for p in write(a.out if a.out is not None else ROOT, gait):
         print(f"wrote {p}")
     return 0
 

@@ -108,9 +108,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 only.append(EXPERIMENTS[int(tok) - 1] if tok.isdigit() and 1 <= int(tok) <= len(EXPERIMENTS)
                             else tok)
     reproduce(args.out, only=only, trials=args.trials, quick=args.quick, workers=args.jobs, protocol=args.protocol,
-              progress=not args.quiet)
+              progress=not args.quiet, gait=args.gait)
     print(f"report: {FsPath(args.out) / 'report.md'}")
     print(f"numbers: {FsPath(args.out) / 'results.json'}")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from echinus.eval.tune import TuneConfig, tune
+
+    plants = tuple(p.strip() for p in args.test_plants.split(",") if p.strip())
+    r = tune(TuneConfig.from_toml(args.config), args.out, jobs=args.jobs or 0, executor=args.executor,
+             address=args.address, progress=not args.quiet, test=args.test, test_plants=plants)
+    fin = r["validation"]
+    print(f"chosen on {fin['trials']} validation trials: {fin['chosen']} (objective {fin['objective']:.4f})")
+    for name in ("gait.toml", "tune.json", "objective.png") + (("test.md", "test.json") if args.test else ()):
+        print(f"  {FsPath(args.out) / name}")
     return 0
 
 
@@ -292,8 +305,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="the reduced protocol (CI: under two minutes)")
     p.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     p.add_argument("--protocol", help="a protocol TOML instead of the packaged one")
+    p.add_argument("--gait", help="a TOML whose [gait] table (e.g. `echinus tune`'s gait.toml) replaces the law's "
+                                  "default parameters")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("tune", help="CMA-ES over the gait law's parameters on boards and slopes; write gait.toml")
+    p.add_argument("config", help="tune TOML ([tune], [trials], [params], [gait]; docs/tuning.md)")
+    p.add_argument("--out", default="out/tune", help="output folder; run again to continue (default: %(default)s)")
+    p.add_argument("--executor", choices=["local", "ray"], default="local", help="default: %(default)s")
+    p.add_argument("--address", help="ray: the cluster's address (default: a local Ray instance)")
+    p.add_argument("--jobs", type=int, help="threads (default: all cores)")
+    p.add_argument("--test", type=int, default=0, help="then start vs tuned on N held-out test seeds per family")
+    p.add_argument("--test-plants", default="prototype", help="comma-separated plants of --test (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser("demo", help="the main job with embedded defaults; prints where the outputs are")
     p.add_argument("--out", default="out/demo", help="output folder (default: %(default)s)")

@@ -55,8 +55,10 @@ def render_report(sections: list[Section], meta: dict[str, Any]) -> str:
 
 def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, trials: int | None = None,
               quick: bool = False, workers: int | None = None, protocol: str | None = None,
-              progress: bool = True) -> dict[str, Any]:
-    """Run the experiments and write report.md, results.json and the figures into ``out``."""
+              progress: bool = True, gait: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Run the experiments and write report.md, results.json and the figures into ``out``. ``gait``: a
+    TOML file whose ``[gait]`` table (e.g. ``echinus tune``'s gait.toml) replaces the law's default
+    parameters in every closed-loop trial and generated gait."""
     names = list(EXPERIMENTS) if only is None else list(only)
     if not names:
         raise v.ConfigError(f"only = {list(only or [])!r} selects no experiment; allowed: {', '.join(EXPERIMENTS)} "
@@ -66,6 +68,11 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
             raise v.ConfigError(f"experiment {n!r} is unknown; allowed: {', '.join(EXPERIMENTS)} "
                                 f"(or 1-{len(EXPERIMENTS)})")
     proto = load_protocol(protocol, quick)
+    params = None
+    if gait is not None:
+        from echinus.eval.tune_trials import load_gait
+
+        params = load_gait(gait)
     if trials is not None:
         k = int(v.in_range(trials, "trials", 1, 10_000))
         for key, field_ in (("open_loop", "repeats"), ("closed_vs_open", "repeats"), ("rough", "trials"),
@@ -75,23 +82,24 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
     outp = files.check_out_dir(out)
     # Everything is written into a staging folder inside ``out`` and moved in at the end (all or nothing).
     with files.staged_dir(outp) as stage:
-        results = _run_all(stage, names, proto, workers, progress, out, quick, only, trials, protocol)
+        results = _run_all(stage, names, proto, workers, progress, out, quick, only, trials, protocol, params, gait)
     return results
 
 
 def _run_all(stage: FsPath, names: list[str], proto: dict[str, Any], workers: int, progress: bool,
              out: str | os.PathLike[str], quick: bool, only: Sequence[str] | None, trials: int | None,
-             protocol: str | None) -> dict[str, Any]:
+             protocol: str | None, params: Any = None, gait: Any = None) -> dict[str, Any]:
     import time
 
-    ctx = Context(stage, workers, progress)
+    ctx = Context(stage, workers, progress, params)
     t0 = time.perf_counter()
     sections = [RUNNERS[n](ctx, proto[n]) for n in names]
     cmd = "echinus reproduce --out " + str(out) + (" --quick" if quick else "") + (
         f" --only {','.join(names)}" if only else "") + (f" --trials {trials}" if trials else "") + (
-        f" --protocol {protocol}" if protocol else "")
+        f" --protocol {protocol}" if protocol else "") + (f" --gait {gait}" if gait else "")
     meta = {"echinus": __version__, "protocol": protocol or "echinus/data/experiments.toml", "quick": quick,
-            "workers": workers, "wall_s": time.perf_counter() - t0, "command": cmd}
+            "workers": workers, "wall_s": time.perf_counter() - t0, "command": cmd,
+            "gait": params.to_dict() if params is not None else "defaults (echinus/data/defaults.toml)"}
     results = {"meta": meta, "protocol": {n: proto[n] for n in names},
                **{s.name: {"columns": s.columns, "rows": s.rows, "numbers": s.numbers} for s in sections}}
     files.write_json(stage / "results.json", results)

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from echinus.control.controller import ClosedLoopController, default_timeout
 from echinus.control.events import Events, ObstacleAppears, Push
+from echinus.control.gait import GaitParams
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, TrialSpec, generate_gait, replay_gait, run_closed_loop_batch
 from echinus.control.routes import Route
@@ -109,9 +110,10 @@ def _result(run: Run, path: Route, **extra: Any) -> TrialResult:
     return TrialResult(score_run(run, path, SPEC).to_dict(), xy, t, extra)
 
 
-def trial_generate(path: Route) -> GaitFile:
+def trial_generate(path: Route, gait_params: GaitParams | None = None) -> GaitFile:
     """The proposed method's open-loop gait: the closed loop inside the nominal model."""
-    gait, _ = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path), default_timeout(path), 0)
+    ctl = ClosedLoopController(SPEC, path, gait_params or GaitParams())
+    gait, _ = generate_gait(make_plant("nominal", SPEC), ctl, default_timeout(path), 0)
     return gait
 
 
@@ -131,11 +133,13 @@ def trial_replay_spread(gait: GaitFile, path: Route, seed: int, spread: float) -
 
 def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
-                stuck_time: float | None = None, spread: float = 1.0) -> TrialSpec:
+                stuck_time: float | None = None, spread: float = 1.0,
+                gait_params: GaitParams | None = None) -> TrialSpec:
     """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
-    push (impulse, or a force for push["duration"] s) and the stuck watchdog (echinus.control.events)."""
+    push (impulse, or a force for push["duration"] s) and the stuck watchdog (echinus.control.events);
+    ``gait_params`` = the law's parameters (default: defaults.toml's)."""
     p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
-    ctl = ClosedLoopController(SPEC, path)
+    ctl = ClosedLoopController(SPEC, path, gait_params or GaitParams())
     obstacles: tuple[ObstacleAppears, ...] = ()
     if obstacle is not None:
         obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
@@ -165,9 +169,10 @@ def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
 
 def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
-                 stuck_time: float | None = None, spread: float = 1.0) -> TrialResult:
+                 stuck_time: float | None = None, spread: float = 1.0,
+                 gait_params: GaitParams | None = None) -> TrialResult:
     """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
-    spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread)
+    spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread, gait_params)
     return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
 
@@ -241,9 +246,10 @@ class Section:
 class Context:
     """Shared by the experiments of one reproduce call: output folder, workers, gait cache, bars."""
 
-    def __init__(self, out: FsPath, workers: int, progress: bool) -> None:
+    def __init__(self, out: FsPath, workers: int, progress: bool, gait: GaitParams | None = None) -> None:
         self.out, self.workers, self.progress = out, workers, progress
         self.gaits: dict[tuple[str, str], GaitFile] = {}
+        self.gait = gait  # the law's parameters of every closed-loop trial and generated gait (None: defaults)
 
     def bar(self, total: int, desc: str) -> Any:
         from tqdm import tqdm
@@ -251,6 +257,9 @@ class Context:
         return tqdm(total=total, desc=desc, unit="trial", disable=not (self.progress and sys.stderr.isatty()))
 
     def run(self, jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]], desc: str) -> list[Any]:
+        if self.gait is not None:  # `reproduce --gait FILE`: the law's parameters of every closed loop
+            jobs = [(fn, args, {**kw, "gait_params": self.gait}) if fn in (trial_closed, trial_generate)
+                    and "gait_params" not in kw else (fn, args, kw) for fn, args, kw in jobs]
         with self.bar(len(jobs), desc) as b:
             return run_jobs(jobs, self.workers, b)
 

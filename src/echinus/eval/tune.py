@@ -1,0 +1,316 @@
+"""``echinus tune TUNE.toml --out DIR``: CMA-ES over the gait law's parameters (docs/tuning.md).
+
+Each generation, CMA-ES (the ``cma`` package, in the box [0, 1]^d that maps linearly onto each
+tuned parameter's [lo, hi]) proposes ``population`` parameter sets; each runs the same fresh batch of
+tuning trials (``echinus.eval.tune_trials``: boards and slopes, seeds from the tuning split only,
+every set on the same seeds) on the compiled loop, and its objective is the mean of
+``trial_objective`` (success first, then speed). After the last generation the start, the CMA mean
+and the best set of each of the last ``candidates`` generations run on the validation seeds; the best
+there is the result. The CMA state is checkpointed atomically after every generation
+(``DIR/checkpoint.pkl``): the same command, run again, continues an interrupted tune, and ``--test N``
+adds (or reruns) the held-out evaluation on N test seeds per family without retuning.
+
+Outputs: ``gait.toml`` (a ``[gait]`` table: ``run --config``, ``gait --config``, ``reproduce --gait``,
+``tools/gen_defaults.py --gait``), ``tune.json`` (the history), ``objective.png``, ``tune.toml`` (the
+config), and with ``--test``: ``test.json`` and ``test.md`` (start vs tuned, Wilson 95 % intervals).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pickle
+import tomllib
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from echinus.control.gait import GaitParams
+from echinus.eval import tune_trials as T
+from echinus.util import files
+from echinus.util import validation as v
+
+# Tunable parameters and the widest range allowed for each: GaitParams' own limits, narrowed to what the
+# firmware's fixed-point law accepts ([wire] in defaults.toml: times < 7.9 s, drift_gain <= 1, still <= 2).
+LIMITS: dict[str, tuple[float, float]] = {
+    "alpha_deg": (1.0, 60.0), "beta_deg": (30.0, 89.0), "stall_time": (0.2, 7.5), "kick_duration": (0.2, 7.5),
+    "kick_angle_deg": (5.0, 150.0), "drift_gain": (0.0, 1.0), "steer_max_deg": (0.0, 60.0),
+    "still_distance": (0.02, 2.0),
+}
+
+
+DEFAULT_RANGES: dict[str, tuple[float, float]] = {
+    "alpha_deg": (5.0, 35.0), "beta_deg": (50.0, 88.0), "stall_time": (0.5, 7.0), "kick_duration": (0.5, 7.0),
+    "kick_angle_deg": (10.0, 120.0), "drift_gain": (0.0, 1.0), "steer_max_deg": (0.0, 45.0),
+    "still_distance": (0.05, 1.0),
+}
+
+
+TUNE_KEYS = {"seed": 0, "generations": 20, "population": 10, "sigma0": 0.25, "trials": 12, "validation": 20,
+             "candidates": 3, "time_weight": 0.1, "families": list(T.FAMILIES)}
+
+
+class _Randn:
+    """CMA-ES's normal draws from a seeded Generator; pickled with the CMA state, so a resumed tune
+    draws exactly what an uninterrupted one would."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng([0x74756E65, int(seed)])
+
+    def __call__(self, *shape: int) -> np.ndarray:
+        return self.rng.standard_normal(shape)
+
+
+class TuneConfig:
+    """A tune: ``[tune]`` (TUNE_KEYS), ``[trials]`` (TrialSetup), ``[params]`` (name = [lo, hi]) and
+    ``[gait]`` (the start and the untuned parameters; default: defaults.toml's)."""
+
+    def __init__(self, data: dict[str, Any], source: str = "<tune>") -> None:
+        v.known_keys(data, {"tune", "trials", "params", "gait"}, "top level", source)
+        t = dict(data.get("tune", {}))
+        v.known_keys(t, set(TUNE_KEYS), "tune", source)
+        self.raw, self.source = data, source
+        self.seed = v.integer(t.get("seed", 0), "tune.seed", 0, 2**31 - 1, source)
+        self.generations = v.integer(t.get("generations", TUNE_KEYS["generations"]), "tune.generations", 1, 1000,
+                                     source)
+        self.population = v.integer(t.get("population", TUNE_KEYS["population"]), "tune.population", 2, 200, source)
+        self.sigma0 = v.in_range(t.get("sigma0", TUNE_KEYS["sigma0"]), "tune.sigma0", 0.0, 1.0, lo_open=True,
+                                 source=source)
+        self.trials = v.integer(t.get("trials", TUNE_KEYS["trials"]), "tune.trials", 1, 1000, source)
+        self.validation = v.integer(t.get("validation", TUNE_KEYS["validation"]), "tune.validation", 1, 10_000, source)
+        self.candidates = v.integer(t.get("candidates", TUNE_KEYS["candidates"]), "tune.candidates", 1, 1000, source)
+        self.time_weight = v.in_range(t.get("time_weight", TUNE_KEYS["time_weight"]), "tune.time_weight", 0.0, 1.0,
+                                      source=source)
+        fams = t.get("families", TUNE_KEYS["families"])
+        if not isinstance(fams, list) or not fams or any(f not in T.FAMILIES for f in fams):
+            raise v.ConfigError(f"{source}: tune.families = {fams!r} must be a non-empty list of {list(T.FAMILIES)}")
+        self.families = list(dict.fromkeys(fams))
+        if self.generations * self.trials > T.SPLIT_SIZE:
+            raise v.ConfigError(f"{source}: tune.generations x tune.trials = {self.generations * self.trials} > "
+                                f"{T.SPLIT_SIZE} tuning seeds")
+        tr = dict(data.get("trials", {}))
+        v.known_keys(tr, set(T.TrialSetup.__dataclass_fields__), "trials", source)
+        if "slope_deg" in tr:
+            tr["slope_deg"] = tuple(tr["slope_deg"])
+        try:
+            self.setup = T.TrialSetup(**tr)
+            self.start = GaitParams.from_dict(dict(data.get("gait", {})), source)
+        except v.ConfigError as e:
+            raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
+        self.ranges = self._ranges(data.get("params"), source)
+
+    def _ranges(self, table: Any, source: str) -> dict[str, tuple[float, float]]:
+        table = {k: list(r) for k, r in DEFAULT_RANGES.items()} if table is None else table
+        v.known_keys(table, set(LIMITS), "params", source)
+        if not table:
+            raise v.ConfigError(f"{source}: [params] is empty: name at least one of {', '.join(LIMITS)}")
+        out: dict[str, tuple[float, float]] = {}
+        for k, r in table.items():
+            if not (isinstance(r, list) and len(r) == 2):
+                raise v.ConfigError(f"{source}: params.{k} = {r!r} must be [lo, hi]")
+            a, b = LIMITS[k]
+            lo, hi = (v.in_range(x, f"params.{k}", a, b, source=source) for x in r)
+            if not lo < hi:
+                raise v.ConfigError(f"{source}: params.{k} = {r!r}: lo must be below hi")
+            x0 = getattr(self.start, k)
+            if not lo <= x0 <= hi:
+                raise v.ConfigError(f"{source}: params.{k} = {r!r} does not contain the start {x0:g} ([gait].{k})")
+            out[k] = (lo, hi)
+        a_hi = out.get("alpha_deg", (0.0, self.start.alpha_deg))[1]
+        b_lo = out.get("beta_deg", (self.start.beta_deg, 0.0))[0]
+        if a_hi >= b_lo:
+            raise v.ConfigError(f"{source}: the alpha_deg range reaches {a_hi:g} >= beta_deg's low end {b_lo:g}: "
+                                "every candidate needs alpha < beta")
+        return out
+
+    @classmethod
+    def from_toml(cls, file: str | os.PathLike[str]) -> TuneConfig:
+        try:
+            with open(file, "rb") as f:
+                return cls(tomllib.load(f), str(file))
+        except FileNotFoundError:
+            raise v.ConfigError(f"{file}: no such tune file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+
+    def digest(self) -> str:
+        """What a checkpoint must match to be continued (everything that changes the tune's numbers)."""
+        return hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def encode(self, p: GaitParams) -> list[float]:
+        return [(getattr(p, k) - lo) / (hi - lo) for k, (lo, hi) in self.ranges.items()]
+
+    def decode(self, x: Any) -> GaitParams:
+        d = self.start.to_dict()
+        for xi, (k, (lo, hi)) in zip(x, self.ranges.items(), strict=True):
+            d[k] = round(lo + (hi - lo) * min(1.0, max(0.0, float(xi))), 6)
+        return GaitParams.from_dict(d)
+
+
+def _objectives(rows: list[list[dict[str, Any]]], cfg: TuneConfig) -> list[float]:
+    return [float(np.mean([T.trial_objective(r, cfg.setup.timeout, cfg.time_weight) for r in rs])) for rs in rows]
+
+
+def _bar(total: int, initial: int, progress: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="tune", unit="trial", disable=not progress, smoothing=0.05)
+
+
+def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executor: str = "local",
+         address: str | None = None, progress: bool = True, test: int = 0,
+         test_plants: tuple[str, ...] = ("prototype",)) -> dict[str, Any]:
+    """Run (or continue) the tune in ``out``; with ``test`` > 0 also the held-out test (start vs tuned on
+    ``test`` test seeds per family on each of ``test_plants``). Returns tune.json's content."""
+    import cma
+
+    outp = files.check_out_dir(out)
+    jobs = jobs or (os.cpu_count() or 1)
+    ck = outp / "checkpoint.pkl"
+    if ck.exists():
+        with open(ck, "rb") as fh:
+            state = pickle.load(fh)
+        if state["digest"] != config.digest():
+            raise v.ConfigError(f"--out {outp}: holds a tune of another config ({ck}); use another folder or "
+                                "remove it")
+    else:
+        es = cma.CMAEvolutionStrategy(config.encode(config.start), config.sigma0, {
+            "popsize": config.population, "bounds": [0.0, 1.0], "randn": _Randn(config.seed), "verbose": -9})
+        state = {"digest": config.digest(), "es": es, "history": [], "final": None}
+    files.write_text(outp / "tune.toml", _toml_text(config.raw))
+    per_gen = config.population * config.trials * len(config.families)
+    total = config.generations * per_gen + (config.candidates + 2) * config.validation * len(config.families)
+    with _bar(total, len(state["history"]) * per_gen, progress) as bar:
+        while len(state["history"]) < config.generations:
+            g = len(state["history"])
+            es = state["es"]
+            xs = es.ask()
+            gaits = [config.decode(x) for x in xs]
+            trials = T.trial_list(config.families, "tuning", config.trials, g * config.trials, purpose="tune")
+            rows = T.evaluate(gaits, trials, config.setup, jobs, executor, address, bar)
+            f = _objectives(rows, config)
+            es.tell(xs, [-fi for fi in f])  # cma minimises
+            b = int(np.argmax(f))
+            state["history"].append({
+                "generation": g, "seeds": [trials[0][1], trials[-1][1]], "objective_best": f[b],
+                "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]), "params_best": gaits[b].to_dict(),
+                "params_mean": config.decode(es.mean).to_dict(), "sigma": float(es.sigma), "objectives": f})
+            _checkpoint(ck, state)
+        if state["final"] is None:
+            state["final"] = _validate(state, config, jobs, executor, address, bar)
+            _checkpoint(ck, state)
+    result = _write(outp, config, state)
+    if test > 0:
+        result["test"] = held_out(outp, config, test, test_plants, jobs, executor, address, progress)
+    return result
+
+
+def _rate(rows: list[dict[str, Any]]) -> float:
+    return sum(r["outcome"] == "reached" for r in rows) / max(1, len(rows))
+
+
+def _checkpoint(path: FsPath, state: dict[str, Any]) -> None:
+    with files.atomic_open(path, "wb") as f:
+        pickle.dump(state, f)
+
+
+def _validate(state: dict[str, Any], cfg: TuneConfig, jobs: int, executor: str, address: str | None,
+              bar: Any) -> dict[str, Any]:
+    """The start, the CMA mean and the best of each of the last ``candidates`` generations on the
+    validation seeds; the best mean objective there wins (the start on a tie: no change without gain)."""
+    hist = state["history"]
+    cands = [("start", cfg.start), ("cma mean", cfg.decode(state["es"].mean))]
+    cands += [(f"best of generation {h['generation']}", GaitParams.from_dict(h["params_best"]))
+              for h in hist[-cfg.candidates:]]
+    trials = T.trial_list(cfg.families, "validation", cfg.validation, 0, purpose="tune")
+    rows = T.evaluate([c for _, c in cands], trials, cfg.setup, jobs, executor, address, bar)
+    f = _objectives(rows, cfg)
+    best = int(np.argmax(f))
+    return {"seeds": [trials[0][1], trials[-1][1]], "trials": len(trials),
+            "candidates": [{"name": n, "params": c.to_dict(), "objective": fi, "reached": _rate(rs)}
+                           for (n, c), fi, rs in zip(cands, f, rows, strict=True)],
+            "chosen": cands[best][0], "params": cands[best][1].to_dict(), "objective": f[best]}
+
+
+def _toml_text(data: dict[str, Any]) -> str:
+    import tomli_w
+
+    return tomli_w.dumps(data)
+
+
+def gait_toml(params: GaitParams, note: str) -> str:
+    """A ``[gait]`` table with every parameter of the law, with a comment saying where it came from."""
+    head = "".join(f"# {line}\n" for line in note.splitlines())
+    return head + _toml_text({"gait": params.to_dict()})
+
+
+def _write(outp: FsPath, cfg: TuneConfig, state: dict[str, Any]) -> dict[str, Any]:
+    fin, hist = state["final"], state["history"]
+    tuned = GaitParams.from_dict(fin["params"])
+    won = next(c for c in fin["candidates"] if c["name"] == fin["chosen"])
+    note = (f"echinus tune {cfg.source}: {len(hist)} generations x {cfg.population} candidates x "
+            f"{cfg.trials * len(cfg.families)} tuning trials ({', '.join(cfg.families)}) on the {cfg.setup.plant} "
+            f"plant;\nchosen on {fin['trials']} validation trials: {fin['chosen']} (objective {fin['objective']:.4f}, "
+            f"reached {100 * won['reached']:.0f} %).\n"
+            "Use: echinus run --config THIS; echinus reproduce --gait THIS; tools/gen_defaults.py --gait THIS")
+    files.write_text(outp / "gait.toml", gait_toml(tuned, note))
+    result = {"config": cfg.raw, "source": cfg.source, "setup": T.setup_dict(cfg.setup),
+              "ranges": {k: list(r) for k, r in cfg.ranges.items()}, "history": hist, "validation": fin,
+              "gait": tuned.to_dict()}
+    files.write_json(outp / "tune.json", result)
+    _plot(outp / "objective.png", hist, fin)
+    return result
+
+
+def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    g = [h["generation"] for h in hist]
+    for h in hist:
+        ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
+    ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
+    ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
+    start = fin["candidates"][0]["objective"]
+    ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
+    ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("objective (reached = 1 + speed bonus, else completion)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, ...], jobs: int,
+             executor: str = "local", address: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """Start vs tuned on the first ``per_family`` test seeds of each family, on each plant: success
+    rates with Wilson 95 % intervals; written to test.json and test.md."""
+    import dataclasses
+
+    tuned = T.load_gait(outp / "gait.toml")
+    trials = T.trial_list(cfg.families, "test", per_family)
+    res: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "per_family": per_family, "plants": {}}
+    lines = ["| plant | gait | family | reached (95 % Wilson CI) | outcomes | median time [s] |",
+             "|---|---|---|---|---|---|"]
+    for plant in plants:
+        setup = dataclasses.replace(cfg.setup, plant=plant)
+        with _bar(2 * len(trials), 0, progress) as bar:
+            rows = T.evaluate([cfg.start, tuned], trials, setup, jobs, executor, address, bar)
+        res["plants"][plant] = {}
+        for name, rs in zip(("start", "tuned"), rows, strict=True):
+            summ = T.summarize(rs)
+            res["plants"][plant][name] = {"summary": summ, "rows": rs}
+            lines += [f"| {plant} | {name} | {s['family']} | {s['text']} | {s['outcomes']} | "
+                      f"{s['median_time_s']:.0f} |" for s in summ]
+        files.write_json(outp / "test.json", res)  # after each plant: a slow plant's interruption keeps the rest
+    files.write_text(outp / "test.md", "\n".join(lines) + "\n")
+    return res
+
+
+__all__ = ["DEFAULT_RANGES", "LIMITS", "TuneConfig", "gait_toml", "held_out", "tune"]

@@ -1,0 +1,179 @@
+"""echinus tune: a tiny tune end to end (determinism, resume after an interruption, gait.toml accepted by
+run --config, reproduce --gait and the firmware's defaults generator), the seed split, config errors,
+and the Wilson interval."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from echinus.control.gait import GaitParams
+from echinus.eval import tune_trials as T
+from echinus.eval.runs import RunConfig
+from echinus.eval.stats import format_rate, wilson_interval
+from echinus.eval.tune import TuneConfig, tune
+from echinus.util.validation import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Two generations of three candidates on one board layout and one slope each, 1 m routes: ~3 s a tune.
+TINY = {
+    "tune": {"seed": 5, "generations": 2, "population": 3, "trials": 1, "validation": 1, "candidates": 1},
+    "trials": {"length": 1.0, "timeout": 40.0, "stuck_time": 10.0},
+    "params": {"alpha_deg": [5.0, 30.0], "beta_deg": [55.0, 88.0], "kick_angle_deg": [10.0, 90.0]},
+}
+
+
+def _tune(out: Path, data: dict = TINY) -> dict:
+    return tune(TuneConfig(json.loads(json.dumps(data)), "tiny"), out, jobs=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("tune") / "a"
+    return out, _tune(out)
+
+
+def test_tune_writes_outputs_and_gait_toml_loads(tuned: tuple[Path, dict]) -> None:
+    out, r = tuned
+    for name in ("gait.toml", "tune.json", "objective.png", "tune.toml", "checkpoint.pkl"):
+        assert (out / name).is_file(), name
+    assert [h["generation"] for h in r["history"]] == [0, 1]
+    assert all(len(h["objectives"]) == 3 for h in r["history"])
+    # The objective: reached = 1 + bonus in [1, 1.1], else completion in [0, 1].
+    assert all(0.0 <= f <= 1.1 for h in r["history"] for f in h["objectives"])
+    # Tuning seeds only, a fresh one per generation; validation seeds for the pick.
+    assert [h["seeds"] for h in r["history"]] == [[10_000, 10_000], [10_001, 10_001]]
+    assert r["validation"]["seeds"] == [20_000, 20_000]
+    names = [c["name"] for c in r["validation"]["candidates"]]
+    assert names == ["start", "cma mean", "best of generation 1"]
+    assert r["validation"]["objective"] == max(c["objective"] for c in r["validation"]["candidates"])
+    g = T.load_gait(out / "gait.toml")
+    assert g.to_dict() == r["gait"] == GaitParams.from_dict(r["validation"]["params"]).to_dict()
+    # Untuned parameters keep the start's values; tuned ones stay in their ranges.
+    assert g.stall_time == GaitParams().stall_time
+    for k, (lo, hi) in TINY["params"].items():
+        assert lo <= getattr(g, k) <= hi
+    assert RunConfig.from_toml(out / "gait.toml").gait == g  # echinus run --config gait.toml
+
+
+def test_tune_is_deterministic_and_resumes(tuned: tuple[Path, dict], tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    out, r = tuned
+    # Interrupted in generation 1 (after generation 0's checkpoint), then the same call again.
+    calls = {"n": 0}
+    real = T.evaluate
+
+    def flaky(*a: object, **kw: object) -> object:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(T, "evaluate", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        _tune(tmp_path / "b")
+    assert not (tmp_path / "b" / "gait.toml").exists()
+    monkeypatch.setattr(T, "evaluate", real)
+    r2 = _tune(tmp_path / "b")
+    assert r2["history"] == r["history"]
+    assert (tmp_path / "b" / "gait.toml").read_text() == (out / "gait.toml").read_text()
+    # Another config in the same folder is refused, not mixed in.
+    other = json.loads(json.dumps(TINY))
+    other["tune"]["seed"] = 6
+    with pytest.raises(ConfigError, match="another config"):
+        _tune(tmp_path / "b", other)
+
+
+def test_gait_toml_accepted_by_reproduce_and_firmware_generator(tuned: tuple[Path, dict], tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    out, r = tuned
+    from echinus.eval.experiments import common
+
+    seen: list = []
+    monkeypatch.setattr(common, "run_jobs", lambda jobs, workers, bar=None: seen.extend(jobs) or [None] * len(jobs))
+    ctx = common.Context(tmp_path, 1, False, T.load_gait(out / "gait.toml"))
+    path = common.make_path("line@1")
+    ctx.run([(common.trial_closed, (path, "nominal", 0), {}), (common.trial_replay, (None, path, "nominal", 0), {})],
+            "x")
+    assert seen[0][2]["gait_params"].to_dict() == r["gait"]  # closed loops get the tuned law
+    assert "gait_params" not in seen[1][2]  # an open-loop replay has no law to tune
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import gen_defaults
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    assert gen_defaults.main(["--gait", str(out / "gait.toml"), "--out", str(tmp_path / "gen")]) == 0
+    hpp = (tmp_path / "gen" / "cpp/include/echinus/defaults.hpp").read_text()
+    assert f"constexpr double gait_alpha = {gen_defaults.num(math.radians(r['gait']['alpha_deg']))};" in hpp
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[gait]\nstall_time = 7.95\n")  # the firmware's Q3.12 times stay below 7.9 s
+    assert gen_defaults.main(["--gait", str(bad), "--out", str(tmp_path / "gen2")]) == 2
+    (tmp_path / "run.toml").write_text("[run]\nseed = 1\n")
+    with pytest.raises(ConfigError, match="no \\[gait\\] table"):
+        T.load_gait(tmp_path / "run.toml")
+
+
+def test_seed_split() -> None:
+    assert T.seeds("tuning", 3) == [10_000, 10_001, 10_002]
+    assert T.seeds("test", 2, start=5) == [30_005, 30_006]
+    assert [T.split_of(s) for s in (0, 19, 10_000, 29_999, 30_000, 39_999, 40_000)] == [
+        "other", "other", "tuning", "validation", "test", "test", "other"]
+    with pytest.raises(ConfigError, match="never used for tuning"):
+        T.seeds("test", 1, purpose="tune")
+    with pytest.raises(ConfigError, match="never used for tuning"):
+        T.trial_list(["boards"], "test", 1, purpose="tune")
+    # Slopes: the angle inside the configured range, the same draw for the same seed.
+    setup = T.TrialSetup(slope_deg=(5.0, 20.0))
+    angles = [T.terrain("slope", s, setup)[1]["angle_deg"] for s in T.seeds("test", 50)]
+    assert all(5.0 <= a <= 20.0 for a in angles) and max(angles) - min(angles) > 10.0
+    assert T.terrain("slope", 30_001, setup)[1] == T.terrain("slope", 30_001, setup)[1]
+
+
+def test_trial_objective_orders_success_before_speed() -> None:
+    f = T.trial_objective
+    assert f({"outcome": "reached", "duration_s": 300.0}, 300.0, 0.1) == 1.0
+    assert f({"outcome": "reached", "duration_s": 60.0}, 300.0, 0.1) == pytest.approx(1.08)
+    assert f({"outcome": "stuck", "completion": 0.99}, 300.0, 0.1) == 0.99
+    assert f({"outcome": "diverged", "completion": float("nan")}, 300.0, 0.1) == 0.0
+
+
+@pytest.mark.parametrize(("patch", "match"), [
+    ({"tune": {"bogus": 1}}, "bogus"),
+    ({"tune": {"population": 1}}, "tune.population"),
+    ({"params": {"alpha_deg": [5.0, 70.0]}}, "params.alpha_deg"),
+    ({"params": {"alpha_deg": [20.0, 40.0]}}, "does not contain the start"),
+    ({"params": {"alpha_deg": [5.0, 50.0], "beta_deg": [45.0, 88.0]}}, "alpha < beta"),
+    ({"params": {"stall_time": [1.0, 9.0]}}, "params.stall_time"),
+    ({"trials": {"plant": "sil"}}, "plant"),
+    ({"trials": {"slope_deg": [20.0, 5.0]}}, "slope_deg"),
+    ({"tune": {"families": ["stairs"]}}, "tune.families"),
+])
+def test_config_errors_name_the_key(patch: dict, match: str) -> None:
+    data = json.loads(json.dumps(TINY))
+    for k, table in patch.items():
+        data.setdefault(k, {}).update(table)
+    with pytest.raises(ConfigError, match=match):
+        TuneConfig(data, "t.toml")
+
+
+def test_example_tunes_parse() -> None:
+    for name in ("tune-quick.toml", "tune-boards-slopes.toml"):
+        cfg = TuneConfig.from_toml(ROOT / "examples" / name)
+        assert cfg.encode(cfg.start) == pytest.approx(cfg.encode(cfg.decode(cfg.encode(cfg.start))), abs=1e-6)
+
+
+def test_wilson_interval() -> None:
+    # Reference values (Wilson 1927; e.g. Brown, Cai & DasGupta 2001): 5/10 -> 0.2366-0.7634, 0/10 -> 0-0.2775.
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
+    assert wilson_interval(0, 10) == (0.0, pytest.approx(0.2775, abs=1e-4))
+    assert wilson_interval(10, 10) == (pytest.approx(0.7225, abs=1e-4), 1.0)
+    assert format_rate(90, 100) == "90/100 = 90 % (95 % CI 83-94 %)"
+    with pytest.raises(ConfigError):
+        wilson_interval(11, 10)
