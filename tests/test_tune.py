@@ -119,6 +119,19 @@ def test_gait_toml_accepted_by_reproduce_and_firmware_generator(tuned: tuple[Pat
         T.load_gait(tmp_path / "run.toml")
 
 
+def test_held_out_uses_test_seeds(tuned: tuple[Path, dict]) -> None:
+    out, r = tuned
+    from echinus.eval.tune import held_out
+
+    res = held_out(out, TuneConfig(json.loads(json.dumps(TINY)), "tiny"), 1, ("nominal",), 2, progress=False)
+    d = json.loads((out / "test-nominal.json").read_text())
+    assert d["seeds"] == [30_000, 30_000] == res["nominal"]["seeds"]
+    assert [row["seed"] for row in d["tuned"]["rows"]] == [30_000, 30_000]
+    assert d["tuned"]["gait"] == r["gait"] and d["start"]["gait"] == GaitParams().to_dict()
+    md = (out / "test.md").read_text()
+    assert md.count("| nominal |") == 6  # start and tuned x (boards, slope, all)
+
+
 def test_seed_split() -> None:
     assert T.seeds("tuning", 3) == [10_000, 10_001, 10_002]
     assert T.seeds("test", 2, start=5) == [30_005, 30_006]

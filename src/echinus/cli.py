@@ -122,7 +122,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
              address=args.address, progress=not args.quiet, test=args.test, test_plants=plants)
     fin = r["validation"]
     print(f"chosen on {fin['trials']} validation trials: {fin['chosen']} (objective {fin['objective']:.4f})")
-    for name in ("gait.toml", "tune.json", "objective.png") + (("test.md", "test.json") if args.test else ()):
+    for name in ("gait.toml", "tune.json", "objective.png") + (("test.md",) if args.test else ()):
         print(f"  {FsPath(args.out) / name}")
     return 0
 

@@ -12,7 +12,7 @@ adds (or reruns) the held-out evaluation on N test seeds per family without retu
 
 Outputs: ``gait.toml`` (a ``[gait]`` table: ``run --config``, ``gait --config``, ``reproduce --gait``,
 ``tools/gen_defaults.py --gait``), ``tune.json`` (the history), ``objective.png``, ``tune.toml`` (the
-config), and with ``--test``: ``test.json`` and ``test.md`` (start vs tuned, Wilson 95 % intervals).
+config), and with ``--test``: ``test-PLANT.json`` and ``test.md`` (start vs tuned, Wilson 95 % intervals).
 """
 
 from __future__ import annotations
@@ -167,7 +167,8 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
     import cma
 
     outp = files.check_out_dir(out)
-    jobs = jobs or (os.cpu_count() or 1)
+    jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
+    test = v.integer(test, "--test", 0, T.SPLIT_SIZE)
     ck = outp / "checkpoint.pkl"
     if ck.exists():
         with open(ck, "rb") as fh:
@@ -290,25 +291,30 @@ def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None
 def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, ...], jobs: int,
              executor: str = "local", address: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Start vs tuned on the first ``per_family`` test seeds of each family, on each plant: success
-    rates with Wilson 95 % intervals; written to test.json and test.md."""
+    rates with Wilson 95 % intervals, in ``test-PLANT.json`` (one file per plant, so plants can be run
+    with different counts) and ``test.md`` (every test-*.json in the folder)."""
     import dataclasses
 
     tuned = T.load_gait(outp / "gait.toml")
     trials = T.trial_list(cfg.families, "test", per_family)
-    res: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "per_family": per_family, "plants": {}}
-    lines = ["| plant | gait | family | reached (95 % Wilson CI) | outcomes | median time [s] |",
-             "|---|---|---|---|---|---|"]
+    res: dict[str, Any] = {}
     for plant in plants:
         setup = dataclasses.replace(cfg.setup, plant=plant)
         with _bar(2 * len(trials), 0, progress) as bar:
             rows = T.evaluate([cfg.start, tuned], trials, setup, jobs, executor, address, bar)
-        res["plants"][plant] = {}
-        for name, rs in zip(("start", "tuned"), rows, strict=True):
-            summ = T.summarize(rs)
-            res["plants"][plant][name] = {"summary": summ, "rows": rs}
+        res[plant] = {"seeds": [trials[0][1], trials[-1][1]], "per_family": per_family,
+                      **{name: {"gait": g.to_dict(), "summary": T.summarize(rs), "rows": rs}
+                         for name, g, rs in zip(("start", "tuned"), (cfg.start, tuned), rows, strict=True)}}
+        files.write_json(outp / f"test-{plant}.json", res[plant])
+    lines = ["| plant | gait | family | reached (95 % Wilson CI) | outcomes | median time [s] |",
+             "|---|---|---|---|---|---|"]
+    for path in sorted(outp.glob("test-*.json")):
+        d = json.loads(path.read_text(encoding="utf-8"))
+        plant = path.stem[len("test-"):]
+        for name in ("start", "tuned"):
             lines += [f"| {plant} | {name} | {s['family']} | {s['text']} | {s['outcomes']} | "
-                      f"{s['median_time_s']:.0f} |" for s in summ]
-        files.write_json(outp / "test.json", res)  # after each plant: a slow plant's interruption keeps the rest
+                      f"{s['median_time_s'] if s['median_time_s'] is not None else float('nan'):.0f} |"
+                      for s in d[name]["summary"]]
     files.write_text(outp / "test.md", "\n".join(lines) + "\n")
     return res
 
