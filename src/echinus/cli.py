@@ -317,7 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", help="ray: the cluster's address (default: a local Ray instance)")
     p.add_argument("--jobs", type=int, help="threads (default: all cores)")
     p.add_argument("--test", type=int, default=0, help="then start vs tuned on N held-out test seeds per family")
-    p.add_argument("--test-plants", default="prototype", help="comma-separated plants of --test (default: %(default)s)")
+    p.add_argument("--test-plants", default="prototype", help="comma-separated plants of --test, and `flat` for the "
+                                                            "400 flat-ground starts (default: %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
 

@@ -169,6 +169,9 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
     outp = files.check_out_dir(out)
     jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
     test = v.integer(test, "--test", 0, T.SPLIT_SIZE)
+    for plant in test_plants:
+        if plant not in (*T.PLANTS, "flat"):
+            raise v.ConfigError(f"--test-plants: {plant!r} is unknown; allowed: {', '.join(T.PLANTS)}, flat")
     ck = outp / "checkpoint.pkl"
     if ck.exists():
         with open(ck, "rb") as fh:
@@ -299,6 +302,10 @@ def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, 
     trials = T.trial_list(cfg.families, "test", per_family)
     res: dict[str, Any] = {}
     for plant in plants:
+        if plant == "flat":
+            res[plant] = _flat(cfg.start, tuned)
+            files.write_json(outp / "test-flat.json", res[plant])
+            continue
         setup = dataclasses.replace(cfg.setup, plant=plant)
         with _bar(2 * len(trials), 0, progress) as bar:
             rows = T.evaluate([cfg.start, tuned], trials, setup, jobs, executor, address, bar)
@@ -311,12 +318,31 @@ def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, 
     for path in sorted(outp.glob("test-*.json")):
         d = json.loads(path.read_text(encoding="utf-8"))
         plant = path.stem[len("test-"):]
+        if plant == "flat":
+            lines += [f"| flat, {d['starts']} omnidirectional starts | {n} | - | {d[n]['text']} | - | "
+                      f"{d[n]['median_time_s']:.0f} |" for n in ("start", "tuned")]
+            continue
         for name in ("start", "tuned"):
             lines += [f"| {plant} | {name} | {s['family']} | {s['text']} | {s['outcomes']} | "
                       f"{s['median_time_s'] if s['median_time_s'] is not None else float('nan'):.0f} |"
                       for s in d[name]["summary"]]
     files.write_text(outp / "test.md", "\n".join(lines) + "\n")
     return res
+
+
+def _flat(start: GaitParams, tuned: GaitParams) -> dict[str, Any]:
+    """The flat-ground check of docs/gait.md (50 random attitudes x 8 headings, 1 m within 15 % sideways in
+    60 s): a tune must not cost it."""
+    from echinus.eval.omni import omni_trials
+    from echinus.eval.stats import format_rate
+
+    out: dict[str, Any] = {"starts": 400}
+    for name, g in (("start", start), ("tuned", tuned)):
+        r = omni_trials(g, n_attitudes=50, n_headings=8, seed=0)
+        k = int(np.sum(r.success))
+        out[name] = {"successes": k, "text": format_rate(k, len(r.success)),
+                     "median_time_s": float(np.nanmedian(r.t_goal)) if np.any(r.success) else float("nan")}
+    return out
 
 
 __all__ = ["DEFAULT_RANGES", "LIMITS", "TuneConfig", "gait_toml", "held_out", "tune"]
