@@ -132,6 +132,26 @@ def test_held_out_uses_test_seeds(tuned: tuple[Path, dict]) -> None:
     assert md.count("| nominal |") == 6  # start and tuned x (boards, slope, all)
 
 
+def test_cli_continues_a_finished_tune(tuned: tuple[Path, dict], tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    import tomli_w
+
+    from echinus.cli import main
+
+    out, r = tuned
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(tomli_w.dumps(TINY))
+    before = (out / "tune.json").read_text()
+    assert main(["tune", str(cfg), "--out", str(out), "--quiet"]) == 0  # the same config: nothing recomputed
+    assert "chosen on 2 validation trials" in capsys.readouterr().out
+    assert json.loads((out / "tune.json").read_text())["history"] == json.loads(before)["history"]
+    assert main(["tune", str(cfg), "--out", str(out), "--quiet", "--test", "1", "--test-plants", "sil"]) == 2
+    assert "--test-plants: 'sil' is unknown" in capsys.readouterr().err
+    cfg.write_text("[tune]\npopulation = 0\n")
+    assert main(["tune", str(cfg), "--out", str(tmp_path / "x")]) == 2
+    assert "tune.population" in capsys.readouterr().err
+
+
 def test_seed_split() -> None:
     assert T.seeds("tuning", 3) == [10_000, 10_001, 10_002]
     assert T.seeds("test", 2, start=5) == [30_005, 30_006]
