@@ -129,7 +129,8 @@ def test_held_out_uses_test_seeds(tuned: tuple[Path, dict]) -> None:
     assert [row["seed"] for row in d["tuned"]["rows"]] == [30_000, 30_000]
     assert d["tuned"]["gait"] == r["gait"] and d["start"]["gait"] == GaitParams().to_dict()
     md = (out / "test.md").read_text()
-    assert md.count("| nominal |") == 6  # start and tuned x (boards, slope, all)
+    # start and tuned x (boards, slope, slope climbing or descending, all)
+    assert md.count("| nominal |") == 8
 
 
 def test_cli_continues_a_finished_tune(tuned: tuple[Path, dict], tmp_path: Path,
@@ -166,6 +167,25 @@ def test_seed_split() -> None:
     angles = [T.terrain("slope", s, setup)[1]["angle_deg"] for s in T.seeds("test", 50)]
     assert all(5.0 <= a <= 20.0 for a in angles) and max(angles) - min(angles) > 10.0
     assert T.terrain("slope", 30_001, setup)[1] == T.terrain("slope", 30_001, setup)[1]
+
+
+def test_slopes_rise_uphill_and_the_start_is_clear() -> None:
+    from echinus.eval.experiments.common import SPEC
+    from echinus.sim.plants import make_plant
+    from echinus.util.quat import quat_to_matrix
+
+    setup = T.TrialSetup(slope_deg=(20.0, 20.0))
+    for s in T.seeds("test", 8):
+        t, d = T.terrain("slope", s, setup)
+        up = math.radians(d["uphill_deg"])
+        rise = t.ground_height(math.cos(up), math.sin(up)) - t.ground_height(0.0, 0.0)
+        assert rise == pytest.approx(math.tan(math.radians(20.0)), abs=1e-5)  # 1 m uphill: tan(20 deg) higher
+        # The level resting pose touches nothing (make_plant resets there; a foot in the slope is refused).
+        p = make_plant("prototype", SPEC, terrain=t, seed=s)
+        p.reset(position=(0.0, 0.0, SPEC.rest_height()))
+        st = p.state
+        feet = st.position + (st.leg_lengths[:, None] * SPEC.leg_directions) @ quat_to_matrix(st.orientation).T
+        assert min(t.signed_distance(feet)[0]) >= SPEC.foot_radius - 1e-9  # every foot sphere above the plane
 
 
 def test_trial_objective_orders_success_before_speed() -> None:

@@ -7,7 +7,8 @@ Terrains (a 3 m straight route along +x from the origin, as experiment 5):
 | family | what seed s draws |
 |---|---|
 | ``boards`` | experiment 5's boards: ``Terrain.boards(seed=s)``, 24 piles in (0.3, 3) x (-0.6, 0.6) m, up to 0.2 m |
-| ``slope`` | a plane tilted by U(slope_deg) deg (default 5-20), its uphill direction U(0, 360) deg from the route |
+| ``slope`` | a plane tilted by U(slope_deg) deg (default 5-20), its uphill direction U(0, 360) deg from the route; |
+|            | sunk 0.25 m x tan(angle) below the start, which is the level resting pose (the robot settles onto it) |
 
 Seed split (fixed; the same seed s also draws the prototype plant and the sensor noise):
 tuning 10000-19999, validation 20000-29999, test 30000-39999. The tuner draws its trials from the
@@ -31,7 +32,7 @@ import numpy as np
 from echinus.control.gait import GaitParams
 from echinus.control.loop import run_closed_loop_batch
 from echinus.control.routes import Route
-from echinus.eval.experiments.common import closed_result, closed_spec
+from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain import Terrain
 from echinus.util import validation as v
@@ -46,6 +47,9 @@ SPLIT_SIZE = 10_000
 
 
 PLANTS = ("nominal", "prototype", "mujoco")
+
+
+SLOPE_CLEAR = 0.25  # [m] > the resting feet's distance from the centre (0.13 m for paper12)
 
 
 _SLOPE_TAG = 0x736C_6F70  # the slope family's random stream: default_rng([tag, seed])
@@ -106,8 +110,11 @@ def terrain(family: str, seed: int, setup: TrialSetup) -> tuple[Terrain, dict[st
     if family == "slope":
         rng = np.random.default_rng([_SLOPE_TAG, int(seed)])
         a, up = float(rng.uniform(*setup.slope_deg)), float(rng.uniform(0.0, 360.0))
-        down = (-math.cos(math.radians(up)), -math.sin(math.radians(up)))
-        return Terrain.slope(a, down), {"angle_deg": a, "uphill_deg": up}
+        # The plane sinks SLOPE_CLEAR x tan(a) below the start, so the robot's level resting pose (which
+        # make_plant and the loop start from) has every foot above it: it settles onto the slope.
+        ra, ru = math.radians(a), math.radians(up)
+        n = (-math.sin(ra) * math.cos(ru), -math.sin(ra) * math.sin(ru), math.cos(ra))  # falls away from uphill
+        return Terrain.plane(n, -SLOPE_CLEAR * math.tan(ra) * math.cos(ra)), {"angle_deg": a, "uphill_deg": up}
     raise v.ConfigError(f"terrain family = {family!r} is unknown; allowed: {', '.join(FAMILIES)}")
 
 
@@ -139,8 +146,11 @@ def _run_pairs(gaits: list[dict[str, Any]], pairs: list[tuple[int, str, int]], s
     specs, info = [], []
     for gi, family, seed in pairs:
         t, drawn = terrain(family, seed, setup)
-        specs.append(closed_spec(route, setup.plant, seed, setup.timeout, terrain=t, stuck_time=setup.stuck_time,
-                                 gait_params=GaitParams.from_dict(gaits[gi])))
+        sp = closed_spec(route, setup.plant, seed, setup.timeout, terrain=t, stuck_time=setup.stuck_time,
+                         gait_params=GaitParams.from_dict(gaits[gi]))
+        if family == "slope":  # the level resting pose above the sunk plane (not on the ground under it)
+            sp.initial = {"position": (0.0, 0.0, SPEC.rest_height())}
+        specs.append(sp)
         info.append({"gait": gi, "family": family, "seed": seed, "plant": setup.plant,
                      **{f"terrain_{k}": x for k, x in drawn.items()}})
     runs = run_closed_loop_batch(specs, threads=threads)
@@ -202,10 +212,14 @@ def evaluate(gaits: Sequence[GaitParams], trials: Sequence[tuple[str, int]], set
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per family and over all: successes, trials, rate, Wilson 95 % interval, outcomes, median time."""
+    """Per family, slopes also split into climbing (the route's uphill component > 0) and descending,
+    and over all: successes, trials, rate, Wilson 95 % interval, outcomes, median time."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault(r["family"], []).append(r)
+        if "terrain_uphill_deg" in r:
+            up = math.cos(math.radians(r["terrain_uphill_deg"])) > 0.0
+            groups.setdefault(f"{r['family']} ({'climbing' if up else 'descending'})", []).append(r)
         groups.setdefault("all", []).append(r)
     out = []
     for fam, rs in groups.items():
