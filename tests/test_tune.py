@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Two generations of three candidates on one board layout and one slope each, 1 m routes: ~3 s a tune.
 TINY = {
-    "tune": {"seed": 5, "generations": 2, "population": 3, "trials": 1, "validation": 1, "candidates": 1},
+    "tune": {"seed": 5, "generations": 2, "population": 3, "trials": 1, "validation": 1, "candidates": 1,
+             "flat_check": False},
     "trials": {"length": 1.0, "timeout": 40.0, "stuck_time": 10.0},
     "params": {"alpha_deg": [5.0, 30.0], "beta_deg": [55.0, 88.0], "kick_angle_deg": [10.0, 90.0]},
 }
@@ -148,9 +149,39 @@ def test_cli_continues_a_finished_tune(tuned: tuple[Path, dict], tmp_path: Path,
     assert json.loads((out / "tune.json").read_text())["history"] == json.loads(before)["history"]
     assert main(["tune", str(cfg), "--out", str(out), "--quiet", "--test", "1", "--test-plants", "sil"]) == 2
     assert "--test-plants: 'sil' is unknown" in capsys.readouterr().err
+    assert main(["reproduce", "--gait", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "r")]) == 2
+    assert "nope.toml: no such gait file" in capsys.readouterr().err
     cfg.write_text("[tune]\npopulation = 0\n")
     assert main(["tune", str(cfg), "--out", str(tmp_path / "x")]) == 2
     assert "tune.population" in capsys.readouterr().err
+
+
+def test_flat_check_vetoes_and_a_new_pick_keeps_the_generations(tuned: tuple[Path, dict], tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import shutil
+
+    from echinus.eval import tune as tune_mod
+
+    out, r = tuned
+    shutil.copytree(out, tmp_path / "c")
+    data = json.loads(json.dumps(TINY))
+    data["tune"]["flat_check"] = True
+    # Every candidate but the start loses one of the 400 flat-ground starts: the start must win.
+    monkeypatch.setattr(tune_mod, "_flat_successes", lambda g: 400 if g == GaitParams() else 399)
+    monkeypatch.setattr(T, "evaluate", _counting(T.evaluate, calls := []))
+    r2 = _tune(tmp_path / "c", data)
+    assert len(calls) == 1  # the validation only: the generations were reused
+    assert r2["history"] == r["history"]
+    assert r2["validation"]["chosen"] == "start" and r2["gait"] == GaitParams().to_dict()
+    assert [c["flat_successes"] for c in r2["validation"]["candidates"]] == [400, 399, 399]
+
+
+def _counting(fn: object, calls: list) -> object:
+    def wrapped(*a: object, **kw: object) -> object:
+        calls.append(1)
+        return fn(*a, **kw)  # type: ignore[operator]
+
+    return wrapped
 
 
 def test_seed_split() -> None:

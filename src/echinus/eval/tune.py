@@ -49,7 +49,10 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
 
 
 TUNE_KEYS = {"seed": 0, "generations": 20, "population": 10, "sigma0": 0.25, "trials": 12, "validation": 20,
-             "candidates": 3, "time_weight": 0.1, "families": list(T.FAMILIES)}
+             "candidates": 3, "time_weight": 0.1, "families": list(T.FAMILIES), "flat_check": True}
+
+
+PICK_KEYS = ("validation", "candidates", "flat_check")  # the final pick only: changing them keeps the generations
 
 
 class _Randn:
@@ -81,6 +84,9 @@ class TuneConfig:
         self.trials = v.integer(t.get("trials", TUNE_KEYS["trials"]), "tune.trials", 1, 1000, source)
         self.validation = v.integer(t.get("validation", TUNE_KEYS["validation"]), "tune.validation", 1, 10_000, source)
         self.candidates = v.integer(t.get("candidates", TUNE_KEYS["candidates"]), "tune.candidates", 1, 1000, source)
+        self.flat_check = t.get("flat_check", True)
+        if not isinstance(self.flat_check, bool):
+            raise v.ConfigError(f"{source}: tune.flat_check = {self.flat_check!r} must be true or false")
         self.time_weight = v.in_range(t.get("time_weight", TUNE_KEYS["time_weight"]), "tune.time_weight", 0.0, 1.0,
                                       source=source)
         fams = t.get("families", TUNE_KEYS["families"])
@@ -136,8 +142,13 @@ class TuneConfig:
             raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
 
     def digest(self) -> str:
-        """What a checkpoint must match to be continued (everything that changes the tune's numbers)."""
-        return hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        """What a checkpoint must match to be continued: everything that changes the generations (the
+        pick's settings, PICK_KEYS, are checked separately: a new pick reuses the generations)."""
+        raw = {**self.raw, "tune": {k: x for k, x in self.raw.get("tune", {}).items() if k not in PICK_KEYS}}
+        return hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def pick(self) -> dict[str, Any]:
+        return {"validation": self.validation, "candidates": self.candidates, "flat_check": self.flat_check}
 
     def encode(self, p: GaitParams) -> list[float]:
         return [(getattr(p, k) - lo) / (hi - lo) for k, (lo, hi) in self.ranges.items()]
@@ -202,7 +213,7 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
                 "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]), "params_best": gaits[b].to_dict(),
                 "params_mean": config.decode(es.mean).to_dict(), "sigma": float(es.sigma), "objectives": f})
             _checkpoint(ck, state)
-        if state["final"] is None:
+        if state["final"] is None or state["final"].get("pick") != config.pick():
             state["final"] = _validate(state, config, jobs, executor, address, bar)
             _checkpoint(ck, state)
     result = _write(outp, config, state)
@@ -223,7 +234,9 @@ def _checkpoint(path: FsPath, state: dict[str, Any]) -> None:
 def _validate(state: dict[str, Any], cfg: TuneConfig, jobs: int, executor: str, address: str | None,
               bar: Any) -> dict[str, Any]:
     """The start, the CMA mean and the best of each of the last ``candidates`` generations on the
-    validation seeds; the best mean objective there wins (the start on a tie: no change without gain)."""
+    validation seeds; the best mean objective there wins (the start on a tie: no change without gain).
+    With ``flat_check``, a candidate that succeeds in fewer of the 400 flat-ground starts (docs/gait.md)
+    than the start is out: a tune must not cost the flat ground."""
     hist = state["history"]
     cands = [("start", cfg.start), ("cma mean", cfg.decode(state["es"].mean))]
     cands += [(f"best of generation {h['generation']}", GaitParams.from_dict(h["params_best"]))
@@ -231,10 +244,13 @@ def _validate(state: dict[str, Any], cfg: TuneConfig, jobs: int, executor: str, 
     trials = T.trial_list(cfg.families, "validation", cfg.validation, 0, purpose="tune")
     rows = T.evaluate([c for _, c in cands], trials, cfg.setup, jobs, executor, address, bar)
     f = _objectives(rows, cfg)
-    best = int(np.argmax(f))
-    return {"seeds": [trials[0][1], trials[-1][1]], "trials": len(trials),
-            "candidates": [{"name": n, "params": c.to_dict(), "objective": fi, "reached": _rate(rs)}
-                           for (n, c), fi, rs in zip(cands, f, rows, strict=True)],
+    flat = [_flat_successes(c) for _, c in cands] if cfg.flat_check else [0] * len(cands)
+    ok = [k >= flat[0] for k in flat]
+    best = max((i for i in range(len(cands)) if ok[i]), key=lambda i: (f[i], -i))
+    return {"seeds": [trials[0][1], trials[-1][1]], "trials": len(trials), "pick": cfg.pick(),
+            "candidates": [{"name": n, "params": c.to_dict(), "objective": fi, "reached": _rate(rs),
+                            **({"flat_successes": k, "flat_starts": 400} if cfg.flat_check else {})}
+                           for (n, c), fi, rs, k in zip(cands, f, rows, flat, strict=True)],
             "chosen": cands[best][0], "params": cands[best][1].to_dict(), "objective": f[best]}
 
 
@@ -284,7 +300,11 @@ def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None
     ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
     ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
     ax.set_xlabel("generation")
-    ax.set_ylabel("objective (reached = 1 + speed bonus, else completion)")
+    ax.set_ylabel("objective (mean over trials)")
+    ax.set_title("per trial: reached = 1 + speed bonus, else completion", fontsize=9)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=8)
     fig.tight_layout()
     files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
@@ -330,15 +350,25 @@ def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, 
     return res
 
 
-def _flat(start: GaitParams, tuned: GaitParams) -> dict[str, Any]:
-    """The flat-ground check of docs/gait.md (50 random attitudes x 8 headings, 1 m within 15 % sideways in
-    60 s): a tune must not cost it."""
+def _flat_run(g: GaitParams) -> Any:
+    """The flat-ground check of docs/gait.md: 50 random attitudes x 8 headings, 1 m within 15 % sideways
+    in 60 s (the default gait: 400 of 400)."""
     from echinus.eval.omni import omni_trials
+
+    return omni_trials(g, n_attitudes=50, n_headings=8, seed=0)
+
+
+def _flat_successes(g: GaitParams) -> int:
+    return int(np.sum(_flat_run(g).success))
+
+
+def _flat(start: GaitParams, tuned: GaitParams) -> dict[str, Any]:
+    """The flat-ground check for start and tuned."""
     from echinus.eval.stats import format_rate
 
     out: dict[str, Any] = {"starts": 400}
     for name, g in (("start", start), ("tuned", tuned)):
-        r = omni_trials(g, n_attitudes=50, n_headings=8, seed=0)
+        r = _flat_run(g)
         k = int(np.sum(r.success))
         out[name] = {"successes": k, "text": format_rate(k, len(r.success)),
                      "median_time_s": float(np.nanmedian(r.t_goal)) if np.any(r.success) else float("nan")}
