@@ -176,6 +176,18 @@ def test_flat_check_vetoes_and_a_new_pick_keeps_the_generations(tuned: tuple[Pat
     assert [c["flat_successes"] for c in r2["validation"]["candidates"]] == [400, 399, 399]
 
 
+def test_flat_penalty() -> None:
+    from echinus.eval.tune import _flat_penalty
+
+    data = json.loads(json.dumps(TINY))
+    data["tune"].update({"flat_attitudes": 2, "flat_weight": 3.0})
+    cfg = TuneConfig(data, "t")
+    assert _flat_penalty(GaitParams(), 0, cfg) == 0.0  # the default law: every flat start (docs/gait.md)
+    # The paper's law stalls in about half of the starts (docs/gait.md): a penalty of weight x failed fraction.
+    pen = _flat_penalty(GaitParams(law="paper"), 0, cfg)
+    assert pen in {3.0 * k / 16 for k in range(1, 17)}
+
+
 def _counting(fn: object, calls: list) -> object:
     def wrapped(*a: object, **kw: object) -> object:
         calls.append(1)

@@ -49,7 +49,8 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
 
 
 TUNE_KEYS = {"seed": 0, "generations": 20, "population": 10, "sigma0": 0.25, "trials": 12, "validation": 20,
-             "candidates": 3, "time_weight": 0.1, "families": list(T.FAMILIES), "flat_check": True}
+             "candidates": 3, "time_weight": 0.1, "families": list(T.FAMILIES), "flat_check": True,
+             "flat_attitudes": 0, "flat_weight": 2.0}
 
 
 PICK_KEYS = ("validation", "candidates", "flat_check")  # the final pick only: changing them keeps the generations
@@ -87,6 +88,8 @@ class TuneConfig:
         self.flat_check = t.get("flat_check", True)
         if not isinstance(self.flat_check, bool):
             raise v.ConfigError(f"{source}: tune.flat_check = {self.flat_check!r} must be true or false")
+        self.flat_attitudes = v.integer(t.get("flat_attitudes", 0), "tune.flat_attitudes", 0, 1000, source)
+        self.flat_weight = v.in_range(t.get("flat_weight", 2.0), "tune.flat_weight", 0.0, 100.0, source=source)
         self.time_weight = v.in_range(t.get("time_weight", TUNE_KEYS["time_weight"]), "tune.time_weight", 0.0, 1.0,
                                       source=source)
         fams = t.get("families", TUNE_KEYS["families"])
@@ -206,12 +209,15 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
             trials = T.trial_list(config.families, "tuning", config.trials, g * config.trials, purpose="tune")
             rows = T.evaluate(gaits, trials, config.setup, jobs, executor, address, bar)
             f = _objectives(rows, config)
+            flat = [_flat_penalty(gi, g, config) for gi in gaits] if config.flat_attitudes else [0.0] * len(f)
+            f = [fi - pi for fi, pi in zip(f, flat, strict=True)]
             es.tell(xs, [-fi for fi in f])  # cma minimises
             b = int(np.argmax(f))
             state["history"].append({
                 "generation": g, "seeds": [trials[0][1], trials[-1][1]], "objective_best": f[b],
                 "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]), "params_best": gaits[b].to_dict(),
-                "params_mean": config.decode(es.mean).to_dict(), "sigma": float(es.sigma), "objectives": f})
+                "params_mean": config.decode(es.mean).to_dict(), "sigma": float(es.sigma), "objectives": f,
+                "flat_penalties": flat})
             _checkpoint(ck, state)
         if state["final"] is None or state["final"].get("pick") != config.pick():
             state["final"] = _validate(state, config, jobs, executor, address, bar)
@@ -360,6 +366,15 @@ def _flat_run(g: GaitParams) -> Any:
 
 def _flat_successes(g: GaitParams) -> int:
     return int(np.sum(_flat_run(g).success))
+
+
+def _flat_penalty(g: GaitParams, generation: int, cfg: TuneConfig) -> float:
+    """flat_weight x the failed fraction of flat_attitudes x 8 flat-ground starts, their attitudes drawn
+    fresh for each generation (seed generation + 1; the final check's 400 use seed 0)."""
+    from echinus.eval.omni import omni_trials
+
+    r = omni_trials(g, n_attitudes=cfg.flat_attitudes, n_headings=8, seed=generation + 1)
+    return float(cfg.flat_weight * (1.0 - np.mean(r.success)))
 
 
 def _flat(start: GaitParams, tuned: GaitParams) -> dict[str, Any]:
