@@ -178,7 +178,10 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
          test_plants: tuple[str, ...] = ("prototype",)) -> dict[str, Any]:
     """Run (or continue) the tune in ``out``; with ``test`` > 0 also the held-out test (start vs tuned on
     ``test`` test seeds per family on each of ``test_plants``). Returns tune.json's content."""
-    import cma
+    try:
+        import cma
+    except ImportError:
+        raise v.ConfigError("echinus tune needs the cma package: pip install 'echinus[tune]'") from None
 
     outp = files.check_out_dir(out)
     jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
