@@ -28,7 +28,7 @@ from echinus.model.terrain import Terrain
 from echinus.sim import stability
 from echinus.sim.faults import Faults
 from echinus.sim.plants import make_plant
-from echinus.sim.scenario import MAX_RECORD_BYTES
+from echinus.sim.scenario import MAX_RECORD_BYTES, WORLD_TABLES
 from echinus.sim.world import DEFAULT_DT
 from echinus.util import files
 from echinus.util import validation as v
@@ -133,18 +133,8 @@ class RunConfig:
         for key in ("controller", "plant", "seed", "prototype", "timeout", "dt", "fast"):
             if key in run:
                 kw[key] = run[key]
-        if "robot" in data:
-            kw["robot"] = RobotSpec.from_dict(data["robot"], source)
-        if "terrain" in data:
-            kw["terrain"] = Terrain.from_dict(data["terrain"], source)
-        if "contact" in data:
-            kw["contact"] = ContactParams.from_dict(data["contact"], source)
-        if "gait" in data:
-            kw["gait"] = GaitParams.from_dict(data["gait"], source)
-        if "sensors" in data:
-            kw["sensors"] = SensorConfig.from_dict(data["sensors"], source)
-        if "faults" in data:
-            kw["faults"] = Faults.from_dict(data["faults"], source)
+        kw.update(v.tables(data, {**WORLD_TABLES, "gait": GaitParams.from_dict, "sensors": SensorConfig.from_dict},
+                           source))
         if "model" in data:
             from echinus.eval.calibration import ModelTable
 

@@ -33,6 +33,11 @@ def record_bytes(n_records: int, n_legs: int) -> int:
     return 2 * 8 * int(n_records) * (14 + 6 * n_legs)
 
 
+# The tables that describe a world, in scenario and run files alike: name -> loader (table, source).
+WORLD_TABLES: dict[str, Any] = {"robot": RobotSpec.from_dict, "terrain": Terrain.from_dict,
+                                "contact": ContactParams.from_dict, "faults": Faults.from_dict}
+
+
 @dataclass
 class Scenario:
     """A passive simulation. Every value is checked here, whichever way it arrives (a file, a keyword,
@@ -81,14 +86,7 @@ class Scenario:
         flags) replace the [sim] values before the one check of all of them."""
         v.known_keys(data, {"robot", "terrain", "contact", "sim", "faults"}, "top level", source)
         kw: dict[str, Any] = {"source": source}
-        if "robot" in data:
-            kw["robot"] = RobotSpec.from_dict(data["robot"], source)
-        if "terrain" in data:
-            kw["terrain"] = Terrain.from_dict(data["terrain"], source)
-        if "contact" in data:
-            kw["contact"] = ContactParams.from_dict(data["contact"], source)
-        if "faults" in data:
-            kw["faults"] = Faults.from_dict(data["faults"], source)
+        kw.update(v.tables(data, WORLD_TABLES, source))
         sim = data.get("sim", {})
         if not isinstance(sim, dict):
             raise v.ConfigError(f"{v.where(source, 'sim')} must be a table")

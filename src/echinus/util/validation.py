@@ -156,6 +156,11 @@ def known_keys(table: dict[str, Any], allowed: set[str], section: str, source: s
         )
 
 
+def tables(data: dict[str, Any], loaders: dict[str, Any], source: str | None) -> dict[str, Any]:
+    """The tables of a TOML document that are present, each built by its loader ``(table, source)``."""
+    return {name: load(data[name], source) for name, load in loaders.items() if name in data}
+
+
 def seed(value: Any, key: str = "seed", source: str | None = None) -> int:
     """A random seed: an integer in [0, 2**63) (numpy's generators take any such; bools are refused)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= int(value) < 2**63:
