@@ -88,8 +88,10 @@ class Route:
         return self._s.copy()
 
     def _segment(self, s: Any) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
-        k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._seg_len) - 1)
+        # np.minimum/np.maximum, not np.clip: the same values, without np.clip's Python-level overhead
+        # (scoring calls this hundreds of thousands of times per reproduce)
+        s = np.minimum(np.maximum(np.asarray(s, dtype=np.float64), 0.0), self.length)
+        k = np.minimum(np.maximum(np.searchsorted(self._s, s, side="right") - 1, 0), len(self._seg_len) - 1)
         return k, s - self._s[k]
 
     def point_at(self, s: Any) -> NDArray[np.float64]:
@@ -114,14 +116,14 @@ class Route:
         hi = self.length if s_max is None else min(self.length, float(s_max))
         if hi < lo:
             hi = lo
-        k0 = int(np.clip(np.searchsorted(self._s, lo, side="right") - 1, 0, len(self._seg_len) - 1))
-        k1 = int(np.clip(np.searchsorted(self._s, hi, side="left") - 1, 0, len(self._seg_len) - 1))
+        last = len(self._seg_len) - 1
+        k0 = min(max(int(np.searchsorted(self._s, lo, side="right")) - 1, 0), last)
+        k1 = min(max(int(np.searchsorted(self._s, hi, side="left")) - 1, 0), last)
         k1 = max(k0, k1)
-        ks = np.arange(k0, k1 + 1)
-        a = self.points[ks]
-        t = np.sum((q - a) * self._dir[ks], axis=1)
-        s_seg = self._s[ks] + np.clip(t, 0.0, self._seg_len[ks])
-        s_seg = np.clip(s_seg, lo, hi)
+        a = self.points[k0 : k1 + 1]
+        t = np.sum((q - a) * self._dir[k0 : k1 + 1], axis=1)
+        s_seg = self._s[k0 : k1 + 1] + np.minimum(np.maximum(t, 0.0), self._seg_len[k0 : k1 + 1])
+        s_seg = np.minimum(np.maximum(s_seg, lo), hi)
         pts = self.point_at(s_seg)
         d = np.linalg.norm(pts - q, axis=1)
         m = int(np.argmin(d))  # first minimum = smallest s

@@ -53,16 +53,21 @@ def score_run(run: Run, path: Route, spec: RobotSpec, goal_tolerance: float = 0.
     distance to the trajectory, completion = forward-only progress / path length, and the outcome (an
     open-loop run is ``reached`` when it ends within one robot radius of the end with all of the path
     covered)."""
-    xy = run.position[:, :2]
+    return score_track(run.position[:, :2], run.time, run.outcome, path, spec)
+
+
+def score_track(xy: NDArray[np.float64], time: NDArray[np.float64], outcome: str, path: Route,
+                spec: RobotSpec) -> Score:
+    """``score_run`` from what it reads of a run: the centre's x, y [m] and time [s] per tick and the
+    run's outcome (so that many runs can be scored in other processes without sending whole runs)."""
     ct = path.cross_track(xy) if len(xy) else np.zeros(1)
     stride = max(1, len(xy) // 1500)  # progress is forward-only: ~1500 samples resolve it to < 1 %
     prog = path_progress(path, xy[::stride], max(4 * spec.radius, 0.5)) if len(xy) else np.zeros(1)
     completion = float(min(1.0, prog[-1] / path.length))
-    outcome = run.outcome
     if outcome == "open-loop":
         end_ok = len(xy) and np.linalg.norm(xy[-1] - path.end) <= spec.radius
         outcome = "reached" if end_ok and completion >= 1.0 - spec.radius / path.length else "timeout"
-    duration = float(run.time[-1]) if len(run.time) else 0.0
+    duration = float(time[-1]) if len(time) else 0.0
     return Score(float(np.mean(ct)), float(np.max(ct)), completion, duration, outcome, path_to_trajectory(path, xy))
 
 

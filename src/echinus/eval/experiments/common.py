@@ -25,7 +25,7 @@ from echinus.control.loop import Run, TrialSpec, generate_gait, replay_gait, run
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.control.tracker import CircleObstacle
-from echinus.eval.scoring import score_run
+from echinus.eval.scoring import score_run, score_track
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim.faults import Faults
@@ -107,9 +107,29 @@ def _decimate(run: Run, every: float = 0.2) -> tuple[NDArray[np.float64], NDArra
     return run.position[::k, :2].copy(), run.time[::k].copy()
 
 
-def _result(run: Run, path: Route, **extra: Any) -> TrialResult:
+def _result(run: Run, path: Route, score: dict[str, Any] | None = None, **extra: Any) -> TrialResult:
     xy, t = _decimate(run)
-    return TrialResult(score_run(run, path, SPEC).to_dict(), xy, t, extra)
+    return TrialResult(score if score is not None else score_run(run, path, SPEC).to_dict(), xy, t, extra)
+
+
+def _score(job: tuple[NDArray[np.float64], NDArray[np.float64], str, Route]) -> dict[str, Any]:
+    xy, time, outcome, path = job
+    return score_track(xy, time, outcome, path, SPEC).to_dict()
+
+
+def _scores(specs: list[TrialSpec], runs: list[Run], workers: int) -> list[dict[str, Any] | None]:
+    """The closed-loop runs' scores, on ``workers`` processes: scoring (forward-only progress, exact
+    cross-track) is Python and costs more than the compiled runs themselves."""
+    if workers <= 1 or len(runs) <= 1:
+        return [None] * len(runs)
+    import multiprocessing as mp
+
+    jobs = [(r.position[:, :2].copy(), r.time, r.outcome, s.controller.path) for s, r in zip(specs, runs, strict=True)
+            if r.outcome != "diverged"]
+    ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        done = iter(list(pool.map(_score, jobs, chunksize=max(1, len(jobs) // (4 * workers)))))
+    return [next(done) if r.outcome != "diverged" else None for r in runs]
 
 
 def trial_generate(path: Route, gait_params: GaitParams | None = None) -> GaitFile:
@@ -160,7 +180,7 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                      faults=Faults.from_dict(faults) if faults else None)
 
 
-def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
+def closed_result(spec: TrialSpec, run: Run, score: dict[str, Any] | None = None) -> TrialResult:
     if run.outcome == "diverged":
         return _diverged(str(run.extra.get("error", "")))
     extra: dict[str, Any] = {}
@@ -171,7 +191,7 @@ def closed_result(spec: TrialSpec, run: Run) -> TrialResult:
         if k < len(run.time):  # the centre where the push met it (the end of the tick before)
             extra["push_position"] = (run.position[k - 1, :2] if k > 0 else np.asarray(run.initial["position"])[:2]
                                       ).tolist()
-    return _result(run, spec.controller.path, **extra)
+    return _result(run, spec.controller.path, score, **extra)
 
 
 def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = None, terrain: Terrain | None = None,
@@ -211,8 +231,9 @@ def run_jobs(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...], dict[str,
     closed = [i for i, j in enumerate(jobs) if j[0] is trial_closed]
     if closed:
         specs = [closed_spec(*jobs[i][1], **jobs[i][2]) for i in closed]
-        done = {i: closed_result(sp, r) for i, sp, r in
-                zip(closed, specs, run_closed_loop_batch(specs, threads=max(1, workers)), strict=True)}
+        runs = run_closed_loop_batch(specs, threads=max(1, workers))
+        done = {i: closed_result(sp, r, sc) for i, sp, r, sc in
+                zip(closed, specs, runs, _scores(specs, runs, workers), strict=True)}
         if bar is not None:
             bar.update(len(closed))
         rest = [j for i, j in enumerate(jobs) if i not in done]
