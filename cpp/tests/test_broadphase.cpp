@@ -7,8 +7,10 @@
 #include <vector>
 
 #include "echinus/world.hpp"
+#include "fixtures.hpp"
 
 using namespace echinus;
+using echinus_test::tripod;
 
 namespace {
 Mat3 yaw(double a) {
@@ -48,16 +50,6 @@ Robot fibonacci(int n) {
         const double z = 1.0 - (2.0 * i + 1.0) / n, rho = std::sqrt(1.0 - z * z), phi = i * M_PI * (3.0 - std::sqrt(5.0));
         r.dirs.push_back({rho * std::cos(phi), rho * std::sin(phi), z});
     }
-    return r;
-}
-Robot tripod() {
-    Robot r;
-    const double th = 37.38 * M_PI / 180.0;
-    for (int i = 0; i < 3; ++i) {
-        const double a = 2.0 * M_PI * i / 3.0;
-        r.dirs.push_back({std::sin(th) * std::cos(a), std::sin(th) * std::sin(a), -std::cos(th)});
-    }
-    r.dirs.push_back({0, 0, 1});
     return r;
 }
 double geometric_height(const Robot& r) {

@@ -7,8 +7,10 @@
 #include <vector>
 
 #include "echinus/loop.hpp"
+#include "fixtures.hpp"
 
 using namespace echinus;
+using echinus_test::tripod;
 
 namespace {
 // A straight polyline (0, 0) -> (len, 0) in `n` segments, with Route's arrays.
@@ -18,16 +20,6 @@ loop::Polyline line(double len, int n) {
     for (int i = 0; i < n; ++i) { d.push_back(1.0); d.push_back(0.0); sl.push_back(len / n); }
     loop::Polyline r;
     r.assign(p.data(), d.data(), s.data(), sl.data(), n + 1);
-    return r;
-}
-Robot tripod() {
-    Robot r;
-    const double th = 37.38 * M_PI / 180.0;
-    for (int i = 0; i < 3; ++i) {
-        const double a = 2.0 * M_PI * i / 3.0;
-        r.dirs.push_back({std::sin(th) * std::cos(a), std::sin(th) * std::sin(a), -std::cos(th)});
-    }
-    r.dirs.push_back({0, 0, 1});
     return r;
 }
 // A drive that commands nothing: the robot stands still.

@@ -5,21 +5,12 @@
 #include <vector>
 
 #include "echinus/world.hpp"
+#include "fixtures.hpp"
 
 using namespace echinus;
+using echinus_test::tripod;
 
 namespace {
-// A tripod: three legs 37.38 deg from straight down (the paper's stance), one leg up.
-Robot tripod() {
-    Robot r;
-    const double th = 37.38 * M_PI / 180.0;
-    for (int i = 0; i < 3; ++i) {
-        const double a = 2.0 * M_PI * i / 3.0;
-        r.dirs.push_back({std::sin(th) * std::cos(a), std::sin(th) * std::sin(a), -std::cos(th)});
-    }
-    r.dirs.push_back({0, 0, 1});
-    return r;
-}
 Terrain flat() {
     Terrain t;
     t.add_plane({0, 0, 1}, 0.0);
