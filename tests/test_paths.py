@@ -119,3 +119,36 @@ def test_cross_track_equals_brute_force_on_curved_paths():
         foot = a[None] + (d / L[:, None])[None] * t[..., None]
         brute = np.min(np.linalg.norm(foot - q[:, None, :], axis=2), axis=1)
         np.testing.assert_allclose(p.cross_track(q), brute, atol=1e-12)
+
+
+def _walk_near(p: Route, rng: np.random.Generator, n: int) -> np.ndarray:
+    """A wandering trajectory along and around ``p`` (consecutive points close, as a run's are)."""
+    s = np.cumsum(rng.uniform(0.0, 2.0 * p.length / n, n))
+    off = np.cumsum(rng.normal(0.0, 0.01, (n, 2)), axis=0)
+    return p.point_at(np.minimum(s, p.length)) + off
+
+
+def test_compiled_cross_track_is_the_minimum_over_all_segments_bit_for_bit():
+    # The same operations as route.hpp's segment_d2 over every segment, in NumPy: the compiled
+    # version prunes chunks of segments by their bounding circles, which must never change the minimum.
+    rng = np.random.default_rng(2)
+    for p in (Route.preset("s"), Route.preset("o"), Route.preset("eight"), Route.preset("line"),
+              Route.polyline([[0, 0], [1, 0], [1, 1e-3], [2, 0], [2, 2], [0, 2]])):
+        q = np.vstack([_walk_near(p, rng, 4000), rng.uniform(-3.0, 3.0, (500, 2))])
+        d, L = p._dir, p._seg_len
+        r = q[:, None, :] - p.points[None, :-1]
+        t = np.minimum(np.maximum(r[..., 0] * d[:, 0] + r[..., 1] * d[:, 1], 0.0), L)
+        e0, e1 = r[..., 0] - d[:, 0] * t, r[..., 1] - d[:, 1] * t
+        np.testing.assert_array_equal(p.cross_track(q), np.sqrt(np.min(e0 * e0 + e1 * e1, axis=1)))
+    assert p.cross_track(np.zeros((0, 2))).shape == (0,)
+
+
+def test_compiled_progress_equals_the_python_reference():
+    from echinus.eval.scoring import path_progress
+
+    rng = np.random.default_rng(3)
+    for p in (Route.preset("s"), Route.preset("o"), Route.preset("eight"), Route.preset("l")):
+        q = _walk_near(p, rng, 1500)
+        ref = path_progress(p, q, 0.5)
+        np.testing.assert_array_equal(p.progress(q, 0.5), ref)
+        assert np.all(np.diff(ref) >= 0.0) and ref[-1] > 0.5 * p.length  # forward-only, and it got somewhere

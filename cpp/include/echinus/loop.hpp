@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "echinus/gait.hpp"
+#include "echinus/route.hpp"
 #include "echinus/world.hpp"
 
 namespace echinus {
@@ -116,61 +117,6 @@ class GaitDrive final : public Drive {
     int n_;
     double yaw_ = 0.0;
     bool aligned_ = false;
-};
-
-// A polyline with the arrays of echinus.control.routes.Route (same floating-point operations).
-struct Polyline {
-    std::vector<double> pts, dir, s, seg_len;  // n x 2, (n-1) x 2, n, n-1
-    int n = 0;
-
-    void assign(const double* p, const double* d, const double* sv, const double* sl, int count) {
-        if (count < 2) throw std::invalid_argument("Polyline: at least 2 points");
-        n = count;
-        pts.assign(p, p + 2 * n);
-        dir.assign(d, d + 2 * (n - 1));
-        s.assign(sv, sv + n);
-        seg_len.assign(sl, sl + (n - 1));
-    }
-    double length() const { return s[n - 1]; }
-    int nseg() const { return n - 1; }
-    int upper(double x) const { return static_cast<int>(std::upper_bound(s.begin(), s.end(), x) - s.begin()); }
-    int lower(double x) const { return static_cast<int>(std::lower_bound(s.begin(), s.end(), x) - s.begin()); }
-    int clamp_seg(int k) const { return k < 0 ? 0 : (k > nseg() - 1 ? nseg() - 1 : k); }
-    int segment(double& x) const {  // x clamped to [0, length]; returns the segment of x
-        x = x < 0.0 ? 0.0 : (x > length() ? length() : x);
-        return clamp_seg(upper(x) - 1);
-    }
-    void point_at(double x, double out[2]) const {
-        const int k = segment(x);
-        const double u = x - s[k];
-        out[0] = pts[2 * k] + dir[2 * k] * u;
-        out[1] = pts[2 * k + 1] + dir[2 * k + 1] * u;
-    }
-    const double* tangent_at(double x) const { return &dir[2 * segment(x)]; }
-    // Route.closest: the nearest point within arc lengths [s_min, s_max]; ties to the smallest s.
-    void closest(const double q[2], double s_min, double s_max, double& s_out, double foot[2], double& d_out) const {
-        const double lo = s_min > 0.0 ? s_min : 0.0;
-        double hi = s_max < length() ? s_max : length();
-        if (hi < lo) hi = lo;
-        const int k0 = clamp_seg(upper(lo) - 1);
-        const int k1 = std::max(k0, clamp_seg(lower(hi) - 1));
-        d_out = std::numeric_limits<double>::infinity();
-        for (int k = k0; k <= k1; ++k) {
-            const double t = (q[0] - pts[2 * k]) * dir[2 * k] + (q[1] - pts[2 * k + 1]) * dir[2 * k + 1];
-            const double tc = std::min(std::max(t, 0.0), seg_len[k]);
-            const double ss = std::min(std::max(s[k] + tc, lo), hi);
-            double p[2];
-            point_at(ss, p);
-            const double dx = p[0] - q[0], dy = p[1] - q[1];
-            const double d = std::sqrt(dx * dx + dy * dy);
-            if (d < d_out) {
-                d_out = d;
-                s_out = ss;
-                foot[0] = p[0];
-                foot[1] = p[1];
-            }
-        }
-    }
 };
 
 enum Mode : int { none = 0, approach = 1, follow = 2, avoid = 3, done = 4 };

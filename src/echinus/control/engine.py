@@ -61,8 +61,7 @@ def fault_schedule(events: Events | None, faults: Faults | None, plant: Any,
 
 
 def route_arrays(path: Any) -> tuple[NDArray[np.float64], ...]:
-    return (np.ascontiguousarray(path.points), np.ascontiguousarray(path._dir), np.ascontiguousarray(path._s),
-            np.ascontiguousarray(path._seg_len))
+    return tuple(path._arrays())
 
 
 def obstacle_array(obstacles: list[Any]) -> NDArray[np.float64]:

@@ -27,7 +27,7 @@ from echinus.control.controller import ClosedLoopController
 from echinus.control.engine import LoopRun, run_many, tick_steps
 from echinus.control.events import Events
 from echinus.control.gaitfile import GaitFile
-from echinus.control.reference import centre_clearance, run_reference
+from echinus.control.reference import centre_clearances, run_reference
 from echinus.control.sensors import SensorConfig
 from echinus.control.yaw_align import YawAlignParams
 from echinus.sim.faults import Faults
@@ -210,7 +210,7 @@ def replay_gait(plant: Any, gait: GaitFile, initial: dict[str, Any] | None = Non
                "leg_lengths": np.array([s.leg_lengths for s in rows])}
     k = gait.ticks
     terrain = getattr(plant, "terrain", None)
-    fell = any(centre_clearance(terrain, p) < 0.0 for p in np.asarray(out["position"]))
+    fell = bool(np.any(centre_clearances(terrain, np.asarray(out["position"])) < 0.0))
     return Run(time=np.asarray(out["time"]), position=np.asarray(out["position"]),
                orientation=np.asarray(out["orientation"]), leg_lengths=np.asarray(out["leg_lengths"]),
                commands=gait.commands.copy(), heading=np.full(k, np.nan), imu=np.full((k, 4), np.nan),

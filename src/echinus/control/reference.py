@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from echinus.control.controller import ClosedLoopController
 from echinus.control.events import Events, fire
@@ -35,9 +36,15 @@ def kick_state(state: Any, params: GaitParams) -> None:
 
 def centre_clearance(terrain: Any, position: Any) -> float:
     """Signed distance [m] of the centre to the terrain (z above flat ground when there is none)."""
-    if terrain is None:
-        return float(position[2])
-    return float(terrain.signed_distance(np.asarray(position, dtype=np.float64)[None])[0][0])
+    return float(centre_clearances(terrain, np.asarray(position, dtype=np.float64)[None])[0])
+
+
+def centre_clearances(terrain: Any, positions: Any) -> NDArray[np.float64]:
+    """``centre_clearance`` of each of (K, 3) centres, in one call to the core."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if terrain is None or len(p) == 0:
+        return p[:, 2].copy()
+    return np.asarray(terrain.signed_distance(p)[0])
 
 
 def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorConfig, tick: float, steps: int,
@@ -120,4 +127,4 @@ def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorC
     return k, outcome, stuck_at, ({"yaw_windows": align.windows, "yaw_used": align.used} if align is not None else {})
 
 
-__all__ = ["centre_clearance", "kick_state", "run_reference"]
+__all__ = ["centre_clearance", "centre_clearances", "kick_state", "run_reference"]

@@ -130,47 +130,27 @@ class Route:
         return float(s_seg[m]), pts[m], float(d[m])
 
     def cross_track(self, points: Any) -> NDArray[np.float64]:
-        """Unsigned distance [m] of each of the (K, 2) points to the whole path (exact).
+        """Unsigned distance [m] of each of the (K, 2) points to the whole path: exact, the minimum over
+        every segment of the distance to it (compiled, cpp/include/echinus/route.hpp; tests compare it
+        with the same formula over all segments in NumPy)."""
+        from echinus import _core
 
-        A k-d tree over samples every ``h`` along the path bounds the distance (d <= d_sample); the
-        true foot point lies within h/2 of a sample that is within d_sample + h/2 of the point, so only
-        the segments of those samples (and their neighbours) are measured exactly."""
-        q = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        if len(q) == 0:
-            return np.zeros(0)
-        tree, seg_of = self._sample_tree()
-        h = self._sample_spacing
-        d_s, _ = tree.query(q)
-        cands = tree.query_ball_point(q, d_s + 0.5 * h + 1e-12)
-        counts = np.fromiter((len(c) for c in cands), dtype=np.int64, count=len(q))
-        idx = np.concatenate([np.asarray(c, dtype=np.int64) for c in cands])
-        owner = np.repeat(np.arange(len(q)), counts)
-        nseg = len(self._seg_len)
-        # The foot's segment is the sample's or one of the next few (segments shorter than h/2).
-        offs = range(-self._sample_reach, self._sample_reach + 1)
-        segs = np.concatenate([np.clip(seg_of[idx] + o, 0, nseg - 1) for o in offs])
-        own = np.tile(owner, len(offs))
-        a = self.points[segs]
-        rel = q[own] - a
-        t = np.clip(np.einsum("kd,kd->k", rel, self._dir[segs]), 0.0, self._seg_len[segs])
-        dist = np.linalg.norm(rel - self._dir[segs] * t[:, None], axis=1)
-        out = np.full(len(q), np.inf)
-        np.minimum.at(out, own, dist)
-        return out
+        q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        return np.asarray(_core.route_cross_track(*self._arrays(), q))
 
-    def _sample_tree(self) -> Any:
-        """k-d tree of points every ~1 cm along the path and each sample's segment index (cached)."""
-        if getattr(self, "_tree", None) is None:
-            from scipy.spatial import cKDTree
+    def progress(self, points: Any, window: float) -> NDArray[np.float64]:
+        """Forward-only progress [m] along the path of the (K, 2) points, as the tracker measures it:
+        each point's nearest arc length within [s, s + window] of the progress s so far (compiled;
+        ``echinus.eval.scoring.path_progress`` is the Python reference it equals bit for bit)."""
+        from echinus import _core
 
-            h = float(np.clip(0.9 * float(np.min(self._seg_len)), 1e-3, 1e-2))
-            n = max(2, int(math.ceil(self.length / h)) + 1)
-            s = np.linspace(0.0, self.length, n)
-            self._sample_spacing = self.length / (n - 1)
-            self._sample_reach = int(min(8, math.ceil(self._sample_spacing / float(np.min(self._seg_len))) + 1))
-            k, _ = self._segment(s)
-            self._tree = (cKDTree(self.point_at(s)), np.asarray(k, dtype=np.int64))
-        return self._tree
+        q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        return np.asarray(_core.route_progress(*self._arrays(), q, float(window)))
+
+    def _arrays(self) -> tuple[NDArray[np.float64], ...]:
+        """(points, unit directions, vertex arc lengths, segment lengths): the compiled Polyline's input."""
+        return (self.points, np.ascontiguousarray(self._dir), np.ascontiguousarray(self._s),
+                np.ascontiguousarray(self._seg_len))
 
     def __repr__(self) -> str:
         return f"Route({self.name!r}, {len(self.points)} points, length={self.length:.3f} m, closed={self.closed})"

@@ -39,7 +39,8 @@ class Score:
 
 
 def path_progress(path: Route, xy: NDArray[np.float64], window: float) -> NDArray[np.float64]:
-    """Forward-only progress along ``path`` [m] of a sequence of points (as the tracker measures it)."""
+    """Forward-only progress along ``path`` [m] of a sequence of points (as the tracker measures it).
+    The readable reference of the compiled ``Route.progress``, which the scoring uses (equal bit for bit)."""
     s = 0.0
     out = np.empty(len(xy))
     for n, p in enumerate(xy):
@@ -62,7 +63,7 @@ def score_track(xy: NDArray[np.float64], time: NDArray[np.float64], outcome: str
     run's outcome (so that many runs can be scored in other processes without sending whole runs)."""
     ct = path.cross_track(xy) if len(xy) else np.zeros(1)
     stride = max(1, len(xy) // 1500)  # progress is forward-only: ~1500 samples resolve it to < 1 %
-    prog = path_progress(path, xy[::stride], max(4 * spec.radius, 0.5)) if len(xy) else np.zeros(1)
+    prog = path.progress(xy[::stride], max(4 * spec.radius, 0.5)) if len(xy) else np.zeros(1)
     completion = float(min(1.0, prog[-1] / path.length))
     if outcome == "open-loop":
         end_ok = len(xy) and np.linalg.norm(xy[-1] - path.end) <= spec.radius
