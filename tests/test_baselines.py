@@ -190,3 +190,20 @@ def test_baseline_gait_by_name():
     assert g.meta["method"] == "discrete"
     with pytest.raises(ec.ConfigError):
         bl.baseline_gait("nope", SPEC, Route.line(0.3))
+
+
+def test_compiled_rate_limit_equals_the_python_reference():
+    from echinus.planners.common import _rate_limited_commands, rate_limited_reference
+
+    spec = ec.RobotSpec.paper12()
+    rng = np.random.default_rng(4)
+    # a plan that jumps (clipped at +-leg_speed) and leaves the stroke (clamped), from mid-stroke starts
+    lengths = np.cumsum(rng.normal(0.0, 0.004, (3000, spec.n_legs)), axis=0) + 0.5 * (
+        spec.leg_length_min + spec.leg_length_max)
+    l0 = rng.uniform(spec.leg_length_min, spec.leg_length_max, spec.n_legs)
+    c, o, k = _rate_limited_commands(spec, lengths, 0.01, l0)
+    rc, ro, rk = rate_limited_reference(spec, lengths, 0.01, l0)
+    np.testing.assert_array_equal(c, rc)
+    np.testing.assert_array_equal(o, ro)
+    assert k == rk and 0 < k < lengths.size
+    assert np.all(np.abs(c) <= spec.leg_speed) and o.min() >= spec.leg_length_min and o.max() <= spec.leg_length_max

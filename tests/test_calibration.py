@@ -126,6 +126,27 @@ def test_leg_estimate_and_windows(runs: list[Path]) -> None:
     assert float(np.max(err)) < 0.004
 
 
+def test_compiled_leg_estimate_equals_the_numpy_loop(runs: list[Path]) -> None:
+    # The compiled integrate_legs against the readable form it replaced: per tick,
+    # L = clip(L + gain x command x tick, lo, hi), the lengths recorded at each asked tick's start.
+    log = load_run(runs[0])
+    g = np.random.default_rng(0).uniform(0.8, 1.2, (5, 12))
+    at = [0, 7, 3, log.ticks // 2, log.ticks - 1, 7]  # unsorted, repeated, first and last
+    lo, hi = log.robot.leg_length_min, log.robot.leg_length_max
+    L = np.full(g.shape, lo) if log.leg_start is None else np.broadcast_to(
+        np.where(np.isfinite(log.leg_start), log.leg_start, lo), g.shape).copy()
+    ref = np.empty((5, len(at), 12))
+    for k in range(max(at) + 1):
+        for i, a in enumerate(at):
+            if a == k:
+                ref[:, i] = L
+        np.clip(L + g * log.commands[k] * log.tick, lo, hi, out=L)
+    np.testing.assert_array_equal(integrate_legs(log, g, at), ref)
+    assert np.ptp(ref[:, 4]) > 0.0  # the gains matter by the last tick
+    with pytest.raises(ValueError, match="outside"):
+        integrate_legs(log, g, [log.ticks])
+
+
 def test_residual_is_deterministic(runs: list[Path]) -> None:
     logs = [load_run(runs[0])]
     pb = Problem(logs, choose_windows(logs, 1.0, 4), ec.ContactParams())

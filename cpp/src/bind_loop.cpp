@@ -117,6 +117,77 @@ WArr rows(nb::handle h, size_t n_max, size_t width, const char* name) {
 }  // namespace
 
 void bind_loop(nb::module_& m) {
+    // The scoring's per-sample measures (route.hpp); the route as Route's arrays, xy (K, 2).
+    auto polyline = [](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len) {
+        const size_t np = s.size();
+        if (np < 2) throw nb::value_error("route: at least 2 points");
+        need(pts, 2 * np, "route points"); need(dir, 2 * (np - 1), "route dir"); need(seg_len, np - 1, "route seg_len");
+        loop::Polyline pl;
+        pl.assign(pts.data(), dir.data(), s.data(), seg_len.data(), static_cast<int>(np));
+        return pl;
+    };
+    m.def("integrate_legs", [](const CArr& start, const CArr& gains, const CArr& commands, double tick, double lo,
+                               double hi, std::vector<long> at) {
+        if (start.ndim() != 2 || gains.ndim() != 2 || start.shape(0) != gains.shape(0) ||
+            start.shape(1) != gains.shape(1))
+            throw nb::value_error("integrate_legs: start and gains must both be (C, N)");
+        const long C = static_cast<long>(gains.shape(0)), N = static_cast<long>(gains.shape(1));
+        if (commands.ndim() != 2 || static_cast<long>(commands.shape(1)) != N)
+            throw nb::value_error("integrate_legs: commands must be (K, N)");
+        for (long k : at)
+            if (k < 0 || k >= static_cast<long>(commands.shape(0)))
+                throw nb::value_error(("integrate_legs: tick " + std::to_string(k) + " is outside the " +
+                                       std::to_string(commands.shape(0)) + " commanded ticks").c_str());
+        std::vector<double> L(start.data(), start.data() + C * N);
+        std::vector<double> out(static_cast<size_t>(C) * at.size() * N);
+        {
+            nb::gil_scoped_release nogil;
+            integrate_commanded(L.data(), gains.data(), C, N, commands.data(), tick, lo, hi, at.data(),
+                                static_cast<long>(at.size()), out.data());
+        }
+        auto* v = new std::vector<double>(std::move(out));
+        nb::capsule owner(v, [](void* q) noexcept { delete static_cast<std::vector<double>*>(q); });
+        size_t shape[3] = {static_cast<size_t>(C), at.size(), static_cast<size_t>(N)};
+        return NpArr(v->data(), 3, shape, owner);
+    });
+    m.def("rate_limit", [](const CArr& want, const CArr& start, double tick, double vmax, double lo, double hi) {
+        if (want.ndim() != 2 || start.size() != want.shape(1))
+            throw nb::value_error("rate_limit: want must be (K, N) and start (N,)");
+        if (!(tick > 0.0)) throw nb::value_error("rate_limit: tick must be > 0");
+        const long K = static_cast<long>(want.shape(0)), N = static_cast<long>(want.shape(1));
+        std::vector<double> prev(start.data(), start.data() + N), cmds(K * N), out(K * N);
+        long clipped;
+        {
+            nb::gil_scoped_release nogil;
+            clipped = rate_limit(want.data(), prev.data(), K, N, tick, vmax, lo, hi, cmds.data(), out.data());
+        }
+        return nb::make_tuple(copy_out(cmds.data(), cmds.size(), static_cast<size_t>(N)),
+                              copy_out(out.data(), out.size(), static_cast<size_t>(N)), clipped);
+    });
+    m.def("route_cross_track", [polyline](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len,
+                                          const CArr& xy) {
+        if (xy.size() % 2) throw nb::value_error("route_cross_track: xy must be (K, 2)");
+        const loop::Polyline pl = polyline(pts, dir, s, seg_len);
+        const long K = static_cast<long>(xy.size() / 2);
+        std::vector<double> out(static_cast<size_t>(K));
+        {
+            nb::gil_scoped_release nogil;
+            loop::cross_track(pl, xy.data(), K, out.data());
+        }
+        return copy_out(out.data(), out.size());
+    });
+    m.def("route_progress", [polyline](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len,
+                                       const CArr& xy, double window) {
+        if (xy.size() % 2) throw nb::value_error("route_progress: xy must be (K, 2)");
+        const loop::Polyline pl = polyline(pts, dir, s, seg_len);
+        const long K = static_cast<long>(xy.size() / 2);
+        std::vector<double> out(static_cast<size_t>(K));
+        {
+            nb::gil_scoped_release nogil;
+            loop::progress(pl, xy.data(), K, window, out.data());
+        }
+        return copy_out(out.data(), out.size());
+    });
     nb::class_<Loop>(m, "Loop")
         .def(nb::init<int, double, long, double, long, double>(), nb::arg("n_legs"), nb::arg("tick"),
              nb::arg("steps"), nb::arg("tick_dt"), nb::arg("n_max"), nb::arg("heading"))

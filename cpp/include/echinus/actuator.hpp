@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 
 #include "echinus/robot.hpp"
 
@@ -42,6 +43,48 @@ inline double advance_leg(const P& r, double length, double u, double load, doub
 template <class P>
 inline double advance_leg(const P& r, double length, double u, double load, double dt, double& rate) {
     return advance_leg(r, length, u, load, dt, 1.0 / dt, rate);
+}
+
+// The legs' lengths as the commands alone predict them (no load): from `start`, each tick a leg moves
+// by (gain x command) x tick and stops at the stroke ends. lengths (C, N) and gains (C, N): C gain sets
+// of N legs; commands (K, N) per tick. For each of the `n_at` ticks in `at`, out[c, i] receives the
+// lengths at the start of tick at[i] ((C, n_at, N); echinus.eval.calibration_logs.integrate_legs, with
+// the same operations as its NumPy form).
+inline void integrate_commanded(double* lengths, const double* gains, long C, long N, const double* commands,
+                                double tick, double lo, double hi, const long* at, long n_at, double* out) {
+    long last = -1;
+    for (long i = 0; i < n_at; ++i) last = std::max(last, at[i]);
+    for (long k = 0; k <= last; ++k) {
+        for (long i = 0; i < n_at; ++i)
+            if (at[i] == k)
+                for (long c = 0; c < C; ++c) std::copy(lengths + c * N, lengths + (c + 1) * N, out + (c * n_at + i) * N);
+        const double* u = commands + k * N;
+        for (long c = 0; c < C; ++c)
+            for (long j = 0; j < N; ++j) {
+                double& x = lengths[c * N + j];
+                x = std::min(std::max(x + gains[c * N + j] * u[j] * tick, lo), hi);
+            }
+    }
+}
+
+// Commands that follow planned lengths as closely as the legs can (the planners' gaits): per leg and
+// tick, u = (want - prev) / tick clipped to +-vmax, prev = clip(prev + u x tick, lo, hi). want (K, N),
+// prev (N) the start; cmds, out (K, N). Returns how many entries asked more than vmax (1 + 1e-12).
+// echinus.planners.common._rate_limited_commands, operation for operation.
+inline long rate_limit(const double* want, double* prev, long K, long N, double tick, double vmax, double lo,
+                       double hi, double* cmds, double* out) {
+    const double limit = vmax * (1 + 1e-12);
+    long clipped = 0;
+    for (long k = 0; k < K; ++k)
+        for (long i = 0; i < N; ++i) {
+            double u = (want[k * N + i] - prev[i]) / tick;
+            if (std::abs(u) > limit) ++clipped;
+            u = std::min(std::max(u, -vmax), vmax);
+            prev[i] = std::min(std::max(prev[i] + u * tick, lo), hi);
+            cmds[k * N + i] = u;
+            out[k * N + i] = prev[i];
+        }
+    return clipped;
 }
 
 }  // namespace echinus

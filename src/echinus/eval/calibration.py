@@ -159,7 +159,14 @@ class Problem:
             self.cam_rows.append(rows)
             self.cam_k.append(np.round((log.camera_time[rows] - t0) / log.tick).astype(np.int64) - 1)
         self.starts = [measured_start(self.logs[w.run], w) for w in self.windows]
+        # the ground under each window's measured start (a bisection on the terrain: once, not per simulation)
+        self.ground = [self._ground(self.logs[w.run].terrain, xy) for w, (_, xy) in zip(self.windows, self.starts,
+                                                                                       strict=True)]
         self.sim_seconds = sum(w.length * self.logs[w.run].tick for w in self.windows)
+
+    @staticmethod
+    def _ground(terrain: Terrain, xy: NDArray[np.float64]) -> float:
+        return terrain.ground_height(float(xy[0]), float(xy[1])) if len(terrain) else 0.0
 
     def simulate(self, params: list[Params]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every window for every parameter set at once: (positions (P, W, L + 1, 3), orientations
@@ -182,7 +189,7 @@ class Problem:
                 q_imu, xy = self.starts[j]
                 q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)), q_imu)
                 lg = legs[w.run][i, order[j]]
-                z = _rest_height(self.robot, q, lg, log.terrain, xy, contact.k_n)
+                z = _rest_height(self.robot, q, lg, self.ground[j], contact.k_n)
                 wd = base.copy()
                 wd.reset((xy[0], xy[1], z), q, lg)
                 worlds.append(wd)
@@ -258,13 +265,13 @@ def _rotvec_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[n
     return np.asarray(2.0 * d[:, 1:])
 
 
-def _rest_height(robot: RobotSpec, q: NDArray[np.float64], legs: NDArray[np.float64], terrain: Terrain,
-                 xy: NDArray[np.float64], k_n: float) -> float:
-    """Centre height [m] with the lowest foot on the ground, sunk by its share of the weight."""
+def _rest_height(robot: RobotSpec, q: NDArray[np.float64], legs: NDArray[np.float64], ground: float,
+                 k_n: float) -> float:
+    """Centre height [m] with the lowest foot on the ground (at height ``ground``), sunk by its share of
+    the weight."""
     d = robot.leg_directions @ quat_to_matrix(q).T
     low = float(np.max(-d[:, 2] * (legs - robot.foot_radius))) + robot.foot_radius
-    g = terrain.ground_height(float(xy[0]), float(xy[1])) if len(terrain) else 0.0
-    return g + low - robot.mass * 9.81 / (3.0 * k_n)
+    return ground + low - robot.mass * 9.81 / (3.0 * k_n)
 
 
 __all__ = ["ModelTable", "Params", "Problem", "decode", "param_names"]

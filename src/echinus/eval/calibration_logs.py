@@ -262,18 +262,16 @@ def integrate_legs(log: RunLog, gains: NDArray[np.float64], at: list[int]) -> ND
     retracted (or at ``log.leg_start`` where that is known) and move at gain x command, stopping at the
     stroke ends (bang-bang commands make the estimate exact whenever a leg has reached an end). Returns
     (C, len(at), N)."""
-    g = np.atleast_2d(gains)
+    from echinus import _core
+
+    g = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=np.float64)))
     lo, hi = log.robot.leg_length_min, log.robot.leg_length_max
     L = np.full(g.shape, lo)
     if log.leg_start is not None:
         L[:] = np.where(np.isfinite(log.leg_start), log.leg_start, lo)
-    out = np.empty((g.shape[0], len(at), g.shape[1]))
-    want = {k: i for i, k in enumerate(at)}
-    for k in range(max(at) + 1):
-        if k in want:
-            out[:, want[k]] = L
-        np.clip(L + g * log.commands[k] * log.tick, lo, hi, out=L)
-    return out
+    # compiled (actuator.hpp integrate_commanded): per tick, L = clip(L + gain x command x tick, lo, hi)
+    return np.asarray(_core.integrate_legs(L, g, np.ascontiguousarray(log.commands, dtype=np.float64),
+                                           float(log.tick), float(lo), float(hi), [int(k) for k in at]))
 
 
 __all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start", "rest_attitude"]

@@ -218,21 +218,21 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
 
 
 def write_run(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
-              html: bool = True) -> list[FsPath]:
-    """Write trajectory.csv, summary.json, trajectory.png (and replay.html) into ``out``. All are made
-    in a hidden staging folder inside ``out`` first and moved in only when every one is complete
+              html: bool = True, plot: bool = True) -> list[FsPath]:
+    """Write trajectory.csv, summary.json, trajectory.png (if ``plot``) and replay.html (if ``html``) into
+    ``out``. All are made in a hidden staging folder inside ``out`` first and moved in only when every one is complete
     (files.staged_dir), so a failure or a signal leaves the previous outputs as they were."""
     with files.staged_dir(out) as tmp:
-        made = _write_run_files(tmp, cfg, run, score, extra, html)
+        made = _write_run_files(tmp, cfg, run, score, extra, html, plot)
     return [out / p.name for p in made]
 
 
 def _write_run_files(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
-                     html: bool) -> list[FsPath]:
+                     html: bool, plot: bool = True) -> list[FsPath]:
     from echinus.eval.plots import plot_run
     from echinus.eval.replay_html import write_replay
 
-    paths = [out / "trajectory.csv", out / "summary.json", out / "trajectory.png"]
+    paths = [out / "trajectory.csv", out / "summary.json"] + ([out / "trajectory.png"] if plot else [])
     ct = cfg.path.cross_track(run.position[:, :2]) if len(run.position) else np.zeros(0)
     files.write_csv(paths[0], {
         "t": run.time, "pos": run.position, "quat": run.orientation, "leg": run.leg_lengths, "cmd": run.commands,
@@ -247,10 +247,11 @@ def _write_run_files(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra:
     })
     title = (f"{cfg.controller}-loop, {cfg.path.name} path, {cfg.plant} plant, seed {cfg.seed}: "
              f"mean error {100 * score.mean_cross_track:.1f} cm, {score.outcome}")
-    files.write_with(paths[2], lambda p: plot_run(run, cfg.path, cfg.terrain, title, p))
+    if plot:
+        files.write_with(paths[2], lambda p: plot_run(run, cfg.path, cfg.terrain, title, p))
     if html:
         paths.append(out / "replay.html")
-        write_replay(paths[3], cfg.robot, run.time, run.position, run.orientation, run.leg_lengths,
+        write_replay(paths[-1], cfg.robot, run.time, run.position, run.orientation, run.leg_lengths,
                      cfg.path.points, cfg.terrain, title=title)
     return paths
 

@@ -48,8 +48,21 @@ def _rate_limited_commands(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Commands = finite differences of the planned lengths, clipped to +-leg_speed; returns the
     commands, the leg lengths they actually produce (integrated, within the stroke) and the number of
-    (tick, leg) entries that were clipped. (Plain floats per leg: the same arithmetic as numpy's, faster
-    for tens of thousands of ticks.)"""
+    (tick, leg) entries that were clipped. Compiled (actuator.hpp rate_limit; ``rate_limited_reference``
+    is the readable form it equals bit for bit)."""
+    from echinus import _core
+
+    lo, hi = spec.leg_length_min, spec.leg_length_max
+    want = np.ascontiguousarray(np.minimum(np.maximum(lengths, lo), hi), dtype=np.float64)
+    cmds, out, clipped = _core.rate_limit(want, np.ascontiguousarray(l0, dtype=np.float64), float(tick),
+                                          float(spec.leg_speed), float(lo), float(hi))
+    return np.asarray(cmds), np.asarray(out), int(clipped)
+
+
+def rate_limited_reference(
+    spec: RobotSpec, lengths: NDArray[np.float64], tick: float, l0: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+    """``_rate_limited_commands`` in plain Python floats (the tests' reference)."""
     vmax = spec.leg_speed
     lo, hi = spec.leg_length_min, spec.leg_length_max
     cmds = np.empty_like(lengths)

@@ -49,7 +49,7 @@ def _record(path_name: str, prototype: int, seed: int, folder: str) -> dict[str,
     cfg = RunConfig(controller="closed", plant="prototype", prototype=prototype, seed=seed, path=make_path(path_name))
     run, score, extra = execute(cfg, progress=False)
     truth = extra.pop("prototype")
-    write_run(Path(folder), cfg, run, score, extra, html=False)
+    write_run(Path(folder), cfg, run, score, extra, html=False, plot=False)  # calibrate reads csv + json only
     return {"truth": truth, "outcome": score.outcome, "duration_s": score.duration}
 
 
