@@ -147,7 +147,7 @@ class Route:
         q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
         return np.asarray(_core.route_progress(*self._arrays(), q, float(window)))
 
-    def _arrays(self) -> tuple[NDArray[np.float64], ...]:
+    def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """(points, unit directions, vertex arc lengths, segment lengths): the compiled Polyline's input."""
         return (self.points, np.ascontiguousarray(self._dir), np.ascontiguousarray(self._s),
                 np.ascontiguousarray(self._seg_len))
