@@ -87,6 +87,15 @@ def test_closed_loop_beats_open_loop_on_the_s_path(quick: tuple[Path, dict]) -> 
     assert s["closed_mean_m"] < s["open_mean_m"]
 
 
+def test_same_numbers_with_one_worker_as_side_by_side(quick: tuple[Path, dict], tmp_path: Path) -> None:
+    # The fixture ran every experiment concurrently (2 worker processes, gaits made beforehand); one
+    # worker runs them in turn in this process, making its gaits as it goes: the numbers must not depend on it.
+    names = ["open_loop", "disturbance", "faults"]
+    one = reproduce(tmp_path / "one", quick=True, workers=1, only=names, progress=False)
+    for n in names:
+        assert json.dumps(one[n], sort_keys=True) == json.dumps(quick[1][n], sort_keys=True), n
+
+
 def test_terrain_trials_reproducible_and_failures_reported() -> None:
     path = make_path("line@1.0")
     boards = Terrain.boards(seed=2, max_height=0.2, count=6, area=(0.3, 1.0, -0.6, 0.6))

@@ -9,10 +9,12 @@ so the same protocol and seeds give the same numbers. docs/experiments.md descri
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path as FsPath
 from typing import Any
 
+from echinus.eval.experiments import calibrated, closed_vs_open, mismatch, open_loop
 from echinus.eval.experiments.calibrated import exp_calibrated
 from echinus.eval.experiments.closed_vs_open import exp_closed_vs_open
 from echinus.eval.experiments.common import EXPERIMENTS, TITLES, Context, Section, _fmt, load_protocol
@@ -32,6 +34,15 @@ RUNNERS: dict[str, Callable[[Context, dict[str, Any]], Section]] = {
     "rough": exp_rough, "disturbance": exp_disturbance, "mismatch": exp_mismatch, "faults": exp_faults,
     "calibrated": exp_calibrated,
 }
+# The generated gaits each experiment deploys: made once, together, before the experiments start.
+GAITS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
+    "open_loop": open_loop.gaits, "closed_vs_open": closed_vs_open.gaits, "mismatch": mismatch.gaits,
+    "calibrated": calibrated.gaits,
+}
+# Roughly the most CPU first (the full protocol, docs/results): run concurrently, the longest start first.
+LONGEST_FIRST = ("calibrated", "faults", "rough", "open_loop", "mismatch", "closed_vs_open", "disturbance", "omni",
+                 "obstacle")
+_CHILD: Context | None = None  # the context a forked experiment worker inherits (gaits included)
 
 
 def render_report(sections: list[Section], meta: dict[str, Any]) -> str:
@@ -89,18 +100,49 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
     return results
 
 
+def _one(name: str, p: dict[str, Any], ctx: Context | None = None) -> tuple[Section, float]:
+    """One experiment and its wall time [s] (in a worker: the inherited context)."""
+    import time
+
+    t = time.perf_counter()
+    sec = RUNNERS[name](ctx if ctx is not None else _CHILD, p)  # type: ignore[arg-type]
+    return sec, round(time.perf_counter() - t, 2)
+
+
 def _run_all(stage: FsPath, names: list[str], proto: dict[str, Any], workers: int, progress: bool,
              out: str | os.PathLike[str], quick: bool, only: Sequence[str] | None, trials: int | None,
              protocol: str | None, params: Any = None, gait: Any = None) -> dict[str, Any]:
     import time
 
-    ctx = Context(stage, workers, progress, params)
     t0 = time.perf_counter()
-    sections, walls = [], {}
-    for n in names:
-        t1 = time.perf_counter()
-        sections.append(RUNNERS[n](ctx, proto[n]))
-        walls[n] = round(time.perf_counter() - t1, 2)
+    ctx = Context(stage, workers, progress, params)
+    need = [it for n in names if n in GAITS for it in GAITS[n](proto[n])]
+    if need:
+        ctx.gaits_for(need, "gaits")
+    outer = min(workers, len(names))
+    if outer <= 1:
+        done = {n: _one(n, proto[n], ctx) for n in names}
+    else:  # the experiments side by side, one per worker process, each on workers // outer of its own
+        global _CHILD
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        _CHILD = Context(stage, max(1, workers // outer), False, params)
+        _CHILD.gaits = ctx.gaits
+        fork = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
+        try:
+            with ProcessPoolExecutor(max_workers=outer, mp_context=fork) as pool, \
+                    ctx.bar(len(names), "experiments") as bar:
+                order = sorted(names, key=lambda n: LONGEST_FIRST.index(n) if n in LONGEST_FIRST else -1)
+                futs = {pool.submit(_one, n, proto[n]): n for n in order}
+                done = {}
+                for f in as_completed(futs):
+                    done[futs[f]] = f.result()
+                    bar.update(1)
+        finally:
+            _CHILD = None
+    sections = [done[n][0] for n in names]
+    walls = {n: done[n][1] for n in names}
     cmd = "echinus reproduce --out " + str(out) + (" --quick" if quick else "") + (
         f" --only {','.join(names)}" if only else "") + (f" --trials {trials}" if trials else "") + (
         f" --protocol {protocol}" if protocol else "") + (f" --gait {gait}" if gait else "")

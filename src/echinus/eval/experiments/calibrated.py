@@ -121,6 +121,12 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
     return models, fits
 
 
+def gaits(p: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (method, path) gaits shared by every robot (the others are generated per robot)."""
+    return [(m, str(q)) for q in p["paths"] for m in METHODS if m in ("proposed", "discrete", "ik")
+            and m in p.get("methods", METHODS)]
+
+
 def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
     paths = [str(q) for q in p["paths"]]
     robots = list(range(int(p["first_prototype"]), int(p["first_prototype"]) + int(p["prototypes"])))
@@ -139,8 +145,7 @@ def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
     with tempfile.TemporaryDirectory(prefix="echinus-calibrated-") as tmp:
         models, fits = _calibrate_all(ctx, p, robots, Path(tmp))
     t1 = time.perf_counter()
-    shared = [m for m in methods if m in ("proposed", "discrete", "ik")]  # one gait per path for every robot
-    ctx.gaits_for([(m, q) for q in paths for m in shared], "calibrated: gaits")
+    ctx.gaits_for(gaits(p), "calibrated: gaits")
     t2 = time.perf_counter()
     keys = [(m, k, q) for q in paths for m in methods for k in robots]
     jobs: list[Any] = [(_deploy, (m, q, k, deps, models[k] if m == "calibrated" else ctx.gaits.get((m, q)),

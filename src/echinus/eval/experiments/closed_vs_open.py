@@ -10,9 +10,14 @@ import numpy as np
 from echinus.eval.experiments.common import Context, Section, _cm, _mean_std, make_path, trial_closed, trial_replay
 
 
+def gaits(p: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (method, path) gaits this experiment deploys."""
+    return [("proposed", str(q)) for q in p["paths"]]
+
+
 def exp_closed_vs_open(ctx: Context, p: dict[str, Any]) -> Section:
     paths, reps = list(p["paths"]), int(p["repeats"])
-    ctx.gaits_for([("proposed", q) for q in paths], "closed vs open: gaits")
+    ctx.gaits_for(gaits(p), "closed vs open: gaits")
     keys = [(q, s) for q in paths for s in range(reps)]
     closed = ctx.run([(trial_closed, (make_path(q), p["plant"], s), {}) for q, s in keys], "closed vs open: closed")
     opened = ctx.run([(trial_replay, (ctx.gaits[("proposed", q)], make_path(q), p["plant"], s), {}) for q, s in keys],

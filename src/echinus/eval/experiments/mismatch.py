@@ -17,9 +17,14 @@ from echinus.eval.experiments.common import (
 )
 
 
+def gaits(p: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (method, path) gaits this experiment deploys."""
+    return [("proposed", str(p["path"])), ("discrete", str(p["path"]))]
+
+
 def exp_mismatch(ctx: Context, p: dict[str, Any]) -> Section:
     q, reps, spreads = str(p["path"]), int(p["repeats"]), [float(s) for s in p["spreads"]]
-    ctx.gaits_for([("proposed", q), ("discrete", q)], "mismatch: gaits")
+    ctx.gaits_for(gaits(p), "mismatch: gaits")
     path = make_path(q)
     keys = [(m, s, seed) for s in spreads for m in ("proposed", "discrete", "closed") for seed in range(reps)]
     jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = [

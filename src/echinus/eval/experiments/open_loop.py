@@ -11,9 +11,14 @@ import numpy as np
 from echinus.eval.experiments.common import Context, Section, TrialResult, _cm, _mean_std, make_path, trial_replay
 
 
+def gaits(p: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (method, path) gaits this experiment deploys."""
+    return [(str(m), str(q)) for q in p["paths"] for m in p["methods"]]
+
+
 def exp_open_loop(ctx: Context, p: dict[str, Any]) -> Section:
     paths, methods, reps = list(p["paths"]), list(p["methods"]), int(p["repeats"])
-    ctx.gaits_for([(m, q) for q in paths for m in methods], "open loop: gaits")
+    ctx.gaits_for(gaits(p), "open loop: gaits")
     keys = [(q, m, s) for q in paths for m in methods for s in range(reps)]
     res = ctx.run([(trial_replay, (ctx.gaits[(m, q)], make_path(q), p["plant"], s), {}) for q, m, s in keys],
                   "open loop: deploy")
