@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cmath>
+#include <limits>
 
 #include "echinus/math.hpp"
 
@@ -46,10 +47,16 @@ inline double normal_force(const ContactParams& p, double delta, double v_normal
 
 // Keep the tangential history in the current tangent plane with its length preserved, so that a
 // rolling contact does not grow or lose stored elastic energy by rotation alone (LAMMPS style).
+// Exact shortcut: when xi . n is +-0 (always so on flat ground, where xi . n = xi_z = 0), each
+// component of t = xi - (+-0) n has xi's magnitude, so norm2(t) == len2 bit for bit and the rescale
+// is sqrt(len2 / len2) = sqrt(1) = 1 exactly (len2 finite and nonzero): t itself is the result,
+// without the division and the square root. An infinite len2 takes the general path (inf / inf).
 inline Vec3 project_history(Vec3 xi, Vec3 n) {
     const double len2 = norm2(xi);
     if (len2 == 0.0) return xi;
-    Vec3 t = xi - dot(xi, n) * n;
+    const double d = dot(xi, n);
+    Vec3 t = xi - d * n;
+    if (d == 0.0 && len2 <= std::numeric_limits<double>::max()) return t;
     const double t2 = norm2(t);
     if (t2 == 0.0) return Vec3{};
     return std::sqrt(len2 / t2) * t;

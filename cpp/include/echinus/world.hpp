@@ -4,7 +4,9 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <atomic>
 #include <condition_variable>
 #include <exception>
@@ -118,6 +120,7 @@ class alignas(64) World {
             force_[i] = Vec3{};
             nslot_[i] = 0;
         }
+        n_near_ = 0;
         if (broad_) list_ok_ = false;
         ext_f_ = ext_t_ = Vec3{};
     }
@@ -359,6 +362,12 @@ class alignas(64) World {
         }
     }
 
+    static std::uint64_t flag_bits(double f) {
+        std::uint64_t b;
+        std::memcpy(&b, &f, sizeof b);
+        return b;
+    }
+
     void step_once(const double* speeds) {
         const Robot& r = robot_;
         const int n = r.n_legs();
@@ -420,19 +429,24 @@ class alignas(64) World {
             }
             int* near_leg = near_.data();
             int* near_flag = near_flag_.data();
-            int* nslot = nslot_.data();
-            Vec3* force = force_.data();
-            double* load = load_.data();
-            for (int i = 0; i < n; ++i) {
-                if (flag[i] != 0.0) {
-                    near_leg[nnear] = i;
-                    near_flag[nnear++] = static_cast<int>(flag[i]);
-                } else {  // open: history resets (Eq. 12, delta_S0 = 0)
-                    nslot[i] = 0;
-                    force[i] = Vec3{};
-                    load[i] = 0.0;
+            // A leg out of reach is open: its history resets (Eq. 12, delta_S0 = 0), no force, no load.
+            // Only a leg listed last step can hold any (every other was reset when it left the list,
+            // or by reset()), so only those are cleared, not every open leg every step.
+            for (int q = 0; q < n_near_; ++q) {
+                const int i = near_leg[q];
+                if (flag[i] == 0.0) {
+                    nslot_[i] = 0;
+                    force_[i] = Vec3{};
+                    load_[i] = 0.0;
                 }
             }
+            for (int i = 0; i < n; ++i) {
+                if (flag_bits(flag[i]) != 0) {  // not +0.0: an integer test, no unordered case
+                    near_leg[nnear] = i;
+                    near_flag[nnear++] = static_cast<int>(flag[i]);
+                }
+            }
+            n_near_ = nnear;
         }
         for (int q = 0; q < nnear; ++q) {
             const int i = near_[q], flag = near_flag_[q];
@@ -518,7 +532,10 @@ class alignas(64) World {
         q = normalized({q.w + dt_ * qd.w, q.x + dt_ * qd.x, q.y + dt_ * qd.y, q.z + dt_ * qd.z});
         s_.time += dt_;
 
-        if (!(finite(s_.position) && finite(s_.velocity) && finite(w) && std::isfinite(q.w))) fail();
+        // finite(position, velocity, w) and isfinite(q.w), as one test: x - x is +0 for a finite x and
+        // NaN for an infinite or NaN one, and a sum of +0s is +0 while a NaN term makes it NaN.
+        const Vec3 z = (s_.position - s_.position) + (s_.velocity - s_.velocity) + (w - w);
+        if (!(((z.x + z.y) + z.z) + (q.w - q.w) == 0.0)) fail();
     }
 
     [[noreturn]] void fail() const {
@@ -549,8 +566,9 @@ class alignas(64) World {
     LineVec<Vec3> force_;
     LineVec<Slot> slots_;  // n_legs x kSlots
     LineVec<double> dx_, dy_, dz_;  // leg directions, body frame, by component
-    LineVec<int> near_, near_flag_;
-    LineVec<double> leg_flag_;  // pass 1's flags per leg (0, 1, 2, 3 as doubles)  // legs in reach this step; 1 near a plane, 2 near the candidates
+    LineVec<int> near_, near_flag_;  // the legs in reach this step (and their flags), n_near_ of them
+    int n_near_ = 0;
+    LineVec<double> leg_flag_;  // pass 1's flags per leg: 0 out of reach, 1 near a plane, 2 near the candidates, 3 both
     LineVec<int> nslot_;
     // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
     bool broad_;
