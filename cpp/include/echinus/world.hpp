@@ -101,6 +101,8 @@ class alignas(64) World {
         // by r_s, so every primitive it can touch is within leg_max + skin / 2 of the list's centre.
         list_r_ = robot_.leg_max + skin_;
         grid_ = std::make_shared<const TerrainGrid>(terrain_, list_r_, robot_.foot_radius);
+        up_ = terrain_.planes.size() == 1 && terrain_.planes[0].n.x == 0.0 && terrain_.planes[0].n.y == 0.0 &&
+              terrain_.planes[0].n.z == 1.0;
         const int nb = grid_->bounded();
         cand_.assign(nb, 0);
         mark_.assign(nb, 0u);
@@ -223,6 +225,31 @@ class alignas(64) World {
         xi = project_history(xi, n);
         const Vec3 ft = tangential_force(cp_, xi, us, fn, dt_);
         const Vec3 fc = fn * n + ft;
+        acc.force += fc;
+        acc.torque += cross(rp, fc);
+    }
+
+    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and nonzero, the same bits:
+    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0 and c.x != 0, so p.x = c.x exactly (and
+    //   p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
+    // - v_n = (v_p.x n.x + v_p.y n.y) + v_p.z: the first sum is +-0 when v_p.x, v_p.y are finite, so
+    //   v_n = v_p.z exactly when v_p.z != 0 (else the general path, from the same inputs).
+    // - u_s = v_p - v_n n and f_c = f_n n + f_t with n.z = 1: the z products by 1 are exact.
+    void add_contact_up(ContactSum& acc, Vec3& xi, Vec3 c, Vec3 n, double delta, Vec3 x, Vec3 v, Vec3 w_world,
+                        Vec3 v_expand) const {
+        const double k = robot_.foot_radius - 0.5 * delta;  // contact_point's r_s - delta / 2
+        const Vec3 rp{c.x - x.x, c.y - x.y, (c.z - k) - x.z};
+        const Vec3 vp = contact_velocity(v, w_world, rp, v_expand);
+        if (!(vp.x * n.x + vp.y * n.y == 0.0 && vp.z != 0.0)) {
+            add_contact(acc, xi, c, n, delta, x, v, w_world, v_expand);
+            return;
+        }
+        const double vn = vp.z;
+        const double fn = normal_force(cp_, delta, vn);
+        const Vec3 us{vp.x - vn * n.x, vp.y - vn * n.y, vp.z - vn};  // Eq. (13)
+        xi = project_history(xi, n);
+        const Vec3 ft = tangential_force(cp_, xi, us, fn, dt_);
+        const Vec3 fc{fn * n.x + ft.x, fn * n.y + ft.y, fn + ft.z};
         acc.force += fc;
         acc.torque += cross(rp, fc);
     }
@@ -457,7 +484,14 @@ class alignas(64) World {
             if (flag == 1 && n_planes == 1) {
                 // One plane and nothing else in reach: the general path below reduced to one touch
                 // (same arithmetic, bit-identical), without its bookkeeping.
-                const double delta = overlap(dot(planes[0].n, c) - planes[0].offset, rs);
+                // Flat ground (up_: n = (+-0, +-0, 1)) with c.x, c.y finite: n . c = (+-0) + c.z, and
+                // the overlap is r_s - (c.z - offset) bit for bit (if c.z is +-0, both are r_s - (+-0)).
+                // A branch, not a select: the dot product stays off the step's dependency chain.
+                const Plane& pl = planes[0];
+                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0;
+                double delta;
+                if (up) delta = overlap(c.z - pl.offset, rs);
+                else delta = overlap(dot(pl.n, c) - pl.offset, rs);
                 if (!(delta > 0.0)) {
                     nslot_[i] = 0;
                     force_[i] = Vec3{};
@@ -466,7 +500,8 @@ class alignas(64) World {
                 }
                 Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
                 ContactSum acc{};
-                add_contact(acc, xi, c, planes[0].n, delta, x, v, w_world, rate_[i] * d);
+                if (up && c.x != 0.0 && c.y != 0.0) add_contact_up(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                else add_contact(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
                 ps[0].prim = 0;
                 ps[0].active = 1;
                 ps[0].hint = planes[0].n;
@@ -556,6 +591,7 @@ class alignas(64) World {
     Terrain terrain_;
     ContactParams cp_;
     static constexpr int kMaxFastPlanes = 4;
+    bool up_ = false;  // one plane, and it is flat ground: n = (+-0, +-0, 1) (add_contact_up)
     Vec3 plane_m_[kMaxFastPlanes];
     double plane_h_[kMaxFastPlanes] = {};
     double dt_, inv_dt_;
