@@ -101,6 +101,7 @@ class alignas(64) World {
         // by r_s, so every primitive it can touch is within leg_max + skin / 2 of the list's centre.
         list_r_ = robot_.leg_max + skin_;
         grid_ = std::make_shared<const TerrainGrid>(terrain_, list_r_, robot_.foot_radius);
+        set_sum_direct();
         up_ = terrain_.planes.size() == 1 && terrain_.planes[0].n.x == 0.0 && terrain_.planes[0].n.y == 0.0 &&
               terrain_.planes[0].n.z == 1.0;
         const int nb = grid_->bounded();
@@ -125,6 +126,7 @@ class alignas(64) World {
         n_near_ = 0;
         if (broad_) list_ok_ = false;
         ext_f_ = ext_t_ = Vec3{};
+        set_sum_direct();
     }
 
     // n steps with the commanded leg speeds held [m/s]. No allocation. `flatten` inlines the whole
@@ -161,7 +163,11 @@ class alignas(64) World {
     const LineVec<double>& leg_force_limits() const { return flim_; }
 
     // Constant external force (world frame, at the centre) [N] and torque (world frame) [N m].
-    void set_external_wrench(Vec3 force, Vec3 torque) { ext_f_ = force; ext_t_ = torque; }
+    void set_external_wrench(Vec3 force, Vec3 torque) {
+        ext_f_ = force;
+        ext_t_ = torque;
+        set_sum_direct();
+    }
     // Instantaneous change of momentum [N s] at the centre, and of angular momentum [N m s].
     void apply_impulse(Vec3 impulse, Vec3 angular_impulse) {
         s_.velocity += (1.0 / robot_.mass) * impulse;
@@ -235,13 +241,17 @@ class alignas(64) World {
     // - v_n = (v_p.x n.x + v_p.y n.y) + v_p.z: the first sum is +-0 when v_p.x, v_p.y are finite, so
     //   v_n = v_p.z exactly when v_p.z != 0 (else the general path, from the same inputs).
     // - u_s = v_p - v_n n and f_c = f_n n + f_t with n.z = 1: the z products by 1 are exact.
-    void add_contact_up(ContactSum& acc, Vec3& xi, Vec3 c, Vec3 n, double delta, Vec3 x, Vec3 v, Vec3 w_world,
-                        Vec3 v_expand) const {
+    //   The force and torque are returned as they are, not added to a zero sum (the caller does).
+    void add_contact_up(Vec3& fc, Vec3& tq, Vec3& xi, Vec3 c, Vec3 n, double delta, Vec3 x, Vec3 v,
+                        Vec3 w_world, Vec3 v_expand) const {
         const double k = robot_.foot_radius - 0.5 * delta;  // contact_point's r_s - delta / 2
         const Vec3 rp{c.x - x.x, c.y - x.y, (c.z - k) - x.z};
         const Vec3 vp = contact_velocity(v, w_world, rp, v_expand);
         if (!(vp.x * n.x + vp.y * n.y == 0.0 && vp.z != 0.0)) {
+            ContactSum acc{};
             add_contact(acc, xi, c, n, delta, x, v, w_world, v_expand);
+            fc = acc.force;
+            tq = acc.torque;
             return;
         }
         const double vn = vp.z;
@@ -249,9 +259,8 @@ class alignas(64) World {
         const Vec3 us{vp.x - vn * n.x, vp.y - vn * n.y, vp.z - vn};  // Eq. (13)
         xi = project_history(xi, n);
         const Vec3 ft = tangential_force(cp_, xi, us, fn, dt_);
-        const Vec3 fc{fn * n.x + ft.x, fn * n.y + ft.y, fn + ft.z};
-        acc.force += fc;
-        acc.torque += cross(rp, fc);
+        fc = Vec3{fn * n.x + ft.x, fn * n.y + ft.y, fn + ft.z};
+        tq = cross(rp, fc);
     }
 
     // Contact history per touching (leg, primitive) pair, kSlots per leg: a foot touches a handful.
@@ -338,6 +347,13 @@ class alignas(64) World {
         for (int m = 0; m < nt; ++m)
             if (m != j && rep[m] == j && t[m].prev >= 0 && ps[t[m].prev].active) return ps[t[m].prev].xi;
         return Vec3{};
+    }
+
+    // True when the step's force and torque sums start without a -0 component (step_once).
+    void set_sum_direct() {
+        auto neg0 = [](double a) { return a == 0.0 && std::signbit(a); };
+        auto any = [&](Vec3 a) { return neg0(a.x) || neg0(a.y) || neg0(a.z); };
+        sum_direct_ = !any(ext_f_ + robot_.mass * g_) && !any(ext_t_);
     }
 
     void set_candidates(int nc) {
@@ -499,18 +515,34 @@ class alignas(64) World {
                     continue;
                 }
                 Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
-                ContactSum acc{};
-                if (up && c.x != 0.0 && c.y != 0.0) add_contact_up(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
-                else add_contact(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                Vec3 fc, tq;  // the contact's force and torque
+                if (up && c.x != 0.0 && c.y != 0.0) {
+                    add_contact_up(fc, tq, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                } else {
+                    ContactSum acc{};
+                    add_contact(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                    fc = acc.force;
+                    tq = acc.torque;
+                }
                 ps[0].prim = 0;
                 ps[0].active = 1;
                 ps[0].hint = planes[0].n;
                 ps[0].xi = xi;
                 nslot_[i] = 1;
-                force_[i] = acc.force;
-                load_[i] = -dot(acc.force, d);
-                F += acc.force;
-                T += acc.torque;
+                // The sum over one touch is 0 + f_c (0 + x = x but for -0, which it makes +0). With no
+                // -0 in F and T at the start (sum_direct_), F + f_c == F + (0 + f_c) bit for bit
+                // (for F != -0 a +-0 term adds alike) and F never becomes -0 (a + b = -0 needs a = -0):
+                // one addition off the chain. The leg's recorded force is 0 + f_c as before.
+                const Vec3 f0 = Vec3{} + fc;
+                force_[i] = f0;
+                load_[i] = -dot(f0, d);
+                if (sum_direct_) {
+                    F += fc;
+                    T += tq;
+                } else {
+                    F += f0;
+                    T += Vec3{} + tq;
+                }
                 continue;
             }
             Touch t[kSlots];
@@ -591,6 +623,7 @@ class alignas(64) World {
     Terrain terrain_;
     ContactParams cp_;
     static constexpr int kMaxFastPlanes = 4;
+    bool sum_direct_ = true;  // F and T start without a -0 component (set_sum_direct)
     bool up_ = false;  // one plane, and it is flat ground: n = (+-0, +-0, 1) (add_contact_up)
     Vec3 plane_m_[kMaxFastPlanes];
     double plane_h_[kMaxFastPlanes] = {};
