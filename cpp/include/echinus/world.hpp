@@ -105,6 +105,9 @@ class alignas(64) World {
         up_ = terrain_.planes.size() == 1 && terrain_.planes[0].n.x == 0.0 && terrain_.planes[0].n.y == 0.0 &&
               terrain_.planes[0].n.z == 1.0;
         const int nb = grid_->bounded();
+        has_bounded_ = nb > 0;
+        dt_m_ = dt_ / robot_.mass;
+        skin2_ = 0.25 * skin_ * skin_;
         cand_.assign(nb, 0);
         mark_.assign(nb, 0u);
         if (!broad_) {
@@ -349,11 +352,13 @@ class alignas(64) World {
         return Vec3{};
     }
 
-    // True when the step's force and torque sums start without a -0 component (step_once).
+    // The step's force sum starts at f0_ = ext_f + m g; true when it and the torque sum (ext_t)
+    // start without a -0 component (step_once).
     void set_sum_direct() {
         auto neg0 = [](double a) { return a == 0.0 && std::signbit(a); };
         auto any = [&](Vec3 a) { return neg0(a.x) || neg0(a.y) || neg0(a.z); };
-        sum_direct_ = !any(ext_f_ + robot_.mass * g_) && !any(ext_t_);
+        f0_ = ext_f_ + robot_.mass * g_;
+        sum_direct_ = !any(f0_) && !any(ext_t_);
     }
 
     void set_candidates(int nc) {
@@ -418,10 +423,11 @@ class alignas(64) World {
         const Mat3 R = to_matrix(s_.orientation);
         const Vec3 w_world = R * s_.angular_velocity;
 
-        Vec3 F = ext_f_ + r.mass * g_;
+        Vec3 F = f0_;  // ext_f + m g (set_sum_direct)
         Vec3 T = ext_t_;
         const Vec3 x = s_.position, v = s_.velocity;
-        if (broad_ && !(list_ok_ && norm2(x - list_x_) <= 0.25 * skin_ * skin_)) {
+        // (no bounded primitive: the list stays empty, n_cand_ = 0, without asking the grid)
+        if (broad_ && has_bounded_ && !(list_ok_ && norm2(x - list_x_) <= skin2_)) {
             set_candidates(grid_->query(x, list_r_, cand_.data(), mark_, stamp_));
             list_x_ = x;
             list_ok_ = true;
@@ -583,7 +589,7 @@ class alignas(64) World {
         }
 
         // Eq. (2): translational, semi-implicit.
-        s_.velocity += (dt_ / r.mass) * F;
+        s_.velocity += dt_m_ * F;  // dt / m
         s_.position += dt_ * s_.velocity;
         // Eq. (4): Euler's equations in the principal body frame (Eq. 5 when J is isotropic).
         const Vec3 M = mul_t(R, T);
@@ -623,6 +629,9 @@ class alignas(64) World {
     Terrain terrain_;
     ContactParams cp_;
     static constexpr int kMaxFastPlanes = 4;
+    Vec3 f0_{};
+    double dt_m_ = 0.0, skin2_ = 0.0;  // dt / m, (skin / 2)^2 as 0.25 skin skin
+    bool has_bounded_ = false;  // the terrain has a box or a heightfield
     bool sum_direct_ = true;  // F and T start without a -0 component (set_sum_direct)
     bool up_ = false;  // one plane, and it is flat ground: n = (+-0, +-0, 1) (add_contact_up)
     Vec3 plane_m_[kMaxFastPlanes];
