@@ -489,12 +489,21 @@ class alignas(64) World {
                     load_[i] = 0.0;
                 }
             }
-            for (int i = 0; i < n; ++i) {
-                if (flag_bits(flag[i]) != 0) {  // not +0.0: an integer test, no unordered case
+            // A flag is +0.0 or 1, 2, 3: nonzero bits <=> flagged (an integer test). Four legs at a
+            // time first: most feet are in the air.
+            auto list = [&](int i) {
+                if (flag_bits(flag[i]) != 0) {
                     near_leg[nnear] = i;
                     near_flag[nnear++] = static_cast<int>(flag[i]);
                 }
+            };
+            int i = 0;
+            for (; i + 4 <= n; i += 4) {
+                if ((flag_bits(flag[i]) | flag_bits(flag[i + 1]) | flag_bits(flag[i + 2]) | flag_bits(flag[i + 3])) == 0)
+                    continue;
+                list(i), list(i + 1), list(i + 2), list(i + 3);
             }
+            for (; i < n; ++i) list(i);
             n_near_ = nnear;
         }
         for (int q = 0; q < nnear; ++q) {
