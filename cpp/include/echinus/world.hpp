@@ -384,7 +384,9 @@ class alignas(64) World {
     };
     // Pass 1 of step_once, branch-free over restrict parameters (GCC ignores restrict on locals) so
     // that it vectorises: actuator.hpp's leg_rate and advance_leg, the same operations in the same
-    // order, then flag 1 = the foot may touch the one plane, 2 = it may reach a candidate's top.
+    // order, then flag 1 = the foot may touch the one plane, 2 = it may reach a candidate's top
+    // (Tops; without candidates the top is -inf and no foot is at or below it, so the test is left out).
+    template <bool Tops>
     static void advance_and_flag(int n, const Pass1& c, const double* __restrict cmd,
                                  const double* __restrict gain, const double* __restrict fgain,
                                  const double* __restrict flim, const double* __restrict dx,
@@ -405,8 +407,12 @@ class alignas(64) World {
             const double reach = next - c.rs;
             // flags as doubles (1 + 2): a double compare selects a double without leaving SSE2
             const double near_plane = c.h0 + reach * (c.m0x * dx[i] + c.m0y * dy[i] + c.m0z * dz[i]) < c.rs ? 1.0 : 0.0;
-            const double near_top = c.xz + reach * (c.mzx * dx[i] + c.mzy * dy[i] + c.mzz * dz[i]) <= c.top ? 2.0 : 0.0;
-            flag[i] = near_plane + near_top;
+            if (Tops) {
+                const double near_top = c.xz + reach * (c.mzx * dx[i] + c.mzy * dy[i] + c.mzz * dz[i]) <= c.top ? 2.0 : 0.0;
+                flag[i] = near_plane + near_top;
+            } else {
+                flag[i] = near_plane;
+            }
         }
     }
 
@@ -463,8 +469,12 @@ class alignas(64) World {
             const double h0 = one_plane ? plane_h_[0] : std::numeric_limits<double>::infinity();
             const double top = nc > 0 ? cand_top_ : -std::numeric_limits<double>::infinity();
             Pass1 c{dt, inv_dt, vmax, lmin, lmax, bdf, bdd, rs, h0, m0.x, m0.y, m0.z, x.z, mz.x, mz.y, mz.z, top};
-            advance_and_flag(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
-                             rate_.data(), load_.data(), flag);
+            if (nc > 0)
+                advance_and_flag<true>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
+                                       rate_.data(), load_.data(), flag);
+            else
+                advance_and_flag<false>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
+                                        rate_.data(), load_.data(), flag);
             if (n_planes > 1) {  // several planes: each in the body frame, or all legs when too many
                 for (int i = 0; i < n; ++i) {
                     const double reach = L[i] - rs;
