@@ -270,7 +270,8 @@ class alignas(64) World {
     struct Slot {
         int prim = -1;
         int active = 0;  // this touch exerted its surface's force (rep of its cluster)
-        Vec3 hint;       // last normal: which face of a box the foot entered by
+        Vec3 hint;       // last normal: which face of a box the foot entered by (read for boxes only;
+                         // the one-plane path leaves a plane slot's unset)
         Vec3 xi;         // tangential history, Eq. (12); zero unless active
     };
     static constexpr int kSlots = 8;
@@ -528,8 +529,10 @@ class alignas(64) World {
                 // Flat ground (up_: n = (+-0, +-0, 1)) with c.x, c.y finite: n . c = (+-0) + c.z, and
                 // the overlap is r_s - (c.z - offset) bit for bit (if c.z is +-0, both are r_s - (+-0)).
                 // A branch, not a select: the dot product stays off the step's dependency chain.
+                // add_contact_up also needs c.x, c.y nonzero (a finite nonzero product; else the general
+                // path, which is exact for every input).
                 const Plane& pl = planes[0];
-                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0;
+                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 && c.x * c.y != 0.0;
                 double delta;
                 if (up) delta = overlap(c.z - pl.offset, rs);
                 else delta = overlap(dot(pl.n, c) - pl.offset, rs);
@@ -541,7 +544,7 @@ class alignas(64) World {
                 }
                 Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
                 Vec3 fc, tq;  // the contact's force and torque
-                if (up && c.x != 0.0 && c.y != 0.0) {
+                if (up) {
                     add_contact_up(fc, tq, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
                 } else {
                     ContactSum acc{};
@@ -549,9 +552,8 @@ class alignas(64) World {
                     fc = acc.force;
                     tq = acc.torque;
                 }
-                ps[0].prim = 0;
+                ps[0].prim = 0;  // no hint: only box queries read one, for a box's slot
                 ps[0].active = 1;
-                ps[0].hint = planes[0].n;
                 ps[0].xi = xi;
                 nslot_[i] = 1;
                 // The sum over one touch is 0 + f_c (0 + x = x but for -0, which it makes +0). With no
