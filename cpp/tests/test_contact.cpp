@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 
 #include "echinus/contact.hpp"
 
@@ -85,4 +86,36 @@ TEST(Contact, OneContactDropReboundsWithTheClampedDashpotRestitution) {
     EXPECT_EQ(f_last, 0.0);  // the push ended at the clamp while the sphere still overlapped
     // Semi-implicit Euler errs by O(w dt) = 1e-5 of v0 over the contact (9e-7 measured).
     EXPECT_NEAR(v.z / v0, e_clamped, 2e-5);
+}
+
+namespace {
+// project_history as it was before its shortcut (the general formula for every input).
+Vec3 project_history_general(Vec3 xi, Vec3 n) {
+    const double len2 = norm2(xi);
+    if (len2 == 0.0) return xi;
+    Vec3 t = xi - dot(xi, n) * n;
+    const double t2 = norm2(t);
+    if (t2 == 0.0) return Vec3{};
+    return std::sqrt(len2 / t2) * t;
+}
+}  // namespace
+
+// The shortcut (xi . n = +-0: return t without the rescale) must give the general formula's bits,
+// signed zeros included: flat normals with tangential xi (xi.z = +-0, components +-0, tiny, huge),
+// and tilted normals where xi . n is rarely exactly 0.
+TEST(Contact, HistoryShortcutIsTheGeneralFormulaBitForBit) {
+    const double vals[] = {0.0, -0.0, 1e-3, -2.5e-4, 1e-310, -3e-320, 7.0, 1e200, -1e300};
+    const Vec3 normals[] = {{0, 0, 1}, {-0.0, 0, 1}, {0, -0.0, 1}, {0.6, 0.0, 0.8}, {-0.48, 0.6, 0.64}};
+    int compared = 0;
+    for (const Vec3& n : normals)
+        for (double a : vals)
+            for (double b : vals)
+                for (double z : {0.0, -0.0, 1e-9}) {
+                    const Vec3 xi{a, b, z};
+                    const Vec3 r = project_history(xi, n), g = project_history_general(xi, n);
+                    ASSERT_EQ(std::memcmp(&r, &g, sizeof(Vec3)), 0)
+                        << "xi = (" << a << ", " << b << ", " << z << "), n = (" << n.x << ", " << n.y << ", " << n.z << ")";
+                    ++compared;
+                }
+    EXPECT_EQ(compared, 5 * 9 * 9 * 3);
 }

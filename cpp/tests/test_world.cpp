@@ -97,3 +97,39 @@ TEST(World, NonFiniteStopsWithLeg) {
         EXPECT_NE(std::string(e.what()).find("t = "), std::string::npos);
     }
 }
+
+// On flat ground a foot touching only the floor takes the one-plane path, whose exact shortcuts
+// (add_contact_up: the overlap and the normal velocity without the zero terms; F and T summed
+// directly) must give the general path's bits. A far wall (never touched) sends the same robot
+// through the general path: both runs must agree bit for bit, state, forces and loads, every block,
+// also with a -0 in the external wrench (the sums then keep their 0 + f_c).
+TEST(World, FlatGroundShortcutsMatchTheGeneralPath) {
+    const Robot r = tripod();
+    Terrain with_wall = flat();
+    with_wall.add_plane({-1, 0, 0}, -100.0);  // solid beyond x = 100 m
+    for (int wrench = 0; wrench < 2; ++wrench) {
+        World a(r, flat(), ContactParams{}, 5e-4), b(r, with_wall, ContactParams{}, 5e-4);
+        for (World* w : {&a, &b}) {
+            w->reset({0, 0, 0.2}, normalized({1, 0.3, -0.2, 0.1}), nullptr, {0.3, -0.1, 0}, {0.5, -2.0, 1.0});
+            if (wrench) w->set_external_wrench({-0.0, 0.5, 0}, {0, -0.0, 0});
+        }
+        unsigned seed = 3;
+        int touching = 0;
+        for (int block = 0; block < 200; ++block) {
+            double u[4];
+            for (double& x : u) {
+                seed = seed * 1103515245u + 12345u;
+                x = ((seed >> 16) & 1 ? 1.0 : -1.0) * r.leg_speed;
+            }
+            a.step(u, 40);
+            b.step(u, 40);
+            ASSERT_EQ(std::memcmp(&a.state(), &b.state(), sizeof(State)), 0) << "block " << block;
+            for (int i = 0; i < r.n_legs(); ++i) {
+                ASSERT_EQ(std::memcmp(&a.contact_forces()[i], &b.contact_forces()[i], sizeof(Vec3)), 0);
+                ASSERT_EQ(std::memcmp(&a.leg_loads()[i], &b.leg_loads()[i], sizeof(double)), 0);
+                touching += a.contact_forces()[i].z != 0.0;
+            }
+        }
+        EXPECT_GT(touching, 200);  // the feet were on the ground most of the time
+    }
+}
