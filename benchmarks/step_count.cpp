@@ -1,5 +1,5 @@
 // Instructions per step of the core, for valgrind --tool=callgrind (see benchmarks/terrain_scaling.py):
-//   step_count SCENE STEPS   reads legs/planes/boxes from SCENE (written by terrain_scaling.py --scene)
+//   step_count SCENE STEPS   reads legs/planes/boxes from SCENE (written by benchmarks/step_scene.py)
 // and steps the world with a fixed pseudo-random +-leg_speed pattern changing every 40 steps.
 #include <cstdio>
 #include <cstdlib>
