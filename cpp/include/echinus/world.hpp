@@ -4,7 +4,9 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <atomic>
 #include <condition_variable>
 #include <exception>
@@ -99,7 +101,13 @@ class alignas(64) World {
         // by r_s, so every primitive it can touch is within leg_max + skin / 2 of the list's centre.
         list_r_ = robot_.leg_max + skin_;
         grid_ = std::make_shared<const TerrainGrid>(terrain_, list_r_, robot_.foot_radius);
+        set_sum_direct();
+        up_ = terrain_.planes.size() == 1 && terrain_.planes[0].n.x == 0.0 && terrain_.planes[0].n.y == 0.0 &&
+              terrain_.planes[0].n.z == 1.0;
         const int nb = grid_->bounded();
+        has_bounded_ = nb > 0;
+        dt_m_ = dt_ / robot_.mass;
+        skin2_ = 0.25 * skin_ * skin_;
         cand_.assign(nb, 0);
         mark_.assign(nb, 0u);
         if (!broad_) {
@@ -118,8 +126,10 @@ class alignas(64) World {
             force_[i] = Vec3{};
             nslot_[i] = 0;
         }
+        n_near_ = 0;
         if (broad_) list_ok_ = false;
         ext_f_ = ext_t_ = Vec3{};
+        set_sum_direct();
     }
 
     // n steps with the commanded leg speeds held [m/s]. No allocation. `flatten` inlines the whole
@@ -156,7 +166,11 @@ class alignas(64) World {
     const LineVec<double>& leg_force_limits() const { return flim_; }
 
     // Constant external force (world frame, at the centre) [N] and torque (world frame) [N m].
-    void set_external_wrench(Vec3 force, Vec3 torque) { ext_f_ = force; ext_t_ = torque; }
+    void set_external_wrench(Vec3 force, Vec3 torque) {
+        ext_f_ = force;
+        ext_t_ = torque;
+        set_sum_direct();
+    }
     // Instantaneous change of momentum [N s] at the centre, and of angular momentum [N m s].
     void apply_impulse(Vec3 impulse, Vec3 angular_impulse) {
         s_.velocity += (1.0 / robot_.mass) * impulse;
@@ -224,11 +238,40 @@ class alignas(64) World {
         acc.torque += cross(rp, fc);
     }
 
+    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and nonzero, the same bits:
+    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0 and c.x != 0, so p.x = c.x exactly (and
+    //   p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
+    // - v_n = (v_p.x n.x + v_p.y n.y) + v_p.z: the first sum is +-0 when v_p.x, v_p.y are finite, so
+    //   v_n = v_p.z exactly when v_p.z != 0 (else the general path, from the same inputs).
+    // - u_s = v_p - v_n n and f_c = f_n n + f_t with n.z = 1: the z products by 1 are exact.
+    //   The force and torque are returned as they are, not added to a zero sum (the caller does).
+    void add_contact_up(Vec3& fc, Vec3& tq, Vec3& xi, Vec3 c, Vec3 n, double delta, Vec3 x, Vec3 v,
+                        Vec3 w_world, Vec3 v_expand) const {
+        const double k = robot_.foot_radius - 0.5 * delta;  // contact_point's r_s - delta / 2
+        const Vec3 rp{c.x - x.x, c.y - x.y, (c.z - k) - x.z};
+        const Vec3 vp = contact_velocity(v, w_world, rp, v_expand);
+        if (!(vp.x * n.x + vp.y * n.y == 0.0 && vp.z != 0.0)) {
+            ContactSum acc{};
+            add_contact(acc, xi, c, n, delta, x, v, w_world, v_expand);
+            fc = acc.force;
+            tq = acc.torque;
+            return;
+        }
+        const double vn = vp.z;
+        const double fn = normal_force(cp_, delta, vn);
+        const Vec3 us{vp.x - vn * n.x, vp.y - vn * n.y, vp.z - vn};  // Eq. (13)
+        xi = project_history(xi, n);
+        const Vec3 ft = tangential_force(cp_, xi, us, fn, dt_);
+        fc = Vec3{fn * n.x + ft.x, fn * n.y + ft.y, fn + ft.z};
+        tq = cross(rp, fc);
+    }
+
     // Contact history per touching (leg, primitive) pair, kSlots per leg: a foot touches a handful.
     struct Slot {
         int prim = -1;
         int active = 0;  // this touch exerted its surface's force (rep of its cluster)
-        Vec3 hint;       // last normal: which face of a box the foot entered by
+        Vec3 hint;       // last normal: which face of a box the foot entered by (read for boxes only;
+                         // the one-plane path leaves a plane slot's unset)
         Vec3 xi;         // tangential history, Eq. (12); zero unless active
     };
     static constexpr int kSlots = 8;
@@ -310,6 +353,15 @@ class alignas(64) World {
         return Vec3{};
     }
 
+    // The step's force sum starts at f0_ = ext_f + m g; true when it and the torque sum (ext_t)
+    // start without a -0 component (step_once).
+    void set_sum_direct() {
+        auto neg0 = [](double a) { return a == 0.0 && std::signbit(a); };
+        auto any = [&](Vec3 a) { return neg0(a.x) || neg0(a.y) || neg0(a.z); };
+        f0_ = ext_f_ + robot_.mass * g_;
+        sum_direct_ = !any(f0_) && !any(ext_t_);
+    }
+
     void set_candidates(int nc) {
         n_cand_ = nc;
         cand_top_ = -std::numeric_limits<double>::infinity();
@@ -333,7 +385,9 @@ class alignas(64) World {
     };
     // Pass 1 of step_once, branch-free over restrict parameters (GCC ignores restrict on locals) so
     // that it vectorises: actuator.hpp's leg_rate and advance_leg, the same operations in the same
-    // order, then flag 1 = the foot may touch the one plane, 2 = it may reach a candidate's top.
+    // order, then flag 1 = the foot may touch the one plane, 2 = it may reach a candidate's top
+    // (Tops; without candidates the top is -inf and no foot is at or below it, so the test is left out).
+    template <bool Tops>
     static void advance_and_flag(int n, const Pass1& c, const double* __restrict cmd,
                                  const double* __restrict gain, const double* __restrict fgain,
                                  const double* __restrict flim, const double* __restrict dx,
@@ -354,9 +408,19 @@ class alignas(64) World {
             const double reach = next - c.rs;
             // flags as doubles (1 + 2): a double compare selects a double without leaving SSE2
             const double near_plane = c.h0 + reach * (c.m0x * dx[i] + c.m0y * dy[i] + c.m0z * dz[i]) < c.rs ? 1.0 : 0.0;
-            const double near_top = c.xz + reach * (c.mzx * dx[i] + c.mzy * dy[i] + c.mzz * dz[i]) <= c.top ? 2.0 : 0.0;
-            flag[i] = near_plane + near_top;
+            if (Tops) {
+                const double near_top = c.xz + reach * (c.mzx * dx[i] + c.mzy * dy[i] + c.mzz * dz[i]) <= c.top ? 2.0 : 0.0;
+                flag[i] = near_plane + near_top;
+            } else {
+                flag[i] = near_plane;
+            }
         }
+    }
+
+    static std::uint64_t flag_bits(double f) {
+        std::uint64_t b;
+        std::memcpy(&b, &f, sizeof b);
+        return b;
     }
 
     void step_once(const double* speeds) {
@@ -366,10 +430,11 @@ class alignas(64) World {
         const Mat3 R = to_matrix(s_.orientation);
         const Vec3 w_world = R * s_.angular_velocity;
 
-        Vec3 F = ext_f_ + r.mass * g_;
+        Vec3 F = f0_;  // ext_f + m g (set_sum_direct)
         Vec3 T = ext_t_;
         const Vec3 x = s_.position, v = s_.velocity;
-        if (broad_ && !(list_ok_ && norm2(x - list_x_) <= 0.25 * skin_ * skin_)) {
+        // (no bounded primitive: the list stays empty, n_cand_ = 0, without asking the grid)
+        if (broad_ && has_bounded_ && !(list_ok_ && norm2(x - list_x_) <= skin2_)) {
             set_candidates(grid_->query(x, list_r_, cand_.data(), mark_, stamp_));
             list_x_ = x;
             list_ok_ = true;
@@ -405,8 +470,12 @@ class alignas(64) World {
             const double h0 = one_plane ? plane_h_[0] : std::numeric_limits<double>::infinity();
             const double top = nc > 0 ? cand_top_ : -std::numeric_limits<double>::infinity();
             Pass1 c{dt, inv_dt, vmax, lmin, lmax, bdf, bdd, rs, h0, m0.x, m0.y, m0.z, x.z, mz.x, mz.y, mz.z, top};
-            advance_and_flag(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
-                             rate_.data(), load_.data(), flag);
+            if (nc > 0)
+                advance_and_flag<true>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
+                                       rate_.data(), load_.data(), flag);
+            else
+                advance_and_flag<false>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
+                                        rate_.data(), load_.data(), flag);
             if (n_planes > 1) {  // several planes: each in the body frame, or all legs when too many
                 for (int i = 0; i < n; ++i) {
                     const double reach = L[i] - rs;
@@ -420,19 +489,33 @@ class alignas(64) World {
             }
             int* near_leg = near_.data();
             int* near_flag = near_flag_.data();
-            int* nslot = nslot_.data();
-            Vec3* force = force_.data();
-            double* load = load_.data();
-            for (int i = 0; i < n; ++i) {
-                if (flag[i] != 0.0) {
-                    near_leg[nnear] = i;
-                    near_flag[nnear++] = static_cast<int>(flag[i]);
-                } else {  // open: history resets (Eq. 12, delta_S0 = 0)
-                    nslot[i] = 0;
-                    force[i] = Vec3{};
-                    load[i] = 0.0;
+            // A leg out of reach is open: its history resets (Eq. 12, delta_S0 = 0), no force, no load.
+            // Only a leg listed last step can hold any (every other was reset when it left the list,
+            // or by reset()), so only those are cleared, not every open leg every step.
+            for (int q = 0; q < n_near_; ++q) {
+                const int i = near_leg[q];
+                if (flag[i] == 0.0) {
+                    nslot_[i] = 0;
+                    force_[i] = Vec3{};
+                    load_[i] = 0.0;
                 }
             }
+            // A flag is +0.0 or 1, 2, 3: nonzero bits <=> flagged (an integer test). Four legs at a
+            // time first: most feet are in the air.
+            auto list = [&](int i) {
+                if (flag_bits(flag[i]) != 0) {
+                    near_leg[nnear] = i;
+                    near_flag[nnear++] = static_cast<int>(flag[i]);
+                }
+            };
+            int i = 0;
+            for (; i + 4 <= n; i += 4) {
+                if ((flag_bits(flag[i]) | flag_bits(flag[i + 1]) | flag_bits(flag[i + 2]) | flag_bits(flag[i + 3])) == 0)
+                    continue;
+                list(i), list(i + 1), list(i + 2), list(i + 3);
+            }
+            for (; i < n; ++i) list(i);
+            n_near_ = nnear;
         }
         for (int q = 0; q < nnear; ++q) {
             const int i = near_[q], flag = near_flag_[q];
@@ -443,7 +526,16 @@ class alignas(64) World {
             if (flag == 1 && n_planes == 1) {
                 // One plane and nothing else in reach: the general path below reduced to one touch
                 // (same arithmetic, bit-identical), without its bookkeeping.
-                const double delta = overlap(dot(planes[0].n, c) - planes[0].offset, rs);
+                // Flat ground (up_: n = (+-0, +-0, 1)) with c.x, c.y finite: n . c = (+-0) + c.z, and
+                // the overlap is r_s - (c.z - offset) bit for bit (if c.z is +-0, both are r_s - (+-0)).
+                // A branch, not a select: the dot product stays off the step's dependency chain.
+                // add_contact_up also needs c.x, c.y nonzero (a finite nonzero product; else the general
+                // path, which is exact for every input).
+                const Plane& pl = planes[0];
+                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 && c.x * c.y != 0.0;
+                double delta;
+                if (up) delta = overlap(c.z - pl.offset, rs);
+                else delta = overlap(dot(pl.n, c) - pl.offset, rs);
                 if (!(delta > 0.0)) {
                     nslot_[i] = 0;
                     force_[i] = Vec3{};
@@ -451,17 +543,33 @@ class alignas(64) World {
                     continue;
                 }
                 Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
-                ContactSum acc{};
-                add_contact(acc, xi, c, planes[0].n, delta, x, v, w_world, rate_[i] * d);
-                ps[0].prim = 0;
+                Vec3 fc, tq;  // the contact's force and torque
+                if (up) {
+                    add_contact_up(fc, tq, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                } else {
+                    ContactSum acc{};
+                    add_contact(acc, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
+                    fc = acc.force;
+                    tq = acc.torque;
+                }
+                ps[0].prim = 0;  // no hint: only box queries read one, for a box's slot
                 ps[0].active = 1;
-                ps[0].hint = planes[0].n;
                 ps[0].xi = xi;
                 nslot_[i] = 1;
-                force_[i] = acc.force;
-                load_[i] = -dot(acc.force, d);
-                F += acc.force;
-                T += acc.torque;
+                // The sum over one touch is 0 + f_c (0 + x = x but for -0, which it makes +0). With no
+                // -0 in F and T at the start (sum_direct_), F + f_c == F + (0 + f_c) bit for bit
+                // (for F != -0 a +-0 term adds alike) and F never becomes -0 (a + b = -0 needs a = -0):
+                // one addition off the chain. The leg's recorded force is 0 + f_c as before.
+                const Vec3 f0 = Vec3{} + fc;
+                force_[i] = f0;
+                load_[i] = -dot(f0, d);
+                if (sum_direct_) {
+                    F += fc;
+                    T += tq;
+                } else {
+                    F += f0;
+                    T += Vec3{} + tq;
+                }
                 continue;
             }
             Touch t[kSlots];
@@ -502,7 +610,7 @@ class alignas(64) World {
         }
 
         // Eq. (2): translational, semi-implicit.
-        s_.velocity += (dt_ / r.mass) * F;
+        s_.velocity += dt_m_ * F;  // dt / m
         s_.position += dt_ * s_.velocity;
         // Eq. (4): Euler's equations in the principal body frame (Eq. 5 when J is isotropic).
         const Vec3 M = mul_t(R, T);
@@ -518,7 +626,10 @@ class alignas(64) World {
         q = normalized({q.w + dt_ * qd.w, q.x + dt_ * qd.x, q.y + dt_ * qd.y, q.z + dt_ * qd.z});
         s_.time += dt_;
 
-        if (!(finite(s_.position) && finite(s_.velocity) && finite(w) && std::isfinite(q.w))) fail();
+        // finite(position, velocity, w) and isfinite(q.w), as one test: x - x is +0 for a finite x and
+        // NaN for an infinite or NaN one, and a sum of +0s is +0 while a NaN term makes it NaN.
+        const Vec3 z = (s_.position - s_.position) + (s_.velocity - s_.velocity) + (w - w);
+        if (!(((z.x + z.y) + z.z) + (q.w - q.w) == 0.0)) fail();
     }
 
     [[noreturn]] void fail() const {
@@ -539,6 +650,11 @@ class alignas(64) World {
     Terrain terrain_;
     ContactParams cp_;
     static constexpr int kMaxFastPlanes = 4;
+    Vec3 f0_{};
+    double dt_m_ = 0.0, skin2_ = 0.0;  // dt / m, (skin / 2)^2 as 0.25 skin skin
+    bool has_bounded_ = false;  // the terrain has a box or a heightfield
+    bool sum_direct_ = true;  // F and T start without a -0 component (set_sum_direct)
+    bool up_ = false;  // one plane, and it is flat ground: n = (+-0, +-0, 1) (add_contact_up)
     Vec3 plane_m_[kMaxFastPlanes];
     double plane_h_[kMaxFastPlanes] = {};
     double dt_, inv_dt_;
@@ -549,8 +665,9 @@ class alignas(64) World {
     LineVec<Vec3> force_;
     LineVec<Slot> slots_;  // n_legs x kSlots
     LineVec<double> dx_, dy_, dz_;  // leg directions, body frame, by component
-    LineVec<int> near_, near_flag_;
-    LineVec<double> leg_flag_;  // pass 1's flags per leg (0, 1, 2, 3 as doubles)  // legs in reach this step; 1 near a plane, 2 near the candidates
+    LineVec<int> near_, near_flag_;  // the legs in reach this step (and their flags), n_near_ of them
+    int n_near_ = 0;
+    LineVec<double> leg_flag_;  // pass 1's flags per leg: 0 out of reach, 1 near a plane, 2 near the candidates, 3 both
     LineVec<int> nslot_;
     // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
     bool broad_;
