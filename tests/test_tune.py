@@ -259,7 +259,8 @@ def test_config_errors_name_the_key(patch: dict, match: str) -> None:
 
 
 def test_example_tunes_parse() -> None:
-    for name in ("tune-quick.toml", "tune-boards-slopes.toml", "tune-boards-slopes-flat.toml", "tune-boards-flat.toml"):
+    for name in ("tune-quick.toml", "tune-boards-slopes.toml", "tune-boards-slopes-flat.toml", "tune-boards-flat.toml",
+                 "tune-escape-flat.toml"):
         cfg = TuneConfig.from_toml(ROOT / "examples" / name)
         assert cfg.encode(cfg.start) == pytest.approx(cfg.encode(cfg.decode(cfg.encode(cfg.start))), abs=1e-6)
 
@@ -273,3 +274,25 @@ def test_wilson_interval() -> None:
     assert format_rate(90, 100) == "90/100 = 90 % (95 % CI 83-94 %)"
     with pytest.raises(ConfigError):
         wilson_interval(11, 10)
+
+
+def test_packaged_tuned_law_is_a_valid_firmware_law(tmp_path: Path) -> None:
+    # echinus/data/tuned.toml (experiment 5's "tuned" row) is run 4's pick: a point inside the ranges of the
+    # config that tuned it, whose start is the defaults with the escape on; the firmware generator (its
+    # fixed-point limits) accepts it.
+    file = ROOT / "src/echinus/data/tuned.toml"
+    law = T.load_gait(file)
+    cfg = TuneConfig.from_toml(ROOT / "examples" / "tune-escape-flat.toml")
+    assert cfg.start == GaitParams() and cfg.start.escape_kicks > 0
+    assert {"escape_gain", "escape_angle_deg", "escape_duration"} <= set(cfg.ranges)
+    for k, (lo, hi) in cfg.ranges.items():
+        assert lo <= getattr(law, k) <= hi, k
+    assert law != cfg.start
+    untuned = {k: x for k, x in law.to_dict().items() if k not in cfg.ranges}
+    assert untuned == {k: x for k, x in cfg.start.to_dict().items() if k not in cfg.ranges}
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import gen_defaults
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    assert gen_defaults.main(["--gait", str(file), "--out", str(tmp_path / "gen")]) == 0
