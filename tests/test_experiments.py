@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from echinus.control.gait import GaitParams
 from echinus.eval.experiments import EXPERIMENTS, reproduce
+from echinus.eval.experiments import rough as rough_module
 from echinus.eval.experiments.common import load_protocol, make_path, trial_closed
 from echinus.model.terrain import Terrain
 
@@ -67,6 +70,15 @@ def test_every_trial_is_counted(quick: tuple[Path, dict]) -> None:
     assert list(laws) == proto["rough"]["laws"] and laws["default"] == sum(
         t["outcome"] == "reached" for t in rough["trials"])
     assert laws["paper (Eq. 19 only)"] <= laws["omni, no escape"] <= laws["default"]
+    # The tuned law (issue 11: beside the paper's and the current law) ran with the packaged file's
+    # parameters, which differ from the defaults; the other rows ran with the defaults plus their override.
+    params = rough["law_params"]
+    assert list(params) == list(laws)
+    with open(Path(rough_module.__file__).parents[2] / "data" / "tuned.toml", "rb") as f:
+        tuned = tomllib.load(f)["gait"]
+    assert params["tuned (echinus tune, run 4)"] == GaitParams.from_dict(tuned).to_dict() != params["default"]
+    assert params["default"] == GaitParams().to_dict()
+    assert params["omni, no escape"] == {**GaitParams().to_dict(), "escape_kicks": 0}
     dist = r["disturbance"]["numbers"]
     assert dist["trials"] == proto["disturbance"]["trials"] == len(dist["runs"])
     assert dist["recovered"] == sum(run["recovered"] for run in dist["runs"])

@@ -3,20 +3,32 @@
 
 from __future__ import annotations
 
+import tomllib
+from importlib import resources
 from typing import Any
 
+from echinus.control.gait import GaitParams
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, Context, Section, _cm, trial_closed
 from echinus.eval.stats import format_rate
 from echinus.model.terrain import Terrain
 from echinus.util import validation as v
 
+
+def tuned_gait() -> dict[str, Any]:
+    """The packaged tuned law (``echinus/data/tuned.toml``: run 4 of docs/tuning.md) as a [gait] table."""
+    text = resources.files("echinus").joinpath("data/tuned.toml").read_text(encoding="utf-8")
+    return dict(tomllib.loads(text)["gait"])
+
+
 # The laws compared on the same trials (issue 11): [gait] overrides on top of the run's law (the defaults,
-# or `reproduce --gait FILE`). The first is the experiment's own; its trials make the table.
+# or `reproduce --gait FILE`). The first is the experiment's own; its trials make the table. "tuned" sets
+# every parameter but the speed (the whole tuned table), so it is the same law whatever the run's law is.
 LAWS: dict[str, dict[str, Any]] = {
     "default": {},
     "omni, no escape": {"escape_kicks": 0},
     "paper (Eq. 19 only)": {"law": "paper"},
+    "tuned (echinus tune, run 4)": tuned_gait(),
 }
 
 
@@ -41,7 +53,7 @@ def exp_rough(ctx: Context, p: dict[str, Any]) -> Section:
     rows = [[i, r.score["outcome"], round(r.score["completion"], 3), round(r.score["duration_s"], 1),
              _cm(r.score["mean_cross_track_m"])] for i, r in enumerate(res)]
     rows.append(["all", f"{sum(ok)}/{n} reached", f"success rate {100 * rate:.0f} %", "", ""])
-    compared = {}
+    compared, run_law = {}, (ctx.gait or GaitParams()).to_dict()
     for law, rs in by_law.items():  # the same boards and plant draws, law by law
         k = sum(r.score["outcome"] == "reached" for r in rs)
         compared[law] = k
@@ -68,8 +80,10 @@ def exp_rough(ctx: Context, p: dict[str, Any]) -> Section:
         f"Success = reaching the end; a trial fails when its progress along the path gains less than 5 cm in "
         f"{p['stuck_time']} s (stuck) or at the {p['timeout']} s timeout. Failed trials count in the rate. "
         f"The last rows run the same trials with other laws: the default omni law without its escape "
-        f"(escape_kicks = 0) and the paper's law (Eq. 19 at the commanded heading, no remedy).",
+        f"(escape_kicks = 0), the paper's law (Eq. 19 at the commanded heading, no remedy) and the law tuned "
+        f"by echinus tune (echinus/data/tuned.toml: run 4 of docs/tuning.md, tuned on other boards).",
         ["trial", "outcome", "completion", "time [s]", "mean error [cm]"], rows,
         "Fig. 12: 20 trials on boards up to 50 % of the robot's size, success rate 70 %.", [fig],
         numbers={"success_rate": rate, "successes": sum(ok), "trials": [r.score for r in res], "boards": count,
-                 "by_law": compared})
+                 "by_law": compared,  # each law's successes, and the parameters it ran with:
+                 "law_params": {law: GaitParams.from_dict({**run_law, **LAWS[law]}).to_dict() for law in laws}})
