@@ -260,7 +260,7 @@ def test_config_errors_name_the_key(patch: dict, match: str) -> None:
 
 def test_example_tunes_parse() -> None:
     for name in ("tune-quick.toml", "tune-boards-slopes.toml", "tune-boards-slopes-flat.toml", "tune-boards-flat.toml",
-                 "tune-escape-flat.toml"):
+                 "tune-escape-flat.toml", "tune-escape-long.toml"):
         cfg = TuneConfig.from_toml(ROOT / "examples" / name)
         assert cfg.encode(cfg.start) == pytest.approx(cfg.encode(cfg.decode(cfg.encode(cfg.start))), abs=1e-6)
 
