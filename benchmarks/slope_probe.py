@@ -1,6 +1,6 @@
 """Does any setting of the gait law climb? The probe of docs/tuning.md, run 4 (escape included).
 
-    PYTHONPATH=src python tools/slope_probe.py [N]     # N slope seeds (default 60), ~1 min on 2 busy cores
+    python benchmarks/slope_probe.py [N]     # N slope seeds (default 60), ~1 min on 2 busy cores
 
 Prototype plant, the 3 m line of ``echinus tune`` (stuck 30 s, timeout 300 s). Each setting (the defaults
 with a few [gait] overrides) runs straight up 5, 6, 7, 8 and 10 deg (plant seed 20000 + angle) and the
