@@ -9,7 +9,6 @@ so the same protocol and seeds give the same numbers. docs/experiments.md descri
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path as FsPath
 from typing import Any
@@ -119,19 +118,20 @@ def _run_all(stage: FsPath, names: list[str], proto: dict[str, Any], workers: in
     need = [it for n in names if n in GAITS for it in GAITS[n](proto[n])]
     if need:
         ctx.gaits_for(need, "gaits")
-    outer = min(workers, len(names))
+    import multiprocessing as mp
+
+    # side by side needs fork: the workers inherit the context (gaits included) instead of pickling it
+    outer = min(workers, len(names)) if "fork" in mp.get_all_start_methods() else 1
     if outer <= 1:
         done = {n: _one(n, proto[n], ctx) for n in names}
     else:  # the experiments side by side, one per worker process, each on workers // outer of its own
         global _CHILD
-        import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         _CHILD = Context(stage, max(1, workers // outer), False, params)
         _CHILD.gaits = ctx.gaits
-        fork = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
         try:
-            with ProcessPoolExecutor(max_workers=outer, mp_context=fork) as pool, \
+            with ProcessPoolExecutor(max_workers=outer, mp_context=mp.get_context("fork")) as pool, \
                     ctx.bar(len(names), "experiments") as bar:
                 order = sorted(names, key=lambda n: LONGEST_FIRST.index(n) if n in LONGEST_FIRST else -1)
                 futs = {pool.submit(_one, n, proto[n]): n for n in order}
