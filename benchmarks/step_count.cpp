@@ -1,6 +1,7 @@
 // Instructions per step of the core, for valgrind --tool=callgrind (see benchmarks/terrain_scaling.py):
-//   step_count SCENE STEPS   reads legs/planes/boxes from SCENE (written by benchmarks/step_scene.py)
-// and steps the world with a fixed pseudo-random +-leg_speed pattern changing every 40 steps.
+//   step_count SCENE STEPS [broad=1] [held=0]   reads legs/planes/boxes from SCENE (written by
+// benchmarks/step_scene.py) and steps the world with a fixed pseudo-random +-leg_speed pattern changing
+// every 40 steps; held=1 commands every leg to 0 instead (the robot at rest on its feet).
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -11,7 +12,7 @@
 using namespace echinus;
 
 int main(int argc, char** argv) {
-    if (argc < 3) { std::fprintf(stderr, "usage: step_count SCENE STEPS [broad=1]\n"); return 2; }
+    if (argc < 3) { std::fprintf(stderr, "usage: step_count SCENE STEPS [broad=1] [held=0]\n"); return 2; }
     FILE* f = std::fopen(argv[1], "r");
     if (!f) { std::perror(argv[1]); return 2; }
     Robot r;
@@ -35,12 +36,13 @@ int main(int argc, char** argv) {
     std::fclose(f);
     const long steps = std::atol(argv[2]);
     const bool broad = argc < 4 || std::atoi(argv[3]) != 0;
+    const bool held = argc >= 5 && std::atoi(argv[4]) != 0;
     World w(r, t, ContactParams{}, 5e-4, {0, 0, -9.81}, broad);
     w.reset({px, py, pz}, {1, 0, 0, 0}, nullptr, {}, {});
     std::vector<double> u(r.n_legs());
     unsigned s = 12345;
     for (long k = 0; k < steps; k += 40) {
-        for (double& x : u) { s = s * 1103515245u + 12345u; x = ((s >> 16) & 1) ? r.leg_speed : -r.leg_speed; }
+        for (double& x : u) { s = s * 1103515245u + 12345u; x = held ? 0.0 : ((s >> 16) & 1) ? r.leg_speed : -r.leg_speed; }
         w.step(u.data(), steps - k < 40 ? steps - k : 40);
     }
     std::printf("%.17g %.17g %.17g\n", w.state().position.x, w.state().position.y, w.state().position.z);

@@ -102,16 +102,19 @@ TEST(World, NonFiniteStopsWithLeg) {
 // (add_contact_up: the overlap and the normal velocity without the zero terms; F and T summed
 // directly) must give the general path's bits. A far wall (never touched) sends the same robot
 // through the general path: both runs must agree bit for bit, state, forces and loads, every block,
-// also with a -0 in the external wrench (the sums then keep their 0 + f_c).
+// also with a -0 in the external wrench (the sums then keep their 0 + f_c). Case 2: legs held at the
+// symmetric start, where leg 0 (in the xz plane) has its foot at y = +0 exactly every step.
 TEST(World, FlatGroundShortcutsMatchTheGeneralPath) {
-    const Robot r = tripod();
+    Robot r = tripod();
+    r.dirs[2] = {r.dirs[1].x, -r.dirs[1].y, r.dirs[1].z};  // exactly mirror-symmetric about y = 0
     Terrain with_wall = flat();
     with_wall.add_plane({-1, 0, 0}, -100.0);  // solid beyond x = 100 m
-    for (int wrench = 0; wrench < 2; ++wrench) {
+    for (int wrench = 0; wrench < 3; ++wrench) {
         World a(r, flat(), ContactParams{}, 5e-4), b(r, with_wall, ContactParams{}, 5e-4);
         for (World* w : {&a, &b}) {
-            w->reset({0, 0, 0.2}, normalized({1, 0.3, -0.2, 0.1}), nullptr, {0.3, -0.1, 0}, {0.5, -2.0, 1.0});
-            if (wrench) w->set_external_wrench({-0.0, 0.5, 0}, {0, -0.0, 0});
+            if (wrench == 2) w->reset({0, 0, geometric_height(r) + 0.002}, {1, 0, 0, 0}, nullptr, {}, {});
+            else w->reset({0, 0, 0.2}, normalized({1, 0.3, -0.2, 0.1}), nullptr, {0.3, -0.1, 0}, {0.5, -2.0, 1.0});
+            if (wrench == 1) w->set_external_wrench({-0.0, 0.5, 0}, {0, -0.0, 0});
         }
         unsigned seed = 3;
         int touching = 0;
@@ -119,7 +122,7 @@ TEST(World, FlatGroundShortcutsMatchTheGeneralPath) {
             double u[4];
             for (double& x : u) {
                 seed = seed * 1103515245u + 12345u;
-                x = ((seed >> 16) & 1 ? 1.0 : -1.0) * r.leg_speed;
+                x = wrench == 2 ? 0.0 : ((seed >> 16) & 1 ? 1.0 : -1.0) * r.leg_speed;
             }
             a.step(u, 40);
             b.step(u, 40);
@@ -131,5 +134,8 @@ TEST(World, FlatGroundShortcutsMatchTheGeneralPath) {
             }
         }
         EXPECT_GT(touching, 200);  // the feet were on the ground most of the time
+        if (wrench == 2) {
+            EXPECT_EQ(a.state().position.y, 0.0);  // still symmetric: leg 0's foot at y = 0
+        }
     }
 }

@@ -238,9 +238,10 @@ class alignas(64) World {
         acc.torque += cross(rp, fc);
     }
 
-    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and nonzero, the same bits:
-    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0 and c.x != 0, so p.x = c.x exactly (and
-    //   p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
+    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and not -0, the same bits:
+    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0, and c.x - (+-0) = c.x for every c.x
+    //   but -0 (c.x != 0: exact; +0 - (+-0) = +0; only -0 - (-0) = +0 differs), so p.x = c.x exactly
+    //   (and p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
     // - v_n = (v_p.x n.x + v_p.y n.y) + v_p.z: the first sum is +-0 when v_p.x, v_p.y are finite, so
     //   v_n = v_p.z exactly when v_p.z != 0 (else the general path, from the same inputs).
     // - u_s = v_p - v_n n and f_c = f_n n + f_t with n.z = 1: the z products by 1 are exact.
@@ -417,6 +418,7 @@ class alignas(64) World {
         }
     }
 
+    static constexpr std::uint64_t kNegZero = 0x8000000000000000ull;  // the bits of -0.0
     static std::uint64_t flag_bits(double f) {
         std::uint64_t b;
         std::memcpy(&b, &f, sizeof b);
@@ -529,10 +531,12 @@ class alignas(64) World {
                 // Flat ground (up_: n = (+-0, +-0, 1)) with c.x, c.y finite: n . c = (+-0) + c.z, and
                 // the overlap is r_s - (c.z - offset) bit for bit (if c.z is +-0, both are r_s - (+-0)).
                 // A branch, not a select: the dot product stays off the step's dependency chain.
-                // add_contact_up also needs c.x, c.y nonzero (a finite nonzero product; else the general
-                // path, which is exact for every input).
+                // add_contact_up also needs c.x, c.y other than -0 (an integer test of the bits; +0 is
+                // common: a leg in the xz plane of a robot at y = 0); else the general path, which is
+                // exact for every input.
                 const Plane& pl = planes[0];
-                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 && c.x * c.y != 0.0;
+                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 &&
+                                (flag_bits(c.x) != kNegZero) & (flag_bits(c.y) != kNegZero);
                 double delta;
                 if (up) delta = overlap(c.z - pl.offset, rs);
                 else delta = overlap(dot(pl.n, c) - pl.offset, rs);
