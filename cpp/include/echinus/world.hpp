@@ -565,7 +565,10 @@ class alignas(64) World {
                 // (for F != -0 a +-0 term adds alike) and F never becomes -0 (a + b = -0 needs a = -0):
                 // one addition off the chain. The leg's recorded force is 0 + f_c as before.
                 const Vec3 f0 = Vec3{} + fc;
-                force_[i] = f0;
+                Vec3& fr = force_[i];  // by component: a struct copy went through the stack
+                fr.x = f0.x;
+                fr.y = f0.y;
+                fr.z = f0.z;
                 load_[i] = -dot(f0, d);
                 if (sum_direct_) {
                     F += fc;
