@@ -3,9 +3,10 @@
 ``throughput.py`` measures each engine for a second or more in turn, so a busy moment of a shared
 machine lands on one engine only. Here the two alternate in short slices (``--slice`` s each,
 ``--pairs`` times), each pair giving one ratio; the median ratio and its spread are what to quote.
-Same robot, terrain, dt and leg pattern as throughput.py (+-leg_speed, a new row every 20 ms).
+Same robot, terrain, dt and leg pattern as throughput.py (+-leg_speed, a new row every 20 ms);
+``--held`` commands every leg to 0 instead (the robot at rest on three feet, as issue 14 measured).
 
-    python benchmarks/flat_ratio.py [--pairs 15] [--slice 0.3]
+    python benchmarks/flat_ratio.py [--pairs 15] [--slice 0.3] [--held]
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pairs", type=int, default=15, help="alternations (default 15)")
     ap.add_argument("--slice", type=float, default=0.3, help="wall time per engine per pair [s] (default 0.3)")
+    ap.add_argument("--held", action="store_true", help="all legs commanded to 0 (at rest) instead of +-leg_speed")
     args = ap.parse_args()
     import mujoco
 
     spec, dt, sub = ec.RobotSpec.paper12(), DEFAULT_DT, 40
     U = np.random.default_rng(0).choice([-1.0, 1.0], size=(4096, spec.n_legs)) * spec.leg_speed
+    if args.held:
+        U = np.zeros_like(U)
     w = ec.World(spec, ec.Terrain.flat(), ec.ContactParams(), dt=dt, seed=0)
     mw = em.MujocoWorld(spec, ec.Terrain.flat(), ec.ContactParams(), dt=dt)
     m, d = mw.model, mw.data
