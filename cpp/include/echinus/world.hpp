@@ -369,14 +369,22 @@ class alignas(64) World {
         for (int q = 0; q < nc; ++q) cand_top_ = std::max(cand_top_, grid_->bounds(cand_[q]).hi.z);
     }
 
+    // GCC's straight-line (SLP) vectoriser packs Vec3 components into vector registers and back
+    // (shuffles, stack round trips) on the step's dependency chain: off for the step loops (GCC only;
+    // the loop vectoriser, which pass 1 uses, stays on). It changes no operation, only registers.
+#if defined(__GNUC__) && !defined(__clang__)
+#define ECHINUS_STEP_OPT optimize("no-tree-slp-vectorize"),
+#else
+#define ECHINUS_STEP_OPT
+#endif
 #if defined(__GNUC__)
-    __attribute__((flatten, hot))
+    __attribute__((ECHINUS_STEP_OPT flatten, hot))
 #endif
     void step_base(const double* speeds, long n) {
         for (long k = 0; k < n; ++k) step_once(speeds);
     }
 #if ECHINUS_STEP_CLONES
-    __attribute__((flatten, hot, target("avx2"))) void step_avx2(const double* speeds, long n) {
+    __attribute__((ECHINUS_STEP_OPT flatten, hot, target("avx2"))) void step_avx2(const double* speeds, long n) {
         for (long k = 0; k < n; ++k) step_once(speeds);
     }
 #endif
