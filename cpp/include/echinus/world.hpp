@@ -238,9 +238,10 @@ class alignas(64) World {
         acc.torque += cross(rp, fc);
     }
 
-    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and nonzero, the same bits:
-    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0 and c.x != 0, so p.x = c.x exactly (and
-    //   p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
+    // add_contact for flat ground, n = (+-0, +-0, 1), c.x and c.y finite and not -0, the same bits:
+    // - p = c - k n (k = r_s - delta/2, finite): k n.x is +-0, and c.x - (+-0) = c.x for every c.x
+    //   but -0 (c.x != 0: exact; +0 - (+-0) = +0; only -0 - (-0) = +0 differs), so p.x = c.x exactly
+    //   (and p.y = c.y); p.z = c.z - k (k * 1 = k). So v_p . n no longer waits for the overlap.
     // - v_n = (v_p.x n.x + v_p.y n.y) + v_p.z: the first sum is +-0 when v_p.x, v_p.y are finite, so
     //   v_n = v_p.z exactly when v_p.z != 0 (else the general path, from the same inputs).
     // - u_s = v_p - v_n n and f_c = f_n n + f_t with n.z = 1: the z products by 1 are exact.
@@ -368,14 +369,22 @@ class alignas(64) World {
         for (int q = 0; q < nc; ++q) cand_top_ = std::max(cand_top_, grid_->bounds(cand_[q]).hi.z);
     }
 
+    // GCC's straight-line (SLP) vectoriser packs Vec3 components into vector registers and back
+    // (shuffles, stack round trips) on the step's dependency chain: off for the step loops (GCC only;
+    // the loop vectoriser, which pass 1 uses, stays on). It changes no operation, only registers.
+#if defined(__GNUC__) && !defined(__clang__)
+#define ECHINUS_STEP_OPT optimize("no-tree-slp-vectorize"),
+#else
+#define ECHINUS_STEP_OPT
+#endif
 #if defined(__GNUC__)
-    __attribute__((flatten, hot))
+    __attribute__((ECHINUS_STEP_OPT flatten, hot))
 #endif
     void step_base(const double* speeds, long n) {
         for (long k = 0; k < n; ++k) step_once(speeds);
     }
 #if ECHINUS_STEP_CLONES
-    __attribute__((flatten, hot, target("avx2"))) void step_avx2(const double* speeds, long n) {
+    __attribute__((ECHINUS_STEP_OPT flatten, hot, target("avx2"))) void step_avx2(const double* speeds, long n) {
         for (long k = 0; k < n; ++k) step_once(speeds);
     }
 #endif
@@ -417,6 +426,7 @@ class alignas(64) World {
         }
     }
 
+    static constexpr std::uint64_t kNegZero = 0x8000000000000000ull;  // the bits of -0.0
     static std::uint64_t flag_bits(double f) {
         std::uint64_t b;
         std::memcpy(&b, &f, sizeof b);
@@ -529,10 +539,12 @@ class alignas(64) World {
                 // Flat ground (up_: n = (+-0, +-0, 1)) with c.x, c.y finite: n . c = (+-0) + c.z, and
                 // the overlap is r_s - (c.z - offset) bit for bit (if c.z is +-0, both are r_s - (+-0)).
                 // A branch, not a select: the dot product stays off the step's dependency chain.
-                // add_contact_up also needs c.x, c.y nonzero (a finite nonzero product; else the general
-                // path, which is exact for every input).
+                // add_contact_up also needs c.x, c.y other than -0 (an integer test of the bits; +0 is
+                // common: a leg in the xz plane of a robot at y = 0); else the general path, which is
+                // exact for every input.
                 const Plane& pl = planes[0];
-                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 && c.x * c.y != 0.0;
+                const bool up = up_ && pl.n.x * c.x + pl.n.y * c.y == 0.0 &&
+                                (flag_bits(c.x) != kNegZero) & (flag_bits(c.y) != kNegZero);
                 double delta;
                 if (up) delta = overlap(c.z - pl.offset, rs);
                 else delta = overlap(dot(pl.n, c) - pl.offset, rs);
@@ -561,7 +573,10 @@ class alignas(64) World {
                 // (for F != -0 a +-0 term adds alike) and F never becomes -0 (a + b = -0 needs a = -0):
                 // one addition off the chain. The leg's recorded force is 0 + f_c as before.
                 const Vec3 f0 = Vec3{} + fc;
-                force_[i] = f0;
+                Vec3& fr = force_[i];  // by component: a struct copy went through the stack
+                fr.x = f0.x;
+                fr.y = f0.y;
+                fr.z = f0.z;
                 load_[i] = -dot(f0, d);
                 if (sum_direct_) {
                     F += fc;
