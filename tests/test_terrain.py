@@ -85,3 +85,18 @@ def test_toml_round_trip_and_errors(tmp_path: Path) -> None:
         ec.Terrain.from_toml(tmp_path / "miss.toml")
     with pytest.raises(ValueError, match="normal"):
         ec.Terrain.plane((0, 0, 0))
+
+
+def test_core_copy_is_built_once_and_not_pickled():
+    # World, Loop and the queries copy the core terrain, so one build serves them all (it cost 0.12 s
+    # on 10,000 primitives at every World.reset's start check); a pickled terrain rebuilds its own.
+    import pickle
+
+    t = ec.Terrain.boards(seed=3, max_height=0.2, count=4)
+    assert t._to_core() is t._to_core()
+    w = ec.World(ec.RobotSpec.paper12(), t)
+    w.reset()
+    u = pickle.loads(pickle.dumps(t))
+    assert u._core is None and len(u) == len(t)
+    q = [[0.3, 0.1, 0.05], [1.0, -0.2, 0.5]]
+    np.testing.assert_array_equal(u.signed_distance(q)[0], t.signed_distance(q)[0])

@@ -66,6 +66,13 @@ class Terrain:
 
     def __init__(self, primitives: list[Primitive] | tuple[Primitive, ...] = ()) -> None:
         self._prims: tuple[Primitive, ...] = tuple(primitives)
+        self._core: Any = None  # the core's copy, built on first use (every consumer copies it)
+
+    def __getstate__(self) -> dict[str, Any]:  # pickled without the compiled copy (workers rebuild it)
+        return {"_prims": self._prims}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._prims, self._core = state["_prims"], None
 
     @property
     def primitives(self) -> tuple[Primitive, ...]:
@@ -206,6 +213,14 @@ class Terrain:
         return 0.5 * (a + b)
 
     def _to_core(self) -> Any:
+        """The terrain as the core's Terrain, built once: World, Loop and the queries take it by const
+        reference and copy it, so one object serves them all (rebuilding it cost ~15 us a primitive, on
+        every World.reset's start check: 0.12 s on 10,000 primitives)."""
+        if self._core is None:
+            self._core = self._build_core()
+        return self._core
+
+    def _build_core(self) -> Any:
         from echinus import _core
 
         t = _core.Terrain()
