@@ -18,6 +18,7 @@ import json
 import math
 import pathlib
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -68,71 +69,82 @@ def main(path: pathlib.Path | None = None) -> None:
         else:
             b = P.ping_frame(a["seq"], bytes.fromhex(a["payload_hex"]))
         f["hex"] = b.hex()
+    def ack(seq: int, msg: int, code: int) -> str:
+        return P.encode_frame(P.MSG_ACK, seq, bytes((msg, code))).hex()
+
+    def payload(frame: dict[str, Any]) -> bytes:  # a frame's payload: after the 5-byte header, before the CRC
+        return bytes.fromhex(frame["hex"])[5:-2]
+
+    def older_gait(seq: int, frame: dict[str, Any], length: int) -> str:  # an older version's shorter GAIT
+        return P.encode_frame(P.MSG_GAIT, seq, payload(frame)[:length] + b"\x01").hex()
+
+    def gait_with_float(seq: int, frame: dict[str, Any], offset: int, value: float) -> str:
+        p = payload(frame)
+        return P.encode_frame(P.MSG_GAIT, seq, p[:offset] + struct.pack("<f", value) + p[offset + 4:]).hex()
+
     exchanges = [
         {"name": "ping echoes payload and seq", "request": P.ping_frame(3, b"echinus").hex(),
          "reply": P.encode_frame(P.MSG_PONG, 3, b"echinus").hex()},
         {"name": "empty ping", "request": P.ping_frame(200).hex(), "reply": P.encode_frame(P.MSG_PONG, 200).hex()},
         {"name": "gait defaults accepted", "request": frames[3]["hex"],
-         "reply": P.encode_frame(P.MSG_ACK, 1, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+         "reply": ack(1, P.MSG_GAIT, P.ACK_OK)},
         {"name": "gait alpha > beta refused", "request": P.gait_frame(9, 1.0, 0.5, 0.056).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 9, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(9, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait too fast refused", "request": P.gait_frame(10, 0.26, 1.3, 0.1).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 10, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(10, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait short payload", "request": P.encode_frame(P.MSG_GAIT, 11, b"\x00" * 12).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 11, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+         "reply": ack(11, P.MSG_GAIT, P.ACK_BAD_LENGTH)},
         {"name": "gait of protocol version 2 (37 bytes, no dead_stalls) refused",
-         "request": P.encode_frame(P.MSG_GAIT, 18, bytes.fromhex(frames[3]["hex"])[5:5 + 36] + b"\x01").hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 18, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+         "request": older_gait(18, frames[3], 36),
+         "reply": ack(18, P.MSG_GAIT, P.ACK_BAD_LENGTH)},
         {"name": "gait dead_stalls 2 accepted", "request": frames[5]["hex"],
-         "reply": P.encode_frame(P.MSG_ACK, 17, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+         "reply": ack(17, P.MSG_GAIT, P.ACK_OK)},
         {"name": "gait dead_stalls 1.5 refused",
-         "request": P.encode_frame(P.MSG_GAIT, 19, bytes.fromhex(frames[5]["hex"])[5:5 + 36] +
-                                   struct.pack("<f", 1.5) + bytes.fromhex(frames[5]["hex"])[5 + 40:-2]).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 19, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "request": gait_with_float(19, frames[5], 36, 1.5),
+         "reply": ack(19, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait of protocol version 3 (41 bytes, no escape) refused",
-         "request": P.encode_frame(P.MSG_GAIT, 23, bytes.fromhex(frames[3]["hex"])[5:5 + 40] + b"\x01").hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 23, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+         "request": older_gait(23, frames[3], 40),
+         "reply": ack(23, P.MSG_GAIT, P.ACK_BAD_LENGTH)},
         {"name": "gait escape accepted", "request": frames[9]["hex"],
-         "reply": P.encode_frame(P.MSG_ACK, 22, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+         "reply": ack(22, P.MSG_GAIT, P.ACK_OK)},
         {"name": "gait escape_kicks 1.5 refused",
-         "request": P.encode_frame(P.MSG_GAIT, 24, bytes.fromhex(frames[9]["hex"])[5:5 + 40] +
-                                   struct.pack("<f", 1.5) + bytes.fromhex(frames[9]["hex"])[5 + 44:-2]).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 24, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "request": gait_with_float(24, frames[9], 40, 1.5),
+         "reply": ack(24, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait escape_gain 5 refused (Q3.12 range)",
          "request": P.gait_frame(25, 0.26, 1.3, 0.056, escape_gain=5.0).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 25, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(25, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait escape_duration 8 s refused (Q3.12 range)",
          "request": P.gait_frame(26, 0.26, 1.3, 0.056, escape_duration=8.0).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 26, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(26, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait escape_retract longer than the escape refused",
          "request": P.gait_frame(27, 0.26, 1.3, 0.056, escape_duration=3.0, escape_retract=3.5).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 27, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(27, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait escape off (escape_kicks 0) with bad escape values accepted",
          "request": P.gait_frame(28, 0.26, 1.3, 0.056, escape_kicks=0, escape_duration=3.0, escape_retract=3.5).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 28, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+         "reply": ack(28, P.MSG_GAIT, P.ACK_OK)},
         {"name": "yaw align accepted", "request": frames[6]["hex"],
-         "reply": P.encode_frame(P.MSG_ACK, 4, bytes((P.MSG_YAW_ALIGN, P.ACK_OK))).hex()},
+         "reply": ack(4, P.MSG_YAW_ALIGN, P.ACK_OK)},
         {"name": "yaw align 4 rad refused",
          "request": P.encode_frame(P.MSG_YAW_ALIGN, 20, struct.pack("<f", 4.0)).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 20, bytes((P.MSG_YAW_ALIGN, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(20, P.MSG_YAW_ALIGN, P.ACK_BAD_VALUE)},
         {"name": "yaw align short payload",
          "request": P.encode_frame(P.MSG_YAW_ALIGN, 21, b"\x00\x00").hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 21, bytes((P.MSG_YAW_ALIGN, P.ACK_BAD_LENGTH))).hex()},
+         "reply": ack(21, P.MSG_YAW_ALIGN, P.ACK_BAD_LENGTH)},
         {"name": "gait of protocol version 1 (33 bytes, no still_distance) refused",
-         "request": P.encode_frame(P.MSG_GAIT, 14, bytes.fromhex(frames[3]["hex"])[5:5 + 32] + b"\x01").hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 14, bytes((P.MSG_GAIT, P.ACK_BAD_LENGTH))).hex()},
+         "request": older_gait(14, frames[3], 32),
+         "reply": ack(14, P.MSG_GAIT, P.ACK_BAD_LENGTH)},
         {"name": "gait still_distance 0.5 accepted", "request": frames[4]["hex"],
-         "reply": P.encode_frame(P.MSG_ACK, 13, bytes((P.MSG_GAIT, P.ACK_OK))).hex()},
+         "reply": ack(13, P.MSG_GAIT, P.ACK_OK)},
         {"name": "gait still_distance 0 refused",
          "request": P.gait_frame(15, 0.26, 1.3, 0.056, still_distance=0.0).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 15, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(15, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "gait still_distance 2.5 refused (Q3.12 range)",
          "request": P.gait_frame(16, 0.26, 1.3, 0.056, still_distance=2.5).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 16, bytes((P.MSG_GAIT, P.ACK_BAD_VALUE))).hex()},
+         "reply": ack(16, P.MSG_GAIT, P.ACK_BAD_VALUE)},
         {"name": "stop acknowledged", "request": P.stop_frame(2).hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 2, bytes((P.MSG_STOP, P.ACK_OK))).hex()},
+         "reply": ack(2, P.MSG_STOP, P.ACK_OK)},
         {"name": "unknown type", "request": P.encode_frame(0x33, 12, b"\x01\x02").hex(),
-         "reply": P.encode_frame(P.MSG_ACK, 12, bytes((0x33, P.ACK_UNKNOWN_TYPE))).hex()},
+         "reply": ack(12, 0x33, P.ACK_UNKNOWN_TYPE)},
     ]
     tel = P.Telemetry(seq=5, time_ms=123456, faults=P.FAULT_HOST_SILENT, mode=P.MODE_FAILSAFE, last_seq=42,
                       attitude=np.array([32767, 0, 0, 0]) / 32767.0, heading=1.5708,
