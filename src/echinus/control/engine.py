@@ -60,10 +60,6 @@ def fault_schedule(events: Events | None, faults: Faults | None, plant: Any,
     return sorted(out, key=lambda e: e[0])
 
 
-def route_arrays(path: Any) -> tuple[NDArray[np.float64], ...]:
-    return tuple(path._arrays())
-
-
 def obstacle_array(obstacles: list[Any]) -> NDArray[np.float64]:
     rows = [[*o.bounding()[0], o.bounding()[1]] for o in obstacles]
     return np.ascontiguousarray(np.asarray(rows, dtype=np.float64).reshape(-1, 3))
@@ -90,7 +86,7 @@ class LoopRun:
         tr = controller.tracker
         # the heading before any camera frame: along the path's start (ClosedLoopController.reset)
         self.loop = lp = _core.Loop(n, self.tick, self.steps, self.steps * plant.dt, n_max, controller.heading)
-        lp.set_route(*route_arrays(tr.path), float(tr.progress))
+        lp.set_route(*tr.path.arrays(), float(tr.progress))
         lp.set_obstacles(obstacle_array(tr.obstacles))
         lp.set_tracker(tr.lookahead, float(tr.window or 0.0), tr.goal_tolerance, float(tr.clearance or 0.0))
         lost, noise = camera.draws(int(math.floor(n_max * self.tick * camera.rate)) + 2)
@@ -150,7 +146,7 @@ class LoopRun:
             event = self.schedule[int(lp.events_fired) - 1]
             assert event[1] == PAUSE
             tr.add_obstacle(event[4])
-            lp.set_route(*route_arrays(tr.path), float(tr.progress))
+            lp.set_route(*tr.path.arrays(), float(tr.progress))
             lp.set_obstacles(obstacle_array(tr.obstacles))
         elif stop == STOP_CAMERA:
             r = self.disturbance(self.plant, lp.tick * self.tick)

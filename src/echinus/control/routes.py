@@ -136,7 +136,7 @@ class Route:
         from echinus import _core
 
         q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-        return np.asarray(_core.route_cross_track(*self._arrays(), q))
+        return np.asarray(_core.route_cross_track(*self.arrays(), q))
 
     def progress(self, points: Any, window: float) -> NDArray[np.float64]:
         """Forward-only progress [m] along the path of the (K, 2) points, as the tracker measures it:
@@ -145,12 +145,12 @@ class Route:
         from echinus import _core
 
         q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-        return np.asarray(_core.route_progress(*self._arrays(), q, float(window)))
+        return np.asarray(_core.route_progress(*self.arrays(), q, float(window)))
 
-    def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """(points, unit directions, vertex arc lengths, segment lengths): the compiled Polyline's input."""
-        return (self.points, np.ascontiguousarray(self._dir), np.ascontiguousarray(self._s),
-                np.ascontiguousarray(self._seg_len))
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(points, unit directions, vertex arc lengths, segment lengths), C-contiguous: the compiled
+        Polyline's input (the tracker's route and the scoring)."""
+        return self.points, self._dir, self._s, self._seg_len
 
     def __repr__(self) -> str:
         return f"Route({self.name!r}, {len(self.points)} points, length={self.length:.3f} m, closed={self.closed})"

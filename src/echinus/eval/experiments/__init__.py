@@ -8,6 +8,7 @@ so the same protocol and seeds give the same numbers. docs/experiments.md descri
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path as FsPath
@@ -118,8 +119,6 @@ def _run_all(stage: FsPath, names: list[str], proto: dict[str, Any], workers: in
     need = [it for n in names if n in GAITS for it in GAITS[n](proto[n])]
     if need:
         ctx.gaits_for(need, "gaits")
-    import multiprocessing as mp
-
     # side by side needs fork: the workers inherit the context (gaits included) instead of pickling it
     outer = min(workers, len(names)) if "fork" in mp.get_all_start_methods() else 1
     if outer <= 1:
