@@ -28,7 +28,8 @@ speed: x gained over the last half of the horizon / that time; a start "climbs" 
    each leg redrawn from -v, 0, +v with probability 0.25), the 8 children that keep the most distance go on.
 3. **The gait law** on the same worlds (``World.run_gait``, heading fixed uphill, the law fed the attitude in the
    gravity frame through its IMU-error input, so it sees the slope as on a real one): ``defaults.toml`` and
-   ``tuned.toml`` from the ``--val-yaws`` starts, same horizon, hold and score.
+   ``tuned.toml`` from the ``--val-yaws`` starts, same horizon, hold and score; ``--law-headings`` adds the law
+   driving a traverse (a fixed heading that many degrees off the fall line), scored by its uphill gain as well.
 4. **Static** (always printed; ``--static`` alone): per support triple of legs, over a grid of the three leg
    lengths (the other legs retracted, their feet on or above the ground): the largest angle past one of the
    triangle's edges of the centre (as seen from that edge, from the ground normal) = the steepest slope on which
@@ -46,6 +47,7 @@ progress printed. Run it with ``nice``; ``--threads`` (BatchWorld) <= 2 on a sha
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 import itertools
 import json
@@ -137,8 +139,8 @@ def rollout(setup: Setup, thetas: NDArray[np.float64], starts: list[World]) -> d
             print(f"  a policy's run raised SimulationError ({str(e)[:90]}...): scored -1 m", flush=True)
             ticks = int(round(setup.horizon / TICK)) + int(round(setup.hold / TICK))
             parts.append({"kept": np.full((1, len(starts)), -1.0), "speed": np.zeros((1, len(starts))),
-                          "x": np.full((1, len(starts), ticks), -1.0)})
-    return {k: np.concatenate([p[k] for p in parts]) for k in ("kept", "speed", "x")}
+                          "x": np.full((1, len(starts), ticks), -1.0), "direction": np.zeros((1, len(starts)))})
+    return {k: np.concatenate([p[k] for p in parts]) for k in ("kept", "speed", "x", "direction")}
 
 
 def _rollout(setup: Setup, thetas: NDArray[np.float64], starts: list[World]) -> dict[str, NDArray[np.float64]]:
@@ -149,6 +151,7 @@ def _rollout(setup: Setup, thetas: NDArray[np.float64], starts: list[World]) -> 
     worlds = [w.copy() for _ in range(P) for w in starts]
     bw = BatchWorld(worlds, threads=setup.threads)
     x0 = np.array([w.state.position[0] for w in worlds])
+    y0 = np.array([w.state.position[1] for w in worlds])
     th = np.repeat(np.asarray(thetas, dtype=np.float64), Y, axis=0)
     steps = int(round(TICK / worlds[0].dt))
     ticks, hold = int(round(setup.horizon / TICK)), int(round(setup.hold / TICK))
@@ -166,9 +169,12 @@ def _rollout(setup: Setup, thetas: NDArray[np.float64], starts: list[World]) -> 
             bw.step(zero, steps)
         xs[:, k] = bw.positions()[:, 0] - x0
     kept = np.minimum(xs[:, ticks - 1], xs[:, ticks - 1:].min(axis=1))
+    # direction of travel over the horizon [deg off straight uphill, either side]
+    drift = np.degrees(np.arctan2(np.abs(bw.positions()[:, 1] - y0), xs[:, -1]))
     half = ticks // 2
     speed = (xs[:, ticks - 1] - xs[:, half - 1]) / (setup.horizon - half * TICK)
-    return {"kept": kept.reshape(P, Y), "speed": speed.reshape(P, Y), "x": xs.reshape(P, Y, -1)}
+    return {"kept": kept.reshape(P, Y), "speed": speed.reshape(P, Y), "x": xs.reshape(P, Y, -1),
+            "direction": drift.reshape(P, Y)}
 
 
 def search(setup: Setup, slope: float, x0: NDArray[np.float64] | None, args: argparse.Namespace,
@@ -250,8 +256,37 @@ def beam(setup: Setup, slope: float, yaw: float, args: argparse.Namespace, seed:
             "speed": float((best[-1] - best[half - 1]) / (setup.horizon - half * args.beam_phase))}
 
 
-def run_law(setup: Setup, slope: float, yaws: list[float], law: GaitParams) -> dict[str, NDArray[np.float64]]:
-    """The gait law at a fixed uphill heading, fed the attitude in the gravity frame, same score as rollout."""
+def support_stats(setup: Setup, slope: float, theta: NDArray[np.float64], yaws: list[float]) -> dict[str, float]:
+    """How a policy climbs, over the horizon from the given starts: the share of control ticks on each kind of
+    support (three feet: the triple's pairwise leg angles; else the number of feet down), the share with some leg
+    loaded above its force limit, and the uphill and cross-slope travel [m] (means)."""
+    spec, over, dx, dy = setup.spec, 0, [], []
+    tally: collections.Counter[str] = collections.Counter()
+    ticks = int(round(setup.horizon / TICK))
+    for yaw in yaws:
+        w = setup.start(slope, yaw)
+        p0 = w.state.position.copy()
+        steps = int(round(TICK / w.dt))
+        for _ in range(ticks):
+            s = w.state
+            d = (quat_to_matrix(s.orientation) @ spec.leg_directions.T).T
+            w.step(policy_speeds(theta[None], basis(d[None]), s.leg_lengths[None], spec, setup.gain)[0], steps)
+            s = w.state
+            down = tuple(int(i) for i in np.flatnonzero(s.contact_forces[:, 2] > 1e-3))
+            tally[triple_kind(spec, (down[0], down[1], down[2])) if len(down) == 3 else f"{len(down)} feet"] += 1
+            over += int(s.leg_loads.max() > spec.force_limit)
+        dx.append(w.state.position[0] - p0[0])
+        dy.append(abs(w.state.position[1] - p0[1]))
+    n = sum(tally.values())
+    out = {f"support {k}": v / n for k, v in tally.most_common()}
+    out.update({"overloaded": over / n, "uphill": float(np.mean(dx)), "across": float(np.mean(dy))})
+    return out
+
+
+def run_law(setup: Setup, slope: float, yaws: list[float], law: GaitParams,
+            heading_deg: float = 0.0) -> dict[str, NDArray[np.float64]]:
+    """The gait law at a fixed heading (heading_deg from straight uphill, towards +y), fed the attitude in the
+    gravity frame, same score as rollout (uphill distance)."""
     a = math.radians(slope)
     tilt = np.array([math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0])  # ground frame -> gravity frame
     ticks, hold = int(round(setup.horizon / TICK)), int(round(setup.hold / TICK))
@@ -261,13 +296,18 @@ def run_law(setup: Setup, slope: float, yaws: list[float], law: GaitParams) -> d
         w = setup.start(slope, y)
         x0 = w.state.position[0]
         steps = int(round(TICK / w.dt))
-        rec = w.run_gait(_core.GaitState(), core_gait_params(law, setup.spec), 0.0, steps, ticks, err)
+        rec = w.run_gait(_core.GaitState(), core_gait_params(law, setup.spec), math.radians(heading_deg), steps,
+                         ticks, err)
         x = np.asarray(rec["position"])[:, 0] - x0
-        xh = []
-        for _ in range(hold):
-            w.step(np.zeros(setup.spec.n_legs), steps)
-            xh.append(w.state.position[0] - x0)
-        kept.append(min(x[-1], min(xh)))
+        xh = [x[-1]]
+        try:
+            for _ in range(hold):
+                w.step(np.zeros(setup.spec.n_legs), steps)
+                xh.append(w.state.position[0] - x0)
+        except SimulationError:  # rolling away downhill faster than the step allows (tens of m/s): keep x so far
+            print(f"  {slope:g} deg, law, start yaw {y:g}: the hold raised SimulationError at x = {xh[-1]:.1f} m "
+                  "(rolling away downhill)", flush=True)
+        kept.append(min(xh))
         half = ticks // 2
         speed.append((x[-1] - x[half - 1]) / (setup.horizon - half * TICK))
     return {"kept": np.array(kept), "speed": np.array(speed)}
@@ -384,6 +424,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2, help="BatchWorld threads")
     ap.add_argument("--no-law", action="store_true", help="skip the gait law rows")
+    ap.add_argument("--law-headings", type=float, nargs="+", default=[0.0],
+                    help="the law's headings [deg from straight uphill]: a traverse, e.g. 0 60 70")
     ap.add_argument("--beam-width", type=int, default=8, help="open-loop beam search: states kept (0: no beam)")
     ap.add_argument("--beam-children", type=int, default=16, help="random commands tried per state and phase")
     ap.add_argument("--beam-mutate", type=float, default=0.25, help="per leg and phase, P(a new command)")
@@ -394,6 +436,7 @@ def main() -> None:
     ap.add_argument("--init", default=None, help="start the first search from the policy saved in this --json file "
                     "for the steepest slope <= the first --slopes")
     ap.add_argument("--eval", default=None, help="re-validate the policies saved in this --json file (no search)")
+    ap.add_argument("--stats", action="store_true", help="also print how each policy climbs (supports, loads)")
     args = ap.parse_args()
 
     base = RobotSpec.paper12()
@@ -431,7 +474,10 @@ def main() -> None:
         return
 
     setup = Setup(spec, contact, args.threads, args.settle, args.horizon, args.hold, args.gain)
-    laws = {} if args.no_law else {"defaults": GaitParams(), "tuned": load_gait(TUNED)}
+    laws: dict[str, tuple[GaitParams, float]] = {}
+    for name, law in ({} if args.no_law else {"defaults": GaitParams(), "tuned": load_gait(TUNED)}).items():
+        for hd in args.law_headings:
+            laws[name if hd == 0 else f"{name} @{hd:g}"] = (law, hd)
     old = {r["slope"]: r for r in json.load(open(args.eval))["slopes"]} if args.eval else {}
     rows = []
     x0 = None
@@ -450,7 +496,8 @@ def main() -> None:
             x0 = theta
             row = {"slope": a, "select": f, "theta": theta.tolist()}
         val = rollout(setup, theta[None], [setup.start(a, y) for y in args.val_yaws])
-        row.update(kept_yaws=val["kept"][0].tolist(), speed_yaws=val["speed"][0].tolist())
+        row.update(kept_yaws=val["kept"][0].tolist(), speed_yaws=val["speed"][0].tolist(),
+                   direction_yaws=val["direction"][0].tolist())
         if args.beam_width > 0 and not args.eval:
             tb = time.time()
             bs = [beam(setup, a, y, args, args.seed) for y in args.beam_yaws]
@@ -459,11 +506,14 @@ def main() -> None:
             row["beam_x"] = [b["x"].tolist() for b in bs]
             print(f"  {a:4.1f} deg beam: kept {[round(b['kept'], 3) for b in bs]} m, sustained "
                   f"{[round(b['speed'] * 1000, 1) for b in bs]} mm/s  ({time.time() - tb:.0f} s)", flush=True)
-        for name, law in laws.items():
-            r = run_law(setup, a, args.val_yaws, law)
+        for name, (law, hd) in laws.items():
+            r = run_law(setup, a, args.val_yaws, law, hd)
             row[f"{name}_kept_yaws"], row[f"{name}_speed_yaws"] = r["kept"].tolist(), r["speed"].tolist()
         if not args.eval:
             row["wall"] = time.time() - t0
+        if args.stats:
+            row["stats"] = support_stats(setup, a, theta, args.val_yaws)
+            print(f"  {a:4.1f} deg policy: " + ", ".join(f"{k} {v:.2f}" for k, v in row["stats"].items()), flush=True)
         rows.append(row)
         print(f"{a:4.1f} deg: " + "  ".join(f"{n}: {c}" for n, c in row_cells(row, laws, args.horizon)) +
               f"  [{time.time() - t0:.0f} s, load {os.getloadavg()[0]:.2f}]", flush=True)
@@ -476,7 +526,8 @@ def main() -> None:
     n = len(args.val_yaws)
     names = ["search"] + (["beam"] if rows and "beam_kept" in rows[0] else []) + [f"law {m}" for m in laws]
     print(f"\nkept [m] in {args.horizon:g} s (mean over starts), sustained [mm/s] over the last {args.horizon / 2:g} "
-          f"s, starts climbing (sustained > {CLIMB * 1000:g} mm/s) of {n} (beam: of {len(args.beam_yaws)})")
+          f"s, starts climbing (sustained > {CLIMB * 1000:g} mm/s) of {n} (beam: of {len(args.beam_yaws)}); search: "
+          "mean direction of travel of the climbing starts, deg off straight uphill")
     print("| slope [deg] | " + " | ".join(names) + " |")
     print("|---|" + "---|" * len(names))
     for row in rows:
@@ -484,17 +535,20 @@ def main() -> None:
     print(f"wall {time.time() - t_all:.0f} s, load {os.getloadavg()[0]:.2f}")
 
 
-def row_cells(row: dict[str, Any], laws: dict[str, GaitParams], horizon: float) -> list[tuple[str, str]]:
+def row_cells(row: dict[str, Any], laws: dict[str, Any], horizon: float) -> list[tuple[str, str]]:
     """(name, "kept, sustained, climbing/starts") for the search, the beam and each law."""
     def cell(kept: list[float], speed: list[float]) -> str:
         sp = np.asarray(speed)
         return f"{np.mean(kept):.3f}, {1000 * sp.mean():.1f}, {int((sp > CLIMB).sum())}/{len(sp)}"
 
-    out = [("search", cell(row["kept_yaws"], row["speed_yaws"]))]
+    climbs = np.asarray(row["speed_yaws"]) > CLIMB
+    dirs = np.asarray(row.get("direction_yaws", np.full(len(climbs), np.nan)))[climbs]
+    way = f", {np.mean(dirs):.0f} deg off" if len(dirs) else ""
+    out = [("search", cell(row["kept_yaws"], row["speed_yaws"]) + way)]
     if "beam_x" in row:
         h = [np.asarray(x) for x in row["beam_x"]]  # kept x after each phase of the horizon
-        sp = [(x[-1] - x[len(x) // 2 - 1]) / (horizon * (len(x) - len(x) // 2) / len(x)) for x in h]
-        out.append(("beam", cell([x[-1] for x in h], sp)))
+        bsp = [float(x[-1] - x[len(x) // 2 - 1]) / (horizon * (len(x) - len(x) // 2) / len(x)) for x in h]
+        out.append(("beam", cell([float(x[-1]) for x in h], bsp)))
     out += [(f"law {n}", cell(row[f"{n}_kept_yaws"], row[f"{n}_speed_yaws"])) for n in laws]
     return out
 
