@@ -3,6 +3,7 @@
     python benchmarks/board_failures.py [--n 100] [--law FILE] [--jobs 2] [--figures DIR]
     python benchmarks/board_failures.py --compare-keep K [--grow G] [--n 100]   # the side-rule prototype
     python benchmarks/board_failures.py --probe [--n 100]      # parameter probes and perturbations, paired
+    python benchmarks/board_failures.py --versus-defaults --split test --start 0 --n 300   # the law vs the defaults
 
 The trials of ``echinus tune`` (echinus.eval.tune_trials): family ``boards``, the prototype plant, the 3 m
 line, stuck = < 5 cm of progress in 30 s, timeout 300 s, on the first N VALIDATION seeds (20000..; never
@@ -319,6 +320,19 @@ def probe(seeds: list[int], law: GaitParams, jobs: int) -> None:
         print(f"| {name} | {format_rate(sum(rb), len(rb))} | {g} / {lo} | {p:.2g} |")
 
 
+def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> None:
+    """The law against the defaults (GaitParams(), the escape on), paired, as tune scores (stuck 30 s) and
+    with no stuck rule (arrived within the 300 s timeout)."""
+    for stuck in (30.0, None):
+        t0 = time.time()
+        ra, rb = ([r["outcome"] == "reached" for r in batch(seeds, g, 300.0, stuck, jobs)] for g in (GaitParams(), law))
+        g, lo = (sum(x and not y for x, y in zip(u, w, strict=True)) for u, w in ((rb, ra), (ra, rb)))
+        p = binomtest(g, g + lo, 0.5).pvalue if g + lo else 1.0
+        rule = "stuck 30 s" if stuck else "no stuck rule"
+        print(f"{rule}: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
+              f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="validation seeds 20000.. (default 100)")
@@ -328,8 +342,16 @@ def main() -> None:
     ap.add_argument("--compare-keep", type=int, default=0, metavar="K", help="the side-rule prototype instead")
     ap.add_argument("--grow", type=float, default=0.0, help="with --compare-keep: escapes grow (keep_side)")
     ap.add_argument("--probe", action="store_true", help="the compiled-loop probes (PROBES) instead")
+    ap.add_argument("--versus-defaults", action="store_true", help="the law vs the defaults, paired, two rules")
+    ap.add_argument("--split", default="validation", choices=("validation", "test"),
+                    help="seeds for --versus-defaults (the taxonomy and probes use validation only)")
+    ap.add_argument("--start", type=int, default=0, help="first seed of the split (default 0)")
     a = ap.parse_args()
-    seeds, law = T.seeds("validation", a.n, purpose="tune"), T.load_gait(a.law)
+    law = T.load_gait(a.law)
+    if a.versus_defaults:
+        versus_defaults(T.seeds(a.split, a.n, a.start), law, a.jobs)
+        return
+    seeds = T.seeds("validation", a.n, purpose="tune")
     if a.probe:
         probe(seeds, law, a.jobs)
     elif a.compare_keep:
