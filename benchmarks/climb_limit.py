@@ -84,13 +84,6 @@ def basis(d: NDArray[np.float64]) -> NDArray[np.float64]:
                      y * (5 * z * z - 1), z * (5 * z * z - 3)], axis=-1)
 
 
-def qmul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
 @dataclasses.dataclass(frozen=True)
 class Setup:
     spec: RobotSpec
