@@ -4,6 +4,7 @@
     python benchmarks/board_failures.py --compare-keep K [--grow G] [--n 100]   # the side-rule prototype
     python benchmarks/board_failures.py --probe [--n 100]      # parameter probes and perturbations, paired
     python benchmarks/board_failures.py --versus-defaults --split test --start 0 --n 300   # the law vs the defaults
+    python benchmarks/board_failures.py --versus-defaults --plant mujoco --split test --start 50 --n 100
 
 The trials of ``echinus tune`` (echinus.eval.tune_trials): family ``boards``, the prototype plant, the 3 m
 line, stuck = < 5 cm of progress in 30 s, timeout 300 s, on the first N VALIDATION seeds (20000..; never
@@ -333,6 +334,18 @@ def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> None:
               f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
 
 
+def versus_defaults_mujoco(split: str, n: int, start: int, law: GaitParams, jobs: int) -> None:
+    """The same pairing on the MuJoCo plant, as tune scores it (stuck 30 s; ~6.6 s a trial a process)."""
+    t0 = time.time()
+    ra, rb = ([r["outcome"] == "reached" for r in rows] for rows in
+              T.evaluate([GaitParams(), law], T.trial_list(["boards"], split, n, start), T.TrialSetup(plant="mujoco"),
+                         jobs=jobs))
+    g, lo = (sum(x and not y for x, y in zip(u, w, strict=True)) for u, w in ((rb, ra), (ra, rb)))
+    p = binomtest(g, g + lo, 0.5).pvalue if g + lo else 1.0
+    print(f"MuJoCo, stuck 30 s: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
+          f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="validation seeds 20000.. (default 100)")
@@ -346,8 +359,13 @@ def main() -> None:
     ap.add_argument("--split", default="validation", choices=("validation", "test"),
                     help="seeds for --versus-defaults (the taxonomy and probes use validation only)")
     ap.add_argument("--start", type=int, default=0, help="first seed of the split (default 0)")
+    ap.add_argument("--plant", default="prototype", choices=("prototype", "mujoco"),
+                    help="for --versus-defaults (mujoco: the stuck rule only)")
     a = ap.parse_args()
     law = T.load_gait(a.law)
+    if a.versus_defaults and a.plant == "mujoco":
+        versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)
+        return
     if a.versus_defaults:
         versus_defaults(T.seeds(a.split, a.n, a.start), law, a.jobs)
         return
