@@ -44,14 +44,13 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
 
 from echinus.control.gait import GaitParams
 from echinus.control.loop import run_closed_loop, run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
-from echinus.eval.stats import format_rate
+from echinus.eval.stats import format_rate, mcnemar
 from echinus.util.quat import quat_to_matrix
 
 SETUP = T.TrialSetup(plant="prototype")  # 3 m, timeout 300 s, stuck 30 s, boards up to 0.2 m
@@ -284,9 +283,7 @@ def compare_keep(seeds: list[int], law: GaitParams, keep: int, grow: float, jobs
     ra = [r["outcome"] == "reached" for r in batch(seeds, law, 300.0, 30.0, jobs)]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         rb = [x == "reached" for x in pool.map(_outcome, [(s, law.to_dict(), keep, grow) for s in seeds])]
-    gained = sum(y and not x for x, y in zip(ra, rb, strict=True))
-    lost = sum(x and not y for x, y in zip(ra, rb, strict=True))
-    p = binomtest(gained, gained + lost, 0.5).pvalue if gained + lost else 1.0
+    gained, lost, p = mcnemar(ra, rb)
     print(f"law as it is: {format_rate(sum(ra), len(ra))}; side kept for {keep} escapes, grow {grow:g}: "
           f"{format_rate(sum(rb), len(rb))}; "
           f"gained {gained} / lost {lost}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
@@ -316,8 +313,7 @@ def probe(seeds: list[int], law: GaitParams, jobs: int) -> None:
             for sp in specs:
                 sp.controller = dataclasses.replace(sp.controller, lookahead=look)
         rb = [r.outcome == "reached" for r in run_closed_loop_batch(specs, threads=jobs)]
-        g, lo = (sum(x and not y for x, y in zip(u, w, strict=True)) for u, w in ((rb, ra), (ra, rb)))
-        p = binomtest(g, g + lo, 0.5).pvalue if g + lo else 1.0
+        g, lo, p = mcnemar(ra, rb)
         print(f"| {name} | {format_rate(sum(rb), len(rb))} | {g} / {lo} | {p:.2g} |")
 
 
@@ -327,8 +323,7 @@ def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> None:
     for stuck in (30.0, None):
         t0 = time.time()
         ra, rb = ([r["outcome"] == "reached" for r in batch(seeds, g, 300.0, stuck, jobs)] for g in (GaitParams(), law))
-        g, lo = (sum(x and not y for x, y in zip(u, w, strict=True)) for u, w in ((rb, ra), (ra, rb)))
-        p = binomtest(g, g + lo, 0.5).pvalue if g + lo else 1.0
+        g, lo, p = mcnemar(ra, rb)
         rule = "stuck 30 s" if stuck else "no stuck rule"
         print(f"{rule}: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
               f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
@@ -340,8 +335,7 @@ def versus_defaults_mujoco(split: str, n: int, start: int, law: GaitParams, jobs
     ra, rb = ([r["outcome"] == "reached" for r in rows] for rows in
               T.evaluate([GaitParams(), law], T.trial_list(["boards"], split, n, start), T.TrialSetup(plant="mujoco"),
                          jobs=jobs))
-    g, lo = (sum(x and not y for x, y in zip(u, w, strict=True)) for u, w in ((rb, ra), (ra, rb)))
-    p = binomtest(g, g + lo, 0.5).pvalue if g + lo else 1.0
+    g, lo, p = mcnemar(ra, rb)
     print(f"MuJoCo, stuck 30 s: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
           f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from echinus.eval import benchmark as b
-from echinus.eval.stats import format_rate, wilson_interval
+from echinus.eval.stats import format_rate, mcnemar, wilson_interval
 from echinus.model import terrain_gen as tg
 from echinus.util.validation import ConfigError
 
@@ -34,6 +34,22 @@ def test_wilson_interval_is_symmetric_contains_the_rate_and_shrinks_with_n() -> 
     assert format_rate(87, 100).startswith("87/100 = 87 % (95 % CI")
     with pytest.raises(ConfigError, match="successes"):
         wilson_interval(11, 10)
+
+
+def test_mcnemar_counts_discordant_pairs_and_matches_the_binomial() -> None:
+    # 6 pairs all gained: two-sided exact p = 2 / 2^6; concordant pairs do not count.
+    a = [False] * 6 + [True, False] * 5
+    b = [True] * 6 + [True, False] * 5
+    assert mcnemar(a, b) == (6, 0, pytest.approx(2 / 64, rel=1e-12))
+    assert mcnemar(b, a) == (0, 6, pytest.approx(2 / 64, rel=1e-12))  # symmetric in the two methods
+    g, lo, p = mcnemar([True, False, True, False], [False, True, True, False])  # one each way
+    assert (g, lo, p) == (1, 1, pytest.approx(1.0))
+    assert mcnemar([True, False], [True, False]) == (0, 0, 1.0)
+    # 73 gained vs 35 lost (docs/tuning.md, 300 boards): sum of the binomial tail, by hand
+    tail = sum(math.comb(108, i) for i in range(36)) / 2**108
+    assert mcnemar([False] * 73 + [True] * 35, [True] * 73 + [False] * 35)[2] == pytest.approx(2 * tail, rel=1e-9)
+    with pytest.raises(ConfigError, match="same trials"):
+        mcnemar([True], [True, False])
 
 
 def test_split_is_fixed_disjoint_and_near_60_20_20() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from echinus.util import validation as v
 
@@ -36,4 +37,18 @@ def format_rate(successes: int, trials: int) -> str:
     return f"{successes}/{trials} = {100 * successes / trials:.0f} % (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %)"
 
 
-__all__ = ["format_rate", "wilson_interval"]
+def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, float]:
+    """Exact McNemar test of two methods on the same trials: (gained, lost, p), gained = trials b gets
+    and a misses; p two-sided, from the binomial of the discordant pairs at 1/2 (1.0 with none)."""
+    if len(a) != len(b):
+        raise v.ConfigError(f"paired outcomes: {len(a)} and {len(b)} trials; both need the same trials")
+    gained = sum(bool(y) and not x for x, y in zip(a, b, strict=True))
+    lost = sum(bool(x) and not y for x, y in zip(a, b, strict=True))
+    if gained + lost == 0:
+        return 0, 0, 1.0
+    from scipy.stats import binomtest
+
+    return gained, lost, float(binomtest(gained, gained + lost, 0.5).pvalue)
+
+
+__all__ = ["format_rate", "mcnemar", "wilson_interval"]
