@@ -155,9 +155,7 @@ def _rollout(setup: Setup, thetas: NDArray[np.float64], starts: list[World]) -> 
         if k < ticks:
             R = quat_to_matrix(bw.orientations())
             d = np.einsum("bij,nj->bni", R, dirs)
-            # the core's view of each world (a few us; BatchWorld.world(i) copies the whole World)
-            L = np.array([bw._b.world(i).leg_lengths for i in range(len(worlds))])
-            bw.step(policy_speeds(th, basis(d), L, spec, setup.gain), steps)
+            bw.step(policy_speeds(th, basis(d), bw.leg_lengths(), spec, setup.gain), steps)
         else:
             bw.step(zero, steps)
         xs[:, k] = bw.positions()[:, 0] - x0

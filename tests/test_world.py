@@ -191,6 +191,7 @@ def test_batch_equals_single_worlds_exactly() -> None:
         assert np.array_equal(bw.orientation, w.state.orientation)
         assert np.array_equal(bw.leg_lengths, w.state.leg_lengths)
     np.testing.assert_array_equal(batch.positions()[2], worlds[2].state.position)
+    np.testing.assert_array_equal(batch.leg_lengths(), [w.state.leg_lengths for w in worlds])
 
 
 def test_world_step_refuses_bad_speeds_without_stepping() -> None:

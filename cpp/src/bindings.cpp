@@ -456,5 +456,12 @@ NB_MODULE(_core, m) {
                 out.insert(out.end(), {q.w, q.x, q.y, q.z});
             }
             return make_array(std::move(out), {b.worlds.size(), 4});
+        })
+        .def("leg_lengths", [](const Batch& b) {
+            const size_t n = b.worlds.empty() ? 0 : b.worlds[0].leg_lengths().size();
+            std::vector<double> out;
+            out.reserve(n * b.worlds.size());
+            for (const World& w : b.worlds) out.insert(out.end(), w.leg_lengths().begin(), w.leg_lengths().end());
+            return make_array(std::move(out), {b.worlds.size(), n});
         });
 }

@@ -335,3 +335,7 @@ class BatchWorld:
 
     def orientations(self) -> NDArray[np.float64]:
         return np.asarray(self._b.orientations())
+
+    def leg_lengths(self) -> NDArray[np.float64]:
+        """(B, N) [m], without copying the worlds (``world(i)`` copies a whole World)."""
+        return np.asarray(self._b.leg_lengths())
