@@ -52,6 +52,7 @@ from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, mcnemar
 from echinus.util.quat import quat_to_matrix
+from echinus.util.seeds import seeds
 
 SETUP = T.TrialSetup(plant="prototype")  # 3 m, timeout 300 s, stuck 30 s, boards up to 0.2 m
 TUNED = "src/echinus/data/tuned.toml"
@@ -361,15 +362,15 @@ def main() -> None:
         versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)
         return
     if a.versus_defaults:
-        versus_defaults(T.seeds(a.split, a.n, a.start), law, a.jobs)
+        versus_defaults(seeds(a.split, a.n, a.start), law, a.jobs)
         return
-    seeds = T.seeds("validation", a.n, purpose="tune")
+    val = seeds("validation", a.n, purpose="tune")
     if a.probe:
-        probe(seeds, law, a.jobs)
+        probe(val, law, a.jobs)
     elif a.compare_keep:
-        compare_keep(seeds, law, a.compare_keep, a.grow, a.jobs)
+        compare_keep(val, law, a.compare_keep, a.grow, a.jobs)
     else:
-        taxonomy(seeds, law, a.jobs, a.figures)
+        taxonomy(val, law, a.jobs, a.figures)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from echinus.control.routes import Route
 from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.model.terrain import Terrain
+from echinus.util.seeds import seeds
 
 RUN3 = {"alpha_deg": 17.16, "beta_deg": 75.72, "stall_time": 1.75, "kick_duration": 2.62, "kick_angle_deg": 59.8,
         "drift_gain": 0.922, "steer_max_deg": 7.2, "still_distance": 0.193}
@@ -45,7 +46,7 @@ def main(n: int) -> None:
             ra = math.radians(a)
             plane = Terrain.plane((-math.sin(ra), 0.0, math.cos(ra)), -T.SLOPE_CLEAR * math.tan(ra) * math.cos(ra))
             trials.append((plane, 20000 + int(a), f"up {a:g}"))
-        for s in T.seeds("validation", n, purpose="tune"):
+        for s in seeds("validation", n, purpose="tune"):
             t, drawn = T.terrain("slope", s, setup)
             up = math.cos(math.radians(drawn["uphill_deg"])) > 0
             trials.append((t, s, f"{'climb' if up else 'descend'} {'<' if drawn['angle_deg'] < 10 else '>='}10"))

@@ -52,21 +52,6 @@ def test_mcnemar_counts_discordant_pairs_and_matches_the_binomial() -> None:
         mcnemar([True], [True, False])
 
 
-def test_split_is_fixed_disjoint_and_near_60_20_20() -> None:
-    counts = {s: 0 for s in b.SPLITS}
-    for s in range(5000):
-        counts[b.split_of(s)] += 1
-    assert abs(counts["tuning"] / 5000 - 0.6) < 0.03 and abs(counts["test"] / 5000 - 0.2) < 0.03
-    test = b.seeds("test", 50)
-    tune = b.seeds("tuning", 150, purpose="tune")
-    assert not set(test) & set(tune) and all(b.split_of(s) == "test" for s in test)
-    assert b.seeds("test", 10) == test[:10]  # a prefix: drawing more seeds never reshuffles the split
-    with pytest.raises(ConfigError, match="never used for tuning"):
-        b.seeds("test", 5, purpose="tune")
-    with pytest.raises(ConfigError, match="test seeds"):
-        b.check_tuning_seeds([*tune[:3], test[0]])
-
-
 @pytest.mark.parametrize("family", tg.FAMILIES)
 def test_generators_are_reproducible_and_start_clear(family: str) -> None:
     a, c = tg.generate(family, 7), tg.generate(family, 7)

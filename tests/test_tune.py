@@ -16,6 +16,7 @@ from echinus.eval import tune_trials as T
 from echinus.eval.runs import RunConfig
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.eval.tune import TuneConfig, tune
+from echinus.util.seeds import seeds
 from echinus.util.validation import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -196,18 +197,10 @@ def _counting(fn: object, calls: list) -> object:
     return wrapped
 
 
-def test_seed_split() -> None:
-    assert T.seeds("tuning", 3) == [10_000, 10_001, 10_002]
-    assert T.seeds("test", 2, start=5) == [30_005, 30_006]
-    assert [T.split_of(s) for s in (0, 19, 10_000, 29_999, 30_000, 39_999, 40_000)] == [
-        "other", "other", "tuning", "validation", "test", "test", "other"]
-    with pytest.raises(ConfigError, match="never used for tuning"):
-        T.seeds("test", 1, purpose="tune")
-    with pytest.raises(ConfigError, match="never used for tuning"):
-        T.trial_list(["boards"], "test", 1, purpose="tune")
+def test_slope_draws() -> None:
     # Slopes: the angle inside the configured range, the same draw for the same seed.
     setup = T.TrialSetup(slope_deg=(5.0, 20.0))
-    angles = [T.terrain("slope", s, setup)[1]["angle_deg"] for s in T.seeds("test", 50)]
+    angles = [T.terrain("slope", s, setup)[1]["angle_deg"] for s in seeds("test", 50)]
     assert all(5.0 <= a <= 20.0 for a in angles) and max(angles) - min(angles) > 10.0
     assert T.terrain("slope", 30_001, setup)[1] == T.terrain("slope", 30_001, setup)[1]
 
@@ -218,7 +211,7 @@ def test_slopes_rise_uphill_and_the_start_is_clear() -> None:
     from echinus.util.quat import quat_to_matrix
 
     setup = T.TrialSetup(slope_deg=(20.0, 20.0))
-    for s in T.seeds("test", 8):
+    for s in seeds("test", 8):
         t, d = T.terrain("slope", s, setup)
         up = math.radians(d["uphill_deg"])
         rise = t.ground_height(math.cos(up), math.sin(up)) - t.ground_height(0.0, 0.0)

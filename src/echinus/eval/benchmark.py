@@ -2,11 +2,8 @@
 (``echinus.model.terrain_gen``), seeds split into tuning / validation / test, closed-loop trials
 and success rates with Wilson 95 % intervals.
 
-The split of seed s is fixed by a hash, so it never depends on how many seeds anyone draws:
-``blake2b("echinus-terrain-benchmark:<s>")``'s first 8 bytes (little endian) mod 10 = 0-5 tuning,
-6-7 validation, 8-9 test. ``seeds(split, n)`` lists the first n seeds >= 0 of a split;
-``seeds("test", n, purpose="tune")`` raises, so a tuner that asks for its seeds through this
-function can never be handed a test seed.
+Seeds come from the one seed rule, ``echinus.util.seeds`` (tuning 10000-, validation 20000-, test
+30000-); ``seeds("test", n, purpose="tune")`` raises, so a tuner can never be handed a test seed.
 
     python -m echinus.eval.benchmark --plant prototype --split test --n 100 --out out/bench --jobs 2
     python -m echinus.eval.benchmark ... --gait gait.toml     # the law with a [gait] table's parameters
@@ -14,7 +11,6 @@ function can never be handed a test seed.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from collections.abc import Sequence
@@ -28,52 +24,11 @@ from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain_gen import FAMILIES, generate
 from echinus.util import files
 from echinus.util import validation as v
-
-SPLITS = ("tuning", "validation", "test")
-
-
-PURPOSES = ("tune", "evaluate")
-
+from echinus.util.seeds import SPLITS, seeds
 
 LENGTH = 3.0  # [m] the route: a straight line along +x from the origin, as experiment 5
 STUCK_TIME = 30.0  # [s] no 5 cm of progress for this long = stuck (a failure), as experiment 5
 TIMEOUT = 300.0  # [s]
-
-
-def split_of(seed: int) -> str:
-    """The split a seed belongs to (fixed forever by the hash rule above)."""
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise v.ConfigError(f"seed = {seed!r} must be an integer >= 0")
-    h = int.from_bytes(hashlib.blake2b(f"echinus-terrain-benchmark:{int(seed)}".encode()).digest()[:8], "little")
-    r = h % 10
-    return "tuning" if r < 6 else ("validation" if r < 8 else "test")
-
-
-def seeds(split: str, n: int, purpose: str = "evaluate", start: int = 0) -> list[int]:
-    """The first ``n`` seeds >= ``start`` of ``split``. ``purpose="tune"`` (an optimiser choosing
-    parameters) may have tuning and validation seeds only: asking it for test seeds is an error."""
-    if split not in SPLITS:
-        raise v.ConfigError(f"split = {split!r} is unknown; allowed: {', '.join(SPLITS)}")
-    if purpose not in PURPOSES:
-        raise v.ConfigError(f"purpose = {purpose!r} is unknown; allowed: {', '.join(PURPOSES)}")
-    if purpose == "tune" and split == "test":
-        raise v.ConfigError("the test seeds are never used for tuning: ask for split 'tuning' or 'validation'")
-    if isinstance(n, bool) or int(n) != n or n < 0:
-        raise v.ConfigError(f"n = {n!r} must be an integer >= 0")
-    out: list[int] = []
-    s = int(start)
-    while len(out) < n:
-        if split_of(s) == split:
-            out.append(s)
-        s += 1
-    return out
-
-
-def check_tuning_seeds(used: Sequence[int]) -> None:
-    """Raise if any of ``used`` (seeds a tuner evaluated) is a test seed."""
-    bad = [s for s in used if split_of(s) == "test"]
-    if bad:
-        raise v.ConfigError(f"seeds {bad[:5]} are test seeds; tuning may use tuning and validation seeds only")
 
 
 def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None) -> dict[str, Any]:

@@ -94,11 +94,11 @@ def _seeds(s: Any, source: str | None) -> list[int]:
     if isinstance(s, list) and s and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s):
         return [int(x) for x in s]
     if isinstance(s, dict):
-        from echinus.eval.benchmark import seeds
+        from echinus.util.seeds import seeds
 
         v.known_keys(s, {"split", "n", "purpose", "start"}, "sweep.seeds", source)
-        return seeds(str(s.get("split", "")), int(s.get("n", 1)), str(s.get("purpose", "evaluate")),
-                     int(s.get("start", 0)))
+        return seeds(str(s.get("split", "")), s.get("n", 1), start=s.get("start", 0),
+                     purpose=str(s.get("purpose", "evaluate")))
     raise v.ConfigError(f"{v.where(source, 'sweep.seeds')} = {s!r}: give a count >= 1, a list of integers >= 0 "
                         "or {split = ..., n = ...}")
 

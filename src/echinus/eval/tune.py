@@ -31,6 +31,7 @@ from echinus.control.gait import GaitParams
 from echinus.eval import tune_trials as T
 from echinus.util import files
 from echinus.util import validation as v
+from echinus.util.seeds import SPLIT_SIZE
 
 # Tunable parameters and the widest range allowed for each: GaitParams' own limits, narrowed to what the
 # firmware's fixed-point law accepts ([wire] in defaults.toml: times < 7.9 s, drift_gain <= 1, still <= 2).
@@ -97,9 +98,9 @@ class TuneConfig:
         if not isinstance(fams, list) or not fams or any(f not in T.FAMILIES for f in fams):
             raise v.ConfigError(f"{source}: tune.families = {fams!r} must be a non-empty list of {list(T.FAMILIES)}")
         self.families = list(dict.fromkeys(fams))
-        if self.generations * self.trials > T.SPLIT_SIZE:
+        if self.generations * self.trials > SPLIT_SIZE:
             raise v.ConfigError(f"{source}: tune.generations x tune.trials = {self.generations * self.trials} > "
-                                f"{T.SPLIT_SIZE} tuning seeds")
+                                f"{SPLIT_SIZE} tuning seeds")
         tr = dict(data.get("trials", {}))
         v.known_keys(tr, set(T.TrialSetup.__dataclass_fields__), "trials", source)
         if "slope_deg" in tr:
@@ -186,7 +187,7 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
 
     outp = files.check_out_dir(out)
     jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
-    test = v.integer(test, "--test", 0, T.SPLIT_SIZE)
+    test = v.integer(test, "--test", 0, SPLIT_SIZE)
     for plant in test_plants:
         if plant not in (*T.PLANTS, "flat"):
             raise v.ConfigError(f"--test-plants: {plant!r} is unknown; allowed: {', '.join(T.PLANTS)}, flat")

@@ -10,8 +10,8 @@ Terrains (a 3 m straight route along +x from the origin, as experiment 5):
 | ``slope`` | a plane tilted by U(slope_deg) deg (default 5-20), its uphill direction U(0, 360) deg from the route; |
 |            | sunk 0.25 m x tan(angle) below the start, which is the level resting pose (the robot settles onto it) |
 
-Seed split (fixed; the same seed s also draws the prototype plant and the sensor noise):
-tuning 10000-19999, validation 20000-29999, test 30000-39999. The tuner draws its trials from the
+Seed split: the one rule of ``echinus.util.seeds`` (the same seed s also draws the prototype plant
+and the sensor noise): tuning 10000-19999, validation 20000-29999, test 30000-39999. The tuner draws its trials from the
 tuning seeds only and picks its result on validation seeds; ``seeds("test", ..., purpose="tune")``
 raises, so the test seeds (and experiment 5's seeds 0-19) never steer a tune.
 """
@@ -36,14 +36,9 @@ from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain import Terrain
 from echinus.util import validation as v
+from echinus.util.seeds import seeds
 
 FAMILIES = ("boards", "slope")
-
-
-SPLITS = {"tuning": 10_000, "validation": 20_000, "test": 30_000}  # first seed of each split
-
-
-SPLIT_SIZE = 10_000
 
 
 PLANTS = ("nominal", "prototype", "mujoco")
@@ -53,26 +48,6 @@ SLOPE_CLEAR = 0.25  # [m] > the resting feet's distance from the centre (0.13 m 
 
 
 _SLOPE_TAG = 0x736C_6F70  # the slope family's random stream: default_rng([tag, seed])
-
-
-def split_of(seed: int) -> str:
-    """The split seed ``seed`` belongs to ('other' outside the three ranges, e.g. experiment 5's 0-19)."""
-    for name, first in SPLITS.items():
-        if first <= int(seed) < first + SPLIT_SIZE:
-            return name
-    return "other"
-
-
-def seeds(split: str, n: int, start: int = 0, purpose: str = "evaluate") -> list[int]:
-    """Seeds ``start`` .. ``start + n - 1`` of ``split``; a tuner (``purpose="tune"``) may not have test seeds."""
-    if split not in SPLITS:
-        raise v.ConfigError(f"split = {split!r} is unknown; allowed: {', '.join(SPLITS)}")
-    if purpose == "tune" and split == "test":
-        raise v.ConfigError("the test seeds are never used for tuning: use split 'tuning' or 'validation'")
-    n, start = v.integer(n, "n", 0, SPLIT_SIZE), v.integer(start, "start", 0, SPLIT_SIZE)
-    if start + n > SPLIT_SIZE:
-        raise v.ConfigError(f"seeds {start}..{start + n - 1} of split {split!r}: it has only {SPLIT_SIZE}")
-    return [SPLITS[split] + start + i for i in range(n)]
 
 
 @dataclass(frozen=True)
@@ -258,5 +233,5 @@ def setup_dict(setup: TrialSetup) -> dict[str, Any]:
     return d
 
 
-__all__ = ["FAMILIES", "SPLITS", "TrialSetup", "evaluate", "load_gait", "seeds", "split_of", "summarize", "terrain",
+__all__ = ["FAMILIES", "TrialSetup", "evaluate", "load_gait", "summarize", "terrain",
            "trial_list", "trial_objective"]
