@@ -86,7 +86,7 @@ def test_fixes_back_in_time_or_too_fast_are_dropped() -> None:
 
 
 def test_robot_command_line_flags(tmp_path: Path) -> None:
-    from echinus.cli import _udp_source
+    from echinus.cli.robot import _udp_source
     from echinus.util.validation import ConfigError
 
     p = build_parser()

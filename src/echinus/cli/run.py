@@ -1,0 +1,67 @@
+"""``echinus run``, ``gait`` and ``replay``: one run configuration, tracked closed loop, generated
+open loop or deployed from a gait file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path as FsPath
+
+from echinus.cli.common import common_run_args, run_config
+from echinus.util import files
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from echinus.eval.runs import describe, execute, write_run
+
+    cfg = run_config(args)
+    files.check_out_dir(args.out)
+    run, score, extra = execute(cfg, progress=not args.quiet)
+    paths = write_run(FsPath(args.out), cfg, run, score, extra, html=not args.no_html)
+    print(describe(score))
+    for p in paths:
+        print(f"  {p}")
+    return 0
+
+
+def cmd_gait(args: argparse.Namespace) -> int:
+    from echinus.eval.runs import gait_job
+
+    cfg = run_config(args)
+    files.check_out_dir(args.out)
+    for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
+        print(p)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from echinus.eval.runs import describe, replay_job
+
+    cfg = run_config(args)
+    files.check_out_dir(args.out)
+    paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
+    print(describe(score))
+    for p in paths:
+        print(f"  {p}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("run", help="track a path: closed loop, or a gait generated open loop and deployed")
+    common_run_args(p, "out/run")
+    p.add_argument("--controller", choices=["closed", "open"], help="closed | open (default closed)")
+    p.add_argument("--plant", choices=["nominal", "prototype", "mujoco", "sil"], help="default prototype")
+    p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's); --seed is then the "
+                                                 "deployment (placement, sensor noise)")
+    p.add_argument("--slow", action="store_true", help="call the Python controller at every IMU sample")
+    p.add_argument("--no-html", action="store_true", help="skip replay.html")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("gait", help="generate an open-loop gait on the nominal model (gait.csv + gait.json)")
+    common_run_args(p, "out/gait")
+    p.set_defaults(func=cmd_gait)
+    p = sub.add_parser("replay", help="deploy a gait file on a plant with no feedback")
+    p.add_argument("gait", help="gait CSV written by `echinus gait` (its .json sidecar beside it)")
+    common_run_args(p, "out/replay")
+    p.add_argument("--plant", choices=["nominal", "prototype", "mujoco"], help="default prototype")
+    p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's)")
+    p.add_argument("--no-html", action="store_true", help="skip replay.html")
+    p.set_defaults(func=cmd_replay)
