@@ -49,3 +49,24 @@ def test_subpackages_are_the_layers_of_the_contract() -> None:
     layers = [name for layer in cfg["contracts"][0]["layers"] for name in layer.split(" | ")]
     subpackages = {f"echinus.{p.parent.name}" for p in SRC.glob("*/__init__.py")}
     assert subpackages | {"echinus.cli"} == set(layers)
+
+
+def test_no_stray_files_are_tracked() -> None:
+    # A scratch output once landed as `sys.argv[3]`: tracked names are plain, and the top level holds
+    # only the project's own entries.
+    import shutil
+    import subprocess
+
+    root = SRC.parents[1]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    names = subprocess.run(["git", "ls-files"], cwd=root, capture_output=True, text=True, check=True).stdout.split("\n")
+    import re
+
+    odd = [n for n in names if n and not re.fullmatch(r"[A-Za-z0-9_.+/-]+", n)]
+    assert not odd, f"tracked files with odd names: {odd[:5]}"
+    top = {n.split("/")[0] for n in names if n}
+    allowed = {".ci", ".gitignore", "BENCHMARKS.md", "CHANGELOG.md", "CITATION.cff", "CMakeLists.txt", "LICENSE",
+               "Makefile", "README.md", "benchmarks", "cpp", "docs", "examples", "firmware", "pyproject.toml", "src",
+               "studies", "tests", "tools"}
+    assert top <= allowed, f"unexpected top-level entries: {sorted(top - allowed)}"
