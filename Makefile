@@ -5,6 +5,8 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 OUT    ?= out/demo
 JOBS   ?= 2
+# .ci/run adds ray: its sweep and tune tests run on a local Ray instance there
+EXTRAS ?= test
 
 .PHONY: demo test venv install install-test cpp-test pytest lint typecheck avr-check firmware check-generated bench clean
 
@@ -21,7 +23,7 @@ install: venv
 	$(PIP) install -q .
 
 install-test: venv
-	$(PIP) install -q ".[test]"
+	$(PIP) install -q ".[$(EXTRAS)]"
 
 demo: install
 	$(VENV)/bin/echinus demo --out $(OUT)
@@ -45,7 +47,7 @@ check-generated: install-test
 	$(PY) tools/gen_defaults.py --check
 
 pytest: install-test
-	$(PY) -m pytest -q -n $(JOBS)
+	$(PY) -m pytest -q -n $(JOBS) --dist loadgroup
 
 lint: install-test
 	$(VENV)/bin/ruff check src tests benchmarks tools

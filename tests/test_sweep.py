@@ -80,23 +80,6 @@ def test_local_sweep_resumes_without_recomputing(tmp_path: Path, monkeypatch: py
     assert again.computed == 0 and _rows(tmp_path) == rows
 
 
-def test_ray_sweep_gives_the_local_rows(tmp_path: Path) -> None:
-    ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'echinus[ray]'")
-    spec = sw.SweepSpec.from_dict({**TINY, "sweep": {**TINY["sweep"], "seeds": [0]}})
-    local = sw.run_sweep(spec, tmp_path / "local", jobs=1)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        st = sw.run_sweep(spec, tmp_path / "ray", executor="ray")
-    finally:
-        ray.shutdown()
-    assert st.complete and st.computed == local.computed == 2
-    keep = ("outcome", "completion", "duration_s", "mean_cross_track_m", "seed", "gait.alpha_deg")
-    a, b = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
-    assert a.keys() == b.keys()
-    for tid in a:  # every trial is seeded: the executor changes nothing
-        assert {k: a[tid][k] for k in keep} == {k: b[tid][k] for k in keep}
-
-
 def test_the_example_and_the_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from echinus.cli import main
 
