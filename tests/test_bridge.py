@@ -1,6 +1,6 @@
-"""echinus.bridge: position sources (CSV, UDP, ArUco on rendered images with a known marker pose) and the
-host bridge end to end against the SIL firmware through a pseudo-terminal (pyserial). Skips with the
-reason when OpenCV, pyserial, avr-gcc or libsimavr is missing."""
+"""echinus.hw.bridge and echinus.hw.sources: position sources (CSV, UDP, ArUco on rendered images with a
+known marker pose) and the host bridge end to end against the SIL firmware through a pseudo-terminal
+(pyserial). Skips with the reason when OpenCV, pyserial, avr-gcc or libsimavr is missing."""
 
 from __future__ import annotations
 

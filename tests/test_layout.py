@@ -70,3 +70,42 @@ def test_no_stray_files_are_tracked() -> None:
                "Makefile", "README.md", "benchmarks", "cpp", "docs", "examples", "firmware", "pyproject.toml", "src",
                "studies", "tests", "tools"}
     assert top <= allowed, f"unexpected top-level entries: {sorted(top - allowed)}"
+
+
+def test_docs_and_comments_name_modules_that_exist() -> None:
+    # Paths like src/echinus/x/y.py and dotted names like echinus.x.y in docs, comments and docstrings
+    # must point at real modules: a move that forgets them leaves a newcomer reading a map of the old house.
+    import re
+
+    root = SRC.parents[1]
+    files_ = [root / "README.md", root / "BENCHMARKS.md", *(root / "docs").rglob("*.md"), *SRC.rglob("*.py"),
+              *(root / "tests").rglob("*.py"), *(root / "benchmarks").rglob("*.py"), *(root / "tools").rglob("*.py"),
+              *(root / "cpp").rglob("*.hpp"), *(root / "cpp").rglob("*.cpp"), *(root / "firmware").rglob("*.[ch]"),
+              *(root / "firmware").rglob("*.cpp"), *SRC.rglob("*.toml")]
+    stale = []
+    files_suffixes = {"xml", "elf", "hex", "toml", "json", "csv", "md", "txt", "html", "png", "bin", "so"}
+    for f in files_:
+        if f == Path(__file__):
+            continue
+        text = f.read_text(errors="replace")
+        for m in re.finditer(r"src/echinus/[A-Za-z0-9_/]+\.py", text):
+            if not (root / m.group(0)).is_file():
+                stale.append(f"{f.relative_to(root)}: {m.group(0)}")
+        for m in re.finditer(r"(?<![\w.])echinus(?:\.[a-z_][a-z0-9_]*)+", text):
+            parts = m.group(0).split(".")[1:]
+            if parts[-1] in files_suffixes:  # a file name such as echinus.xml
+                continue
+            # the longest prefix that is a package or module; the rest may be attributes
+            p, ok = SRC, False
+            for i, part in enumerate(parts):
+                if (p / part).is_dir() and (p / part / "__init__.py").is_file():
+                    p, ok = p / part, True
+                elif (p / f"{part}.py").is_file() or part in ("_core",):
+                    ok = True
+                    break
+                else:
+                    ok = i > 0  # echinus.pkg.attr: attributes of a package are fine
+                    break
+            if not ok:
+                stale.append(f"{f.relative_to(root)}: {m.group(0)}")
+    assert not stale, "stale module names:\n" + "\n".join(sorted(set(stale))[:40])

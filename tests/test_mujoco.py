@@ -1,4 +1,5 @@
-"""echinus.mujoco: the MJCF export and the MuJoCo plant against echinus' conventions and physics."""
+"""echinus.sim.mjcf and echinus.sim.mujoco_world: the MJCF export and the MuJoCo plant against echinus'
+conventions and physics."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""echinus.protocol: CRC, framing, messages and the WitMotion stream against the byte-exact vectors
-(tests/vectors/protocol.json, shared with the firmware tests in test_sil.py)."""
+"""echinus.hw.wire and echinus.hw.wit: CRC, framing, messages and the WitMotion stream against the byte-exact
+vectors (tests/vectors/protocol.json, shared with the firmware tests in test_sil.py)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 /* firmware/sil/harness.c -- software-in-the-loop harness: runs the real firmware ELF on libsimavr.
  *
  * Built as a shared library (make -C firmware sil) and driven from Python by ctypes
- * (src/echinus/sil.py); the instruction loop stays in C. What it does:
+ * (src/echinus/hw/sil.py); the instruction loop stays in C. What it does:
  *   - UART0 (host) and UART1 (IMU) input: bytes queued by sil_write() are fed to the chip one per
  *     byte time (10 bits at the given baud) from a cycle timer, respecting the UART's XOFF;
  *   - UART output: every byte the firmware sends is kept until sil_read() drains it;

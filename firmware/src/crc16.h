@@ -1,5 +1,5 @@
 // firmware/src/crc16.h -- CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0);
-// check value crc("123456789") = 0x29B1. The same function is src/echinus/protocol.py:crc16.
+// check value crc("123456789") = 0x29B1. The same function is src/echinus/hw/wire.py:crc16.
 #ifndef ECHINUS_CRC16_H
 #define ECHINUS_CRC16_H
 #include <stdint.h>

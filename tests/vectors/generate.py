@@ -6,7 +6,7 @@ tests/test_defaults.py regenerates it into a temporary file and compares byte fo
 be up to date with echinus.hw.wire); the "gait defaults" frame must carry the defaults of
 echinus/data/defaults.toml (checked there too).
 
-The JSON is committed: it freezes the wire format. tests/test_protocol.py checks echinus.protocol against
+The JSON is committed: it freezes the wire format. tests/test_protocol.py checks echinus.hw.wire against
 it, tests/test_sil.py checks the firmware against it (the "exchanges": request bytes -> exact reply).
 Only regenerate on a deliberate protocol change (and bump the protocol version in docs/protocol.md).
 """

@@ -324,7 +324,7 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   T h = psi;
   T lat = T(0);
   if (omni) {
-    // 1. rolling odometry (every sum in the order of src/echinus/gait.py: bit-identical in double)
+    // 1. rolling odometry (every sum in the order of src/echinus/control/gait.py: bit-identical in double)
     const T c0 = T(cos(psi)), s0 = T(sin(psi));
     const T* o = st.q_prev;
     const T dw = q[0] * o[0] + q[1] * o[1] + q[2] * o[2] + q[3] * o[3];

@@ -1,5 +1,5 @@
 // Robot description for the core: leg directions (body frame), stroke, actuator limits, mass and
-// principal inertia. Validation and presets live in Python (echinus.robot.RobotSpec).
+// principal inertia. Validation and presets live in Python (echinus.model.robot.RobotSpec).
 #pragma once
 
 #include <vector>
