@@ -67,7 +67,7 @@ def test_protocol_vectors_are_up_to_date(tmp_path: pathlib.Path) -> None:
 
 def test_gait_defaults_vector_carries_the_defaults() -> None:
     vec = json.loads((ROOT / "tests" / "vectors" / "protocol.json").read_text())
-    assert vec["protocol_version"] == P.PROTOCOL_VERSION == D.WIRE["version"] == 4
+    assert vec["protocol_version"] == P.PROTOCOL_VERSION == D.WIRE["version"] == 5
     (f,) = [f for f in vec["frames"] if f["name"] == "gait defaults"]
     g = GaitParams()
     want = {"alpha": g.alpha, "beta": g.beta, "speed": g.speed(ec.RobotSpec.paper12()), "law": g.law,

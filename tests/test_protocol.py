@@ -34,6 +34,11 @@ def test_frames_byte_exact(v: dict) -> None:
         b = P.stop_frame(a["seq"])
     elif v["kind"] == "yaw_align":
         b = P.yaw_align_frame(a["seq"], a["yaw"])
+    elif v["kind"] == "legs":
+        b = P.legs_frame(**a)
+        stream, speeds = P.legs_speeds(bytes.fromhex(v["hex"])[5:-2], a["full_speed"])
+        assert stream == a["stream_seq"]
+        np.testing.assert_allclose(speeds, a["speeds"], atol=a["full_speed"] / 32767)  # Q15
     else:
         b = P.ping_frame(a["seq"], bytes.fromhex(a["payload_hex"]))
     assert b.hex() == v["hex"]
@@ -56,6 +61,24 @@ def test_exchange_replies_decode() -> None:
         m = P.decode(f)
         if isinstance(m, P.Ack):
             assert m.type == req.type
+
+
+def test_legs_frame_layout_and_refusals() -> None:
+    b = P.legs_frame(9, 513, [0.056] + [0.0] * 10 + [-0.028], 0.056)
+    assert b[:5] == bytes((0xA5, 0x5A, P.MSG_LEGS, 9, P.LEGS_LEN)) and len(b) == P.OVERHEAD + 26
+    assert struct.unpack("<H12h", b[5:-2]) == (513, 32767, *[0] * 10, -16384)  # -0.5 * 32767 rounds to even
+    for bad in ([0.0] * 11, [0.057] + [0.0] * 11, [math.nan] + [0.0] * 11):
+        with pytest.raises(P.ProtocolError):
+            P.legs_frame(0, 0, bad, 0.056)
+    with pytest.raises(P.ProtocolError):
+        P.legs_frame(0, 65536, [0.0] * 12, 0.056)
+
+
+def test_pong_tells_the_protocol_version() -> None:
+    assert P.pong_version(P.Frame(P.MSG_PONG, 3, b"echinus\x05"), b"echinus") == 5
+    assert P.pong_version(P.Frame(P.MSG_PONG, 3, b"echinus"), b"echinus") == 4  # an old robot echoes only
+    with pytest.raises(P.ProtocolError):
+        P.pong_version(P.Frame(P.MSG_PONG, 3, b"other"), b"echinus")
 
 
 def test_telemetry_vector_round_trip() -> None:

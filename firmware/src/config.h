@@ -6,6 +6,8 @@
 #define ECHINUS_IMU_BAUD 115200UL        // [bit/s] Serial1, WitMotion JY901/WT901 (set the IMU to 115200, 100 Hz)
 #define ECHINUS_IMU_TIMEOUT_MS 100u      // [ms] no good attitude packet this long -> legs stop, FAULT_IMU_SILENT
 #define ECHINUS_HOST_TIMEOUT_MS 1000u    // [ms] no good host frame this long -> legs stop, FAULT_HOST_SILENT
+#define ECHINUS_LEGS_TIMEOUT_MS 200u     // [ms] no accepted LEGS frame this long in mode legs -> legs stop,
+                                         //      FAULT_LEGS_SILENT (20 frames of a 100 Hz stream)
 #define ECHINUS_TELEMETRY_MS 20u         // [ms] telemetry period (50 Hz)
 #define ECHINUS_QUAT_FRESH_MS 100u       // [ms] angle packets drive the law only if no quaternion this recent
 #define ECHINUS_DT_MAX 0.1f              // [s] the law's dt is clamped to this (first update, gaps)

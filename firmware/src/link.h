@@ -21,10 +21,12 @@
 #define MSG_STOP 0x03       // (len 0) -> ACK
 #define MSG_PING 0x04       // any payload, len <= 32 -> PONG
 #define MSG_YAW_ALIGN 0x05  // f32 the IMU's yaw misalignment [rad], |.| < pi -> ACK     (len 4)
+#define MSG_LEGS 0x06       // u16 stream seq, 12 x i16 leg speed / full-duty speed in Q15 (len LEGS_LEN)
+                            // no reply (telemetry legs_seq); stale / out-of-order seq dropped (legs_stale)
 // robot -> host
-#define MSG_TELEMETRY 0x81  // see TelemetryLayout in docs/protocol.md            (len 48)
+#define MSG_TELEMETRY 0x81  // see TelemetryLayout in docs/protocol.md            (len TELEMETRY_LEN)
 #define MSG_ACK 0x82        // u8 type, u8 status                                 (len 2)
-#define MSG_PONG 0x84       // the PING's payload, echoed with the PING's seq
+#define MSG_PONG 0x84       // the PING's payload, echoed with the PING's seq, then u8 protocol version
 
 // ACK status
 #define ACK_OK 0
@@ -37,13 +39,17 @@
 #define FAULT_HOST_SILENT 0x0002  // no good host frame for > 1 s (or none yet)
 #define FAULT_RX_OVERFLOW 0x0004  // a UART receive buffer overflowed (sticky until reset)
 #define FAULT_RESET_WDT 0x0008    // the last reset was by the watchdog (sticky)
+#define FAULT_LEGS_SILENT 0x0010  // the LEGS stream stopped (> ECHINUS_LEGS_TIMEOUT_MS): legs stopped; cleared
+                                  // by the next LEGS, HEADING or STOP
 
 // modes (telemetry `mode`)
 #define MODE_IDLE 0  // no heading received yet, or after STOP: legs stopped
 #define MODE_RUN 1   // legs follow the gait law
 #define MODE_FAILSAFE 2  // a failsafe fault is active: legs stopped
+#define MODE_LEGS 3      // legs follow the host's LEGS stream (open loop / host controller), not the law
 
-#define TELEMETRY_LEN 50
+#define TELEMETRY_LEN 54
+#define LEGS_LEN (2 + 2 * 12)
 
 struct LinkFrame {
   uint8_t type;

@@ -45,6 +45,7 @@ static inline Scalar S(float x) { return Scalar(x); }
 struct Leg {
   int32_t est_um;     // [um] estimated extension from the retracted stop, 0..stroke
   int32_t at_end_us;  // [us] time driven against the stop it is at
+  int32_t past_um;    // [um] driven against the stop it is at (the LEGS stream's hold: speeds vary)
   int8_t dir;         // direction of the current command (+1 extend, -1 retract, 0 none yet)
   bool known;         // est_um is trusted (the leg was held at a stop once)
 };
@@ -74,6 +75,18 @@ static uint8_t g_last_seq, g_tel_seq;
 static WitParser g_wit;
 static LinkParser g_link;
 static uint32_t g_now_ms;
+// The LEGS stream (mode legs): the host's speed for every leg, in place of the law.
+static bool g_direct;          // mode legs: a LEGS stream is being followed
+static bool g_legs_new;        // a LEGS frame was accepted since the last update
+static bool g_legs_have;       // g_legs_seq is valid: kept over a stream timeout, reset by STOP, HEADING and
+                               // host silence (so a late frame of a stalled stream never restarts it)
+static uint16_t g_legs_seq;    // stream seq of the newest accepted LEGS frame
+static uint16_t g_legs_stale;  // LEGS frames dropped as stale or out of order (wraps)
+static uint32_t g_last_legs_ms;
+static int16_t g_legs_cmd[N];  // the stream's PWM counts, signed
+static const int32_t LEGS_MARGIN_UM = (int32_t)(ECHINUS_END_MARGIN * ECHINUS_STROKE_M * 1e6f + 0.5f);
+// [um/us in Q16 per PWM count] x 256 (the full-duty speed over ECHINUS_PWM_TOP; 1176, 0.01 % off)
+static const uint32_t LEGS_Q24_PER_COUNT = (uint32_t)(ECHINUS_LEG_SPEED_FULL * 65536.f * 256.f / ECHINUS_PWM_TOP + 0.5f);
 
 // ------------------------------------------------------------------------------------------ IMU
 static float q_of_raw(int16_t r) { return (float)r * (1.0f / 32768.0f); }
@@ -166,6 +179,8 @@ static void on_frame(const LinkFrame& f, void*) {
       if (!finite_small(h, 1000.f)) { ack(f.seq, f.type, ACK_BAD_VALUE); return; }
       g_heading = h - 6.28318531f * floorf((h + 3.14159265f) * 0.159154943f);  // wrap to [-pi, pi)
       set_law_heading();
+      g_direct = g_legs_have = false;  // the law drives again
+      g_faults &= (uint16_t)~FAULT_LEGS_SILENT;
       if (!g_run_requested) {
         gait::reset_state(g_gait);
         g_run_requested = true;
@@ -225,15 +240,46 @@ static void on_frame(const LinkFrame& f, void*) {
       ack(f.seq, f.type, ACK_OK);
       return;
     }
+    case MSG_LEGS: {
+      if (f.len != LEGS_LEN) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
+      const uint16_t s = get_u16(f.payload);
+      if (g_legs_have && (int16_t)(s - g_legs_seq) <= 0) {  // stale or out of order: never act on it
+        ++g_legs_stale;
+        return;
+      }
+      int16_t c[N];
+      for (uint8_t n = 0; n < N; ++n) {
+        const int16_t q = (int16_t)get_u16(f.payload + 2 + 2 * n);  // Q15 of the full-duty speed
+        if (q == -32768) { ack(f.seq, f.type, ACK_BAD_VALUE); return; }
+        const int16_t m = (int16_t)(((int32_t)(q < 0 ? -q : q) * ECHINUS_PWM_TOP + 16384) >> 15);
+        c[n] = q < 0 ? (int16_t)-m : m;
+      }
+      memcpy(g_legs_cmd, c, sizeof(c));
+      g_direct = true;
+      g_run_requested = false;  // the law stops; a HEADING hands the legs back to it
+      g_legs_seq = s;
+      g_legs_have = true;
+      g_last_legs_ms = g_now_ms;
+      g_legs_new = true;
+      g_faults &= (uint16_t)~FAULT_LEGS_SILENT;
+      return;  // acknowledged through telemetry's legs_seq
+    }
     case MSG_STOP:
       if (f.len != 0) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
       g_run_requested = false;
+      g_direct = g_legs_have = false;
+      g_faults &= (uint16_t)~FAULT_LEGS_SILENT;
       ack(f.seq, f.type, ACK_OK);
       return;
     case MSG_PING:
+    {
       if (f.len > 32) { ack(f.seq, f.type, ACK_BAD_LENGTH); return; }
-      send(MSG_PONG, f.seq, f.payload, f.len);
+      uint8_t p[33];  // the payload echoed, then the protocol version (a protocol <= 4 robot echoes only)
+      memcpy(p, f.payload, f.len);
+      p[f.len] = ECHINUS_PROTOCOL_VERSION;
+      send(MSG_PONG, f.seq, p, (uint8_t)(f.len + 1));
       return;
+    }
     default:
       ack(f.seq, f.type, ACK_UNKNOWN_TYPE);
   }
@@ -241,6 +287,8 @@ static void on_frame(const LinkFrame& f, void*) {
 
 // ------------------------------------------------------------------------------------------ legs
 static bool running() { return g_run_requested && !(g_faults & (FAULT_IMU_SILENT | FAULT_HOST_SILENT)); }
+// Mode legs needs no IMU (an open-loop gait does not read it), only a live stream (and host).
+static bool streaming() { return g_direct && !(g_faults & (FAULT_LEGS_SILENT | FAULT_HOST_SILENT)); }
 
 // Advance each leg's length estimate over dt [us] with the duty applied during that interval.
 static void legs_integrate(int32_t dt_us) {
@@ -258,6 +306,48 @@ static void legs_integrate(int32_t dt_us) {
   }
 }
 
+// The same for the LEGS stream, whose legs run at their own speeds: each leg's speed from its applied
+// duty (a 16 x 16 -> 32 product per leg), and the distance driven against a stop counted too.
+static void legs_integrate_each(int32_t dt_us) {
+  for (uint8_t n = 0; n < N; ++n) {
+    Leg& l = g_legs[n];
+    const int16_t d = g_duty[n];
+    if (d == 0) continue;
+    const uint32_t q16 = ((uint32_t)(d < 0 ? -d : d) * LEGS_Q24_PER_COUNT) >> 8;  // [um/us] Q16, <= 3670
+    const int32_t step_um = (int32_t)(((uint32_t)dt_us * q16 + 32768ul) >> 16);     // dt <= 0.1 s: no overflow
+    l.est_um += d > 0 ? step_um : -step_um;
+    const bool at_stop = d > 0 ? l.est_um >= STROKE_UM : l.est_um <= 0;
+    if (at_stop) {
+      l.est_um = d > 0 ? STROKE_UM : 0;
+      l.at_end_us += dt_us;
+      l.past_um += step_um;
+    }
+  }
+}
+
+// The stream's counts -> PWM, holding a leg once it was driven ECHINUS_END_MARGIN of a stroke past its
+// estimated stop (a distance, since the stream's speeds vary), as legs_command does for the law.
+static void legs_command_stream() {
+  for (uint8_t n = 0; n < N; ++n) {
+    Leg& l = g_legs[n];
+    const int16_t c = g_legs_cmd[n];
+    if (c == 0) { g_duty[n] = 0; continue; }
+    const int8_t dir = c > 0 ? 1 : -1;
+    if (dir != l.dir) {
+      l.dir = dir;
+      l.at_end_us = 0;
+      l.past_um = 0;
+      if (!l.known) l.est_um = dir > 0 ? 0 : STROKE_UM;
+    }
+    if (l.past_um >= LEGS_MARGIN_UM) {
+      l.known = true;
+      g_duty[n] = 0;
+    } else {
+      g_duty[n] = c;
+    }
+  }
+}
+
 // The law's +-v -> PWM counts, holding legs that have been driven long enough into their stop.
 static void legs_command() {
   const int16_t counts = g_counts;
@@ -268,6 +358,7 @@ static void legs_command() {
     if (dir != l.dir) {
       l.dir = dir;
       l.at_end_us = 0;
+      l.past_um = 0;
       if (!l.known) l.est_um = dir > 0 ? 0 : STROKE_UM;  // unknown: assume the far end
     }
     if (l.at_end_us >= margin_us) {
@@ -282,13 +373,18 @@ static void legs_command() {
 static void control_update() {
   hw_marker(1);
   g_attitude_new = false;
+  g_legs_new = false;
   const uint32_t now = hw_micros();
   int32_t dt_us = g_have_update ? (int32_t)(now - g_last_update_us) : 10000;
   if (dt_us > (int32_t)(ECHINUS_DT_MAX * 1e6f)) dt_us = (int32_t)(ECHINUS_DT_MAX * 1e6f);
   g_have_update = true;
   g_last_update_us = now;
-  legs_integrate(dt_us);
-  if (running()) {
+  if (g_direct) legs_integrate_each(dt_us); else legs_integrate(dt_us);
+  if (streaming()) {
+    legs_command_stream();
+    hw_legs(g_duty);
+    g_outputs_on = true;
+  } else if (running()) {
     const Scalar dt = dt_of_us(dt_us);
     hw_marker(3);
     gait::step(g_gait, g_params, g_dirs, N, g_qs, g_heading_s, dt, g_v);
@@ -310,7 +406,7 @@ static void telemetry() {
   uint8_t p[TELEMETRY_LEN];
   put_u32(p + 0, g_now_ms);
   put_u16(p + 4, g_faults);
-  p[6] = !g_run_requested ? MODE_IDLE : running() ? MODE_RUN : MODE_FAILSAFE;
+  p[6] = g_direct ? MODE_LEGS : !g_run_requested ? MODE_IDLE : running() ? MODE_RUN : MODE_FAILSAFE;
   p[7] = g_last_seq;
   for (uint8_t i = 0; i < 4; ++i) put_u16(p + 8 + 2 * i, (uint16_t)(int16_t)lroundf(g_q[i] * 32767.f));
   put_u16(p + 16, (uint16_t)(int16_t)lroundf(fmaxf(-3.2767f, fminf(3.2767f, g_heading)) * 1e4f));
@@ -326,6 +422,8 @@ static void telemetry() {
   for (uint8_t n = 0; n < N && n < 16; ++n)
     if (gait::leg_dead(g_gait, g_params, n)) dead |= (uint16_t)(1u << n);
   put_u16(p + 48, dead);
+  put_u16(p + 50, g_legs_seq);
+  put_u16(p + 52, g_legs_stale);
   send(MSG_TELEMETRY, g_tel_seq++, p, TELEMETRY_LEN);
 }
 
@@ -346,20 +444,25 @@ int main() {
     for (int16_t c; (c = uart1_getc()) >= 0;) wit_feed(g_wit, (uint8_t)c, on_wit, 0);
     for (int16_t c; (c = uart0_getc()) >= 0;) link_feed(g_link, (uint8_t)c, on_frame, 0);
     // Failsafes: evaluated at every pass, not only at control updates (a silent IMU gives none).
-    uint16_t f = g_faults & (FAULT_RX_OVERFLOW | FAULT_RESET_WDT);
+    uint16_t f = g_faults & (FAULT_RX_OVERFLOW | FAULT_RESET_WDT | FAULT_LEGS_SILENT);
     if (!g_imu_seen || g_now_ms - g_last_imu_ms > ECHINUS_IMU_TIMEOUT_MS) f |= FAULT_IMU_SILENT;
     if (!g_host_seen || g_now_ms - g_last_host_ms > ECHINUS_HOST_TIMEOUT_MS) {
       f |= FAULT_HOST_SILENT;
       g_run_requested = false;  // a fresh HEADING is needed to move again
+      g_direct = g_legs_have = false;
+    }
+    if (g_direct && g_now_ms - g_last_legs_ms > ECHINUS_LEGS_TIMEOUT_MS) {
+      f |= FAULT_LEGS_SILENT;  // the stream stopped: legs off, a fresh LEGS (or HEADING) to move again
+      g_direct = false;
     }
     if (hw_rx_overflowed()) f |= FAULT_RX_OVERFLOW;
     g_faults = f;
-    if (g_outputs_on && !running()) {
+    if (g_outputs_on && !running() && !streaming()) {
       hw_legs_off();
       memset(g_duty, 0, sizeof(g_duty));
       g_outputs_on = false;
     }
-    if (g_attitude_new) control_update();
+    if (g_attitude_new || g_legs_new) control_update();
     if (g_now_ms - g_last_tel_ms >= ECHINUS_TELEMETRY_MS) {
       g_last_tel_ms = g_now_ms;
       telemetry();

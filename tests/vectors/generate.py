@@ -55,6 +55,11 @@ def main(path: pathlib.Path | None = None) -> None:
                   "steer_max": math.radians(20), "still_distance": 0.2, "dead_stalls": 0, "escape_kicks": 3,
                   "escape_gain": 0.5, "escape_angle": math.radians(120), "escape_duration": 5.0,
                   "escape_retract": 1.0}},
+        {"name": "legs: leg 0 at full extend, leg 1 half retract, stream 1, seq 30", "kind": "legs",
+         "args": {"seq": 30, "stream_seq": 1, "full_speed": 0.056,
+                  "speeds": [0.056, -0.028, 0.0, 0.014, 0, 0, 0, 0, 0, 0, 0, -0.056]}},
+        {"name": "legs: all stopped, stream 65535, seq 31", "kind": "legs",
+         "args": {"seq": 31, "stream_seq": 65535, "full_speed": 0.056, "speeds": [0.0] * 12}},
     ]
     for f in frames:
         a = dict(f["args"])
@@ -64,6 +69,8 @@ def main(path: pathlib.Path | None = None) -> None:
             b = P.gait_frame(**a)
         elif f["kind"] == "stop":
             b = P.stop_frame(a["seq"])
+        elif f["kind"] == "legs":
+            b = P.legs_frame(**a)
         elif f["kind"] == "yaw_align":
             b = P.yaw_align_frame(a["seq"], a["yaw"])
         else:
@@ -83,9 +90,15 @@ def main(path: pathlib.Path | None = None) -> None:
         return P.encode_frame(P.MSG_GAIT, seq, p[:offset] + struct.pack("<f", value) + p[offset + 4:]).hex()
 
     exchanges = [
-        {"name": "ping echoes payload and seq", "request": P.ping_frame(3, b"echinus").hex(),
-         "reply": P.encode_frame(P.MSG_PONG, 3, b"echinus").hex()},
-        {"name": "empty ping", "request": P.ping_frame(200).hex(), "reply": P.encode_frame(P.MSG_PONG, 200).hex()},
+        {"name": "ping echoes payload and seq, then the protocol version", "request": P.ping_frame(3, b"echinus").hex(),
+         "reply": P.encode_frame(P.MSG_PONG, 3, b"echinus" + bytes((P.PROTOCOL_VERSION,))).hex()},
+        {"name": "empty ping: the protocol version", "request": P.ping_frame(200).hex(),
+         "reply": P.encode_frame(P.MSG_PONG, 200, bytes((P.PROTOCOL_VERSION,))).hex()},
+        {"name": "legs short payload", "request": P.encode_frame(P.MSG_LEGS, 32, b"\x00" * 24).hex(),
+         "reply": ack(32, P.MSG_LEGS, P.ACK_BAD_LENGTH)},
+        {"name": "legs speed -32768 refused",
+         "request": P.encode_frame(P.MSG_LEGS, 33, struct.pack("<H12h", 1, *([0] * 11 + [-32768]))).hex(),
+         "reply": ack(33, P.MSG_LEGS, P.ACK_BAD_VALUE)},
         {"name": "gait defaults accepted", "request": frames[3]["hex"],
          "reply": ack(1, P.MSG_GAIT, P.ACK_OK)},
         {"name": "gait alpha > beta refused", "request": P.gait_frame(9, 1.0, 0.5, 0.056).hex(),
@@ -150,7 +163,8 @@ def main(path: pathlib.Path | None = None) -> None:
                       attitude=np.array([32767, 0, 0, 0]) / 32767.0, heading=1.5708,
                       duty=np.array([1, -1, 0, 1, -1, 0, 1, -1, 0, 1, -1, 0.5]),
                       leg_extension=np.array([0.0, 0.2, np.nan, 0.1, 0.0, 0.2, 0.0, 0.2, 0.0, 0.2, 0.0, 0.2]),
-                      imu_good=1000, imu_bad=3, host_bad=1, dead_legs=(1 << 2) | (1 << 11))
+                      imu_good=1000, imu_bad=3, host_bad=1, dead_legs=(1 << 2) | (1 << 11), legs_seq=513,
+                      legs_stale=2)
     telemetry = [{"name": "failsafe example", "hex": P.encode_frame(P.MSG_TELEMETRY, 5, P.encode_telemetry(tel)).hex(),
                   "fields": tel.to_dict()}]
     wit = [

@@ -75,6 +75,10 @@ class RobotLink:
     def stop(self) -> int:
         return self._send(P.stop_frame)
 
+    def legs(self, stream_seq: int, speeds: Any, full_speed: float) -> int:
+        """LEGS: every leg's speed [m/s] (protocol 5; echinus.hw.leg_stream streams them)."""
+        return self._send(P.legs_frame, stream_seq, speeds, full_speed)
+
     def ping(self, payload: bytes = b"") -> int:
         return self._send(P.ping_frame, payload)
 
@@ -121,6 +125,7 @@ class BridgeResult:
     bad_frames: int
     source_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     clock_start: float = 0.0  # [s] ``clock()`` when the run started (its times are since then)
+    commands: NDArray[np.float64] | None = None  # (K, N) [m/s] the LEGS speeds sent (hw.leg_stream), one per tick
 
 
 def run_robot(

@@ -25,89 +25,49 @@ from numpy.typing import NDArray
 from echinus.util import defaults as D
 
 SYNC = b"\xa5\x5a"
-
-
 MAX_PAYLOAD = 64
-
-
 OVERHEAD = 7  # sync 2 + header 3 + crc 2
-
-
-# host -> robot
-MSG_HEADING = 0x01  # f32 heading [rad]
-
-
-MSG_GAIT = 0x02  # f32 per GAIT_FIELDS, then u8 law (GAIT_LEN bytes)
-
 
 # The GAIT layout and the protocol version: [wire] of echinus/data/defaults.toml (the firmware's copy,
 # firmware/src/gait_wire.h, is generated from it by tools/gen_defaults.py).
 PROTOCOL_VERSION: int = D.WIRE["version"]
-
-
 GAIT_FIELDS: tuple[str, ...] = D.WIRE["gait_fields"]  # alpha, beta [rad], speed [m/s], ..., still_distance [h]
-
-
 GAIT_LEN = 4 * len(GAIT_FIELDS) + 1
-
-
 _GAIT = struct.Struct(f"<{len(GAIT_FIELDS)}fB")
 
-
+# host -> robot
+MSG_HEADING = 0x01  # f32 heading [rad]
+MSG_GAIT = 0x02  # f32 per GAIT_FIELDS, then u8 law (GAIT_LEN bytes)
 MSG_STOP = 0x03  # no payload -> ACK
-
-
 MSG_PING = 0x04  # any payload (<= 32 bytes) -> PONG
-
-
 MSG_YAW_ALIGN = 0x05  # f32 the IMU's yaw misalignment [rad], |.| < pi -> ACK
-
+MSG_LEGS = 0x06  # u16 stream seq, N_LEGS x i16 leg speed / full-duty speed (Q15); no reply
 
 # robot -> host
 MSG_TELEMETRY = 0x81
-
-
 MSG_ACK = 0x82  # u8 type, u8 status
-
-
-MSG_PONG = 0x84
-
+MSG_PONG = 0x84  # the PING's payload, then (protocol >= 5) u8 protocol version
 
 ACK_OK, ACK_BAD_VALUE, ACK_BAD_LENGTH, ACK_UNKNOWN_TYPE = 0, 1, 2, 3
-
-
 ACK_NAMES = {0: "ok", 1: "bad value", 2: "bad length", 3: "unknown type"}
 
-
 FAULT_IMU_SILENT = 0x0001
-
-
 FAULT_HOST_SILENT = 0x0002
-
-
 FAULT_RX_OVERFLOW = 0x0004
-
-
 FAULT_RESET_WDT = 0x0008
-
-
+FAULT_LEGS_SILENT = 0x0010  # the LEGS stream stopped for > LEGS_TIMEOUT: legs stopped
 FAULT_NAMES = {FAULT_IMU_SILENT: "imu_silent", FAULT_HOST_SILENT: "host_silent",
-               FAULT_RX_OVERFLOW: "rx_overflow", FAULT_RESET_WDT: "reset_by_watchdog"}
+               FAULT_RX_OVERFLOW: "rx_overflow", FAULT_RESET_WDT: "reset_by_watchdog",
+               FAULT_LEGS_SILENT: "legs_silent"}
 
+MODE_IDLE, MODE_RUN, MODE_FAILSAFE, MODE_LEGS = 0, 1, 2, 3
+MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe", 3: "legs"}
 
-MODE_IDLE, MODE_RUN, MODE_FAILSAFE = 0, 1, 2
-
-
-MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe"}
-
-
-TELEMETRY_LEN = 50
-
-
+TELEMETRY_LEN = 54
 N_LEGS = 12
-
-
 LEG_UNKNOWN = 255  # telemetry leg length: not known yet
+LEGS_LEN = 2 + 2 * N_LEGS  # LEGS payload
+LEGS_TIMEOUT = 0.2  # [s] the firmware's ECHINUS_LEGS_TIMEOUT_MS: mode legs stops when the stream pauses this long
 
 
 class ProtocolError(ValueError):
@@ -249,6 +209,42 @@ def yaw_align_frame(seq: int, yaw: float) -> bytes:
     return encode_frame(MSG_YAW_ALIGN, seq, struct.pack("<f", yaw))
 
 
+def legs_frame(seq: int, stream_seq: int, speeds: Any, full_speed: float) -> bytes:
+    """LEGS: every leg's speed [m/s] (+ = extend), |speed| <= ``full_speed`` (the robot's full-duty
+    ``RobotSpec.leg_speed``), sent as i16 Q15 fractions of it; ``stream_seq`` (0..65535, wrapping) numbers
+    the stream: the robot drops a frame whose stream_seq is not newer (a signed 16-bit difference) than
+    the last it took. The robot follows the stream (mode legs, no law) until STOP or a HEADING, and stops
+    the legs when it pauses for LEGS_TIMEOUT. No reply: telemetry's legs_seq acknowledges it."""
+    u = np.asarray(speeds, dtype=np.float64)
+    if u.shape != (N_LEGS,):
+        raise ProtocolError(f"LEGS carries {N_LEGS} leg speeds, got shape {u.shape}")
+    if not (math.isfinite(full_speed) and full_speed > 0):
+        raise ProtocolError(f"full_speed = {full_speed!r} must be finite and > 0 m/s")
+    if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > full_speed * (1 + 1e-9):
+        raise ProtocolError(f"leg speeds must be finite and within +-{full_speed:g} m/s (the full-duty speed); "
+                            f"got max |speed| {np.max(np.abs(u)):g}")
+    if not 0 <= stream_seq <= 0xFFFF:
+        raise ProtocolError(f"stream_seq = {stream_seq} must be in 0..65535")
+    q = np.clip(np.round(u / full_speed * 32767.0), -32767, 32767).astype(int)
+    return encode_frame(MSG_LEGS, seq, struct.pack(f"<H{N_LEGS}h", stream_seq, *q.tolist()))
+
+
+def legs_speeds(payload: bytes, full_speed: float) -> tuple[int, NDArray[np.float64]]:
+    """(stream_seq, speeds [m/s]) of a LEGS payload (the inverse of legs_frame up to the Q15 rounding)."""
+    if len(payload) != LEGS_LEN:
+        raise ProtocolError(f"LEGS payload of {len(payload)} bytes: {LEGS_LEN} expected")
+    f = struct.unpack(f"<H{N_LEGS}h", payload)
+    return f[0], np.array(f[1:], dtype=np.float64) / 32767.0 * full_speed
+
+
+def pong_version(frame: Frame, sent: bytes) -> int:
+    """The robot's protocol version from its PONG to a PING of payload ``sent``: the byte after the echo
+    (protocol >= 5); a bare echo is a robot of protocol 4 or older, which has no LEGS frame."""
+    if frame.type != MSG_PONG or frame.payload[:len(sent)] != sent:
+        raise ProtocolError(f"not the PONG of this PING: type 0x{frame.type:02x}, payload {frame.payload.hex()}")
+    return frame.payload[len(sent)] if len(frame.payload) == len(sent) + 1 else 4
+
+
 def stop_frame(seq: int) -> bytes:
     """STOP: every leg stops until the next HEADING."""
     return encode_frame(MSG_STOP, seq)
@@ -270,8 +266,9 @@ class Telemetry:
     host frame; attitude (w, x, y, z) the law used; heading [rad]; duty (12,) applied PWM [-1, 1]
     (+ = extend; 0 = off or held at a stop); leg_extension (12,) [m] estimated extension from the
     retracted stop (nan = not known yet); imu_good / imu_bad (checksum or content) packets;
-    host_bad: bad host frames; dead_legs: bit n = the law holds leg n dead (GAIT dead_stalls > 0).
-    seq: the robot's telemetry counter.
+    host_bad: bad host frames; dead_legs: bit n = the law holds leg n dead (GAIT dead_stalls > 0);
+    legs_seq: stream seq of the newest LEGS frame taken; legs_stale: LEGS frames dropped as stale or
+    out of order. seq: the robot's telemetry counter.
     """
 
     seq: int
@@ -287,6 +284,8 @@ class Telemetry:
     imu_bad: int
     host_bad: int
     dead_legs: int = 0
+    legs_seq: int = 0
+    legs_stale: int = 0
 
     @property
     def fault_names(self) -> list[str]:
@@ -302,10 +301,11 @@ class Telemetry:
                 "duty": self.duty.tolist(),
                 "leg_extension_m": [None if math.isnan(x) else x for x in self.leg_extension.tolist()],
                 "imu_good": self.imu_good, "imu_bad": self.imu_bad, "host_bad": self.host_bad,
-                "dead_legs": [n for n in range(N_LEGS) if self.dead_legs >> n & 1]}
+                "dead_legs": [n for n in range(N_LEGS) if self.dead_legs >> n & 1],
+                "legs_seq": self.legs_seq, "legs_stale": self.legs_stale}
 
 
-_TEL = struct.Struct("<IHBB4hh12b12BHHHH")
+_TEL = struct.Struct("<IHBB4hh12b12BHHHHHH")
 
 
 assert _TEL.size == TELEMETRY_LEN
@@ -319,7 +319,8 @@ def decode_telemetry(frame: Frame) -> Telemetry:
     return Telemetry(seq=frame.seq, time_ms=f[0], faults=f[1], mode=f[2], last_seq=f[3],
                      attitude=np.array(f[4:8], dtype=np.float64) / 32767.0, heading=f[8] * 1e-4,
                      duty=np.array(f[9:21], dtype=np.float64) / 100.0, leg_extension=lengths,
-                     imu_good=f[33], imu_bad=f[34], host_bad=f[35], dead_legs=f[36])
+                     imu_good=f[33], imu_bad=f[34], host_bad=f[35], dead_legs=f[36], legs_seq=f[37],
+                     legs_stale=f[38])
 
 
 def encode_telemetry(t: Telemetry) -> bytes:
@@ -328,7 +329,7 @@ def encode_telemetry(t: Telemetry) -> bytes:
     q = [int(round(c * 32767.0)) for c in t.attitude]
     duty = [int(round(d * 100.0)) for d in t.duty]
     return _TEL.pack(t.time_ms, t.faults, t.mode, t.last_seq, *q, int(round(t.heading * 1e4)), *duty, *ext,
-                     t.imu_good, t.imu_bad, t.host_bad, t.dead_legs)
+                     t.imu_good, t.imu_bad, t.host_bad, t.dead_legs, t.legs_seq, t.legs_stale)
 
 
 @dataclass(frozen=True)
@@ -357,22 +358,6 @@ def decode(frame: Frame) -> Telemetry | Ack | Frame:
     return frame
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 __all__ = [
     "Ack",
     "GAIT_FIELDS",
@@ -391,6 +376,9 @@ __all__ = [
     "gait_frame",
     "gait_params_frame",
     "heading_frame",
+    "legs_frame",
+    "legs_speeds",
     "ping_frame",
+    "pong_version",
     "stop_frame",
 ]
