@@ -61,7 +61,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("replay", help="deploy a gait file on a plant with no feedback")
     p.add_argument("gait", help="gait CSV written by `echinus gait` (its .json sidecar beside it)")
     common_run_args(p, "out/replay")
-    p.add_argument("--plant", choices=["nominal", "prototype", "mujoco"], help="default prototype")
+    p.add_argument("--plant", choices=["nominal", "prototype", "mujoco", "sil"],
+                   help="default prototype; sil: the gait streamed to the firmware on simavr (LEGS frames)")
     p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's)")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
     p.set_defaults(func=cmd_replay)

@@ -276,10 +276,17 @@ def replay_job(gait_path: FsPath, cfg: RunConfig, out: FsPath, html: bool = True
     if isinstance(pinfo, dict) and "points" in pinfo:
         path = Route(pinfo["points"], name=str(pinfo.get("name", "gait")), closed=bool(pinfo.get("closed", False)))
     cfg.path = path
-    plant = cfg.make_plant()
-    run = replay_gait(plant, gait)
-    score = score_run(run, path, cfg.robot)
     extra: dict[str, Any] = {"gait_file": str(gait_path)}
+    if cfg.plant == "sil":  # the gait streamed to the firmware as LEGS frames, against the nominal simulator
+        from echinus.hw.leg_stream import replay_sil
+
+        plant = cfg.make_plant("nominal")
+        run = replay_sil(gait, plant, sensors=cfg.sensors, seed=cfg.seed)
+        extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen")}
+    else:
+        plant = cfg.make_plant()
+        run = replay_gait(plant, gait)
+    score = score_run(run, path, cfg.robot)
     if getattr(plant, "draw", None) is not None:
         extra["prototype"] = plant.draw.to_dict()
     cfg.controller = "open"

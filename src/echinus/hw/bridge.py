@@ -31,8 +31,10 @@ from numpy.typing import NDArray
 from echinus.control.controller import ClosedLoopController
 from echinus.control.gait import GaitParams
 from echinus.control.routes import Route
-from echinus.control.sensors import Reading
+from echinus.control.sensors import Reading, SensorConfig
+from echinus.control.yaw_align import YawAlignParams
 from echinus.hw import wire as P
+from echinus.hw.host_yaw import HostYawAlign
 from echinus.hw.sources import PositionSource
 from echinus.model.robot import RobotSpec
 
@@ -78,6 +80,9 @@ class RobotLink:
     def legs(self, stream_seq: int, speeds: Any, full_speed: float) -> int:
         """LEGS: every leg's speed [m/s] (protocol 5; echinus.hw.leg_stream streams them)."""
         return self._send(P.legs_frame, stream_seq, speeds, full_speed)
+
+    def yaw_align(self, yaw: float) -> int:
+        return self._send(P.yaw_align_frame, float(yaw))
 
     def ping(self, payload: bytes = b"") -> int:
         return self._send(P.ping_frame, payload)
@@ -126,6 +131,8 @@ class BridgeResult:
     source_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     clock_start: float = 0.0  # [s] ``clock()`` when the run started (its times are since then)
     commands: NDArray[np.float64] | None = None  # (K, N) [m/s] the LEGS speeds sent (hw.leg_stream), one per tick
+    yaw_align_sent: list[float] = field(default_factory=list)  # [rad] every YAW_ALIGN sent, in order
+    yaw_align_ack: list[int] = field(default_factory=list)  # their ACK statuses
 
 
 def run_robot(
@@ -142,6 +149,8 @@ def run_robot(
     telemetry_every: int = 1,
     on_update: Any = None,
     clock: Callable[[], float] = time.monotonic,
+    yaw_align: YawAlignParams | None = None,
+    camera_latency: float | None = None,
 ) -> BridgeResult:
     """Drive the real robot (or a PtyRobot) along ``path`` with positions from ``position_source``.
 
@@ -151,6 +160,9 @@ def run_robot(
     this often; on_update(t, xy, heading, telemetry) is called at every position sample. clock [s]: the
     clock of timeout, stale, keepalive and the recorded times (a PtyRobot's simulated time makes a SIL
     run as long in simulated seconds however loaded the host is); ACK waits stay on the wall clock.
+    yaw_align (default: defaults.toml's [yaw_align]): the IMU-to-camera yaw estimator run on the telemetry's
+    attitude and the position fixes (hw.host_yaw), each new estimate sent as YAW_ALIGN; camera_latency [s]
+    (default: defaults.toml's [sensors]): the source's delay from capture to arrival, for it.
     Always sends STOP at the end (also on Ctrl-C / errors).
     """
     spec = spec if spec is not None else RobotSpec.paper12()
@@ -159,6 +171,8 @@ def run_robot(
     link = RobotLink(ser)
     ctl = ClosedLoopController(spec, path, gait, lookahead=lookahead)
     ctl.reset()
+    align = HostYawAlign(yaw_align if yaw_align is not None else YawAlignParams(), spec,
+                         SensorConfig().camera_latency if camera_latency is None else camera_latency)
     times: list[float] = []
     src_t: list[float] = []
     pos: list[tuple[float, float]] = []
@@ -197,6 +211,9 @@ def run_robot(
                 src_t.append(float(t_s))
                 pos.append((x, y))
                 heads.append(ctl.heading)
+                yaw = align.fix(xy, times[-1])
+                if yaw is not None:
+                    link.yaw_align(yaw)
                 if on_update is not None:
                     on_update(now, xy, ctl.heading, link.telemetry)
                 if ctl.done:
@@ -214,6 +231,7 @@ def run_robot(
             read_at = clock() - t0  # when these frames were read (the run log's clock relation)
             for m in got:
                 if isinstance(m, P.Telemetry):
+                    align.telemetry(m, read_at)
                     if n_tel % telemetry_every == 0:
                         d = m.to_dict()
                         d["host_time"] = read_at
@@ -229,7 +247,8 @@ def run_robot(
             pass
     return BridgeResult(np.asarray(times), np.asarray(pos).reshape(-1, 2), np.asarray(heads), tel, outcome,
                         float(ctl.tracker.progress), ack_status, link.sent, link.decoder.bad,
-                        np.asarray(src_t), float(t0))
+                        np.asarray(src_t), float(t0), yaw_align_sent=list(align.sent),
+                        yaw_align_ack=[a.status for a in link.acks if a.type == P.MSG_YAW_ALIGN])
 
 
 __all__ = ["BridgeResult", "RobotLink", "open_port", "run_robot"]

@@ -161,10 +161,11 @@ UNITS = {"t": "s", "cmd": "m/s", "imu_quat": "-", "camera": "m", "camera_t": "s"
 
 def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, gait: Any, camera_latency: float = 0.0,
                     baud: int = 115200, terrain: Any = None, contact: Any = None,
-                    extra: dict[str, Any] | None = None) -> list[Path]:
+                    extra: dict[str, Any] | None = None, controller: str = "closed") -> list[Path]:
     """Write ``result`` (a BridgeResult) as a run folder: trajectory.csv (``robot_log``'s columns),
     summary.json (the outcome, the log's making, and ``config`` with the robot, terrain, contact, gait,
-    path and dt that calibrate reads), telemetry.csv and positions.csv (the raw records, host clock).
+    path and dt that calibrate reads), telemetry.csv and positions.csv (the raw records, host clock);
+    controller: "closed" (the firmware's law, run_robot) or "open" (a LEGS stream, hw.leg_stream.run_legs).
     Every file is written into a staging folder and moved in complete (util.files.staged_dir)."""
     from echinus.control.sensors import SensorConfig
     from echinus.model.contact import ContactParams
@@ -183,11 +184,11 @@ def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, ga
     contact = contact if contact is not None else ContactParams()
     sensors = SensorConfig(camera_latency=camera_latency)
     summary = {
-        "echinus": __version__, "controller": "closed", "plant": "robot", "outcome": result.outcome,
+        "echinus": __version__, "controller": controller, "plant": "robot", "outcome": result.outcome,
         "tracker_progress_m": result.progress, "path": path.name, "path_length_m": path.length,
         "frames_sent": result.frames_sent, "bad_frames": result.bad_frames, "gait_ack": result.gait_ack,
         "robot_log": info, **(extra or {}),
-        "config": {"run": {"path": path.name, "controller": "closed", "plant": "robot", "dt": DEFAULT_DT},
+        "config": {"run": {"path": path.name, "controller": controller, "plant": "robot", "dt": DEFAULT_DT},
                    "path": {"name": path.name, "points": path.points.tolist(), "closed": path.closed},
                    "robot": spec.to_dict(), "terrain": terrain.to_dict(), "contact": contact.to_dict(),
                    "gait": gait.to_dict(), "sensors": sensors.to_dict()},
@@ -195,7 +196,7 @@ def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, ga
     tel = result.telemetry
     n = spec.n_legs
     raw_t = {"host_time": [t.get("host_time", np.nan) for t in tel], "time_ms": [t["time_ms"] for t in tel],
-             "mode": [{"idle": 0, "run": 1, "failsafe": 2}.get(t["mode"], -1) for t in tel],
+             "mode": [P.MODE_NAMES_INV.get(t["mode"], -1) for t in tel],
              "imu_silent": [float("imu_silent" in t["faults"]) for t in tel],
              "attitude": [t["attitude"] for t in tel] or np.zeros((0, 4)),
              "heading": [t["heading"] for t in tel], "duty": [t["duty"][:n] for t in tel] or np.zeros((0, n))}

@@ -260,11 +260,12 @@ class PtyRobot:
     ``camera_rate`` [Hz] (a motion-capture feed; t the capture time on the robot's clock, the datagram sent
     ``sensors.camera_latency`` later); ``positions`` and ``attitudes`` keep the true state at those times.
     Runs in a thread; use as a context manager. ``speed`` > 1 runs the simulation that much faster than
-    the wall clock (0 = as fast as it can)."""
+    the wall clock (0 = as fast as it can); ``initial`` the plant's state at reset (default: at rest at start)."""
 
     def __init__(self, udp_target: tuple[str, int] | None = None, plant: Any = "nominal", seed: int = 0,
                  sensors: SensorConfig | None = None, camera_rate: float = 30.0, speed: float = 1.0,
-                 firmware: Firmware | None = None, start: tuple[float, float] = (0.0, 0.0)) -> None:
+                 firmware: Firmware | None = None, start: tuple[float, float] = (0.0, 0.0),
+                 initial: dict[str, Any] | None = None) -> None:
         import pty
         import tty
 
@@ -275,7 +276,8 @@ class PtyRobot:
         imu, self.camera = self.sensors.build(seed)
         self.firmware = firmware if firmware is not None else Firmware()
         self.robot = SilRobot(self.plant, self.firmware, imu)
-        self.robot.reset(position=(*start, self.plant.robot.rest_height()))
+        # initial: plant.reset's state (a gait file's ``initial``); else at rest at ``start``
+        self.robot.reset(**(initial if initial is not None else {"position": (*start, self.plant.robot.rest_height())}))
         self.master, self.slave = pty.openpty()
         tty.setraw(self.slave)
         os.set_blocking(self.master, False)

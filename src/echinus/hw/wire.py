@@ -62,6 +62,7 @@ FAULT_NAMES = {FAULT_IMU_SILENT: "imu_silent", FAULT_HOST_SILENT: "host_silent",
 
 MODE_IDLE, MODE_RUN, MODE_FAILSAFE, MODE_LEGS = 0, 1, 2, 3
 MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe", 3: "legs"}
+MODE_NAMES_INV = {name: code for code, name in MODE_NAMES.items()}
 
 TELEMETRY_LEN = 54
 N_LEGS = 12
