@@ -150,7 +150,7 @@ def test_bridge_end_to_end_against_sil_through_a_pty(pty_firmware: tuple[pathlib
         x0, x1 = robot.positions[0][1], robot.positions[-1][1]
     feed.close()
     assert res.gait_ack == P.ACK_OK and res.bad_frames == 0
-    assert len(res.position) > 30 and len(res.telemetry) > 50  # ~30 Hz positions, 50 Hz telemetry
+    assert len(res.position) > 30 and len(res.telemetry) > 100  # ~30 Hz positions, 100 Hz telemetry
     modes = [t["mode"] for t in res.telemetry]
     assert modes.count("run") > 0.8 * len(modes)
     assert not any("host_silent" in t["faults"] for t in res.telemetry if t["mode"] == "run")

@@ -61,7 +61,7 @@ def test_gait_through_the_bridge_agrees_with_replay_on_sil(pty_firmware: tuple[p
         pos = np.array(robot.positions)
     assert res.outcome == "done" and res.commands is not None and len(res.commands) == gait.ticks
     assert res.bad_frames == 0 and all(t["legs_stale"] == 0 for t in res.telemetry)
-    assert sum(t["mode"] == "legs" for t in res.telemetry) > 0.9 * gait.duration * 50  # 50 Hz telemetry
+    assert sum(t["mode"] == "legs" for t in res.telemetry) > 0.9 * gait.duration * 100  # 100 Hz telemetry
     t = ref.time + res.clock_start  # the stream started at clock_start of the robot's time
     xy = np.column_stack([np.interp(t, pos[:, 0], pos[:, 1]), np.interp(t, pos[:, 0], pos[:, 2])])
     gap = np.linalg.norm(xy - ref.position[:, :2], axis=1)

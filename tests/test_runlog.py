@@ -208,7 +208,7 @@ def test_bridged_sil_run_is_recorded_true_to_the_robot_and_calibrates(
     out = tmp_path / "robot_run"
     runlog.write_robot_run(out, res, SPEC, path, GaitParams(), camera_latency=latency)
     info = json.loads((out / "summary.json").read_text())["robot_log"]
-    assert info["rows_without_attitude"] == 0 and info["telemetry_frames"] > 600  # 50 Hz for ~14 s
+    assert info["rows_without_attitude"] == 0 and info["telemetry_frames"] > 1200  # 100 Hz for ~14 s
     log = load_run(out)
     # IMU column vs the simulator's true attitude at each tick's start (robot clock): the IMU's noise is
     # 0.5 deg per axis (0.87 deg RMS of the angle), the reading up to one 10 ms IMU period old. Measured
@@ -230,12 +230,13 @@ def test_bridged_sil_run_is_recorded_true_to_the_robot_and_calibrates(
     assert placed == info["camera_rows"] >= info["camera_samples"] - 2
     err = np.sort(log.camera_time[have] + tau0) - np.sort(raw[:, names.index("source_time")])[:placed]
     assert np.all(np.abs(err) < 0.025)
-    # leg lengths integrated from the command column (50 Hz frames) vs the true ones at the end: the firmware
-    # updates at 100 Hz (a switch seen up to 20 ms late: 1.1 mm) and legs stall under load; measured 2.8 and
-    # 3.9 mm in two runs, 5.3 mm in one of four CI runs with the suite on both cores (the host's polling,
-    # not the robot clock, decides which frames a switch is seen in). 8 mm = about seven late switches,
-    # 4 % of the 0.2 m stroke.
+    # leg lengths integrated from the command column vs the true ones at the end: with the 50 Hz telemetry
+    # of protocol 4 (a switch seen up to 20 ms late: 1.1 mm) measured 2.8 and 3.9 mm in two runs, 5.3 mm in
+    # one of four CI runs; with protocol 5's 100 Hz telemetry 0.95 and 1.48 mm (2.04 and 3.11 mm for 50 Hz
+    # in the same session). 8 mm = about seven late switches, 4 % of the 0.2 m stroke.
     est = integrate_legs(log, np.ones((1, SPEC.n_legs)), [log.ticks - 1])[0, 0]
+    print(f"\nleg lengths integrated from the log vs true: max {1e3 * float(np.max(np.abs(est - legs_true))):.2f} mm; "
+          f"telemetry period {info['telemetry_period_s']:g} s")
     assert float(np.max(np.abs(est - legs_true))) < 0.008
     fit_dir = tmp_path / "fit"
     rc = main(["calibrate", str(out), "--out", str(fit_dir), "--windows", "4", "--window", "1.0", "--iterations", "1",

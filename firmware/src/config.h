@@ -8,7 +8,8 @@
 #define ECHINUS_HOST_TIMEOUT_MS 1000u    // [ms] no good host frame this long -> legs stop, FAULT_HOST_SILENT
 #define ECHINUS_LEGS_TIMEOUT_MS 200u     // [ms] no accepted LEGS frame this long in mode legs -> legs stop,
                                          //      FAULT_LEGS_SILENT (20 frames of a 100 Hz stream)
-#define ECHINUS_TELEMETRY_MS 20u         // [ms] telemetry period (50 Hz)
+#define ECHINUS_TELEMETRY_MS 10u         // [ms] telemetry period (100 Hz, the law's rate; 61 bytes: 53 % of
+                                         //      115200 baud, docs/protocol.md "Byte budget")
 #define ECHINUS_QUAT_FRESH_MS 100u       // [ms] angle packets drive the law only if no quaternion this recent
 #define ECHINUS_DT_MAX 0.1f              // [s] the law's dt is clamped to this (first update, gaps)
 #define ECHINUS_END_MARGIN 0.3f          // [-] keep driving a leg this fraction of a full-stroke time past

@@ -29,7 +29,7 @@ class HostYawAlign:
     first accepted window). Disabled params: never an estimate."""
 
     def __init__(self, params: YawAlignParams, spec: RobotSpec, camera_latency: float,
-                 telemetry_period: float = 0.02) -> None:
+                 telemetry_period: float = 0.01) -> None:
         self.tick, self.latency = float(telemetry_period), float(camera_latency)
         self.est = YawAlign(params, spec.rest_height(), self.latency, self.tick) if params.enabled else None
         self.t: float | None = None  # host time of the newest telemetry frame fed

@@ -7,8 +7,9 @@ stamped with the host clock when it was read, and the position samples (the sour
 x, y), each stamped with the host clock when it arrived. ``robot_log`` turns them into the columns
 calibrate needs, on the robot's clock:
 
-- rows: a uniform grid of half the telemetry period P (P: the median spacing of ``time_ms``, 20 ms for
-  the firmware; the log's tick P / SUBDIVIDE = 10 ms is the law's own period at the 100 Hz IMU); row k
+- rows: a uniform grid of the law's period (LAW_TICK = 10 ms at the 100 Hz IMU): the telemetry period P
+  (the median spacing of ``time_ms``: 10 ms for the firmware of protocol 5, 20 ms before) divided by
+  round(P / LAW_TICK) (at least 1); row k
   is tick k, t[k] its end [s] (t[0] = one tick). ``imu_quat``: the attitude of the newest frame at or
   before the tick's start. ``cmd`` [m/s] = duty x the robot's full-duty leg speed, of the newest frame
   at or before the tick's start + P/2: a duty first reported at a frame was set somewhere in the period
@@ -42,7 +43,7 @@ from echinus.util import validation as v
 MAX_HOLD = 3  # [ticks] a telemetry gap up to this long is bridged by holding the last frame's attitude
 
 
-SUBDIVIDE = 2  # log ticks per telemetry period: 10 ms, the firmware's law period at the 100 Hz IMU
+LAW_TICK = 0.01  # [s] the firmware's law period at the 100 Hz IMU: the log's tick (a divisor of the telemetry's)
 
 
 CLOCK_CHUNK = 5.0  # [s] the lower envelope takes one minimum per chunk of this length
@@ -106,7 +107,7 @@ def robot_log(telemetry: list[dict[str, Any]], positions: NDArray[np.float64], s
         raise v.ConfigError(f"telemetry carries {duty.shape[1]} legs' duty; the robot has {n} legs")
     att = np.array([t["attitude"] for t in tel], dtype=np.float64)
     silent = np.array(["imu_silent" in t.get("faults", ()) for t in tel])
-    h = tick / SUBDIVIDE  # the log's tick
+    h = tick / max(1, round(tick / LAW_TICK))  # the log's tick
     rows = int(math.floor((tau[-1] - tau[0]) / h + 1e-9)) + 1
     start = tau[0] + h * np.arange(rows)  # log tick k starts here (robot clock)
     idx = np.searchsorted(tau, start + 1e-6, side="right") - 1  # the newest frame at the tick's start
