@@ -1,0 +1,116 @@
+"""Run folders as MCAP (issue 25; eval.mcap_log, ``echinus export RUN --mcap``): written for a closed-loop
+run, an open-loop replay and a robot run folder, and read back with the mcap package's own reader: the
+schemas, the channels, one message per row and the values of the CSV, contacts true to the geometry."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+mcap_reader = pytest.importorskip("mcap.reader", reason="the mcap package (pip install 'echinus[logs]')")
+
+from echinus.cli import main  # noqa: E402
+from echinus.util.files import read_csv  # noqa: E402
+
+
+def _read(path: pathlib.Path) -> tuple[dict[str, str], dict[str, list[tuple[int, dict]]]]:
+    """{topic: schema name} and {topic: [(log_time ns, message)]}, by mcap's reader."""
+    with open(path, "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        for s in summary.schemas.values():
+            assert s.encoding == "jsonschema" and json.loads(s.data)["type"] == "object"
+        topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        msgs: dict[str, list[tuple[int, dict]]] = {}
+        last = -1
+        for _schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json" and message.log_time >= last  # time order
+            last = message.log_time
+            msgs.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    return topics, msgs
+
+
+def _cols(names: list[str], data: np.ndarray, prefix: str, n: int) -> np.ndarray:
+    return data[:, [names.index(f"{prefix}_{i}") for i in range(n)]]
+
+
+def test_closed_loop_run_as_mcap(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "run"
+    assert main(["run", "--path", "line", "--plant", "nominal", "--timeout", "3", "--out", str(out), "--no-html",
+                 "--quiet"]) == 0
+    assert main(["export", str(out), "--mcap"]) == 0
+    topics, msgs = _read(out / "run.mcap")
+    assert topics["/echinus/pose"] == "foxglove.PoseInFrame" and topics["/echinus/legs"] == "echinus.Legs"
+    names, data = read_csv(out / "trajectory.csv")
+    t = data[:, names.index("t")]
+    for topic in ("/echinus/pose", "/echinus/attitude", "/echinus/centre", "/echinus/legs", "/echinus/contacts",
+                  "/echinus/imu", "/echinus/heading"):
+        assert len(msgs[topic]) == len(t), topic
+    np.testing.assert_array_equal([ns for ns, _ in msgs["/echinus/centre"]], np.round(t * 1e9).astype(np.int64))
+    np.testing.assert_array_equal([[m["x"], m["y"], m["z"]] for _, m in msgs["/echinus/centre"]],
+                                  _cols(names, data, "pos", 3))
+    np.testing.assert_array_equal([m["lengths"] for _, m in msgs["/echinus/legs"]], _cols(names, data, "leg", 12))
+    np.testing.assert_array_equal([m["commands"] for _, m in msgs["/echinus/legs"]], _cols(names, data, "cmd", 12))
+    q = _cols(names, data, "quat", 4)
+    p0 = msgs["/echinus/pose"][0][1]["pose"]["orientation"]
+    assert [p0["w"], p0["x"], p0["y"], p0["z"]] == q[0].tolist()
+    # contacts: on flat ground the robot always stands on some feet, pressed a little into the floor (the
+    # penalty contact), and the legs listed are exactly those within CONTACT_EPS
+    for _, m in msgs["/echinus/contacts"]:
+        clear = np.array(m["foot_clearance"])
+        assert len(m["legs"]) >= 1 and -0.01 < clear.min() <= 1e-3
+        assert set(m["legs"]) == set(np.flatnonzero(clear <= 1e-3).tolist())
+    cams = np.isfinite(data[:, names.index("camera_0")])
+    assert len(msgs["/echinus/camera"]) == int(np.count_nonzero(cams)) > 0
+    ev = [m for _, m in msgs["/echinus/events"]]
+    assert ev[0]["kind"] == "start" and ev[-1]["kind"] == "end"
+    assert msgs["/echinus/summary"][0][1]["controller"] == "closed"
+
+
+def test_open_loop_replay_as_mcap(tmp_path: pathlib.Path) -> None:
+    assert main(["gait", "--path", "line", "--timeout", "2", "--out", str(tmp_path / "g"), "--quiet"]) == 0
+    out = tmp_path / "rep"
+    assert main(["replay", str(tmp_path / "g" / "gait.csv"), "--plant", "nominal", "--out", str(out), "--no-html",
+                 "--quiet"]) == 0
+    assert main(["export", str(out), "--mcap", "--out", str(tmp_path / "x.mcap")]) == 0
+    _, msgs = _read(tmp_path / "x.mcap")
+    assert "/echinus/imu" not in msgs and "/echinus/camera" not in msgs  # open loop: no sensors
+    assert len(msgs["/echinus/pose"]) == 200 and msgs["/echinus/summary"][0][1]["controller"] == "open"
+
+
+def test_robot_run_folder_as_mcap(tmp_path: pathlib.Path) -> None:
+    from echinus.control.gait import GaitParams
+    from echinus.control.routes import Route
+    from echinus.hw import bridge, runlog
+    from echinus.model.robot import RobotSpec
+
+    n = 400
+    tau = 0.5 + 0.01 * np.arange(n)  # 100 Hz telemetry, a robot clock starting at 0.5 s
+    tel = [{"time_ms": int(round(tau[j] * 1000)), "host_time": float(tau[j] + 2.0), "attitude": [1.0, 0, 0, 0],
+            "duty": [1.0 if j < 200 else 0.0] * 12, "heading": 0.1, "mode": "legs" if j < 300 else "idle",
+            "leg_extension_m": [0.01] * 12, "faults": [] if j < 300 else ["legs_silent"]} for j in range(n)]
+    res = bridge.BridgeResult(np.zeros(0), np.zeros((0, 2)), np.zeros(0), tel, "done", 0.0, None, n, 0)
+    runlog.write_robot_run(tmp_path / "r", res, RobotSpec.paper12(), Route.line(1.0), GaitParams(),
+                           controller="open")
+    runlog_names, data = read_csv(tmp_path / "r" / "trajectory.csv")
+    assert main(["export", str(tmp_path / "r"), "--mcap"]) == 0
+    _, msgs = _read(tmp_path / "r" / "run.mcap")
+    assert "/echinus/pose" not in msgs and "/echinus/contacts" not in msgs  # a robot has no true state
+    assert len(msgs["/echinus/imu"]) == len(data) == len(msgs["/echinus/legs"])
+    np.testing.assert_array_equal([m["lengths"] for _, m in msgs["/echinus/legs"]],
+                                  _cols(runlog_names, data, "leg_est", 12))
+    modes = [m["detail"] for _, m in msgs["/echinus/events"] if m["kind"] == "mode"]
+    assert modes == ["legs", "idle"]
+    t_idle = [m["t"] for _, m in msgs["/echinus/events"] if m["kind"] == "mode"][1]
+    assert t_idle == pytest.approx(3.0, abs=1e-9)  # frame 300 is 3 s after the log's start
+
+
+def test_export_refuses_what_is_not_a_run_folder(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", str(tmp_path), "--mcap"]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    assert main(["export", str(tmp_path)]) == 2
+    assert "--mcap" in capsys.readouterr().err
