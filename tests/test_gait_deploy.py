@@ -135,8 +135,8 @@ def test_replay_cli_on_sil_and_robot_cli_with_a_gait(pty_firmware: tuple[pathlib
     summary = json.loads((tmp_path / "replay" / "summary.json").read_text())
     assert summary["firmware"]["update_cycles"]["update"]["max"] <= 16000
     with sil.PtyRobot(firmware=fwm.Firmware(*pty_firmware), seed=0, initial=short.initial) as robot:
-        rc = main(["robot", "--port", robot.port, "--gait", str(csv), "--out", str(tmp_path / "robot")])
+        rc = main(["robot", "--port", robot.port, "--gait", str(csv), "--out", str(tmp_path / "robot"), "--mcap"])
     assert rc == 0
     s = json.loads((tmp_path / "robot" / "summary.json").read_text())
     assert s["controller"] == "open" and s["outcome"] == "done" and s["gait_file"] == str(csv)
-    assert (tmp_path / "robot" / "trajectory.csv").is_file()
+    assert (tmp_path / "robot" / "trajectory.csv").is_file() and (tmp_path / "robot" / "run.mcap").is_file()

@@ -75,8 +75,9 @@ def test_open_loop_replay_as_mcap(tmp_path: pathlib.Path) -> None:
     assert main(["gait", "--path", "line", "--timeout", "2", "--out", str(tmp_path / "g"), "--quiet"]) == 0
     out = tmp_path / "rep"
     assert main(["replay", str(tmp_path / "g" / "gait.csv"), "--plant", "nominal", "--out", str(out), "--no-html",
-                 "--quiet"]) == 0
+                 "--quiet", "--mcap"]) == 0  # written with the folder
     assert main(["export", str(out), "--mcap", "--out", str(tmp_path / "x.mcap")]) == 0
+    assert (tmp_path / "x.mcap").read_bytes() == (out / "run.mcap").read_bytes()  # deterministic
     _, msgs = _read(tmp_path / "x.mcap")
     assert "/echinus/imu" not in msgs and "/echinus/camera" not in msgs  # open loop: no sensors
     assert len(msgs["/echinus/pose"]) == 200 and msgs["/echinus/summary"][0][1]["controller"] == "open"

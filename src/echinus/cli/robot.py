@@ -114,6 +114,10 @@ def cmd_robot(args: argparse.Namespace) -> int:
                                     terrain=cfg.terrain, contact=cfg.contact, extra=extra,
                                     controller=cfg.controller):
         print(f"  {p}")
+    if args.mcap:  # the run folder also as MCAP (docs/formats.md "MCAP logs")
+        from echinus.eval.mcap_log import write_mcap
+
+        print(f"  {write_mcap(args.out)}")
     if isinstance(source, sources.UdpSource):
         print(f"udp: {source.received} fixes accepted; dropped: "
               + ", ".join(f"{k} {n}" for k, n in source.dropped.items()))
@@ -140,6 +144,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--timeout", type=float,
                    help="[s] wall clock (default: the config's run.timeout, else 600; --gait: its duration + 5)")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default: %(default)s)")
+    p.add_argument("--mcap", action="store_true", help="also write run.mcap (Foxglove; needs echinus[logs])")
     p.add_argument("--out", default="out/robot",
                    help="run folder to record into, as `echinus run` writes it (default: %(default)s)")
     p.add_argument("--camera-latency", type=float,

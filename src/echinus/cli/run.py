@@ -17,6 +17,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     files.check_out_dir(args.out)
     run, score, extra = execute(cfg, progress=not args.quiet)
     paths = write_run(FsPath(args.out), cfg, run, score, extra, html=not args.no_html)
+    paths += _mcap(args)
     print(describe(score))
     for p in paths:
         print(f"  {p}")
@@ -39,10 +40,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
     cfg = run_config(args)
     files.check_out_dir(args.out)
     paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
+    paths += _mcap(args)
     print(describe(score))
     for p in paths:
         print(f"  {p}")
     return 0
+
+
+def _mcap(args: argparse.Namespace) -> list[FsPath]:
+    """--mcap: the run folder also as run.mcap (echinus.eval.mcap_log; docs/formats.md "MCAP logs")."""
+    if not getattr(args, "mcap", False):
+        return []
+    from echinus.eval.mcap_log import write_mcap
+
+    return [write_mcap(args.out)]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -54,6 +65,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                                  "deployment (placement, sensor noise)")
     p.add_argument("--slow", action="store_true", help="call the Python controller at every IMU sample")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
+    p.add_argument("--mcap", action="store_true", help="also write run.mcap (Foxglove; needs echinus[logs])")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("gait", help="generate an open-loop gait on the nominal model (gait.csv + gait.json)")
     common_run_args(p, "out/gait")
@@ -65,4 +77,5 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="default prototype; sil: the gait streamed to the firmware on simavr (LEGS frames)")
     p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's)")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
+    p.add_argument("--mcap", action="store_true", help="also write run.mcap (Foxglove; needs echinus[logs])")
     p.set_defaults(func=cmd_replay)
