@@ -40,7 +40,7 @@ def _cols(names: list[str], data: np.ndarray, prefix: str, n: int) -> np.ndarray
 
 def test_closed_loop_run_as_mcap(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "run"
-    assert main(["run", "--path", "line", "--plant", "nominal", "--timeout", "3", "--out", str(out), "--no-html",
+    assert main(["run", "--path", "line", "--plant", "nominal", "--timeout", "7", "--out", str(out), "--no-html",
                  "--quiet"]) == 0
     assert main(["export", str(out), "--mcap"]) == 0
     topics, msgs = _read(out / "run.mcap")
@@ -69,6 +69,15 @@ def test_closed_loop_run_as_mcap(tmp_path: pathlib.Path) -> None:
     ev = [m for _, m in msgs["/echinus/events"]]
     assert ev[0]["kind"] == "start" and ev[-1]["kind"] == "end"
     assert msgs["/echinus/summary"][0][1]["controller"] == "closed"
+    # calibrate reads the MCAP as it reads the folder: the same log, bit for bit
+    from echinus.eval.calibration_logs import load_run
+
+    a, b = load_run(out), load_run(out / "run.mcap")
+    assert a.tick == b.tick and a.dt == b.dt and a.robot.to_dict() == b.robot.to_dict()
+    for x, y in ((a.commands, b.commands), (a.imu, b.imu), (a.camera, b.camera), (a.camera_time, b.camera_time)):
+        np.testing.assert_array_equal(x, y)
+    assert main(["calibrate", str(out / "run.mcap"), "--out", str(tmp_path / "fit"), "--windows", "2",
+                 "--window", "1.0", "--iterations", "1", "--quiet"]) == 0
 
 
 def test_open_loop_replay_as_mcap(tmp_path: pathlib.Path) -> None:
@@ -108,6 +117,31 @@ def test_robot_run_folder_as_mcap(tmp_path: pathlib.Path) -> None:
     assert modes == ["legs", "idle"]
     t_idle = [m["t"] for _, m in msgs["/echinus/events"] if m["kind"] == "mode"][1]
     assert t_idle == pytest.approx(3.0, abs=1e-9)  # frame 300 is 3 s after the log's start
+
+
+def test_robot_mcap_reads_back_as_the_folder(tmp_path: pathlib.Path) -> None:
+    """A robot folder's columns (leg_est, camera_t) come back from its MCAP unchanged."""
+    from echinus.control.gait import GaitParams
+    from echinus.control.routes import Route
+    from echinus.eval.mcap_log import read_mcap, write_mcap
+    from echinus.hw import bridge, runlog
+    from echinus.model.robot import RobotSpec
+
+    n = 900
+    tau = 0.5 + 0.01 * np.arange(n)
+    tel = [{"time_ms": int(round(tau[j] * 1000)), "host_time": float(tau[j] + 2.0), "attitude": [1.0, 0, 0, 0],
+            "duty": [1.0 if (j // 100) % 2 else -1.0] * 12, "heading": 0.1, "mode": "run",
+            "leg_extension_m": [0.01 * (j % 7)] * 12, "faults": []} for j in range(n)]
+    cap = 0.6 + np.arange(200) / 30.0
+    pos = np.column_stack([cap + 2.05, cap, 0.01 * cap, np.zeros_like(cap)])
+    res = bridge.BridgeResult(pos[:, 0], pos[:, 2:], np.zeros(len(cap)), tel, "reached", 0.0, 0, n, 0, pos[:, 1])
+    runlog.write_robot_run(tmp_path / "r", res, RobotSpec.paper12(), Route.line(1.0), GaitParams(),
+                           camera_latency=0.05)
+    back = read_mcap(write_mcap(tmp_path / "r"), tmp_path / "back")
+    n1, d1 = read_csv(tmp_path / "r" / "trajectory.csv")
+    n2, d2 = read_csv(back / "trajectory.csv")
+    for name in ("t", "cmd_0", "imu_quat_0", "camera_0", "camera_t", "leg_est_0"):
+        np.testing.assert_array_equal(d1[:, n1.index(name)], d2[:, n2.index(name)], err_msg=name)
 
 
 def test_export_refuses_what_is_not_a_run_folder(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:

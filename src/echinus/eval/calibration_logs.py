@@ -72,9 +72,18 @@ class RunLog:
 
 
 def load_run(folder: str | Path, robot: RobotSpec | None = None) -> RunLog:
-    """Read a run folder; ``robot`` (if given) must match its leg count. Bad logs raise ConfigError
-    naming the file and column."""
+    """Read a run folder, or its MCAP file (``echinus export --mcap``); ``robot`` (if given) must match its
+    leg count. Bad logs raise ConfigError naming the file and column."""
     d = Path(folder)
+    if d.suffix == ".mcap" and d.is_file():  # the folder made again from the MCAP, then read as one
+        import tempfile
+
+        from echinus.eval.mcap_log import read_mcap
+
+        with tempfile.TemporaryDirectory(prefix="echinus-mcap-") as tmp:
+            log = load_run(read_mcap(d, Path(tmp) / "run"), robot)
+        log.source = str(d)
+        return log
     csv, js = d / "trajectory.csv", d / "summary.json"
     if not csv.is_file():
         raise v.ConfigError(f"{csv}: no such file (a run folder holds trajectory.csv and summary.json)")

@@ -199,4 +199,55 @@ def write_mcap(folder: str | Path, out: str | Path | None = None) -> Path:
     return dest
 
 
-__all__ = ["CONTACT_EPS", "SCHEMAS", "TOPICS", "contacts", "write_mcap"]
+def read_mcap(path: str | Path, out: str | Path) -> Path:
+    """The run folder of an MCAP file written by ``write_mcap``, made again in ``out`` (trajectory.csv with
+    the columns ``echinus calibrate`` reads: t, cmd, imu_quat, camera, camera_t, leg_est / leg; and
+    summary.json), so that calibrate reads an MCAP log as it reads the folder; returns ``out``. JSON
+    carries every float exactly (shortest repr), so the columns are the folder's bit for bit."""
+    try:
+        from mcap.reader import make_reader
+    except ImportError as e:  # pragma: no cover - depends on the machine
+        raise v.ConfigError("MCAP logs need the mcap package: pip install 'echinus[logs]'") from e
+    p = Path(path)
+    by: dict[str, list[dict[str, Any]]] = {}
+    try:
+        with open(p, "rb") as f:
+            for _s, ch, msg in make_reader(f).iter_messages():
+                by.setdefault(ch.topic, []).append(json.loads(msg.data))
+    except Exception as e:  # mcap raises its own errors on a truncated or foreign file
+        raise v.ConfigError(f"{p}: not an MCAP file of an echinus run ({e})") from None
+    if not by.get("/echinus/summary") or not by.get("/echinus/legs"):
+        raise v.ConfigError(f"{p}: no /echinus/summary or /echinus/legs channel (not written by echinus export)")
+    summary = by["/echinus/summary"][0]
+    legs = by["/echinus/legs"]
+    t = np.array([m["t"] for m in legs], dtype=np.float64)
+    row = {tk: k for k, tk in enumerate(t.tolist())}
+
+    def nan_col(width: int) -> NDArray[np.float64]:
+        return np.full((len(t), width), np.nan)
+
+    imu, cam, cam_t = nan_col(4), nan_col(2), nan_col(1)
+    for m in by.get("/echinus/imu", []):
+        imu[row[m["t"]]] = [m["w"], m["x"], m["y"], m["z"]]
+    for m in by.get("/echinus/camera", []):
+        cam[row[m["t"]]] = [m["x"], m["y"]]
+        cam_t[row[m["t"]], 0] = np.nan if m["capture_t"] is None else m["capture_t"]
+
+    def arr(key: str) -> NDArray[np.float64]:
+        return np.array([[np.nan if x is None else x for x in m[key]] for m in legs], dtype=np.float64)
+
+    robot = summary.get("plant") == "robot"
+    cols: dict[str, Any] = {"t": t, "cmd": arr("commands"), "imu_quat": imu, "camera": cam}
+    if robot:
+        cols.update({"camera_t": cam_t[:, 0], "leg_est": arr("lengths")})
+    else:
+        cols["leg"] = arr("lengths")
+    d = Path(out)
+    with files.staged_dir(d) as tmp:
+        files.write_csv(tmp / "trajectory.csv", cols, {"t": "s", "cmd": "m/s", "camera": "m", "camera_t": "s",
+                                                       "leg_est": "m", "leg": "m"})
+        files.write_json(tmp / "summary.json", summary)
+    return d
+
+
+__all__ = ["CONTACT_EPS", "SCHEMAS", "TOPICS", "contacts", "read_mcap", "write_mcap"]
