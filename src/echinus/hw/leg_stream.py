@@ -89,7 +89,8 @@ def run_legs(
     ``timeout`` [s]. A robot older than protocol 5 is refused with a clear error before anything moves.
     Sends STOP first (a fresh stream) and at the end (also on Ctrl-C / errors). Position fixes, if a source
     is given, are recorded (not used unless the controller reads them). BridgeResult.heading is nan (no
-    HEADING is sent); ``commands`` holds the speeds sent, one row per tick."""
+    HEADING is sent); ``commands`` holds the speeds sent, one row per frame (a host that falls behind skips
+    the ticks it missed: stream_seq is the tick number)."""
     spec = spec if spec is not None else RobotSpec.paper12()
     if not 0 < rate <= 100.0:
         raise ConfigError(f"rate = {rate!r} Hz: allowed (0, 100] (the law's rate; docs/protocol.md byte budget)")
@@ -133,7 +134,9 @@ def run_legs(
                 u = np.asarray(u, dtype=np.float64)
                 link.legs(tick & 0xFFFF, u, spec.leg_speed)
                 cmds.append(u)
-                tick += 1
+                # the next tick due; a late host skips the ticks it missed rather than sending them in a
+                # burst (the robot's 128-byte receive ring holds under four LEGS frames)
+                tick = max(tick + 1, int(np.floor(now * rate + 1e-9)) + 1)
             got = link.poll()
             read_at = clock() - t0
             for m in got:
