@@ -7,8 +7,9 @@ stamped with the host clock when it was read, and the position samples (the sour
 x, y), each stamped with the host clock when it arrived. ``robot_log`` turns them into the columns
 calibrate needs, on the robot's clock:
 
-- rows: a uniform grid of half the telemetry period P (P: the median spacing of ``time_ms``, 20 ms for
-  the firmware; the log's tick P / SUBDIVIDE = 10 ms is the law's own period at the 100 Hz IMU); row k
+- rows: a uniform grid of the law's period (LAW_TICK = 10 ms at the 100 Hz IMU): the telemetry period P
+  (the median spacing of ``time_ms``: 10 ms for the firmware of protocol 5, 20 ms before) divided by
+  round(P / LAW_TICK) (at least 1); row k
   is tick k, t[k] its end [s] (t[0] = one tick). ``imu_quat``: the attitude of the newest frame at or
   before the tick's start. ``cmd`` [m/s] = duty x the robot's full-duty leg speed, of the newest frame
   at or before the tick's start + P/2: a duty first reported at a frame was set somewhere in the period
@@ -42,7 +43,7 @@ from echinus.util import validation as v
 MAX_HOLD = 3  # [ticks] a telemetry gap up to this long is bridged by holding the last frame's attitude
 
 
-SUBDIVIDE = 2  # log ticks per telemetry period: 10 ms, the firmware's law period at the 100 Hz IMU
+LAW_TICK = 0.01  # [s] the firmware's law period at the 100 Hz IMU: the log's tick (a divisor of the telemetry's)
 
 
 CLOCK_CHUNK = 5.0  # [s] the lower envelope takes one minimum per chunk of this length
@@ -106,7 +107,7 @@ def robot_log(telemetry: list[dict[str, Any]], positions: NDArray[np.float64], s
         raise v.ConfigError(f"telemetry carries {duty.shape[1]} legs' duty; the robot has {n} legs")
     att = np.array([t["attitude"] for t in tel], dtype=np.float64)
     silent = np.array(["imu_silent" in t.get("faults", ()) for t in tel])
-    h = tick / SUBDIVIDE  # the log's tick
+    h = tick / max(1, round(tick / LAW_TICK))  # the log's tick
     rows = int(math.floor((tau[-1] - tau[0]) / h + 1e-9)) + 1
     start = tau[0] + h * np.arange(rows)  # log tick k starts here (robot clock)
     idx = np.searchsorted(tau, start + 1e-6, side="right") - 1  # the newest frame at the tick's start
@@ -161,10 +162,11 @@ UNITS = {"t": "s", "cmd": "m/s", "imu_quat": "-", "camera": "m", "camera_t": "s"
 
 def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, gait: Any, camera_latency: float = 0.0,
                     baud: int = 115200, terrain: Any = None, contact: Any = None,
-                    extra: dict[str, Any] | None = None) -> list[Path]:
+                    extra: dict[str, Any] | None = None, controller: str = "closed") -> list[Path]:
     """Write ``result`` (a BridgeResult) as a run folder: trajectory.csv (``robot_log``'s columns),
     summary.json (the outcome, the log's making, and ``config`` with the robot, terrain, contact, gait,
-    path and dt that calibrate reads), telemetry.csv and positions.csv (the raw records, host clock).
+    path and dt that calibrate reads), telemetry.csv and positions.csv (the raw records, host clock);
+    controller: "closed" (the firmware's law, run_robot) or "open" (a LEGS stream, hw.leg_stream.run_legs).
     Every file is written into a staging folder and moved in complete (util.files.staged_dir)."""
     from echinus.control.sensors import SensorConfig
     from echinus.model.contact import ContactParams
@@ -183,11 +185,11 @@ def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, ga
     contact = contact if contact is not None else ContactParams()
     sensors = SensorConfig(camera_latency=camera_latency)
     summary = {
-        "echinus": __version__, "controller": "closed", "plant": "robot", "outcome": result.outcome,
+        "echinus": __version__, "controller": controller, "plant": "robot", "outcome": result.outcome,
         "tracker_progress_m": result.progress, "path": path.name, "path_length_m": path.length,
         "frames_sent": result.frames_sent, "bad_frames": result.bad_frames, "gait_ack": result.gait_ack,
         "robot_log": info, **(extra or {}),
-        "config": {"run": {"path": path.name, "controller": "closed", "plant": "robot", "dt": DEFAULT_DT},
+        "config": {"run": {"path": path.name, "controller": controller, "plant": "robot", "dt": DEFAULT_DT},
                    "path": {"name": path.name, "points": path.points.tolist(), "closed": path.closed},
                    "robot": spec.to_dict(), "terrain": terrain.to_dict(), "contact": contact.to_dict(),
                    "gait": gait.to_dict(), "sensors": sensors.to_dict()},
@@ -195,7 +197,7 @@ def write_robot_run(out: str | Path, result: Any, spec: RobotSpec, path: Any, ga
     tel = result.telemetry
     n = spec.n_legs
     raw_t = {"host_time": [t.get("host_time", np.nan) for t in tel], "time_ms": [t["time_ms"] for t in tel],
-             "mode": [{"idle": 0, "run": 1, "failsafe": 2}.get(t["mode"], -1) for t in tel],
+             "mode": [P.MODE_NAMES_INV.get(t["mode"], -1) for t in tel],
              "imu_silent": [float("imu_silent" in t["faults"]) for t in tel],
              "attitude": [t["attitude"] for t in tel] or np.zeros((0, 4)),
              "heading": [t["heading"] for t in tel], "duty": [t["duty"][:n] for t in tel] or np.zeros((0, n))}
