@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 OUT    ?= out/demo
 JOBS   ?= 2
 
-.PHONY: demo test venv install install-test cpp-test pytest lint typecheck avr-check firmware check-generated bench clean
+.PHONY: demo test venv install install-test cpp-test pytest pytest-narrow lint typecheck avr-check firmware check-generated bench clean
 
 $(VENV)/.created:
 	$(PYTHON) -c 'import sys; sys.exit("echinus needs Python >= 3.11, found " + sys.version.split()[0]) if sys.version_info < (3, 11) else None'
@@ -47,6 +47,12 @@ check-generated: install-test
 pytest: install-test
 	$(PY) -m pytest -q -n $(JOBS)
 
+# The fp_sensitive tests again with other floating-point kernels: NumPy's SIMD dispatch narrowed (its
+# AVX-512 kernels off, or AVX2/FMA3 where the CPU has no AVX-512) and OpenBLAS's Prescott kernel, so a
+# golden recorded from one machine's NumPy/BLAS output fails here too (tools/fp_narrow.py).
+pytest-narrow: install-test
+	$(PY) tools/fp_narrow.py -- $(PY) -m pytest -q -n $(JOBS) -m fp_sensitive
+
 lint: install-test
 	$(VENV)/bin/ruff check src tests benchmarks tools
 	$(VENV)/bin/lint-imports  # the package's layers (pyproject.toml [tool.importlinter])
@@ -54,7 +60,7 @@ lint: install-test
 typecheck: install-test
 	$(VENV)/bin/mypy
 
-test: install-test check-generated cpp-test avr-check firmware lint typecheck pytest
+test: install-test check-generated cpp-test avr-check firmware lint typecheck pytest pytest-narrow
 
 bench: install
 	$(PY) benchmarks/throughput.py

@@ -8,6 +8,7 @@ import hashlib
 import math
 
 import numpy as np
+import pytest
 
 import echinus as ec
 from echinus import _core
@@ -75,41 +76,67 @@ def test_numpy_law_equals_the_compiled_law_with_escapes_in_the_physics() -> None
         np.testing.assert_array_equal(np.asarray(pos), ref["position"])
 
 
-def _law_trace(params: GaitParams) -> str:
-    """sha256 of the commands and watchdog state of the law on a scripted attitude sequence: rolls about
-    drifting axes, freezes (stalls, kicks), heading steps, and camera kicks (loop.hpp GaitDrive::kick)."""
-    g = Gait(SPEC, params)
+def _attitudes():
+    """The scripted attitude sequence (call k: attitude, heading, camera kick?): rolls about drifting axes,
+    freezes (stalls, the law's own kicks), heading steps, and camera kicks (loop.hpp GaitDrive::kick).
+    Python float arithmetic and math.sqrt only (no BLAS norm): the same bits on every machine."""
     rng = np.random.default_rng(11)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    h = hashlib.sha256()
+    q = (1.0, 0.0, 0.0, 0.0)
     for k in range(3000):
-        phase = (k // 150) % 4
-        if phase == 1:  # rolling about a wandering horizontal axis
-            a = 0.02 * rng.normal(size=2)
-            dq = np.array([1.0, a[0], a[1], 0.0])
-            q = np.array([dq[0] * q[0] - dq[1] * q[1] - dq[2] * q[2], dq[0] * q[1] + dq[1] * q[0] - dq[2] * q[3],
-                          dq[0] * q[2] + dq[2] * q[0] + dq[1] * q[3], dq[0] * q[3] + dq[1] * q[2] - dq[2] * q[1]])
-            q /= np.linalg.norm(q)
-        heading = 0.3 * ((k // 400) % 3)
+        if (k // 150) % 4 == 1:  # rolling about a wandering horizontal axis: q <- (1, a0, a1, 0) q
+            a0, a1 = (0.02 * x for x in rng.normal(size=2).tolist())
+            w, x, y, z = q
+            q = (w - a0 * x - a1 * y, x + a0 * w - a1 * z, y + a1 * w + a0 * z, z + a0 * y - a1 * x)
+            n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+            q = (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+        yield np.array(q), 0.3 * ((k // 400) % 3), k % 700 == 650
+
+
+def _trace(h: object, u: np.ndarray, kick_time: float, still_time: float, sign: float, progress: float) -> None:
+    h.update(np.asarray(u, dtype=np.float64).tobytes())  # type: ignore[attr-defined]
+    h.update(np.array([kick_time, still_time, sign, progress], dtype=np.float64).tobytes())  # type: ignore[attr-defined]
+
+
+def _numpy_trace(params: GaitParams) -> str:
+    """sha256 of the NumPy law's commands and watchdog state on _attitudes()."""
+    g = Gait(SPEC, params)
+    h = hashlib.sha256()
+    for q, heading, kick in _attitudes():
         u = g(q, heading, 0.02)
-        if k % 700 == 650:
+        if kick:
             kick_state(g.state, params)
         st = g.state
-        h.update(np.asarray(u).tobytes())
-        for x in (st.kick_time, st.still_time, st.sign, st.progress, st.drift, st.moved):
-            h.update(np.asarray(x, dtype=np.float64).tobytes())
+        _trace(h, u, st.kick_time[0], st.still_time[0], st.sign[0], st.progress[0])
     return h.hexdigest()
 
 
+def _compiled_trace(params: GaitParams) -> str:
+    """The same with the compiled law (gait.hpp via _core.gait_step; C++ and libm only). A camera kick with
+    the escape off is GaitDrive::kick's: the sign flips, a kick of kick_duration, stall and progress reset."""
+    assert params.escape_kicks == 0 and params.dead_stalls == 0
+    st, cp, dirs = _core.GaitState(), core_gait_params(params, SPEC), np.ascontiguousarray(SPEC.leg_directions)
+    h = hashlib.sha256()
+    for q, heading, kick in _attitudes():
+        u = _core.gait_step(st, cp, dirs, q, heading, 0.02)
+        if kick and st.kick_time <= 0.0:
+            st.sign, st.kick_time, st.still_time, st.progress = -st.sign, params.kick_duration, 0.0, 0.0
+        _trace(h, u, st.kick_time, st.still_time, st.sign, st.progress)
+    return h.hexdigest()
+
+
+@pytest.mark.fp_sensitive
 def test_escape_off_is_the_law_before_it() -> None:
-    # escape_kicks = 0 must be the law of protocol 3 exactly: the trace below was computed with that law
-    # (main at 4086d09, where kick_state(state, kick_duration, dead_stalls) had the same effect). The
-    # other escape parameters are then ignored.
-    want = "a6bb71ec86d9687c29101990befdafec1f68df4d193ca13b88dc980fb8d70171"
-    assert _law_trace(GaitParams(escape_kicks=0)) == want
-    assert _law_trace(GaitParams(escape_kicks=0, escape_angle_deg=30.0, escape_duration=7.0,
-                                 escape_retract=7.0, escape_gain=3.0)) == want
-    assert _law_trace(GaitParams()) != want  # the default escape does fire on this sequence
+    # escape_kicks = 0 must be the law of protocol 3 exactly. The golden is the compiled law's trace at
+    # fd3a12d^, the commit before the escape (C++ and libm only: the same on every x86-64 machine, unlike a
+    # digest of NumPy output); the NumPy reference gives the same trace in this process, and the other
+    # escape parameters are then ignored.
+    want = "32b610e4066cb955b471433c4bfe5f6985e8567a6b86184f2147cc4a866a245d"
+    off = GaitParams(escape_kicks=0)
+    assert _compiled_trace(off) == want
+    assert _numpy_trace(off) == want
+    assert _numpy_trace(GaitParams(escape_kicks=0, escape_angle_deg=30.0, escape_duration=7.0, escape_retract=7.0,
+                                   escape_gain=3.0)) == want
+    assert _numpy_trace(GaitParams()) != want  # the default escape does fire on this sequence
 
 
 def test_compiled_closed_loop_equals_the_reference_with_escapes_and_camera_kicks() -> None:

@@ -16,14 +16,19 @@ Outputs (committed; tests/test_defaults.py and `make check-generated` fail while
     firmware/src/gait_wire.h            the GAIT frame's field order, length, protocol version and limits
     cpp/tests/gait_golden.hpp           golden tables of cpp/tests/test_gait.cpp from the NumPy law
 
-Output is a pure function of the inputs (no dates, no paths): byte-for-byte reproducible.
+Output is a pure function of the inputs (no dates, no paths): byte-for-byte reproducible, on every x86-64
+machine: the golden tables are computed in a child Python with NumPy's SIMD dispatch at its baseline and
+OpenBLAS's Prescott kernel (tools/fp_narrow.py --all), where its float64 sin/cos/arctan2 are the C
+library's (checked: they equal math.* there), so they do not depend on the CPU that generates them.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import pathlib
+import subprocess
 import sys
 
 import numpy as np
@@ -190,7 +195,27 @@ def arr(values: list[str]) -> str:
     return "{" + ", ".join(values) + "}"
 
 
+GOLDEN_CHILD = "ECHINUS_GEN_GOLDEN_CHILD"  # set in the narrowed child that computes the golden tables
+
+
 def gait_golden_hpp() -> str:
+    """cpp/tests/gait_golden.hpp, computed in a child with NumPy and OpenBLAS narrowed (module docstring)."""
+    if os.environ.get(GOLDEN_CHILD) == "1":
+        return _gait_golden_hpp()
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import fp_narrow
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    env = {**os.environ, **fp_narrow.narrow_env(everything=True), GOLDEN_CHILD: "1"}
+    r = subprocess.run([sys.executable, str(pathlib.Path(__file__).resolve()), "--golden"], env=env,
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise RuntimeError(f"gen_defaults: the golden tables' child failed:\n{r.stderr}")
+    return r.stdout
+
+
+def _gait_golden_hpp() -> str:
     spec = RobotSpec.paper12()
     dirs = spec.leg_directions
     q = G.random_quaternions(np.random.default_rng(7), 2)
@@ -333,7 +358,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=pathlib.Path, default=None, help="write under this directory instead")
     ap.add_argument("--gait", type=pathlib.Path, default=None,
                     help="the gait law's defaults from this TOML's [gait] table (needs --out)")
+    ap.add_argument("--golden", action="store_true", help=argparse.SUPPRESS)  # the narrowed child: print the tables
     a = ap.parse_args(argv)
+    if a.golden:
+        sys.stdout.write(gait_golden_hpp())
+        return 0
     gait = None
     if a.gait is not None:
         if a.out is None or a.check:
