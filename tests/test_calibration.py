@@ -274,3 +274,40 @@ def test_a_gain_the_log_cannot_see_is_not_identifiable(runs: list[Path], tmp_pat
     assert rc == 0
     g0 = json.loads((tmp_path / "fit" / "fit.json").read_text())["parameters"]["leg_gain_0"]
     assert g0["identifiable"] is False and g0["ci95"] == [None, None] and "does not change with it" in g0["reason"]
+
+
+@pytest.mark.fp_sensitive
+def test_the_fit_is_the_same_to_the_last_bit_with_other_floating_point_kernels(runs: list[Path],
+                                                                               tmp_path: Path) -> None:
+    # `echinus calibrate` in two processes: NumPy's SIMD dispatch as this CPU gives it with OpenBLAS's own
+    # choice, and NumPy at its baseline kernels with OpenBLAS's Prescott kernel (tools/fp_narrow.py --all).
+    # The fit (residual, Jacobian, Gauss-Newton steps, intervals) uses no BLAS, LAPACK or NumPy
+    # transcendental kernel (echinus.util.exact), so it is the same to the last bit: what makes experiment 9
+    # the same on every x86-64 machine (docs/results/README.md). (With SciPy's least_squares, LAPACK's SVD
+    # took the fitted values apart at the 9th digit.)
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tools"))
+    try:
+        import fp_narrow
+    finally:
+        sys.path.remove(str(root / "tools"))
+    base = {k: v for k, v in os.environ.items() if k not in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE")}
+    base["PYTHONPATH"] = str(Path(ec.__file__).resolve().parents[1])  # the echinus this test imports
+    outs = []
+    for name, extra in (("wide", {}), ("narrow", fp_narrow.narrow_env(everything=True))):
+        out = tmp_path / name
+        r = subprocess.run([sys.executable, "-m", "echinus.cli", "calibrate", str(runs[0]), str(runs[1]),
+                            "--out", str(out), "--windows", "3", "--window", "1.0", "--iterations", "4", "--quiet"],
+                           capture_output=True, text=True, env={**base, **extra}, check=False)
+        assert r.returncode == 0, r.stderr
+        outs.append(out)
+    a, b = (json.loads((o / "fit.json").read_text()) for o in outs)
+    assert a["evaluations"] > 17 and a["cost"] < a["cost_nominal"]  # it took steps
+    assert {k: (p["value"], p["ci95"], p["identifiable"]) for k, p in a["parameters"].items()} == \
+        {k: (p["value"], p["ci95"], p["identifiable"]) for k, p in b["parameters"].items()}
+    assert (a["cost"], a["cost_nominal"]) == (b["cost"], b["cost_nominal"])
+    assert (outs[0] / "model.toml").read_text() == (outs[1] / "model.toml").read_text()

@@ -34,6 +34,7 @@ def _run(args: list[str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT, env=env)
 
 
+@pytest.mark.fp_sensitive  # the golden gait tables come from the NumPy law (computed with its baseline kernels)
 def test_generated_files_are_up_to_date(tmp_path: pathlib.Path) -> None:
     r = _run([str(ROOT / "tools" / "gen_defaults.py"), "--out", str(tmp_path)])
     assert r.returncode == 0, r.stderr

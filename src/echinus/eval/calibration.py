@@ -269,8 +269,9 @@ def _rest_height(robot: RobotSpec, q: NDArray[np.float64], legs: NDArray[np.floa
                  k_n: float) -> float:
     """Centre height [m] with the lowest foot on the ground (at height ``ground``), sunk by its share of
     the weight."""
-    d = robot.leg_directions @ quat_to_matrix(q).T
-    low = float(np.max(-d[:, 2] * (legs - robot.foot_radius))) + robot.foot_radius
+    R, u = quat_to_matrix(q), robot.leg_directions
+    dz = u[:, 0] * R[2, 0] + u[:, 1] * R[2, 1] + u[:, 2] * R[2, 2]  # (u @ R.T)[:, 2] without BLAS: same bits anywhere
+    low = float(np.max(-dz * (legs - robot.foot_radius))) + robot.foot_radius
     return ground + low - robot.mass * 9.81 / (3.0 * k_n)
 
 

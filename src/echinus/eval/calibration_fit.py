@@ -1,5 +1,9 @@
 """The optimiser of ``echinus calibrate``: CMA-ES (optional, global) then robust Gauss-Newton
-(SciPy least_squares, trust-region, soft-L1 loss), each population simulated at once on BatchWorld.
+(Levenberg-Marquardt on the soft-L1 loss, box bounds), each population simulated at once on BatchWorld.
+
+The Gauss-Newton part uses no BLAS, LAPACK or NumPy transcendental kernel (echinus.util.exact: fsum
+sums, Cholesky and Jacobi in a fixed order), so the same runs give the same fit to the last bit on
+every x86-64 machine (docs/results/README.md); CMA-ES (off by default) does not promise that.
 
 Intervals: from the Gauss-Newton Hessian at the optimum, cov = s^2 (J^T W J)^-1 with W the robust
 weights and s^2 the weighted residual variance; a parameter is identifiable when its 95 % half-width
@@ -16,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.eval.calibration import RESTITUTION0, Params, Problem, decode, param_names
+from echinus.util import exact
 
 F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the other way count ~linearly
 
@@ -65,7 +70,82 @@ class _Counter:
 
 def robust_cost(r: NDArray[np.float64]) -> NDArray[np.float64]:
     """Soft-L1 cost per row: sum of 2 f^2 (sqrt(1 + (r/f)^2) - 1) (= the squared residual when small)."""
-    return np.asarray(np.sum(2.0 * F_SCALE**2 * (np.sqrt(1.0 + (r / F_SCALE) ** 2) - 1.0), axis=-1))
+    a = np.asarray(r, dtype=np.float64)
+    terms = 2.0 * F_SCALE**2 * (np.sqrt(1.0 + (a / F_SCALE) ** 2) - 1.0)  # elementwise IEEE: kernel-free
+    out = exact.fsum_rows(np.atleast_2d(terms))
+    return out if a.ndim > 1 else np.asarray(out[0])
+
+
+def robust_lm(fun: Any, jac: Any, x0: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+              scale: NDArray[np.float64], max_nfev: int) -> NDArray[np.float64]:
+    """Minimise robust_cost(fun(x)) within [lo, hi]: iteratively reweighted Gauss-Newton (soft-L1 weights
+    w = 1 / sqrt(1 + (r/f)^2)) in a trust region of radius delta in x / ``scale`` (Levenberg-Marquardt:
+    the damping found by bisection so that the step fits; steps projected on the box; delta starts at 1,
+    is quartered after a poor step and doubled after a good one that reached it, as SciPy's trf).
+    ``max_nfev`` counts the evaluations of ``fun`` (the first included, as SciPy's least_squares)."""
+    sc = np.asarray(scale, dtype=np.float64)
+    x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
+    r = fun(x)
+    nfev, cost = 1, float(robust_cost(r))
+    J, delta = jac(x), 1.0
+    while nfev < max_nfev:
+        sw = np.sqrt(1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2))
+        Js = J * sw[:, None] * sc[None, :]  # the weighted Jacobian in y = x / scale
+        A, g = exact.gram(Js), exact.tmatvec(Js, sw * r)
+        y = _trust_step(A, g, delta)
+        if y is None:
+            break
+        xn = np.clip(x + y * sc, lo, hi)
+        y = (xn - x) / sc
+        ny = exact.norm(y)
+        if ny < 1e-8:
+            break
+        # robust_cost ~ 2 (r W r) locally: predicted decrease -(2 g.y + y.A.y)
+        pred = -(2.0 * exact.dot(g, y) + exact.dot(y, exact.matvec(A, y)))
+        rn = fun(xn)
+        nfev += 1
+        cn = float(robust_cost(rn))
+        ratio = (cost - cn) / pred if pred > 0.0 else -1.0
+        if ratio < 0.25:
+            delta = 0.25 * ny
+        elif ratio > 0.75 and ny > 0.95 * delta:
+            delta *= 2.0
+        if cn < cost:
+            small = cost - cn < 1e-8 * cost
+            x, r, cost = xn, rn, cn
+            if small or nfev >= max_nfev:
+                break
+            J = jac(x)
+    return x
+
+
+def _trust_step(A: NDArray[np.float64], g: NDArray[np.float64], delta: float) -> NDArray[np.float64] | None:
+    """y minimising 2 g.y + y.A.y with |y| <= delta: (A + lam I) y = -g, lam >= 0 the least (within a
+    factor 1.25, found by bisection in log lam) that gives a step inside the region; all in a fixed order."""
+    n = len(g)
+    eye = np.eye(n)
+    top = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
+
+    def solve(lam: float) -> NDArray[np.float64] | None:
+        return exact.cholesky_solve(A + lam * eye, -g)
+
+    y = solve(0.0)
+    if y is not None and exact.norm(y) <= delta:
+        return y
+    lo_l, hi_l = 1e-12 * top, 1e12 * top + exact.norm(g) / delta
+    y_hi = solve(hi_l)
+    if y_hi is None:
+        return None
+    for _ in range(200):  # ratio hi/lo down to 1.25
+        if hi_l <= 1.25 * lo_l:
+            break
+        mid = math.sqrt(lo_l * hi_l)
+        ym = solve(mid)
+        if ym is not None and exact.norm(ym) <= delta:
+            hi_l, y_hi = mid, ym
+        else:
+            lo_l = mid
+    return y_hi
 
 
 def _jac(ev: _Counter, th: NDArray[np.float64], free: list[int], steps: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -121,8 +201,6 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
         free_extra: bool = True, hold: dict[str, float] | None = None) -> FitResult:
     """Fit theta to ``problem``; ``cma_generations`` > 0 runs CMA-ES first (seeded by ``seed``). ``hold``:
     parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise."""
-    from scipy.optimize import least_squares
-
     n = problem.n
     names = param_names(n, extra=True)
     steps = np.array([STEP[_kind(k)] for k in names])
@@ -151,10 +229,8 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
             t[free] = x
             return _jac(ev, t, free, steps)
 
-        res = least_squares(fun, th[free], jac=jac, bounds=(-bound[free], bound[free]), loss="soft_l1",
-                            f_scale=F_SCALE, x_scale=steps[free] * 5, max_nfev=max_iter, method="trf")
         out = th.copy()
-        out[free] = res.x
+        out[free] = robust_lm(fun, jac, th[free], -bound[free], bound[free], steps[free] * 5, max_iter)
         return out
 
     th = run_lsq(th, base)
@@ -178,19 +254,20 @@ def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: ND
     r = ev.residuals(th[None])[0]
     w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)  # soft-L1 IRLS weights
     Jw = J * np.sqrt(w)[:, None]
-    s2 = float(np.sum(w * r * r) / max(1, len(r) - len(free)))
-    H = Jw[:, free].T @ Jw[:, free]
-    cov = np.linalg.pinv(H) * s2
+    s2 = math.fsum((w * r * r).tolist()) / max(1, len(r) - len(free))
+    Jf = Jw[:, free]
+    Hinv = exact.pinv_sym(exact.gram(Jf))  # fixed-order algebra: the same bits on every machine
+    cov = Hinv * s2
     sd = np.zeros(len(names))
     sd[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    norms = np.linalg.norm(Jw, axis=0)
+    norms = np.array([exact.norm(Jw[:, i]) for i in allidx])
     unseen = norms <= 1e-12 * max(float(norms.max()), 1e-300)  # the residual does not move with it at all
     sd[unseen] = math.inf  # (pinv would give such a direction zero variance: "identifiable" by mistake)
     for i in allidx:
         if i not in free:  # conditional on the fitted ones: 1 / the information not explained by them
             a = Jw[:, i]
-            proj = Jw[:, free] @ (np.linalg.pinv(H) @ (Jw[:, free].T @ a))
-            info = float(a @ a - a @ proj)
+            u = exact.tmatvec(Jf, a)
+            info = exact.dot(a, a) - exact.dot(u, exact.matvec(Hinv, u))  # a.a - a.(Jf H^-1 Jf^T a)
             sd[i] = math.sqrt(s2 / info) if info > 0 else math.inf
     p = decode(th, ev.pb.contact0, ev.pb.n)
     ci: dict[str, tuple[float, float]] = {}
@@ -244,4 +321,4 @@ def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[
     return out
 
 
-__all__ = ["FitResult", "fit", "hold_theta", "parse_hold", "intervals", "robust_cost", "value_of"]
+__all__ = ["FitResult", "fit", "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm", "value_of"]

@@ -27,6 +27,7 @@ from echinus.control.sensors import SensorConfig
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim.world import DEFAULT_DT
+from echinus.util import exact
 from echinus.util import validation as v
 from echinus.util.files import read_csv
 from echinus.util.quat import quat_exp, quat_mul
@@ -167,15 +168,17 @@ class Window:
 
 
 def _mean_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    s = np.sign(q @ q[-1])[:, None]
+    # no BLAS (q @ q[-1], np.linalg.norm): a rest attitude is the same to the last bit on every machine
+    p = q * q[-1]
+    s = np.sign(((p[:, 0] + p[:, 1]) + p[:, 2]) + p[:, 3])[:, None]
     m = np.sum(q * np.where(s == 0, 1.0, s), axis=0)
-    return np.asarray(m / np.linalg.norm(m))
+    return np.asarray(m / exact.norm(m))
 
 
 def _angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """[rad] between two attitudes; inf where either is unknown (nan: a robot log's telemetry gap), so
     no rest phase or window reaches over a gap."""
-    c = abs(float(a @ b))
+    c = abs(exact.dot(a, b))
     return 2.0 * math.acos(min(1.0, c)) if math.isfinite(c) else math.inf
 
 
@@ -239,9 +242,9 @@ def rest_attitude(log: RunLog, end: int) -> tuple[NDArray[np.float64], int]:
     rv = 2.0 * d[:, 1:]  # small angles [rad] about the reference
     t = np.arange(s - end, 1, dtype=np.float64)  # ticks, 0 at ``end``
     A = np.stack([t**i for i in range(REST_DEGREE + 1)], axis=1)
-    coef = np.linalg.lstsq(A, rv, rcond=None)[0]
+    coef = exact.lstsq(A, rv)  # normal equations in fixed order, not LAPACK: same bits on every machine
     q = quat_mul(ref, quat_exp(coef[0]))
-    return np.asarray(q / np.linalg.norm(q)), b - s
+    return np.asarray(q / exact.norm(q)), b - s
 
 
 def measured_start(log: RunLog, w: Window) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

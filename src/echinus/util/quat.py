@@ -29,7 +29,7 @@ def quat_mul(a: Any, b: Any) -> NDArray[np.float64]:
 def quat_exp(rotvec: Any) -> NDArray[np.float64]:
     """Unit quaternion of a rotation vector [rad]."""
     r = np.asarray(rotvec, dtype=np.float64)
-    a = float(np.linalg.norm(r))
+    a = math.sqrt(float(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))  # not np.linalg.norm (BLAS): the same bits anywhere
     if a < 1e-12:
         return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]]) / math.sqrt(1.0 + 0.25 * a * a)
     s = math.sin(0.5 * a) / a

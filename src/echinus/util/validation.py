@@ -109,7 +109,9 @@ def unit_quaternion(
 ) -> NDArray[np.float64]:
     """A (w, x, y, z) quaternion whose norm is 1 within tol; returned normalised."""
     q = vector(value, key, 4)
-    n = float(np.linalg.norm(q))
+    # not np.linalg.norm: OpenBLAS's ddot sums in a kernel-dependent order (Prescott pairs the terms), and
+    # every World.reset passes here; left to right is what Haswell's and Sandybridge's kernels give
+    n = math.sqrt(float(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3]))
     if abs(n - 1.0) > tol:
         raise ConfigError(
             f"{key} = {tuple(float(v) for v in q)} has norm {n:.9g}; a unit quaternion "
