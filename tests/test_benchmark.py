@@ -99,15 +99,21 @@ def test_unknown_family_and_bad_seed_are_clear_errors() -> None:
         tg.generate("slope", -1)
 
 
-def test_trial_takes_the_law_parameters_and_the_escape_frees_a_board_dead_point() -> None:
-    # Validation seed 14 (boards, nominal, with the host's yaw alignment on, the default): the law
-    # without its escape stalls 1.2 m along the 3 m line (a dead point its kicks do not get it out of,
-    # docs/gait.md "Escape") and the stuck watchdog ends the run; with the default escape it reaches
-    # the end. (Seed 2, the case the escape was built on, is reached either way once the yaw
-    # alignment is on.)
+def test_trial_takes_the_law_parameters_and_the_escape_frees_board_dead_points() -> None:
+    # Ten validation seeds (boards, nominal, the host's yaw alignment on, the default): without its escape
+    # the law stalls at dead points its kicks do not get it out of (docs/gait.md "Escape") and the stuck
+    # watchdog ends the run; with the default escape more reach the end. A rate, not one seed's outcome:
+    # a seed's chaotic roll may end otherwise on another machine's terrain (Terrain.box's rotation is a
+    # BLAS product), a rate over ten barely moves. Measured 1 of 10 reached without, 5 with (4 gained,
+    # none lost; the terrain benchmark's 100 held-out boards: 20 -> 51 %); asserted: at least 2 more and
+    # 3 in all, which one seed's flip either way leaves true.
     from echinus.control.gait import GaitParams
+    from echinus.util.seeds import seeds
 
-    off = b.trial("boards", 14, "nominal", gait=GaitParams(escape_kicks=0))
-    on = b.trial("boards", 14, "nominal")
-    assert off["outcome"] == "stuck" and 0.3 < off["completion"] < 0.6
-    assert on["outcome"] == "reached" and on["completion"] > 0.95
+    runs = [(b.trial("boards", s, "nominal", gait=GaitParams(escape_kicks=0)), b.trial("boards", s, "nominal"))
+            for s in seeds("validation", 10)]
+    off = sum(a["outcome"] == "reached" for a, _ in runs)
+    on = sum(c["outcome"] == "reached" for _, c in runs)
+    assert on >= off + 2 and on >= 3, (off, on)
+    assert all(a["outcome"] in ("stuck", "reached") for a, _ in runs)  # without it: the watchdog, not a fall
+    assert all(c["completion"] > 0.95 for _, c in runs if c["outcome"] == "reached")

@@ -57,6 +57,7 @@ def test_escape_frees_a_dead_point_on_a_climb_that_the_kicks_do_not() -> None:
     assert on["position"][-1, 2] - start[2] > 0.5 * gain * math.tan(SLOPE)
 
 
+@pytest.mark.fp_sensitive
 def test_numpy_law_equals_the_compiled_law_with_escapes_in_the_physics() -> None:
     # The same dead point for 20 s (two kicks, then escapes, one with its legs retracting first): the
     # NumPy reference driving the same World call by call gives the compiled run bit for bit.
@@ -139,6 +140,7 @@ def test_escape_off_is_the_law_before_it() -> None:
     assert _numpy_trace(GaitParams()) != want  # the default escape does fire on this sequence
 
 
+@pytest.mark.fp_sensitive
 def test_compiled_closed_loop_equals_the_reference_with_escapes_and_camera_kicks() -> None:
     # The closed loop of Fig. 7 (tracker, IMU and camera noise, the camera's stall watchdog, whose kicks
     # go through the same escape rule: loop.hpp GaitDrive::kick / reference.kick_state) started at the
