@@ -1,15 +1,14 @@
 """echinus.hw.runlog: a bridged robot run as the run folder `echinus calibrate` reads. Clock fits and the
 telemetry grid on synthetic records (offset, drift, delays, gaps, a silent IMU), the bad-log errors, and
-end to end: the real firmware in simavr (PtyRobot) driven by the host bridge on the robot's simulated
-clock, recorded, compared with the simulator's true state, and calibrated (skips without avr-gcc,
-libsimavr or pyserial)."""
+end to end: the real firmware in simavr driven by the host bridge in lock step on the robot's simulated
+clock (deterministic), recorded, compared with the simulator's true state, and calibrated (skips without
+avr-gcc or libsimavr)."""
 
 from __future__ import annotations
 
 import json
 import math
 import pathlib
-import time
 
 import numpy as np
 import pytest
@@ -183,36 +182,90 @@ def test_robot_cli_checks_its_flags_before_opening_anything(tmp_path: pathlib.Pa
     assert rc == 2 and "--camera-latency" in capsys.readouterr().err
 
 
+class _LockStep:
+    """The SIL robot (the real firmware in simavr on the nominal plant, as PtyRobot serves it) driven in
+    lock step by the bridge: its serial port (``write``/``read``) and position feed (``poll``) are in
+    process, ``time`` is the bridge's clock and ``sleep`` advances the robot by that much simulated time
+    (whole 5 ms chunks, as PtyRobot's loop). No thread, pseudo-terminal, socket or wall clock: the run is
+    the same to the last bit on every host and load. The feed sends what PtyRobot sends over UDP (the
+    capture time and position rounded to 0.1 ms and 10 um) at camera_rate, latency after capture."""
+
+    def __init__(self, elf: pathlib.Path, lib: pathlib.Path, seed: int, camera_rate: float = 30.0) -> None:
+        from echinus.control.sensors import SensorConfig
+        from echinus.hw import firmware as fwm
+        from echinus.hw.sil import SilRobot
+        from echinus.sim.plants import make_plant
+
+        self.plant = make_plant("nominal", seed=seed)
+        self.sensors = SensorConfig()
+        imu, self.camera = self.sensors.build(seed)
+        self.robot = SilRobot(self.plant, fwm.Firmware(elf, lib), imu)
+        self.robot.reset(position=(0.0, 0.0, self.plant.robot.rest_height()))
+        self.chunk = max(1, int(round(0.005 / self.plant.dt)))
+        self.rate, self.next_cam = camera_rate, 0.0
+        self.rx = bytearray()
+        self.feed: list[tuple[float, float, float]] = []
+        self.attitudes: list[tuple[float, float, float, float, float]] = []  # (t, w, x, y, z) true, at camera_rate
+
+    def time(self) -> float:
+        return self.robot.time
+
+    def write(self, data: bytes) -> int:
+        self.robot.firmware.write(0, bytes(data))
+        return len(data)
+
+    def read(self, n: int) -> bytes:
+        out = bytes(self.rx[:n])
+        del self.rx[:n]
+        return out
+
+    def poll(self) -> tuple[float, float, float] | None:  # UdpSource: the newest sample since the last call
+        out = self.feed[-1] if self.feed else None
+        self.feed.clear()
+        return out
+
+    def close(self) -> None:
+        self.robot.firmware.close()
+
+    def sleep(self, seconds: float) -> None:
+        end = self.robot.time + seconds
+        while self.robot.time < end:
+            self.robot.step(self.chunk)
+            self.rx += self.robot.firmware.read(0)
+            t = self.robot.time
+            if t >= self.next_cam:
+                self.next_cam += 1.0 / self.rate
+                st = self.robot.state
+                self.attitudes.append((t, *(float(c) for c in st.orientation)))
+                r = self.camera.read(t, st.position)
+                if r is not None:
+                    self.feed.append((float(f"{r.time:.4f}"), float(f"{r.value[0]:.5f}"), float(f"{r.value[1]:.5f}")))
+
+
 def test_bridged_sil_run_is_recorded_true_to_the_robot_and_calibrates(
-        tmp_path: pathlib.Path, pty_firmware: tuple[pathlib.Path, pathlib.Path]) -> None:
+        tmp_path: pathlib.Path, firmware_build: tuple[pathlib.Path, pathlib.Path]) -> None:
     from echinus.cli import main
-    from echinus.hw import bridge, sil, sources
-    from echinus.hw import firmware as fwm
+    from echinus.hw import bridge
 
-    elf, lib = pty_firmware
-    feed = sources.UdpSource("127.0.0.1", 0)
     path = Route.line(2.0)
-    with sil.PtyRobot(udp_target=feed.address, firmware=fwm.Firmware(elf, lib), seed=2, speed=0) as robot:
-        wall_end = time.monotonic() + 300.0
-
-        def sim_clock() -> float:  # the robot's simulated time: 14 s of robot however loaded the host is
-            assert robot.error is None and time.monotonic() < wall_end, robot.error
-            return robot.time
-
-        res = bridge.run_robot(robot.port, path, feed, timeout=14.0, clock=sim_clock)
-        with robot._lock:
-            legs_true = robot.plant.state.leg_lengths.copy()
+    robot = _LockStep(*firmware_build, seed=2)
+    try:
+        res = bridge.run_robot(robot, path, robot, timeout=14.0, clock=robot.time, sleep=robot.sleep)
+        legs_true = robot.plant.state.leg_lengths.copy()
         truth_q = np.array(robot.attitudes)
         latency = robot.sensors.camera_latency
-    feed.close()
+    finally:
+        robot.close()
     out = tmp_path / "robot_run"
     runlog.write_robot_run(out, res, SPEC, path, GaitParams(), camera_latency=latency)
     info = json.loads((out / "summary.json").read_text())["robot_log"]
-    assert info["rows_without_attitude"] == 0 and info["telemetry_frames"] > 600  # 50 Hz for ~14 s
+    # In lock step the run is deterministic (the same numbers on every run, measured twice): every 50 Hz
+    # frame of the 14 s is read, none lost to a full buffer.
+    assert info["rows_without_attitude"] == 0 and info["telemetry_frames"] == 700
     log = load_run(out)
     # IMU column vs the simulator's true attitude at each tick's start (robot clock): the IMU's noise is
     # 0.5 deg per axis (0.87 deg RMS of the angle), the reading up to one 10 ms IMU period old. Measured
-    # in two runs: 1.03 and 1.06 deg; with the log's time axis shifted by 50 ms: 1.87 and 2.04 deg.
+    # 1.07 deg; with the log's time axis shifted by 50 ms: 1.96 deg.
     tau0 = info["robot_clock_start_s"]
 
     def rms_att(shift: float) -> float:
@@ -221,22 +274,22 @@ def test_bridged_sil_run_is_recorded_true_to_the_robot_and_calibrates(
         ok = np.flatnonzero(np.abs(truth_q[j, 0] - tk) < 0.02)
         return math.degrees(float(np.sqrt(np.mean([quat_angle(log.imu[k], truth_q[j[k], 1:]) ** 2 for k in ok]))))
 
-    assert rms_att(0.0) < 1.25 and rms_att(0.05) > rms_att(0.0) + 0.2
+    assert rms_att(0.0) < 1.1 and rms_att(0.05) > rms_att(0.0) + 0.5
     # camera capture times vs the source's own stamps (in SIL, the robot's clock): the least delay of the
-    # UDP feed and the bridge's polling is taken as zero, measured 12 ms
+    # feed and the bridge's polling is taken as zero; in lock step every sample has the same delay,
+    # measured 11.65 ms (the bridge's 2 ms polls run 5 ms chunks of the robot), spread 2e-8 s
     names, raw = read_csv(out / "positions.csv")
     have = np.isfinite(log.camera_time)
     placed = int(np.count_nonzero(have))  # a sample that arrived after the last telemetry frame has no row
-    assert placed == info["camera_rows"] >= info["camera_samples"] - 2
+    assert placed == info["camera_rows"] == info["camera_samples"]
     err = np.sort(log.camera_time[have] + tau0) - np.sort(raw[:, names.index("source_time")])[:placed]
-    assert np.all(np.abs(err) < 0.025)
+    assert np.all(np.abs(err) < 0.012) and float(np.ptp(err)) < 1e-4  # 1e-4: the feed's 0.1 ms stamps
     # leg lengths integrated from the command column (50 Hz frames) vs the true ones at the end: the firmware
-    # updates at 100 Hz (a switch seen up to 20 ms late: 1.1 mm) and legs stall under load; measured 2.8 and
-    # 3.9 mm in two runs, 5.3 mm in one of four CI runs with the suite on both cores (the host's polling,
-    # not the robot clock, decides which frames a switch is seen in). 8 mm = about seven late switches,
-    # 4 % of the 0.2 m stroke.
+    # updates at 100 Hz (a switch seen up to 20 ms late: 1.1 mm) and legs stall under load; measured 3.30 mm
+    # (deterministic: before the lock step the host's polling decided which frame a switch was seen in,
+    # 2.8-5.3 mm over runs, and the bound was 8 mm). 4 mm: the 3.3 mm and less than one more late switch.
     est = integrate_legs(log, np.ones((1, SPEC.n_legs)), [log.ticks - 1])[0, 0]
-    assert float(np.max(np.abs(est - legs_true))) < 0.008
+    assert float(np.max(np.abs(est - legs_true))) < 0.004
     fit_dir = tmp_path / "fit"
     rc = main(["calibrate", str(out), "--out", str(fit_dir), "--windows", "4", "--window", "1.0", "--iterations", "1",
                "--quiet"])

@@ -90,14 +90,15 @@ class RobotLink:
                 self.pongs.append(m)
         return out
 
-    def wait_ack(self, seq: int, timeout: float = 1.0) -> P.Ack | None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
+    def wait_ack(self, seq: int, timeout: float = 1.0, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> P.Ack | None:
+        end = clock() + timeout
+        while clock() < end:
             self.poll()
             for a in self.acks:
                 if a.seq == seq:
                     return a
-            time.sleep(0.005)
+            sleep(0.005)
         return None
 
 
@@ -137,6 +138,7 @@ def run_robot(
     telemetry_every: int = 1,
     on_update: Any = None,
     clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
 ) -> BridgeResult:
     """Drive the real robot (or a PtyRobot) along ``path`` with positions from ``position_source``.
 
@@ -144,8 +146,9 @@ def run_robot(
     GaitParams()); spec: the robot (default RobotSpec.paper12()); timeout [s] wall clock; stale [s]:
     no position this long -> STOP until positions return; keepalive [s]: the heading is re-sent at least
     this often; on_update(t, xy, heading, telemetry) is called at every position sample. clock [s]: the
-    clock of timeout, stale, keepalive and the recorded times (a PtyRobot's simulated time makes a SIL
-    run as long in simulated seconds however loaded the host is); ACK waits stay on the wall clock.
+    clock of timeout, stale, keepalive, ACK waits and the recorded times, and sleep(s) its wait between
+    polls: a simulated robot's time and a sleep that advances it run the bridge in lock step with the
+    SIL robot, with no wall-clock read at all (the same run, bit for bit, however loaded the host is).
     Always sends STOP at the end (also on Ctrl-C / errors).
     """
     spec = spec if spec is not None else RobotSpec.paper12()
@@ -166,7 +169,7 @@ def run_robot(
     try:
         ack = None
         for _ in range(3):
-            ack = link.wait_ack(link.gait(gait, spec), timeout=1.0)
+            ack = link.wait_ack(link.gait(gait, spec), timeout=1.0, clock=clock, sleep=sleep)
             if ack is not None:
                 break
         if ack is None:
@@ -214,7 +217,7 @@ def run_robot(
                         d["host_time"] = read_at
                         tel.append(d)
                     n_tel += 1
-            time.sleep(0.002)
+            sleep(0.002)
     except KeyboardInterrupt:
         outcome = "interrupted"
     finally:
