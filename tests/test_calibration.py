@@ -283,8 +283,8 @@ def test_the_fit_is_the_same_to_the_last_bit_with_other_floating_point_kernels(r
     # choice, and NumPy at its baseline kernels with OpenBLAS's Prescott kernel (tools/fp_narrow.py --all).
     # The fit (residual, Jacobian, Gauss-Newton steps, intervals) uses no BLAS, LAPACK or NumPy
     # transcendental kernel (echinus.util.exact), so it is the same to the last bit: what makes experiment 9
-    # the same on every x86-64 machine (docs/results/README.md). (With SciPy's least_squares, LAPACK's SVD
-    # took the fitted values apart at the 9th digit.)
+    # the same on every x86-64 machine (docs/results/README.md). (With SciPy's least_squares and LAPACK, a
+    # fitted mu_s differed at the 9th digit between an AVX-512 and an AVX2 machine: issue 20.)
     import os
     import subprocess
     import sys

@@ -86,6 +86,7 @@ def _both(plant_kind: str, path: Route, sensors: SensorConfig, timeout: float, s
     return runs
 
 
+@pytest.mark.fp_sensitive  # the Python reference's NumPy must give the core's bits whatever its kernels
 def test_compiled_loop_equals_the_python_controller_exactly() -> None:
     a, _ = _both("prototype", Route.preset("s"), SensorConfig().scaled(2.0), 20.0, 3)
     assert np.linalg.norm(a.position[-1, :2]) > 0.1  # it moved
