@@ -18,8 +18,9 @@ Outputs (committed; tests/test_defaults.py and `make check-generated` fail while
 
 Output is a pure function of the inputs (no dates, no paths): byte-for-byte reproducible, on every x86-64
 machine: the golden tables are computed in a child Python with NumPy's SIMD dispatch at its baseline and
-OpenBLAS's Prescott kernel (tools/fp_narrow.py --all), where its float64 sin/cos/arctan2 are the C
-library's (checked: they equal math.* there), so they do not depend on the CPU that generates them.
+OpenBLAS's Prescott kernel (tools/fp_narrow.py --all): the same kernels on every x86-64 CPU, so the
+tables do not depend on the CPU that generates them (there NumPy's float64 sin/cos/arctan2/exp/tan were
+equal to math.*, the C library's, on 100000 random arguments; the C++ test compares libm with them).
 """
 
 from __future__ import annotations
