@@ -111,3 +111,12 @@ def test_trial_takes_the_law_parameters_and_the_escape_frees_a_board_dead_point(
     on = b.trial("boards", 14, "nominal")
     assert off["outcome"] == "stuck" and 0.3 < off["completion"] < 0.6
     assert on["outcome"] == "reached" and on["completion"] > 0.95
+
+
+@pytest.mark.parametrize(("family", "seed"), [("boards", 20003), ("steps", 20001)])
+def test_trial_recording_only_what_the_score_reads_gives_the_same_score(family: str, seed: int) -> None:
+    # The benchmark records time and position only; recording every column (the same engine, the same
+    # ticks) must give the same score, bit for bit, in this process.
+    full = b.trial(family, seed, "prototype", records="all")
+    lean = b.trial(family, seed, "prototype")
+    assert lean == full and full["outcome"] in ("reached", "stuck", "timeout", "fell")

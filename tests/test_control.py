@@ -20,6 +20,7 @@ from echinus.control.sensors import SensorConfig
 from echinus.control.tracker import CircleObstacle
 from echinus.eval.scoring import score_run
 from echinus.sim.plants import draw_prototype, make_plant
+from echinus.util.validation import ConfigError
 
 SPEC = ec.RobotSpec.paper12()
 TIMEOUT = 400.0
@@ -243,3 +244,20 @@ def test_mujoco_behind_the_plant_interface_equals_the_reference() -> None:
     pytest.importorskip("mujoco")
     a, _ = _both("mujoco", Route.line(1.0), SensorConfig(), 3.0, 0)
     assert a.position[-1, 0] - a.position[0, 0] > 0.05  # it rolled forward
+
+
+def test_score_records_are_the_full_records_columns() -> None:
+    # records="score" (engine.RECORDS) writes time and position only, the same values as a run that
+    # records everything; the columns not kept have 0 rows, so reading one by mistake fails loudly.
+    path = Route.preset("s")
+    runs = [run_closed_loop_batch([TrialSpec(make_plant("prototype", SPEC, seed=3), ClosedLoopController(SPEC, path),
+                                             SensorConfig(), 8.0, 3, records=r)], threads=1)[0]
+            for r in ("all", "score")]
+    full, lean = runs
+    assert len(full.time) == 800 and full.outcome == lean.outcome
+    np.testing.assert_array_equal(lean.time, full.time)
+    np.testing.assert_array_equal(lean.position, full.position)
+    assert lean.commands.shape == (0, SPEC.n_legs) and lean.imu.shape == (0, 4) and lean.camera.shape == (0, 2)
+    with pytest.raises(ConfigError, match="records = 'some' is unknown"):
+        run_closed_loop_batch([TrialSpec(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path),
+                                         SensorConfig(), 1.0, 0, records="some")])

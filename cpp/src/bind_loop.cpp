@@ -107,11 +107,13 @@ struct Loop {
     }
 };
 
-WArr rows(nb::handle h, size_t n_max, size_t width, const char* name) {
+// A record's rows, or null for None (that column is not recorded: the engine skips it).
+double* rows(nb::handle h, size_t n_max, size_t width, const char* name) {
+    if (h.is_none()) return nullptr;
     WArr a = nb::cast<WArr>(h);
     if (a.size() != n_max * width)
         throw nb::value_error((std::string("Loop.set_records: ") + name + " has the wrong size").c_str());
-    return a;
+    return a.data();
 }
 
 }  // namespace
@@ -267,17 +269,20 @@ void bind_loop(nb::module_& m) {
                 nb::handle heading, nb::handle imu, nb::handle cam, nb::handle yaw) {
                  const size_t n = static_cast<size_t>(l.n);
                  loop::Records& r = l.eng.rec;
-                 r.time = rows(time, n_max, 1, "time").data();
-                 r.position = rows(pos, n_max, 3, "position").data();
-                 r.orientation = rows(quat, n_max, 4, "orientation").data();
-                 r.leg_lengths = rows(legs, n_max, n, "leg_lengths").data();
-                 r.commands = rows(cmd, n_max, n, "commands").data();
-                 r.heading = rows(heading, n_max, 1, "heading").data();
-                 r.imu = rows(imu, n_max, 4, "imu").data();
-                 r.camera = rows(cam, n_max, 2, "camera").data();
-                 r.yaw = rows(yaw, n_max, 1, "yaw").data();
+                 r.time = rows(time, n_max, 1, "time");
+                 r.position = rows(pos, n_max, 3, "position");
+                 r.orientation = rows(quat, n_max, 4, "orientation");
+                 r.leg_lengths = rows(legs, n_max, n, "leg_lengths");
+                 r.commands = rows(cmd, n_max, n, "commands");
+                 r.heading = rows(heading, n_max, 1, "heading");
+                 r.imu = rows(imu, n_max, 4, "imu");
+                 r.camera = rows(cam, n_max, 2, "camera");
+                 r.yaw = rows(yaw, n_max, 1, "yaw");
                  for (nb::handle h : {time, pos, quat, legs, cmd, heading, imu, cam, yaw}) l.keep.push_back(nb::borrow(h));
-             })
+             },
+             nb::arg("n_max"), nb::arg("time").none(), nb::arg("position").none(), nb::arg("orientation").none(),
+             nb::arg("leg_lengths").none(), nb::arg("commands").none(), nb::arg("heading").none(),
+             nb::arg("imu").none(), nb::arg("camera").none(), nb::arg("yaw").none())
         .def("set_imu",
              [](Loop& l, nb::object err, long k0) {
                  CArr e = nb::cast<CArr>(err);

@@ -25,6 +25,11 @@ from echinus.sim.plants import _Adapter as PlantAdapter
 from echinus.util import validation as v
 
 CHUNK = 2048  # IMU samples drawn per refill [ticks]
+# Which per-tick records a run keeps: "all", or "score" (time and position, all that scoring, the
+# trajectory figures and the push's position read): a trial that is only scored does not write ~36
+# doubles a tick it never reads. The engine computes every tick alike either way (records only copy).
+RECORDS = {"all": ("time", "position", "orientation", "leg_lengths", "commands", "heading", "imu", "camera", "yaw"),
+           "score": ("time", "position")}
 STOP_FINISHED, STOP_IMU, STOP_PAUSED, STOP_CAMERA = 0, 1, 2, 3
 
 
@@ -70,7 +75,9 @@ class LoopRun:
 
     def __init__(self, plant: Any, controller: ClosedLoopController, sensors: SensorConfig, timeout: float,
                  seed: int, events: Events | None = None, drive: Any = None, disturbance: Any = None,
-                 faults: Faults | None = None) -> None:
+                 faults: Faults | None = None, records: str = "all") -> None:
+        if records not in RECORDS:
+            raise v.ConfigError(f"records = {records!r} is unknown; allowed: {', '.join(RECORDS)}")
         self.plant, self.ctl, self.drive, self.disturbance = plant, controller, drive, disturbance
         self.tick, self.steps = tick_steps(sensors, plant.dt)
         if faults is not None:
@@ -110,11 +117,16 @@ class LoopRun:
         terrain = getattr(plant, "terrain", None)
         if terrain is not None:
             lp.set_terrain(terrain._to_core())
-        self.rec = {"time": np.empty(n_max), "position": np.empty((n_max, 3)), "orientation": np.empty((n_max, 4)),
-                    "leg_lengths": np.empty((n_max, n)), "commands": np.empty((n_max, n)),
-                    "heading": np.empty(n_max), "imu": np.empty((n_max, 4)), "camera": np.full((n_max, 2), np.nan),
-                    "yaw": np.empty(n_max)}
-        r = self.rec
+        width: dict[str, int] = {"time": 0, "position": 3, "orientation": 4, "leg_lengths": n, "commands": n,
+                                 "heading": 0, "imu": 4, "camera": 2, "yaw": 0}
+        keep = RECORDS[records]
+        # a record not kept has 0 rows (so that reading it by mistake fails loudly) and is not written
+        self.rec = {}
+        for key, cols in width.items():
+            rows = n_max if key in keep else 0
+            shape = (rows, cols) if cols else (rows,)
+            self.rec[key] = np.full(shape, np.nan) if key == "camera" else np.empty(shape)
+        r = {key: (a if key in keep else None) for key, a in self.rec.items()}
         lp.set_records(n_max, r["time"], r["position"], r["orientation"], r["leg_lengths"], r["commands"],
                        r["heading"], r["imu"], r["camera"], r["yaw"])
         lp.pause_on_camera = disturbance is not None
@@ -173,7 +185,7 @@ class LoopRun:
         self.ctl.done = self.outcome == "reached"
         y = self.loop.yaw_estimate
         self.ctl.yaw = None if y is None else float(y)
-        return {key: a[:k] for key, a in self.rec.items()}
+        return {key: a[:k] for key, a in self.rec.items()}  # (0 rows for a record not kept)
 
 
 def run_many(runs: list[LoopRun], threads: int = 0) -> None:

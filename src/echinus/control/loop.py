@@ -68,6 +68,7 @@ class TrialSpec:
     initial: dict[str, Any] | None = None
     events: Events | None = None
     faults: Faults | None = None
+    records: str = "all"  # "score": only time and position are recorded (engine.RECORDS); the others 0 rows
 
 
 def _start(plant: Any, controller: ClosedLoopController, initial: dict[str, Any] | None) -> dict[str, Any]:
@@ -159,7 +160,8 @@ def run_closed_loop_batch(trials: list[TrialSpec], threads: int = 0) -> list[Run
     lrs, inits = [], []
     for t in trials:
         inits.append(_start(t.plant, t.controller, t.initial))
-        lrs.append(LoopRun(t.plant, t.controller, t.sensors, t.timeout, t.seed, t.events, faults=t.faults))
+        lrs.append(LoopRun(t.plant, t.controller, t.sensors, t.timeout, t.seed, t.events, faults=t.faults,
+                           records=t.records))
     run_many(lrs, threads)
     out = []
     for t, lr, init in zip(trials, lrs, inits, strict=True):

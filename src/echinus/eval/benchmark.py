@@ -31,13 +31,15 @@ STUCK_TIME = 30.0  # [s] no 5 cm of progress for this long = stuck (a failure), 
 TIMEOUT = 300.0  # [s]
 
 
-def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None) -> dict[str, Any]:
+def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None,
+          records: str = "score") -> dict[str, Any]:
     """One benchmark trial: the closed loop (``trial_closed``, the law with ``gait``'s parameters, default
     defaults.toml's) along a ``length`` [m] line on the family's terrain for ``seed``; the plant
-    (prototype draw, sensor noise) uses the same seed. Returns the score and the terrain's drawn parameters."""
+    (prototype draw, sensor noise) uses the same seed. Returns the score and the terrain's drawn parameters.
+    Only what the score reads is recorded (``records="all"`` records everything: the same score)."""
     d = generate(family, seed)
     r = trial_closed(Route.line(length), plant, int(seed), TIMEOUT, terrain=d.terrain, stuck_time=STUCK_TIME,
-                     gait_params=gait)
+                     gait_params=gait, records=records)
     return {"family": family, "seed": int(seed), "plant": plant, **{f"terrain_{k}": x for k, x in d.params.items()},
             **r.score}
 

@@ -186,12 +186,13 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                 stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                 gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                yaw_align: dict[str, Any] | None = None) -> TrialSpec:
+                yaw_align: dict[str, Any] | None = None, records: str = "all") -> TrialSpec:
     """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
     push (impulse, or a force for push["duration"] s), the stuck watchdog (echinus.control.events), a
     [faults] table (echinus.sim.faults), and the law's parameters: ``gait_params`` (default:
     defaults.toml's) with a [gait] table of overrides on top (e.g. the faults experiment's dead_stalls);
-    ``yaw_align``: a [yaw_align] table of overrides (echinus.control.yaw_align, e.g. enabled = false)."""
+    ``yaw_align``: a [yaw_align] table of overrides (echinus.control.yaw_align, e.g. enabled = false);
+    ``records``: "score" keeps only what a scored trial reads (time, position; engine.RECORDS)."""
     p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
     law = gait_params or GaitParams()
     if gait:
@@ -208,7 +209,7 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
     events = Events(pushes, obstacles, stuck_time)
     sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
     return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, events=events,
-                     faults=Faults.from_dict(faults) if faults else None)
+                     faults=Faults.from_dict(faults) if faults else None, records=records)
 
 
 def closed_result(spec: TrialSpec, run: Run, score: dict[str, Any] | None = None) -> TrialResult:
@@ -229,10 +230,10 @@ def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = Non
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                  stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                  gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                 yaw_align: dict[str, Any] | None = None) -> TrialResult:
+                 yaw_align: dict[str, Any] | None = None, records: str = "all") -> TrialResult:
     """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
     spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread, faults, gait,
-                       gait_params, yaw_align)
+                       gait_params, yaw_align, records)
     return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
 
