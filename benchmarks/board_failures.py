@@ -51,6 +51,7 @@ from echinus.control.routes import Route
 from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, mcnemar
+from echinus.util import cores
 from echinus.util.quat import quat_to_matrix
 from echinus.util.seeds import seeds
 
@@ -345,7 +346,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="validation seeds 20000.. (default 100)")
     ap.add_argument("--law", default=TUNED, help="a [gait] TOML (default: the packaged tuned law)")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=0, help="threads / processes (default 0: all cores)")
     ap.add_argument("--figures", help="write DIR/board_failures.png")
     ap.add_argument("--compare-keep", type=int, default=0, metavar="K", help="the side-rule prototype instead")
     ap.add_argument("--grow", type=float, default=0.0, help="with --compare-keep: escapes grow (keep_side)")
@@ -357,6 +358,7 @@ def main() -> None:
     ap.add_argument("--plant", default="prototype", choices=("prototype", "mujoco"),
                     help="for --versus-defaults (mujoco: the stuck rule only)")
     a = ap.parse_args()
+    a.jobs = cores.jobs(a.jobs)
     law = T.load_gait(a.law)
     if a.versus_defaults and a.plant == "mujoco":
         versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)

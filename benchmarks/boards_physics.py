@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import trial_closed
 from echinus.model.terrain import Terrain
+from echinus.util import cores
 
 LENGTH = 3.0  # [m]
 
@@ -50,12 +51,12 @@ def main() -> None:
     ap.add_argument("--layouts", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--plants", default="nominal,prototype,mujoco")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=0, help="processes (default 0: all cores)")
     a = ap.parse_args()
     plants = a.plants.split(",")
     jobs = [(p, a.first_seed + i) for p in plants for i in range(a.layouts)]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(a.jobs) as ex:
+    with ProcessPoolExecutor(cores.jobs(a.jobs)) as ex:
         res = list(ex.map(one, jobs))
     for p in plants:
         rows = [r for r in res if r[0] == p]

@@ -413,7 +413,7 @@ def main() -> None:
     ap.add_argument("--restarts", type=int, default=2)
     ap.add_argument("--sigma", type=float, default=1.0, help="CMA-ES initial step (parameters in [-6, 6])")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=2, help="BatchWorld threads")
+    ap.add_argument("--threads", type=int, default=0, help="BatchWorld threads (default 0: all cores)")
     ap.add_argument("--no-law", action="store_true", help="skip the gait law rows")
     ap.add_argument("--law-headings", type=float, nargs="+", default=[0.0],
                     help="the law's headings [deg from straight uphill]: a traverse, e.g. 0 60 70")

@@ -24,6 +24,7 @@ from echinus.control.loop import run_closed_loop_batch
 from echinus.control.yaw_align import YawAlignParams
 from echinus.eval.experiments.common import closed_spec, make_path
 from echinus.eval.scoring import score_run
+from echinus.util import cores
 
 
 def main() -> None:
@@ -31,11 +32,12 @@ def main() -> None:
     ap.add_argument("--paths", nargs="+", default=["line", "s"])
     ap.add_argument("--angles", nargs="+", type=float, default=[0.0, 10.0, 30.0, 90.0], help="[deg]")
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=0, help="default 0: all cores")
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE of [yaw_align] for the 'on' runs")
     ap.add_argument("--only", choices=["on", "off"], help="only the runs with / without the estimator")
     ap.add_argument("--json", help="write the rows here")
     a = ap.parse_args()
+    a.threads = cores.jobs(a.threads, "--threads")
     over = {k: float(x) for k, x in (s.split("=", 1) for s in a.set)}
     on = dataclasses.replace(YawAlignParams(enabled=True), **over)
     modes = [m for m in ("off", "on") if a.only in (None, m)]

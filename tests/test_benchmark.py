@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,6 +35,36 @@ def test_wilson_interval_is_symmetric_contains_the_rate_and_shrinks_with_n() -> 
     assert format_rate(87, 100).startswith("87/100 = 87 % (95 % CI")
     with pytest.raises(ConfigError, match="successes"):
         wilson_interval(11, 10)
+
+
+def test_normal_quantile_and_wilson_match_scipy_without_importing_it() -> None:
+    import subprocess
+    import sys
+
+    stats = pytest.importorskip("scipy.stats")
+    from echinus.eval.stats import normal_quantile_upper
+
+    for q in (0.5, 0.3, 0.05, 0.025, 0.005, 1e-6, 1e-17, 1e-300, 0.7, 0.975, 1 - 1e-9):
+        assert normal_quantile_upper(q) == pytest.approx(float(stats.norm.isf(q)), rel=1e-14, abs=1e-15)
+    for c in (0.5, 0.9, 0.95, 0.99, 0.9999):
+        z = float(stats.norm.ppf(0.5 + 0.5 * c))
+        for k, n in ((0, 7), (3, 10), (50, 100), (99, 100), (400, 400)):
+            p = k / n  # the Wilson bounds from scipy's z, by the textbook formula
+            centre, half = (p + z * z / (2 * n)) / (1 + z * z / n), z / (1 + z * z / n) * math.sqrt(
+                p * (1 - p) / n + z * z / (4 * n * n))
+            lo, hi = wilson_interval(k, n, c)
+            assert lo == pytest.approx(0.0 if k == 0 else centre - half, abs=1e-13)
+            assert hi == pytest.approx(1.0 if k == n else centre + half, abs=1e-13)
+    for g, lo_ in ((0, 1), (7, 3), (30, 31), (1, 40), (12, 0)):
+        want = float(stats.binomtest(g, g + lo_, 0.5).pvalue)
+        assert mcnemar([False] * g + [True] * lo_, [True] * g + [False] * lo_)[2] == pytest.approx(want, rel=1e-12)
+    # a confidence interval and McNemar's test start fast: no scipy import behind them
+    code = ("import sys; from echinus.eval.stats import format_rate, mcnemar; format_rate(3, 10); "
+            "mcnemar([True], [False]); print('scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    with pytest.raises(ConfigError, match="tail probability"):
+        normal_quantile_upper(0.0)
 
 
 def test_mcnemar_counts_discordant_pairs_and_matches_the_binomial() -> None:
@@ -120,3 +151,28 @@ def test_trial_recording_only_what_the_score_reads_gives_the_same_score(family: 
     full = b.trial(family, seed, "prototype", records="all")
     lean = b.trial(family, seed, "prototype")
     assert lean == full and full["outcome"] in ("reached", "stuck", "timeout", "fell")
+
+
+def test_benchmark_command_writes_parquet_rows_and_summary(tmp_path: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    pq = pytest.importorskip("pyarrow.parquet")
+    from echinus.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--plant", "nominal", "--split", "validation", "--families", "slope,steps", "--n", "2",
+                 "--jobs", "2", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["rows.parquet", "summary.json", "summary.md"]
+    rows = pq.read_table(out / "rows.parquet").to_pylist()
+    # the rows are the trials themselves (run on two processes there, one by one here), in order
+    want = [b.trial(f, s, "nominal") for f in ("slope", "steps") for s in (20000, 20001)]
+    assert [{k: x for k, x in r.items() if x is not None} for r in rows] == want
+    summ = json.loads((out / "summary.json").read_text())
+    assert [s["family"] for s in summ["summary"]] == ["slope", "steps", "all"] and summ["jobs"] == 2
+    k = sum(r["outcome"] == "reached" for r in want)
+    assert summ["summary"][-1]["successes"] == k and summ["summary"][-1]["wilson95"] == list(wilson_interval(k, 4))
+    assert "nominal all" in capsys.readouterr().out
+    assert main(["benchmark", "--families", "lava", "--n", "1", "--out", str(tmp_path / "x")]) == 2
+    assert main(["benchmark", "--policy", "p.npz", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "family = 'lava' is unknown" in err and "not available yet" in err and not (tmp_path / "x").exists()

@@ -7,12 +7,12 @@ trials finish, in any order, so the caller can commit each finished trial at onc
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from echinus.util import cores
 from echinus.util import validation as v
 
 EXECUTORS = ("local", "ray")
@@ -31,9 +31,7 @@ class LocalExecutor:
     name = "local"
 
     def __init__(self, jobs: int | None = None) -> None:
-        self.jobs = int(jobs) if jobs else (os.cpu_count() or 1)
-        if self.jobs < 1:
-            raise v.ConfigError(f"--jobs = {jobs!r} must be >= 1")
+        self.jobs = cores.jobs(jobs)
         self._pool: Any = None
 
     def __enter__(self) -> LocalExecutor:
@@ -99,7 +97,7 @@ class RayExecutor:
             if self.address:
                 self._ray.init(address=self.address, log_to_driver=False)
             else:
-                self._ray.init(num_cpus=self.jobs or os.cpu_count(), include_dashboard=False, log_to_driver=False)
+                self._ray.init(num_cpus=self.jobs or cores.available(), include_dashboard=False, log_to_driver=False)
             self._started = True
         return self
 

@@ -8,6 +8,29 @@ from collections.abc import Sequence
 from echinus.util import validation as v
 
 
+def normal_quantile_upper(q: float) -> float:
+    """z with P(Z > z) = q for a standard normal Z, q in (0, 1): Newton's method on the log of the
+    upper tail, log(0.5 erfc(z / sqrt 2)) = log q, with math only (no scipy import for a confidence
+    interval). That log is concave and decreasing, and the start sqrt(-2 log q) lies right of the root
+    (the tail is below exp(-z^2 / 2) for z > 0), so the iterates fall monotonically to it, in a few
+    steps even for q = 1e-300; q > 1/2 by symmetry. Agrees with scipy.stats.norm.isf to ~1e-15
+    (tests/test_benchmark.py)."""
+    if not 1e-300 <= q < 1.0:
+        raise v.ConfigError(f"tail probability = {q!r} must be in [1e-300, 1)")
+    if q > 0.5:
+        return -normal_quantile_upper(1.0 - q)
+    log_q = math.log(q)
+    z = math.sqrt(-2.0 * log_q)
+    for _ in range(100):
+        tail = 0.5 * math.erfc(z / math.sqrt(2.0))
+        density = math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+        step = (math.log(tail) - log_q) * tail / density
+        z += step
+        if abs(step) <= 1e-16 * max(1.0, z):
+            break
+    return z
+
+
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval (Wilson 1927) for a binomial proportion: (low, high) in [0, 1].
 
@@ -19,9 +42,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     if isinstance(successes, bool) or int(successes) != successes or not 0 <= successes <= trials:
         raise v.ConfigError(f"successes = {successes!r} must be an integer in [0, {trials}]")
     c = v.in_range(confidence, "confidence", 0.0, 1.0, lo_open=True, hi_open=True)
-    from scipy.stats import norm
-
-    z = float(norm.ppf(0.5 + 0.5 * c))
+    z = normal_quantile_upper(0.5 * (1.0 - c))
     n, p = float(trials), successes / trials
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
@@ -46,9 +67,10 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, float]:
     lost = sum(bool(x) and not y for x, y in zip(a, b, strict=True))
     if gained + lost == 0:
         return 0, 0, 1.0
-    from scipy.stats import binomtest
+    # the binomial at 1/2 is symmetric: two-sided p = 2 P(X <= min), exactly in integers, at most 1
+    n, k = gained + lost, min(gained, lost)
+    p = 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n
+    return gained, lost, min(1.0, p)
 
-    return gained, lost, float(binomtest(gained, gained + lost, 0.5).pvalue)
 
-
-__all__ = ["format_rate", "mcnemar", "wilson_interval"]
+__all__ = ["format_rate", "mcnemar", "normal_quantile_upper", "wilson_interval"]

@@ -29,7 +29,7 @@ import numpy as np
 
 from echinus.control.gait import GaitParams
 from echinus.eval import tune_trials as T
-from echinus.util import files
+from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
 
@@ -186,7 +186,7 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
         raise v.ConfigError("echinus tune needs the cma package: pip install 'echinus[tune]'") from None
 
     outp = files.check_out_dir(out)
-    jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
+    jobs = cores.jobs(jobs)
     test = v.integer(test, "--test", 0, SPLIT_SIZE)
     for plant in test_plants:
         if plant not in (*T.PLANTS, "flat"):

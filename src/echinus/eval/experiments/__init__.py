@@ -25,7 +25,7 @@ from echinus.eval.experiments.obstacle import exp_obstacle
 from echinus.eval.experiments.omni import exp_omni
 from echinus.eval.experiments.open_loop import exp_open_loop
 from echinus.eval.experiments.rough import exp_rough
-from echinus.util import files
+from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.meta import __version__
 
@@ -92,7 +92,7 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
         for key, field_ in (("open_loop", "repeats"), ("closed_vs_open", "repeats"), ("rough", "trials"),
                             ("disturbance", "trials"), ("faults", "seeds"), ("calibrated", "prototypes")):
             proto[key][field_] = k
-    workers = v.integer(workers, "jobs", 1, 1024) if workers is not None else max(1, min(os.cpu_count() or 1, 8))
+    workers = v.integer(workers, "jobs", 1, 1024) if workers is not None else cores.available()
     outp = files.check_out_dir(out)
     # Everything is written into a staging folder inside ``out`` and moved in at the end (all or nothing).
     with files.staged_dir(outp) as stage:
