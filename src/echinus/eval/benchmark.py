@@ -5,14 +5,13 @@ and success rates with Wilson 95 % intervals.
 Seeds come from the one seed rule, ``echinus.util.seeds`` (tuning 10000-, validation 20000-, test
 30000-); ``seeds("test", n, purpose="tune")`` raises, so a tuner can never be handed a test seed.
 
-    python -m echinus.eval.benchmark --plant prototype --split test --n 100 --out out/bench --jobs 2
-    python -m echinus.eval.benchmark ... --gait gait.toml     # the law with a [gait] table's parameters
+    echinus benchmark --plant prototype --split test --n 100 --out out/bench   # (echinus.cli.benchmark)
+    echinus benchmark ... --gait gait.toml     # the law with a [gait] table's parameters
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any
@@ -22,13 +21,14 @@ from echinus.control.routes import Route
 from echinus.eval.experiments.common import run_jobs, trial_closed
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain_gen import FAMILIES, generate
-from echinus.util import files
+from echinus.util import cores, files
 from echinus.util import validation as v
-from echinus.util.seeds import SPLITS, seeds
+from echinus.util.seeds import seeds
 
 LENGTH = 3.0  # [m] the route: a straight line along +x from the origin, as experiment 5
 STUCK_TIME = 30.0  # [s] no 5 cm of progress for this long = stuck (a failure), as experiment 5
 TIMEOUT = 300.0  # [s]
+PLANTS = ("nominal", "prototype", "mujoco")
 
 
 def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None,
@@ -54,15 +54,18 @@ def _job(family: str, seed: int, plant: str, length: float, gait: GaitParams | N
                 "error": str(e)}
 
 
-def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int = 1,
-        length: float = LENGTH, gait: GaitParams | None = None) -> list[dict[str, Any]]:
-    """n trials per family on ``split``'s first n seeds (the law with ``gait``); one row per trial, in order."""
+def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int | None = None,
+        length: float = LENGTH, gait: GaitParams | None = None, bar: Any = None) -> list[dict[str, Any]]:
+    """n trials per family on ``split``'s first n seeds (the law with ``gait``), on ``jobs`` processes
+    (default: every core); one row per trial, in order. ``bar``: a tqdm-like progress bar."""
     for f in families:
         if f not in FAMILIES:
             raise v.ConfigError(f"family = {f!r} is unknown; allowed: {', '.join(FAMILIES)}")
+    if plant not in PLANTS:
+        raise v.ConfigError(f"plant = {plant!r} is unknown; allowed: {', '.join(PLANTS)}")
     work: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = [
         (_job, (f, s, plant, length, gait), {}) for f in families for s in seeds(split, n)]
-    out: list[dict[str, Any]] = run_jobs(work, jobs)
+    out: list[dict[str, Any]] = run_jobs(work, cores.jobs(jobs), bar)
     return out
 
 
@@ -71,6 +74,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["plant"], r["family"]), []).append(r)
+    for r in rows:  # after the families
         groups.setdefault((r["plant"], "all"), []).append(r)
     out = []
     for (plant, fam), rs in groups.items():
@@ -87,37 +91,39 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - a research helper, run by hand
-    import argparse
-
-    from echinus.eval.tune_trials import load_gait
-
-    ap = argparse.ArgumentParser(description="Run the terrain benchmark; write rows.json and summary.md")
-    ap.add_argument("--plant", default="prototype", choices=["nominal", "prototype", "mujoco"])
-    ap.add_argument("--split", default="test", choices=SPLITS)
-    ap.add_argument("--families", default=",".join(FAMILIES))
-    ap.add_argument("--n", type=int, default=100, help="trials per family")
-    ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--out", default="out/benchmark")
-    ap.add_argument("--gait", default=None, help="a TOML whose [gait] table replaces the law's defaults")
-    a = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    gait = load_gait(a.gait) if a.gait else None
-    rows = run(a.families.split(","), a.split, a.n, a.plant, a.jobs, gait=gait)
-    summ = summarize(rows)
-    out = FsPath(a.out)
-    files.write_json(out / f"rows-{a.plant}-{a.split}.json", {"rows": rows, "summary": summ,
-                                                               "gait": (gait or GaitParams()).to_dict(),
-                                                               "wall_s": time.perf_counter() - t0})
-    lines = [f"| {s['plant']} | {s['family']} | {s['text']} | {s['outcomes']} | {s['median_time_s']:.0f} |"
-             for s in summ]
-    files.write_text(out / f"summary-{a.plant}-{a.split}.md",
-                     "| plant | family | reached | outcomes | median time [s] |\n|---|---|---|---|---|\n"
-                     + "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"wall {time.perf_counter() - t0:.0f} s")
-    return 0
+def table(rows: Sequence[dict[str, Any]]) -> dict[str, list[Any]]:
+    """The rows as columns: every key of any row, in first-seen order (families draw different
+    terrain parameters), None where a row has none (a diverged trial has no score)."""
+    keys: dict[str, None] = {}
+    for r in rows:
+        keys.update(dict.fromkeys(r))
+    return {k: [r.get(k) for r in rows] for k in keys}
 
 
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(_main())
+def write(out: str | FsPath, rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]],
+          meta: dict[str, Any]) -> list[FsPath]:
+    """Write ``out``/rows.parquet (one row per trial; rows.json when pyarrow is not installed),
+    summary.json (the summary and ``meta``) and summary.md, all or nothing (a staged folder).
+    Returns the paths written."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        pa = pq = None
+    names = ["rows.parquet" if pa is not None else "rows.json", "summary.json", "summary.md"]
+    lines = [f"| {s['plant']} | {s['family']} | {s['text']} | "
+             f"{', '.join(f'{k} {c}' for k, c in sorted(s['outcomes'].items()))} | {s['median_time_s']:.0f} |"
+             for s in summary]
+    with files.staged_dir(out) as stage:
+        if pa is not None:
+            t = pa.table(table(rows))
+            files.write_with(stage / names[0], lambda p: pq.write_table(t, p))
+        else:
+            files.write_json(stage / names[0], {"rows": list(rows)})
+        files.write_json(stage / names[1], {"summary": list(summary), **meta})
+        files.write_text(stage / names[2], "| plant | family | reached | outcomes | median time [s] |\n"
+                         "|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+    return [FsPath(out) / n for n in names]
+
+
+__all__ = ["LENGTH", "PLANTS", "STUCK_TIME", "TIMEOUT", "run", "summarize", "table", "trial", "write"]
