@@ -9,11 +9,11 @@ from echinus.util import files
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from echinus.eval.runs import RunConfig, describe, execute, write_run
+    from echinus.eval.runs import RUN_OUTPUTS, RunConfig, describe, execute, write_run
 
     # The paper's closed loop (Fig. 7, right) on the S path, driving the "prototype" plant.
     cfg = RunConfig(controller="closed", plant="prototype", seed=args.seed)
-    files.check_out_dir(args.out)
+    files.check_out_dir(args.out, outputs=RUN_OUTPUTS)
     print(f"echinus demo: closed-loop tracking of the S path ({cfg.path.length:.2f} m) by the 12-legged robot on "
           f"the prototype plant, seed {cfg.seed}")
     run, score, extra = execute(cfg, progress=not args.quiet)

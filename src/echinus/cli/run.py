@@ -11,10 +11,10 @@ from echinus.util import files
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from echinus.eval.runs import describe, execute, write_run
+    from echinus.eval.runs import RUN_OUTPUTS, describe, execute, write_run
 
     cfg = run_config(args)
-    files.check_out_dir(args.out)
+    files.check_out_dir(args.out, outputs=RUN_OUTPUTS)
     run, score, extra = execute(cfg, progress=not args.quiet)
     paths = write_run(FsPath(args.out), cfg, run, score, extra, html=not args.no_html)
     print(describe(score))
@@ -24,20 +24,20 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_gait(args: argparse.Namespace) -> int:
-    from echinus.eval.runs import gait_job
+    from echinus.eval.runs import GAIT_OUTPUTS, gait_job
 
     cfg = run_config(args)
-    files.check_out_dir(args.out)
+    files.check_out_dir(args.out, outputs=GAIT_OUTPUTS)
     for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
         print(p)
     return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from echinus.eval.runs import describe, replay_job
+    from echinus.eval.runs import RUN_OUTPUTS, describe, replay_job
 
     cfg = run_config(args)
-    files.check_out_dir(args.out)
+    files.check_out_dir(args.out, outputs=RUN_OUTPUTS)
     paths, score = replay_job(FsPath(args.gait), cfg, FsPath(args.out), html=not args.no_html)
     print(describe(score))
     for p in paths:

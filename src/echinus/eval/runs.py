@@ -45,6 +45,12 @@ PLANTS = ("nominal", "prototype", "mujoco")
 MAX_TIMEOUT = 1e5  # [s] longest run, whether given or the path's default
 
 
+GAIT_OUTPUTS = ("gait.csv", "gait.json")
+
+
+RUN_OUTPUTS = ("trajectory.csv", "summary.json", "trajectory.png", "replay.html")  # every file a run may write
+
+
 RUN_KEYS = {"path", "controller", "plant", "seed", "prototype", "timeout", "dt", "fast"}
 
 
@@ -80,6 +86,9 @@ class RunConfig:
         self.seed = v.seed(self.seed, "run.seed", self.source)
         if self.prototype is not None:
             self.prototype = v.seed(self.prototype, "run.prototype", self.source)
+            if self.plant != "prototype":  # only the prototype plant draws a robot K: refused, not ignored
+                raise v.ConfigError(f"{v.where(self.source, 'run.prototype')} = {self.prototype} (--prototype) is for "
+                                    f"plant = 'prototype' only; plant = {self.plant!r} has no prototype draw")
         self.fast = v.boolean(self.fast, "run.fast", self.source)
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
@@ -194,6 +203,7 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
                           gait=cfg.gait, progress=bar, faults=cfg.faults or None, yaw_align=cfg.yaw_align)
             extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen", "gait_ack",
                                                            "yaw_align_sent", "yaw_align_ack") if k in run.extra}
+            _check_gait_ack(run.extra.get("gait_ack"), cfg)
         elif cfg.controller == "closed":
             plant = cfg.make_plant()
             sensors = cfg.sensors.scaled(getattr(plant, "noise_scale", 1.0))
@@ -217,12 +227,29 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
     return run, score_run(run, cfg.path, cfg.robot), extra
 
 
+def _check_gait_ack(acks: Any, cfg: RunConfig) -> None:
+    """The firmware answers GAIT with an ACK; anything but "ok" means it kept its own defaults, so the
+    run did not use the [gait] the summary would record: an error, and no outputs are written."""
+    from echinus.hw import wire
+
+    if not acks:
+        raise v.ConfigError("plant = 'sil': the firmware never acknowledged the GAIT parameters; the run did not "
+                            "use the [gait] table")
+    bad = [a for a in acks if a != wire.ACK_OK]
+    if bad:
+        raise v.ConfigError(f"{v.where(cfg.source, 'gait')}: the firmware refused the GAIT parameters "
+                            f"({wire.ACK_NAMES.get(bad[0], bad[0])}) and would run on its own defaults; a value is "
+                            f"outside what its fixed-point law accepts ([wire] in defaults.toml): {cfg.gait.to_dict()}")
+
+
 def write_run(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
               html: bool = True, plot: bool = True) -> list[FsPath]:
     """Write trajectory.csv, summary.json, trajectory.png (if ``plot``) and replay.html (if ``html``) into
     ``out``. All are made in a hidden staging folder inside ``out`` first and moved in only when every one is complete
-    (files.staged_dir), so a failure or a signal leaves the previous outputs as they were."""
-    with files.staged_dir(out) as tmp:
+    (files.staged_dir), so a failure or a signal leaves the previous outputs as they were. An older run's output
+    that this run does not write (replay.html under --no-html) is removed in the same commit: the folder holds
+    one run."""
+    with files.staged_dir(out, owned=RUN_OUTPUTS) as tmp:
         made = _write_run_files(tmp, cfg, run, score, extra, html, plot)
     return [out / p.name for p in made]
 
@@ -261,7 +288,7 @@ def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True) -> list[FsPath]
     with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
         gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
                                 progress=bar)
-    with files.staged_dir(out) as tmp:
+    with files.staged_dir(out, owned=GAIT_OUTPUTS) as tmp:
         made = gait.write(tmp / "gait.csv")
     return [out / p.name for p in made]
 
@@ -292,4 +319,4 @@ def describe(score: Score) -> str:
             f"{score.duration:.0f} s simulated")
 
 
-__all__ = ["RunConfig", "describe", "execute", "gait_job", "replay_job", "write_run"]
+__all__ = ["GAIT_OUTPUTS", "RUN_OUTPUTS", "RunConfig", "describe", "execute", "gait_job", "replay_job", "write_run"]

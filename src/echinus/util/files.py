@@ -36,33 +36,56 @@ def _as_created(path: str | os.PathLike[str], fd: int | None = None) -> None:
         os.chmod(path, mode)
 
 
-def check_out_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
+def _short(p: Path) -> str:
+    s = str(p)
+    return s if len(s) <= 120 else f"{s[:60]}...{s[-40:]} ({len(s)} characters)"
+
+
+def check_out_dir(path: str | os.PathLike[str], flag: str = "--out", outputs: tuple[str, ...] = ()) -> Path:
     """Make sure ``path`` is (or can be made) a folder this process can write, before any work is done.
 
-    An existing file, a path under a file, a read-only or immutable folder, or one without permission
-    is a ConfigError naming the path and the reason. The check writes and removes a hidden probe
-    folder, so it tests what the system really allows (root, ACLs, read-only mounts)."""
+    An existing file, a path under a file, a read-only or immutable folder, one without permission or
+    a path too long for the system is a ConfigError naming the path and the reason. The check writes
+    and removes a hidden probe folder, so it tests what the system really allows (root, ACLs,
+    read-only mounts). ``outputs``: the names the command will write there; one that exists as a
+    folder (or anything but a file) is the user's, never replaced: refused now."""
     from echinus.util.validation import ConfigError
 
     p = Path(path)
-    for parent in [p, *p.parents]:
-        if parent.exists() and not parent.is_dir():
-            what = "is a file, not a folder" if parent == p else f"is under {parent}, which is a file"
-            raise ConfigError(f"{flag} {p}: {what}")
     try:
+        for parent in [p, *p.parents]:
+            if parent.exists() and not parent.is_dir():
+                what = "is a file, not a folder" if parent == p else f"is under {parent}, which is a file"
+                raise ConfigError(f"{flag} {_short(p)}: {what}")
         p.mkdir(parents=True, exist_ok=True)
         os.rmdir(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=p))
     except OSError as e:
-        raise ConfigError(f"{flag} {p}: cannot write there ({e.strerror or e})") from None
+        raise ConfigError(f"{flag} {_short(p)}: cannot write there ({e.strerror or e})") from None
+    check_replaceable(p, outputs, flag)
     return p
 
 
-class _Terminated(SystemExit):
+def check_replaceable(out: Path, names: Any, flag: str = "--out") -> None:
+    """Refuse (ConfigError) when one of ``names`` in ``out`` is a folder or anything but a file or a
+    link: a command replaces only the files it writes, never what a user put there."""
+    from echinus.util.validation import ConfigError
+
+    for name in names:
+        q = out / name
+        if os.path.lexists(q) and not q.is_symlink() and not q.is_file():
+            what = "a folder" if q.is_dir() else "not a file"
+            raise ConfigError(f"{flag} {_short(out)}: {name} there is {what} that this command did not write; it "
+                              f"would be replaced by the output {name}: move it away or give another {flag}")
+
+
+class Terminated(SystemExit):
     """SIGTERM as an exception, so that ``finally`` blocks remove staging folders; exit code 143."""
 
 
 @contextmanager
-def _sigterm_raises() -> Iterator[None]:
+def sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises Terminated (a SystemExit, code 143) in the main thread while the block runs, so every
+    ``finally`` runs (staging folders removed, worker pools stopped); a handler already set is kept."""
     import signal
     import threading
 
@@ -72,7 +95,7 @@ def _sigterm_raises() -> Iterator[None]:
         return
 
     def handler(signum: int, frame: Any) -> None:
-        raise _Terminated(128 + signum)
+        raise Terminated(128 + signum)
 
     signal.signal(signal.SIGTERM, handler)
     try:
@@ -82,27 +105,33 @@ def _sigterm_raises() -> Iterator[None]:
 
 
 @contextmanager
-def staged_dir(out: str | os.PathLike[str], flag: str = "--out") -> Iterator[Path]:
+def staged_dir(out: str | os.PathLike[str], flag: str = "--out", owned: tuple[str, ...] = ()) -> Iterator[Path]:
     """A hidden staging folder inside ``out`` (same filesystem: no EXDEV on a mount point). Write every
     output into it; when the block succeeds its entries are moved into ``out`` together. If a move
     fails, the ones already moved are rolled back (``out`` keeps its old files, none of the new).
+    ``owned``: every name this command can write (also those a flag turns off); an owned file the
+    block did not write is an older run's output and is removed in the same commit, so ``out`` never
+    mixes two runs. An existing folder of the user's under an output's name is refused, not replaced.
     The staging folder is removed in every case: an error, Ctrl-C, or SIGTERM."""
     import shutil
 
-    outp = check_out_dir(out, flag)
-    with _sigterm_raises():
+    outp = check_out_dir(out, flag, owned)
+    with sigterm_raises():
         stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=outp))
         try:
             os.chmod(stage, 0o777 & ~_umask())
             yield stage
-            _commit(stage, outp)
+            _commit(stage, outp, owned, flag)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _commit(stage: Path, out: Path) -> None:
-    """Move every entry of ``stage`` into ``out``; all or nothing (old entries parked in stage/.old)."""
+def _commit(stage: Path, out: Path, owned: tuple[str, ...] = (), flag: str = "--out") -> None:
+    """Move every entry of ``stage`` into ``out`` and take the stale owned files out; all or nothing
+    (old entries parked in stage/.old until the end)."""
     names = sorted(e.name for e in os.scandir(stage))
+    stale = [n for n in owned if n not in names and os.path.lexists(out / n)]
+    check_replaceable(out, names + stale, flag)  # nothing moved yet: a user's folder stops it here
     old = stage / ".old"
     old.mkdir()
     done: list[tuple[str, bool]] = []  # (name, had an old one)
@@ -113,6 +142,9 @@ def _commit(stage: Path, out: Path) -> None:
                 os.replace(out / name, old / name)
             done.append((name, had))
             os.replace(stage / name, out / name)
+        for name in stale:
+            os.replace(out / name, old / name)
+            done.append((name, True))
     except BaseException:
         for name, had in reversed(done):
             try:
@@ -259,3 +291,37 @@ def read_csv(path: str | os.PathLike[str]) -> tuple[list[str], Any]:
     if data.size and data.shape[1] != len(names):
         raise ConfigError(f"{p}: {data.shape[1]} columns of data but {len(names)} in the header")
     return names, data
+
+
+def read_pickle(path: str | os.PathLike[str], what: str = "checkpoint") -> Any:
+    """A pickle this package wrote (a checkpoint); a truncated or foreign file is a ConfigError naming it
+    (only files from the command's own --out are read: a pickle can run code, so never load one sent)."""
+    import pickle
+
+    from echinus.util.validation import ConfigError
+
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            return pickle.load(f)
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read the {what}: {e.strerror or e}") from None
+    except Exception as e:  # noqa: BLE001 - UnpicklingError, EOFError, AttributeError of a foreign pickle, ...
+        raise ConfigError(f"{p}: a damaged or foreign {what} ({type(e).__name__}: {str(e)[:120]}); remove it to "
+                          "start again") from None
+
+
+def read_parquet(path: str | os.PathLike[str], what: str = "results file") -> Any:
+    """A Parquet table (pyarrow); a truncated or non-Parquet file is a ConfigError naming it."""
+    import pyarrow.parquet as pq
+
+    from echinus.util.validation import ConfigError
+
+    p = Path(path)
+    try:
+        return pq.read_table(p)
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read the {what}: {e.strerror or e}") from None
+    except Exception as e:  # noqa: BLE001 - ArrowInvalid and friends: a truncated or foreign file
+        raise ConfigError(f"{p}: a damaged {what}, not Parquet ({type(e).__name__}: {str(e)[:120]}); move it away "
+                          "to recompute its trials") from None
