@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -13,6 +14,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{st.computed} trials computed ({st.already_done} already done, {st.total} in the sweep) in "
           f"{st.wall_s:.1f} s: {st.trials_per_s:.2f} trials/s on {args.executor}")
     print(f"results: {st.results}" + (f"\nfigure: {st.figure}" if st.figure else " (incomplete: run again)"))
+    if st.invalid:  # refused configs are rows, not an abort; they must not pass as a good sweep
+        print(f"echinus sweep: warning: {st.invalid} trial(s) invalid (their config was refused; outcome "
+              "'invalid' in the results):", file=sys.stderr)
+        for why, n in list(st.reasons.items())[:5]:
+            print(f"  {n} x {why}", file=sys.stderr)
+        return 1
     return 0 if st.complete else 1
 
 

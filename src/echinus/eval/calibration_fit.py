@@ -114,6 +114,8 @@ def parse_hold(text: str) -> dict[str, float]:
                 out[name.strip()] = float(val) if eq else float("x")
         except ValueError:
             raise v.ConfigError(f"--hold {item!r}: give NAME=VALUE (e.g. imu_yaw_offset=0,leg_gains=1)") from None
+    for key, x in out.items():  # nan or inf would reach the simulator and be blamed on its state
+        v.finite(x, f"--hold {key}")
     return out
 
 

@@ -14,7 +14,6 @@ integrated from the commands; height from resting contact).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,19 +77,20 @@ def load_run(folder: str | Path, robot: RobotSpec | None = None) -> RunLog:
     csv, js = d / "trajectory.csv", d / "summary.json"
     if not csv.is_file():
         raise v.ConfigError(f"{csv}: no such file (a run folder holds trajectory.csv and summary.json)")
-    summary: dict[str, Any] = {}
-    if js.is_file():
-        try:
-            summary = json.loads(js.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as e:
-            raise v.ConfigError(f"{js}: not JSON ({e})") from None
+    if not js.is_file():  # without it the terrain is unknown: a slope run would be fitted as flat ground
+        raise v.ConfigError(f"{js}: no such file; a run folder's summary.json says its robot, terrain and dt (without "
+                            "it a run on a slope would be fitted as flat ground): copy it in from the run")
+    summary = v.load_json(js, "run summary")
+    if not isinstance(summary, dict) or not isinstance(summary.get("config", {}), dict):
+        raise v.ConfigError(f"{js}: not a run summary (a JSON object with a 'config' table)")
     cfg = summary.get("config", {})
     spec = RobotSpec.from_dict(cfg["robot"], str(js)) if "robot" in cfg else RobotSpec.paper12()
     if robot is not None and spec.n_legs != robot.n_legs:
         raise v.ConfigError(f"{js}: robot has {spec.n_legs} legs; the other runs' robot has {robot.n_legs}")
     terrain = Terrain.from_dict(cfg["terrain"], str(js)) if "terrain" in cfg else Terrain.flat()
     sensors = SensorConfig.from_dict(cfg["sensors"], str(js)) if "sensors" in cfg else SensorConfig()
-    dt = float(cfg.get("run", {}).get("dt", DEFAULT_DT))
+    run_t = v.table(cfg, "run", f"{js}: config")
+    dt = v.in_range(run_t.get("dt", DEFAULT_DT), "config.run.dt", 0.0, 0.01, lo_open=True, source=str(js), unit="s")
     try:
         names, data = read_csv(csv)
     except ValueError as e:

@@ -56,6 +56,14 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
 
     from tqdm import tqdm
 
+    from echinus.util import validation as v
+
+    window_s = v.in_range(window_s, "--window", 0.0, 600.0, lo_open=True, unit="s")
+    per_run = v.integer(per_run, "--windows", 1, 10_000)
+    cma_generations = v.integer(cma_generations, "--cma", 0, 10_000)
+    max_iter = v.integer(max_iter, "--iterations", 1, 10_000)
+    _distinct_runs(runs, holdout)
+    outp = files.check_out_dir(out, outputs=CALIBRATE_OUTPUTS)  # before the fit: a bad folder fails now
     logs: list[RunLog] = []
     for r in runs:
         logs.append(load_run(r, logs[0].robot if logs else None))
@@ -80,14 +88,36 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
         hp = Problem([hl], choose_windows([hl], window_s, per_run), contact0, threads)
         before, after = prediction_error(hp, [nominal, res.params])
         held = {"run": str(holdout), "windows": len(hp.windows), "nominal": before, "calibrated": after}
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
-    made = [d / "model.toml", d / "fit.json", d / "report.md", d / "residuals.png"]
-    files.write_text(made[0], model_toml(res, logs[0], [str(r) for r in runs]))
-    files.write_json(made[1], fit_json(res, pb, nominal, held, [str(r) for r in runs]))
-    files.write_with(made[3], lambda p: _figure(pb, [nominal, res.params], p))
-    files.write_text(made[2], _report(res, pb, nominal, held, [str(r) for r in runs]))
-    return res, made
+    # staged: model.toml, fit.json, report.md and residuals.png are replaced together or not at all
+    with files.staged_dir(outp, owned=CALIBRATE_OUTPUTS) as d:
+        made = [d / name for name in CALIBRATE_OUTPUTS]
+        files.write_text(made[0], model_toml(res, logs[0], [str(r) for r in runs]))
+        files.write_json(made[1], fit_json(res, pb, nominal, held, [str(r) for r in runs]))
+        files.write_with(made[3], lambda p: _figure(pb, [nominal, res.params], p))
+        files.write_text(made[2], _report(res, pb, nominal, held, [str(r) for r in runs]))
+    return res, [outp / name for name in CALIBRATE_OUTPUTS]
+
+
+CALIBRATE_OUTPUTS = ("model.toml", "fit.json", "report.md", "residuals.png")
+
+
+def _distinct_runs(runs: list[str | Path], holdout: str | Path | None) -> None:
+    """The same run twice would count its windows twice (intervals too narrow by sqrt 2); a fitted run
+    as the hold-out is no hold-out. Both are refused, compared by the folders' real paths."""
+    from echinus.util import validation as v
+
+    if not runs:
+        raise v.ConfigError("calibrate: give at least one run folder")
+    seen: dict[Path, str] = {}
+    for r in runs:
+        key = Path(r).resolve()
+        if key in seen:
+            raise v.ConfigError(f"run {r} is given twice (also as {seen[key]}): its windows would count twice and "
+                                "the intervals come out too narrow; give each run once")
+        seen[key] = str(r)
+    if holdout is not None and Path(holdout).resolve() in seen:
+        raise v.ConfigError(f"--holdout {holdout} is also a fitted run ({seen[Path(holdout).resolve()]}): a "
+                            "hold-out must be a run the fit did not see")
 
 
 def _contact0(log: RunLog) -> ContactParams:
@@ -182,4 +212,4 @@ def _report(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any], 
     return "\n".join(lines)
 
 
-__all__ = ["calibrate", "fit_json", "model_toml", "prediction_error"]
+__all__ = ["CALIBRATE_OUTPUTS", "calibrate", "fit_json", "model_toml", "prediction_error"]

@@ -31,9 +31,7 @@ class LocalExecutor:
     name = "local"
 
     def __init__(self, jobs: int | None = None) -> None:
-        self.jobs = int(jobs) if jobs else (os.cpu_count() or 1)
-        if self.jobs < 1:
-            raise v.ConfigError(f"--jobs = {jobs!r} must be >= 1")
+        self.jobs = v.workers(jobs)  # bounded: --jobs 100000 would fork 100000 workers
         self._pool: Any = None
 
     def __enter__(self) -> LocalExecutor:
@@ -130,6 +128,18 @@ class RayExecutor:
                 yield index[r], ray.get(r)
 
 
+def check_jobs(kind: str = "local", jobs: int | None = None, address: str | None = None) -> None:
+    """The executor's arguments, checked before any work (make_executor checks the same)."""
+    if kind not in EXECUTORS:
+        raise v.ConfigError(f"--executor = {kind!r} is unknown; allowed: {', '.join(EXECUTORS)}")
+    if kind == "local":
+        if address:
+            raise v.ConfigError("--address is for --executor ray only")
+        v.workers(jobs)
+    elif jobs is not None:  # a cluster may have more CPUs than this machine: only the sign is checked
+        v.integer(jobs, "--jobs", 0, 1_000_000)
+
+
 def make_executor(kind: str = "local", jobs: int | None = None, address: str | None = None) -> Any:
     """An executor by name (``local`` or ``ray``)."""
     if kind == "local":
@@ -141,4 +151,4 @@ def make_executor(kind: str = "local", jobs: int | None = None, address: str | N
     raise v.ConfigError(f"--executor = {kind!r} is unknown; allowed: {', '.join(EXECUTORS)}")
 
 
-__all__ = ["EXECUTORS", "LocalExecutor", "RayExecutor", "make_executor"]
+__all__ = ["EXECUTORS", "LocalExecutor", "RayExecutor", "check_jobs", "make_executor"]

@@ -65,12 +65,15 @@ class SweepSpec:
         base = data.get("base", {})
         if isinstance(base, str):
             base = v.load_toml((root or FsPath(".")) / base, "run file")
-        sw = dict(data.get("sweep", {}))
+        elif not isinstance(base, dict):
+            raise v.ConfigError(f"{v.where(source, 'base')} = {v.show(base)[:60]} must be a run file's name or a "
+                                "[base] table")
+        sw = v.table(data, "sweep", source)
         v.known_keys(sw, {"mode", "seeds", "draws", "random_seed", "stuck_time", "grid", "random"}, "sweep", source)
         mode = sw.get("mode", "grid")
         if mode not in ("grid", "random"):
             raise v.ConfigError(f"{v.where(source, 'sweep.mode')} = {mode!r} is unknown; allowed: grid, random")
-        axes = dict(sw.get(mode, {}))
+        axes = v.table(sw, mode, v.where(source, "sweep"))
         for k, val in axes.items():
             if "." not in k:
                 raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, "
@@ -79,17 +82,30 @@ class SweepSpec:
                 raise v.ConfigError(f"{v.where(source, f'sweep.grid.{k}')} = {val!r} must be a non-empty list")
             if mode == "random":
                 _check_dist(val, f"sweep.random.{k}", source)
-        draws = int(sw.get("draws", 0 if mode == "grid" else 10))
-        if mode == "random" and draws < 1:
-            raise v.ConfigError(f"{v.where(source, 'sweep.draws')} = {draws!r} must be >= 1")
+        draws = v.integer(sw.get("draws", 0 if mode == "grid" else 10), "sweep.draws", 1 if mode == "random" else 0,
+                          MAX_TRIALS, source)
         st = sw.get("stuck_time", 30.0)
-        return cls(dict(base), mode, axes, _seeds(sw.get("seeds", 1), source), draws, int(sw.get("random_seed", 0)),
+        plot = v.table(data, "plot", source)
+        v.known_keys(plot, {"x", "y"}, "plot", source)
+        for k, x in plot.items():
+            if x not in (*axes, "seed"):
+                raise v.ConfigError(f"{v.where(source, f'plot.{k}')} = {x!r} is not a swept key"
+                                    f"{v.suggest(x, axes)}; allowed: {', '.join([*axes, 'seed'])}")
+        spec = cls(dict(base), mode, axes, _seeds(sw.get("seeds", 1), source), draws,
+                   v.seed(sw.get("random_seed", 0), "sweep.random_seed", source),
                    None if st in (0, False) else v.positive(st, "sweep.stuck_time", source=source, unit="s"),
-                   {k: str(x) for k, x in dict(data.get("plot", {})).items()}, source)
+                   {k: str(x) for k, x in plot.items()}, source)
+        n = (math.prod(len(x) for x in axes.values()) if mode == "grid" else draws) * len(spec.seeds)
+        if n > MAX_TRIALS:
+            raise v.ConfigError(f"{v.where(source, 'sweep')}: {n} trials; the limit is {MAX_TRIALS} (split the sweep)")
+        return spec
+
+
+MAX_TRIALS = 10_000_000  # trials in one sweep: the trial list is built in memory before the first runs
 
 
 def _seeds(s: Any, source: str | None) -> list[int]:
-    if isinstance(s, int) and not isinstance(s, bool) and s >= 1:
+    if isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_TRIALS:
         return list(range(s))
     if isinstance(s, list) and s and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s):
         return [int(x) for x in s]
@@ -177,8 +193,9 @@ def _build(data: dict[str, Any]) -> Any:
     cfg = RunConfig.from_dict({k: x for k, x in data.items() if k != "terrain"})
     try:  # the rest of the table overrides the family's ranges
         cfg.terrain = generate(str(kind), cfg.seed, **(ter or {})).terrain
-    except TypeError as e:
-        raise v.ConfigError(f"terrain.kind = {kind!r}: {e}") from None
+    except TypeError as e:  # an argument the family does not take: a key's name, as a typo is
+        err = v.UnknownKeyError if "unexpected keyword" in str(e) else v.ConfigError
+        raise err(f"terrain.kind = {kind!r}: {e}") from None
     return cfg
 
 
@@ -236,9 +253,9 @@ def _schema(spec: SweepSpec, trials: list[dict[str, Any]]) -> Any:
 def _read_done(out: FsPath) -> Any:
     """Every committed row (results.parquet and the parts not yet merged), one per trial id."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
-    tables = [pq.read_table(p) for p in [out / "results.parquet", *sorted((out / "parts").glob("*.parquet"))]
+    tables = [files.read_parquet(p, "sweep results file") for p in [out / "results.parquet",
+                                                                     *sorted((out / "parts").glob("*.parquet"))]
               if p.is_file()]
     if not tables:
         return None
@@ -268,6 +285,8 @@ class SweepStats:
     complete: bool
     results: FsPath
     figure: FsPath | None = None
+    invalid: int = 0  # rows of this sweep whose config was refused (outcome "invalid")
+    reasons: dict[str, int] = field(default_factory=dict)  # their errors, with counts
 
     @property
     def trials_per_s(self) -> float:
@@ -280,11 +299,15 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     then merge and plot when all are done."""
     import pyarrow.parquet as pq
 
-    from echinus.eval.executors import make_executor
+    from echinus.eval.executors import check_jobs, make_executor
 
-    out = FsPath(out)
-    (out / "parts").mkdir(parents=True, exist_ok=True)
+    if limit is not None:
+        limit = v.integer(limit, "--limit", 0, None)
+    check_jobs(executor, jobs, address)
+    out = files.check_out_dir(out, outputs=("results.parquet", "sweep.png"))
     trials = expand(spec)
+    check_keys(spec, trials)
+    (out / "parts").mkdir(parents=True, exist_ok=True)
     schema = _schema(spec, trials)
     done = _read_done(out)
     have = set(done.column("trial_id").to_pylist()) if done is not None else set()
@@ -332,7 +355,33 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
         if complete:
             ids = {t["id"] for t in trials}
             fig = _figure(spec, [r for r in table.to_pylist() if r["trial_id"] in ids], out / "sweep.png")
-    return SweepStats(len(trials), len(have), len(todo), wall, complete, res, fig)
+    ids = {t["id"] for t in trials}
+    bad = [r for r in (table.to_pylist() if table is not None else []) if r["trial_id"] in ids
+           and r["outcome"] == "invalid"]
+    return SweepStats(len(trials), len(have), len(todo), wall, complete, res, fig, len(bad),
+                      _reasons(bad))
+
+
+def _reasons(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """How many invalid rows each distinct error has, most frequent first."""
+    from collections import Counter
+
+    return dict(Counter(str(r["error"]) for r in rows).most_common())
+
+
+def check_keys(spec: SweepSpec, trials: list[dict[str, Any]]) -> None:
+    """Before any trial: every swept key must name a key of the run config. The first trial is built;
+    an unknown key there (a typo) is the sweep file's error, not a column of invalid rows."""
+    if not trials:
+        return
+    try:
+        _build(resolve(spec.base, trials[0]["params"], trials[0]["seed"]))
+    except v.UnknownKeyError as e:
+        keys = ", ".join(spec.axes) or "(none)"
+        raise v.ConfigError(f"{v.where(spec.source, f'sweep.{spec.mode}')}: a swept key is not a key of the run "
+                            f"config ({keys}): {e}") from None
+    except v.ConfigError:  # a value this combination cannot have: its row says why
+        pass
 
 
 def _figure(spec: SweepSpec, rows: list[dict[str, Any]], path: FsPath) -> FsPath:

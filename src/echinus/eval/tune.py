@@ -21,7 +21,6 @@ import hashlib
 import json
 import os
 import pickle
-import tomllib
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -75,7 +74,7 @@ class TuneConfig:
 
     def __init__(self, data: dict[str, Any], source: str = "<tune>") -> None:
         v.known_keys(data, {"tune", "trials", "params", "gait"}, "top level", source)
-        t = dict(data.get("tune", {}))
+        t = v.table(data, "tune", source)
         v.known_keys(t, set(TUNE_KEYS), "tune", source)
         self.raw, self.source = data, source
         self.seed = v.integer(t.get("seed", 0), "tune.seed", 0, 2**31 - 1, source)
@@ -101,22 +100,27 @@ class TuneConfig:
         if self.generations * self.trials > SPLIT_SIZE:
             raise v.ConfigError(f"{source}: tune.generations x tune.trials = {self.generations * self.trials} > "
                                 f"{SPLIT_SIZE} tuning seeds")
-        tr = dict(data.get("trials", {}))
+        tr = v.table(data, "trials", source)
         v.known_keys(tr, set(T.TrialSetup.__dataclass_fields__), "trials", source)
         if "slope_deg" in tr:
+            if not isinstance(tr["slope_deg"], list):
+                raise v.ConfigError(f"{source}: trials.slope_deg = {tr['slope_deg']!r} must be [lo, hi] degrees")
             tr["slope_deg"] = tuple(tr["slope_deg"])
         try:
             self.setup = T.TrialSetup(**tr)
-            self.start = GaitParams.from_dict(dict(data.get("gait", {})), source)
+            self.start = GaitParams.from_dict(v.table(data, "gait", source), source)
         except v.ConfigError as e:
             raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
+        except (TypeError, ValueError) as e:  # a value of the wrong type that a check did not name
+            raise v.ConfigError(f"{source}: [trials]/[gait]: {e}") from None
         self.ranges = self._ranges(data.get("params"), source)
 
     def _ranges(self, table: Any, source: str) -> dict[str, tuple[float, float]]:
         table = {k: list(r) for k, r in DEFAULT_RANGES.items()} if table is None else table
         v.known_keys(table, set(LIMITS), "params", source)
-        if not table:
-            raise v.ConfigError(f"{source}: [params] is empty: name at least one of {', '.join(LIMITS)}")
+        if len(table) < 2:  # the cma package needs a dimension >= 2
+            raise v.ConfigError(f"{source}: [params] names {len(table)} parameter(s): CMA-ES needs at least 2; name "
+                                f"two or more of {', '.join(LIMITS)}")
         out: dict[str, tuple[float, float]] = {}
         for k, r in table.items():
             if not (isinstance(r, list) and len(r) == 2):
@@ -138,13 +142,7 @@ class TuneConfig:
 
     @classmethod
     def from_toml(cls, file: str | os.PathLike[str]) -> TuneConfig:
-        try:
-            with open(file, "rb") as f:
-                return cls(tomllib.load(f), str(file))
-        except FileNotFoundError:
-            raise v.ConfigError(f"{file}: no such tune file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+        return cls(v.load_toml(file, "tune file"), str(file))
 
     def digest(self) -> str:
         """What a checkpoint must match to be continued: everything that changes the generations (the
@@ -186,15 +184,16 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
         raise v.ConfigError("echinus tune needs the cma package: pip install 'echinus[tune]'") from None
 
     outp = files.check_out_dir(out)
-    jobs = v.integer(jobs, "--jobs", 0, 1024) or (os.cpu_count() or 1)
+    jobs = v.workers(jobs)
     test = v.integer(test, "--test", 0, SPLIT_SIZE)
     for plant in test_plants:
         if plant not in (*T.PLANTS, "flat"):
             raise v.ConfigError(f"--test-plants: {plant!r} is unknown; allowed: {', '.join(T.PLANTS)}, flat")
     ck = outp / "checkpoint.pkl"
     if ck.exists():
-        with open(ck, "rb") as fh:
-            state = pickle.load(fh)
+        state = files.read_pickle(ck, "tune checkpoint")
+        if not isinstance(state, dict) or not {"digest", "es", "history", "final"} <= set(state):
+            raise v.ConfigError(f"{ck}: not a tune checkpoint; remove it to start again")
         if state["digest"] != config.digest():
             raise v.ConfigError(f"--out {outp}: holds a tune of another config ({ck}); use another folder or "
                                 "remove it")

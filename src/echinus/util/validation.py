@@ -124,16 +124,48 @@ def load_toml(path: Any, what: str = "file") -> dict[str, Any]:
     from pathlib import Path
 
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: no such {what}")
+    text = read_text(p, what, "TOML")
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{p}: not a text (UTF-8) TOML file: {e}") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
+
+
+MAX_TEXT_BYTES = 256 * 2**20  # a configuration or log text file larger than this is refused before reading
+
+
+def read_text(path: Any, what: str = "file", kind: str = "text") -> str:
+    """The text of a file every loader reads through: a missing file, a folder, an unreadable or
+    too-long path, a binary file (NUL bytes) or one that is not UTF-8 is a ConfigError naming the file."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            raise ConfigError(f"{p}: no such {what}" + (" (it is a folder)" if p.is_dir() else ""))
+        if p.stat().st_size > MAX_TEXT_BYTES:
+            raise ConfigError(f"{p}: {p.stat().st_size / 2**20:.0f} MiB is too large for a {what} (the limit is "
+                              f"{MAX_TEXT_BYTES / 2**20:.0f} MiB)")
+        raw = p.read_bytes()
     except OSError as e:
-        raise ConfigError(f"{p}: cannot read: {e.strerror or e}") from None
+        raise ConfigError(f"{str(p)[:200]}: cannot read: {e.strerror or e}") from None
+    if b"\0" in raw:
+        raise ConfigError(f"{p}: a binary file, not a text (UTF-8) {kind} {what}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not a text (UTF-8) {kind} file: {e}") from None
+
+
+def load_json(path: Any, what: str = "JSON file") -> Any:
+    """Parse a JSON file through read_text; bad JSON is a ConfigError naming the file and the line."""
+    import json
+
+    text = read_text(path, what, "JSON")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{path}: not valid JSON ({e})") from None
 
 
 def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_lengths") -> NDArray[np.float64]:
@@ -146,14 +178,57 @@ def leg_lengths(value: Any, n: int, lo: float, hi: float, key: str = "leg_length
     return np.clip(legs, lo, hi)
 
 
+class UnknownKeyError(ConfigError):
+    """A key that no table of the format has (a typo, most often): the message suggests the nearest."""
+
+
+def suggest(name: str, allowed: Any) -> str:
+    """`` (did you mean 'x'?)`` for the allowed name nearest to ``name`` (difflib), or ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(a) for a in allowed], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def known_keys(table: dict[str, Any], allowed: set[str], section: str, source: str | None) -> None:
     if not isinstance(table, dict):
         raise ConfigError(f"{where(source, section)} = {show(table)[:60]} must be a table")
-    extra = sorted(set(table) - allowed)
+    extra = sorted(set(table) - allowed, key=str)
     if extra:
-        raise ConfigError(
-            f"{where(source, section)}: unknown key(s) {extra}; allowed: {sorted(allowed)}"
+        raise UnknownKeyError(
+            f"{where(source, section)}: unknown key(s) {extra}{suggest(extra[0], allowed)}; "
+            f"allowed: {sorted(allowed)}"
         )
+
+
+def table(data: dict[str, Any], name: str, source: str | None = None) -> dict[str, Any]:
+    """The sub-table ``data[name]`` (a copy; {} when absent); anything but a table is a ConfigError."""
+    t = data.get(name, {})
+    if not isinstance(t, dict):
+        raise ConfigError(f"{where(source, name)} = {show(t)[:60]} must be a table ([{name}])")
+    return dict(t)
+
+
+MAX_WORKERS_PER_CORE = 4  # more local workers than this many per core only thrash (and fork without end)
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def workers(value: Any, key: str = "--jobs") -> int:
+    """Local worker processes or threads: None or 0 = every core; else an integer in
+    [1, MAX_WORKERS_PER_CORE x the cores] (a larger count is refused before anything is started)."""
+    if value is None or (not isinstance(value, bool) and isinstance(value, int | np.integer) and value == 0):
+        return cores()
+    return integer(value, key, 1, MAX_WORKERS_PER_CORE * cores(), unit=f"(at most {MAX_WORKERS_PER_CORE} x the "
+                   f"{cores()} cores)")
 
 
 def tables(data: dict[str, Any], loaders: dict[str, Any], source: str | None) -> dict[str, Any]:
