@@ -116,8 +116,8 @@ def test_a_long_step_stops_on_ctrl_c() -> None:
 def test_recording_size_is_refused_before_simulating() -> None:
     with pytest.raises(ec.ConfigError, match=r"1000000000 records, .* GiB of memory"):
         Scenario.from_dict({"sim": {"duration": 1e6, "record_every": 1e-3}})
-    with pytest.raises(ec.ConfigError, match=r"1e\+06 m long, so its default timeout .* 3e\+08 s"):
-        RunConfig(path=Route([[0, 0], [1e6, 0]]))
+    with pytest.raises(ec.ConfigError, match=r"5000 m long, so its default timeout .* 1.5e\+06 s"):
+        RunConfig(path=Route([[0, 0], [5e3, 0]]))  # a path within Route's 10 km limit (test_command_inputs)
 
 
 # ------------------------------------------------------------- malformed files

@@ -50,7 +50,7 @@ def test_nozaki32_and_fibonacci() -> None:
         s = ec.RobotSpec.fibonacci(n)
         assert s.n_legs == n
         assert np.linalg.norm(s.leg_directions.sum(axis=0)) < 0.6  # nearly balanced
-    with pytest.raises(ValueError, match=r"n = 5 is outside the allowed range \[6, inf\)"):
+    with pytest.raises(ValueError, match=r"n = 5 is outside the allowed range \[6, 1024\]"):
         ec.RobotSpec.fibonacci(5)
 
 

@@ -41,6 +41,23 @@ def _udp_source(args: argparse.Namespace, arg: str) -> Any:
         raise ConfigError(f"--position-source udp:{arg}: cannot bind: {e.strerror or e}") from None
 
 
+BAUD_RATES = (300, 1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600,
+              1000000, 2000000)
+
+
+def _check_serial(port: str, baud: int) -> None:
+    """Before any work: a baud rate a serial line has, and a port that exists (a pyserial URL passes)."""
+    if baud not in BAUD_RATES:
+        raise ConfigError(f"--baud {baud} is not a serial baud rate; allowed: {', '.join(map(str, BAUD_RATES))}")
+    if "://" not in str(port):
+        try:
+            ok = FsPath(port).exists()
+        except OSError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"--port {str(port)[:200]}: no such device (is the robot plugged in? e.g. /dev/ttyACM0)")
+
+
 def cmd_robot(args: argparse.Namespace) -> int:
     from echinus.control.gait import GaitParams
     from echinus.control.routes import Route
@@ -51,6 +68,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
     latency = v.in_range(SensorConfig().camera_latency if args.camera_latency is None else args.camera_latency,
                          "--camera-latency", 0.0, 1.0, unit="s")
+    _check_serial(args.port, args.baud)
     files.check_out_dir(args.out)
     path = Route.preset(args.path) if FsPath(args.path).suffix not in (".csv", ".toml") else (
         Route.from_csv(args.path) if args.path.endswith(".csv") else Route.from_toml(args.path))

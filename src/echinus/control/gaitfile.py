@@ -14,7 +14,6 @@ A gait is two files side by side (docs/formats.md, "Gait files"):
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,19 +101,16 @@ class GaitFile:
             raise v.ConfigError(f"gait file {p}: no such file")
         if not side_p.is_file():
             raise v.ConfigError(f"gait file {p}: its sidecar {side_p.name} is missing")
-        try:
-            side = json.loads(side_p.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise v.ConfigError(f"{side_p}: not valid JSON: {e}") from None
+        side = v.load_json(side_p, "gait sidecar")
         if not isinstance(side, dict) or side.get("format") != FORMAT:
             raise v.ConfigError(f"{side_p}: format = {side.get('format') if isinstance(side, dict) else None!r}; "
                                 f"expected {FORMAT!r}")
         if side.get("version") != VERSION:
             raise v.ConfigError(f"{side_p}: version = {side.get('version')!r}; this echinus reads version {VERSION}")
         try:
-            text = p.read_text(encoding="utf-8")
-        except UnicodeDecodeError as e:
-            raise v.ConfigError(f"gait file {p}: not a text (UTF-8) CSV: {e}") from None
+            text = v.read_text(p, "file", "CSV")
+        except v.ConfigError as e:
+            raise v.ConfigError(f"gait file {e}") from None
         if hashlib.sha256(text.encode()).hexdigest() != side.get("csv_sha256"):
             raise v.ConfigError(f"gait file {p}: contents do not match the checksum in {side_p.name} "
                                 "(truncated or edited)")
@@ -147,6 +143,12 @@ class GaitFile:
             r, c = (int(a) for a in np.argwhere(~np.isfinite(data))[0])
             raise v.ConfigError(f"gait file {p}: row {r + 1}, column {want[c]!r} is not finite")
         tick = v.positive(side.get("tick_period_s"), "tick_period_s", str(side_p), "s")
+        steps = np.diff(data[:, 0])
+        off = np.flatnonzero(np.abs(steps - tick) > 0.5 * tick)  # the rows are ticks: t goes up by one each
+        if off.size:
+            r = int(off[0]) + 1
+            raise v.ConfigError(f"gait file {p}: row {r + 1}, t = {data[r, 0]:g} s after {data[r - 1, 0]:g} s; the "
+                                f"rows must be ticks {tick:g} s apart in time order (t running backwards or rows lost)")
         cmds = data[:, 1 : 1 + n]
         if np.any(np.abs(cmds) > spec.leg_speed * (1 + 1e-9)):
             r, c = (int(a) for a in np.argwhere(np.abs(cmds) > spec.leg_speed * (1 + 1e-9))[0])

@@ -40,6 +40,12 @@ def _arc(centre: tuple[float, float], radius: float, a0: float, a1: float, n_ful
     return np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a)], axis=1)
 
 
+MAX_LENGTH = 10_000.0  # [m] longest path: 10 km is 11 days at the robot's 1 cm/s
+
+
+MAX_POINTS = 1_000_000  # vertices of a path
+
+
 class Route:
     """A polyline path in the ground plane [m].
 
@@ -59,9 +65,14 @@ class Route:
         p = p[keep]
         if p.shape[0] < 2:
             raise v.ConfigError("path.points needs at least 2 distinct points")
+        seg = np.diff(p, axis=0)
+        total = float(np.sum(np.linalg.norm(seg, axis=1)))
+        if not total <= MAX_LENGTH:  # scoring samples the path every cm: refused before that allocation
+            raise v.ConfigError(f"path.points: the path is {total:.4g} m long; the limit is {MAX_LENGTH:g} m")
+        if p.shape[0] > MAX_POINTS:
+            raise v.ConfigError(f"path.points has {p.shape[0]} points; the limit is {MAX_POINTS}")
         self.points = np.ascontiguousarray(p)
         self.points.setflags(write=False)
-        seg = np.diff(p, axis=0)
         self._seg_len = np.linalg.norm(seg, axis=1)
         self._dir = seg / self._seg_len[:, None]
         self._s = np.concatenate([[0.0], np.cumsum(self._seg_len)])

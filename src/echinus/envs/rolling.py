@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import GaitParams, random_quaternions
-from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, obs_bounds, pose
+from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, check_action, not_reset, obs_bounds, pose
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -142,9 +142,9 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._observe(), info
 
     def step(self, action: NDArray[Any]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action = {a.tolist()} must be finite")
+        if self._world is None or self._gstate is None:
+            raise not_reset("EchinusEnv")
+        a = check_action(action, tuple(self.action_space.shape or ()))
         info: dict[str, Any] = {}
         diverged = False
         try:

@@ -142,3 +142,21 @@ def obs_bounds(length: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]
 
 
 __all__ = ["OBS_SIZE", "FallCheck", "RouteTask", "obs_bounds", "pose"]
+
+
+def check_action(action: Any, shape: tuple[int, ...], what: str = "action") -> NDArray[np.float64]:
+    """An action as float64 of exactly ``shape`` (the action space's), finite: anything else is a
+    ValueError naming the expected shape (a (12,) where (2,) is meant is not reshaped or broadcast)."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} = {action!r} is not a numeric array of shape {shape}") from None
+    if a.shape != tuple(shape):
+        raise ValueError(f"{what} has shape {a.shape}; the action space expects shape {tuple(shape)}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} = {a.tolist()} must be finite")
+    return a.copy()
+
+
+def not_reset(env: str) -> RuntimeError:
+    return RuntimeError(f"{env}.step() before reset(): call reset() first (Gymnasium's order)")

@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from echinus.envs.rolling import start_pose
-from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, obs_bounds
+from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, check_action, not_reset, obs_bounds
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -61,6 +61,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         self._done = np.zeros(self.num_envs, dtype=bool)
         self._t = np.zeros(self.num_envs)  # [s] episode time (after the settling)
         self._np_random: np.random.Generator = np.random.default_rng()
+        self._reset_done = False
 
     def _place(self, i: int) -> World:
         """A fresh world for robot i: the terrain (a new draw for a family), the start pose, settled."""
@@ -86,13 +87,14 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         self._best = np.clip(self.task.route_frame(self._batch.positions()[:, :2])[0], 0.0, None)
         self._done[:] = False
         self._t = np.zeros(self.num_envs)
+        self._reset_done = True
         return self._observe(), {}
 
     def step(self, actions: NDArray[Any]) -> tuple[NDArray[np.float32], NDArray[Any], NDArray[Any], NDArray[Any],
                                                   dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.robot.n_legs)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions must be finite")
+        if not self._reset_done:
+            raise not_reset("EchinusVectorEnv")
+        a = check_action(actions, (self.num_envs, self.robot.n_legs), "actions")
         # Next-step autoreset: robots whose episode ended last step start a new one now.
         for i in np.flatnonzero(self._done):
             self._batch._b.set_world(int(i), self._place(int(i))._w)

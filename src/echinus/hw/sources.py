@@ -32,9 +32,15 @@ def _parse_row(row: list[str]) -> tuple[float, float, float] | None:
         t, x, y = (float(c) for c in row[:3])
     except (ValueError, IndexError):
         return None  # a header or a broken line
-    if not all(math.isfinite(v) for v in (t, x, y)):
-        return None
+    if not all(math.isfinite(v) for v in (t, x, y)) or abs(t) > MAX_FIX_TIME or max(abs(x), abs(y)) > MAX_FIX_XY:
+        return None  # a fix at t = 1e300 would make every later one "back in time"
     return t, x, y
+
+
+MAX_FIX_TIME = 1e10  # [s] |t| of a fix at most (Unix time until the year 2286)
+
+
+MAX_FIX_XY = 1e6  # [m] |x|, |y| of a fix at most
 
 
 class CsvSource:

@@ -41,6 +41,8 @@ PAPER_FORCE: float = D.ROBOT["force_limit"]  # [N]
 
 PAPER_MASS: float = D.ROBOT["mass"]  # [kg]
 
+MAX_LEGS = 1024  # legs of a robot: a preset of 10**7 legs is refused before its arrays are allocated
+
 
 PAPER_LEG_MASS: float = D.ROBOT["leg_mass"]  # [kg]
 
@@ -153,9 +155,9 @@ class RobotSpec:
     def _validate(self, source: str | None) -> None:
         k = (lambda name: f"robot.{name}") if source else (lambda name: name)
         d = v.matrix(self.leg_directions, k("leg_directions"), 3, source)
-        if d.shape[0] < 3:
+        if not 3 <= d.shape[0] <= MAX_LEGS:
             raise v.ConfigError(
-                f"{v.where(source, 'leg_directions')} has {d.shape[0]} legs; at least 3 are required"
+                f"{v.where(source, 'leg_directions')} has {d.shape[0]} legs; the allowed range is [3, {MAX_LEGS}]"
             )
         norms = np.linalg.norm(d, axis=1)
         if np.any(np.abs(norms - 1.0) > 1e-6):
@@ -244,8 +246,8 @@ class RobotSpec:
     @classmethod
     def fibonacci(cls, n: int, **overrides: Any) -> RobotSpec:
         """n legs (n >= 6) on a golden-angle spiral, with the paper's legs and total mass."""
-        if int(n) != n or n < 6:
-            raise v.ConfigError(f"fibonacci: n = {n!r} is outside the allowed range [6, inf) (an integer)")
+        if int(n) != n or not 6 <= n <= MAX_LEGS:
+            raise v.ConfigError(f"fibonacci: n = {n!r} is outside the allowed range [6, {MAX_LEGS}] (an integer)")
         n = int(n)
         leg_mass = 12 * PAPER_LEG_MASS / n
         hub = PAPER_MASS - 12 * PAPER_LEG_MASS
@@ -263,7 +265,8 @@ class RobotSpec:
             return cls.nozaki32()
         if name.startswith("fibonacci") and name[9:].isdigit():
             return cls.fibonacci(int(name[9:]))
-        raise v.ConfigError(f"robot preset = {name!r} is unknown; allowed: paper12, nozaki32, fibonacciN (N >= 6)")
+        raise v.ConfigError(f"robot preset = {name!r} is unknown; allowed: paper12, nozaki32, fibonacciN "
+                            f"(6 <= N <= {MAX_LEGS})")
 
     # ----------------------------------------------------------------- files
     _KEYS = {

@@ -31,7 +31,8 @@ MAX_TOGGLES = 100_000  # intermittent-leg switchings per run, at most
 
 
 def _leg(leg: Any, key: str) -> int:
-    return v.integer(leg, key, 0, 255)
+    # an integer here; its range comes from the robot in use (Faults.check: [0, n_legs - 1])
+    return v.integer(leg, key, -2**31, 2**31 - 1)
 
 
 @dataclass(frozen=True)
@@ -163,8 +164,9 @@ class Faults:
     def check(self, n_legs: int, plant_kind: str = "") -> None:
         """Refuse a fault the robot or plant cannot have, naming it."""
         for f in self.legs:
-            if f.leg >= n_legs:
-                raise v.ConfigError(f"faults.legs.leg = {f.leg} is outside the allowed range [0, {n_legs - 1}]")
+            if not 0 <= f.leg < n_legs:
+                raise v.ConfigError(f"faults.legs.leg = {f.leg} is outside the allowed range [0, {n_legs - 1}] (the "
+                                    f"robot's {n_legs} legs)")
         if plant_kind == "sil" and any(isinstance(f, ImuOutage) for f in self.items):
             raise v.ConfigError("faults: imu outage with plant = 'sil' (or any drive in place of the gait law): the "
                                 "firmware's own failsafe answers a silent IMU there; use plant = 'nominal' or "
@@ -249,8 +251,8 @@ class Faults:
                     v.known_keys(r, fields, f"faults.{key} ({kind})", source)
                     items.append(kinds[kind](**r))
             if "yaw_misalignment_deg" in table:
-                items.append(YawMisalignment(math.radians(v.finite(table["yaw_misalignment_deg"],
-                                                                   "faults.yaw_misalignment_deg", source))))
+                items.append(YawMisalignment(math.radians(v.in_range(  # checked in the unit it is given in
+                    table["yaw_misalignment_deg"], "faults.yaw_misalignment_deg", -180.0, 180.0, unit="deg"))))
             return cls(items)
         except TypeError as e:
             raise v.ConfigError(f"{where}: {e}") from None
