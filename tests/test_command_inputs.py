@@ -200,6 +200,28 @@ def test_sizes_are_refused_before_allocation() -> None:
         Route([[0.0, 0.0], [1e7, 0.0]])
 
 
+def test_a_gait_the_firmware_refuses_is_named_before_a_sil_run() -> None:
+    from echinus.control.gait import GaitParams
+    from echinus.eval.runs import firmware_gait_check
+
+    firmware_gait_check(GaitParams())
+    with pytest.raises(ConfigError, match=r"g.toml: gait.stall_time = 7.95 is outside what the firmware accepts"):
+        firmware_gait_check(GaitParams(stall_time=7.95), "g.toml")
+
+
+def test_the_firmwares_own_refusal_stops_a_sil_run(firmware_build: object, tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    from echinus.eval import runs
+
+    monkeypatch.setattr(runs, "firmware_gait_check", lambda *_a: None)  # only the firmware's ACK is left
+    f = tmp_path / "r.toml"
+    f.write_text('[run]\nplant = "sil"\ntimeout = 1.0\npath = "line"\n[gait]\nstall_time = 7.95\n')
+    assert main(["run", "--config", str(f), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "the firmware refused the GAIT parameters (bad value)" in _err(capsys)
+    assert not (tmp_path / "o" / "summary.json").exists()  # no summary recording a gait that was not used
+
+
 def test_a_firmware_refusal_of_the_gait_is_an_error() -> None:
     from echinus.eval.runs import RunConfig, _check_gait_ack
     from echinus.hw import wire

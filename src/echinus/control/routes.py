@@ -243,15 +243,8 @@ class Route:
     def from_csv(cls, path: str | os.PathLike[str], closed: bool = False) -> Route:
         """Waypoints from a CSV with columns x, y [m] (a header row ``x,y`` or ``x [m],y [m]`` is optional)."""
         p = FsPath(path)
-        if not p.is_file():
-            raise v.ConfigError(f"{p}: no such waypoint file")
         rows: list[list[float]] = []
-        try:
-            text = p.read_text(encoding="utf-8")
-        except UnicodeDecodeError as e:
-            raise v.ConfigError(f"{p}: not a text (UTF-8) waypoint file: {e}") from None
-        if "\0" in text:
-            raise v.ConfigError(f"{p}: not a text waypoint file (it holds NUL bytes)")
+        text = v.read_text(p, "waypoint file", "CSV")
         for n, line in enumerate(text.splitlines(), start=1):
             try:
                 row = next(csv.reader([line]), [])

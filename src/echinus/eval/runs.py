@@ -198,6 +198,7 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
             if not cfg.fast:
                 raise v.ConfigError("fast = false with plant = 'sil': the firmware is the law, there is no Python "
                                     "reference controller to run")
+            firmware_gait_check(cfg.gait, cfg.source)
             # the firmware against the nominal simulator with this run's dt, terrain, robot and contact
             run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant=cfg.make_plant("nominal"),
                           gait=cfg.gait, progress=bar, faults=cfg.faults or None, yaw_align=cfg.yaw_align)
@@ -225,6 +226,24 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
         extra["yaw_align"] = {"final_estimate_deg": None if last is None else math.degrees(last),
                               "windows": run.extra.get("yaw_windows"), "used": run.extra.get("yaw_used")}
     return run, score_run(run, cfg.path, cfg.robot), extra
+
+
+def firmware_gait_check(gait: GaitParams, source: str | None = None) -> None:
+    """Before a SIL run: the [gait] values the firmware's fixed-point law refuses ([wire] in defaults.toml),
+    each named with its range; the GAIT ACK (_check_gait_ack) catches anything else after the run."""
+    from echinus.util import defaults as D
+
+    w = D.WIRE
+    t, a = w["time_max"], math.degrees(w["kick_angle_max"])
+    limits = (("stall_time", gait.stall_time, t, True, " s"), ("kick_duration", gait.kick_duration, t, True, " s"),
+              ("kick_angle_deg", gait.kick_angle_deg, a, True, " deg"),
+              ("drift_gain", gait.drift_gain, w["drift_gain_max"], False, ""),
+              ("still_distance", gait.still_distance, w["still_distance_max"], False, " centre heights"))
+    for key, val, hi, strict, unit in limits:
+        if (val >= hi) if strict else (val > hi):
+            raise v.ConfigError(f"{v.where(source, f'gait.{key}')} = {val:g} is outside what the firmware accepts "
+                                f"(plant = 'sil'): {'below' if strict else 'at most'} {hi:g}{unit} ([wire] in "
+                                "defaults.toml)")
 
 
 def _check_gait_ack(acks: Any, cfg: RunConfig) -> None:

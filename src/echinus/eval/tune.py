@@ -346,7 +346,7 @@ def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, 
     lines = ["| plant | gait | family | reached (95 % Wilson CI) | outcomes | median time [s] |",
              "|---|---|---|---|---|---|"]
     for path in sorted(outp.glob("test-*.json")):
-        d = json.loads(path.read_text(encoding="utf-8"))
+        d = v.load_json(path, "test result")
         plant = path.stem[len("test-"):]
         if plant == "flat":
             lines += [f"| flat, {d['starts']} omnidirectional starts | {n} | - | {d[n]['text']} | - | "

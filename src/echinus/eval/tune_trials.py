@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tomllib
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -215,13 +214,7 @@ def load_gait(file: str | os.PathLike[str]) -> GaitParams:
     ``run --config`` checks it."""
     from echinus.eval.runs import RunConfig
 
-    try:
-        with open(file, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise v.ConfigError(f"{file}: no such gait file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+    data = v.load_toml(file, "gait file")
     if not isinstance(data.get("gait"), dict):
         raise v.ConfigError(f"{file}: no [gait] table (the gait law's parameters)")
     return RunConfig.from_dict(data, str(file)).gait

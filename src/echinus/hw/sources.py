@@ -312,17 +312,11 @@ def tracker_from_toml(file: str | os.PathLike[str]) -> ArucoTracker:
     world_R (3x3) and world_t (3,) [m] (p_world = R p_camera + t), marker_length [m], marker_id,
     dictionary, marker_height [m]."""
     import pathlib
-    import tomllib
 
     from echinus.util import validation as v
 
     p = pathlib.Path(file)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8")).get("camera", {})
-    except FileNotFoundError:
-        raise v.ConfigError(f"{p}: no such camera calibration file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise v.ConfigError(f"{p}: not valid TOML: {e}") from None
+    data = v.table(v.load_toml(p, "camera calibration file"), "camera", str(p))
     v.known_keys(data, {"camera_matrix", "dist_coeffs", "world_R", "world_t", "marker_length", "marker_id",
                         "dictionary", "marker_height"}, "camera", str(p))
     if "camera_matrix" not in data:
