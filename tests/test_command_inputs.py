@@ -97,6 +97,32 @@ def test_sweep_with_invalid_rows_says_how_many_and_why_and_fails(tmp_path: Path,
     assert "1 trial(s) invalid" in err and "1 x " in err and "alpha" in err
 
 
+@pytest.mark.parametrize(("table", "want"), [
+    ('[sweep]\nmode = "random"\n[sweep.random]\n"gait.alpha_deg" = {uniform = [1, "a"]}', "uniform = 'a' is not a"),
+    ('[sweep]\nmode = "random"\n[sweep.random]\n"gait.alpha_deg" = {loguniform = [-1, 3]}', "loguniform = -1 is out"),
+    ('[sweep]\nmode = "random"\n[sweep.random]\n"gait.dead_stalls" = {int = [1.5, 3]}', "int = 1.5 is not an int"),
+    ('[sweep.grid]\n"gait.alpha_deg" = [[1, 2]]', "alpha_deg[0] = [1, 2] must be a number, a string or a boolean"),
+    ('[sweep.grid]\n"run.seed" = [1, 2]', "key 'run.seed' cannot be swept"),
+    ('[sweep]\nseeds = {split = "x", n = 2}', "sweep.seeds: split = 'x' is unknown")])
+def test_sweep_axes_are_checked_before_any_trial(table: str, want: str, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(SWEEP.split("[sweep]")[0] + table + "\n")
+    assert main(["sweep", str(f), "--out", str(tmp_path / "o"), "--jobs", "1", "--quiet"]) == 2
+    assert want in _err(capsys)
+
+
+def test_a_grid_axis_of_mixed_types_is_written_as_text(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    f = tmp_path / "s.toml"
+    f.write_text(SWEEP.format(grid='"run.plant" = ["nominal", 3]'))
+    assert main(["sweep", str(f), "--out", str(tmp_path / "o"), "--jobs", "1", "--quiet"]) == 1  # 3: invalid
+    rows = pq.read_table(tmp_path / "o" / "results.parquet").to_pylist()
+    assert sorted(r["run.plant"] for r in rows) == ["3", "nominal"]
+    assert sorted(r["outcome"] for r in rows)[0] != "invalid" and any(r["outcome"] == "invalid" for r in rows)
+
+
 @pytest.mark.parametrize(("flag", "value", "want"), [("--limit", "-1", "--limit = -1 is outside"),
                                                      ("--jobs", "100000", "--jobs = 100000 is outside")])
 def test_sweep_counts_are_bounded(flag: str, value: str, want: str, tmp_path: Path,

@@ -21,6 +21,8 @@ def _udp_source(args: argparse.Namespace, arg: str) -> Any:
         raise ConfigError(f"--position-source udp:{arg} and --bind {args.bind} name different addresses")
     try:
         port = v.integer(int(port_s) if port_s else 5005, "--position-source udp: PORT", 0, 65535)
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError(f"--position-source udp:{arg}: PORT = {port_s!r} is not a number") from None
     key = None
@@ -69,6 +71,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
     latency = v.in_range(SensorConfig().camera_latency if args.camera_latency is None else args.camera_latency,
                          "--camera-latency", 0.0, 1.0, unit="s")
     _check_serial(args.port, args.baud)
+    v.in_range(args.timeout, "--timeout", 0.0, 1e6, lo_open=True, unit="s")
     files.check_out_dir(args.out)
     path = Route.preset(args.path) if FsPath(args.path).suffix not in (".csv", ".toml") else (
         Route.from_csv(args.path) if args.path.endswith(".csv") else Route.from_toml(args.path))

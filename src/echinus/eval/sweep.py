@@ -78,8 +78,14 @@ class SweepSpec:
             if "." not in k:
                 raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, "
                                     "e.g. gait.alpha_deg")
+            if k == "run.seed":  # resolve() sets it per trial: an axis of it would be silently overridden
+                raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key 'run.seed' cannot be swept; give the "
+                                    "seeds as [sweep] seeds")
             if mode == "grid" and (not isinstance(val, list) or not val):
                 raise v.ConfigError(f"{v.where(source, f'sweep.grid.{k}')} = {val!r} must be a non-empty list")
+            if mode == "grid":
+                for i, x in enumerate(val):
+                    _scalar(x, f"sweep.grid.{k}[{i}]", source)
             if mode == "random":
                 _check_dist(val, f"sweep.random.{k}", source)
         draws = v.integer(sw.get("draws", 0 if mode == "grid" else 10), "sweep.draws", 1 if mode == "random" else 0,
@@ -113,8 +119,11 @@ def _seeds(s: Any, source: str | None) -> list[int]:
         from echinus.util.seeds import seeds
 
         v.known_keys(s, {"split", "n", "purpose", "start"}, "sweep.seeds", source)
-        return seeds(str(s.get("split", "")), s.get("n", 1), start=s.get("start", 0),
-                     purpose=str(s.get("purpose", "evaluate")))
+        try:
+            return seeds(str(s.get("split", "")), s.get("n", 1), start=s.get("start", 0),
+                         purpose=str(s.get("purpose", "evaluate")))
+        except v.ConfigError as e:
+            raise v.ConfigError(f"{v.where(source, 'sweep.seeds')}: {e}") from None
     raise v.ConfigError(f"{v.where(source, 'sweep.seeds')} = {s!r}: give a count >= 1, a list of integers >= 0 "
                         "or {split = ..., n = ...}")
 
@@ -127,6 +136,24 @@ def _check_dist(d: Any, key: str, source: str | None) -> None:
     if not ok:
         raise v.ConfigError(f"{v.where(source, key)} = {d!r}: give one of {{uniform = [lo, hi]}}, "
                             "{loguniform = [lo, hi]}, {int = [lo, hi]} or {choice = [a, b, ...]}")
+    kind, a = next(iter(d.items()))
+    if kind == "choice":
+        for i, x in enumerate(a):
+            _scalar(x, f"{key}.choice[{i}]", source)
+        return
+    if kind == "int":
+        lo, hi = (v.integer(x, f"{key}.int", source=source) for x in a)
+    else:
+        lo, hi = (v.in_range(x, f"{key}.{kind}", 0.0 if kind == "loguniform" else None, lo_open=True,
+                             source=source) for x in a)
+    if not lo <= hi:
+        raise v.ConfigError(f"{v.where(source, key)} = {d!r}: lo must not be above hi")
+
+
+def _scalar(x: Any, key: str, source: str | None) -> None:
+    """A swept value is one TOML number, string or boolean (a results-file column holds scalars)."""
+    if not isinstance(x, int | float | str | bool):
+        raise v.ConfigError(f"{v.where(source, key)} = {v.show(x)[:60]} must be a number, a string or a boolean")
 
 
 # ============================================================================ trials
@@ -250,6 +277,14 @@ def _schema(spec: SweepSpec, trials: list[dict[str, Any]]) -> Any:
     return pa.schema(cols)
 
 
+def _column_values(schema: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """A trial's parameters as its row holds them: text in a string column (an axis of mixed types)."""
+    import pyarrow as pa
+
+    return {k: (str(x) if schema.field(k).type == pa.string() and not isinstance(x, str) else x)
+            for k, x in params.items()}
+
+
 def _read_done(out: FsPath) -> Any:
     """Every committed row (results.parquet and the parts not yet merged), one per trial id."""
     import pyarrow as pa
@@ -333,7 +368,7 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
         with make_executor(executor, jobs, address) as ex, tqdm(total=len(jobs_), unit="trial",
                                                                  disable=not progress) as bar:
             for i, row in ex.imap_unordered(run_trial, jobs_):
-                buf.append({**todo[i]["params"], **row})
+                buf.append({**_column_values(schema, todo[i]["params"]), **row})
                 bar.update(1)
                 if time.monotonic() - last > 2.0 or len(buf) >= 64:
                     _commit(out, schema, buf)
