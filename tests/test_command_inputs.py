@@ -120,7 +120,8 @@ def test_a_grid_axis_of_mixed_types_is_written_as_text(tmp_path: Path) -> None:
     assert main(["sweep", str(f), "--out", str(tmp_path / "o"), "--jobs", "1", "--quiet"]) == 1  # 3: invalid
     rows = pq.read_table(tmp_path / "o" / "results.parquet").to_pylist()
     assert sorted(r["run.plant"] for r in rows) == ["3", "nominal"]
-    assert sorted(r["outcome"] for r in rows)[0] != "invalid" and any(r["outcome"] == "invalid" for r in rows)
+    outcome = {r["run.plant"]: r["outcome"] for r in rows}
+    assert outcome["3"] == "invalid" and outcome["nominal"] != "invalid"
 
 
 @pytest.mark.parametrize(("flag", "value", "want"), [("--limit", "-1", "--limit = -1 is outside"),
@@ -235,6 +236,18 @@ def test_a_gait_the_firmware_refuses_is_named_before_a_sil_run() -> None:
         firmware_gait_check(GaitParams(stall_time=7.95), "g.toml")
 
 
+def test_a_sil_run_refuses_a_robot_the_firmware_was_not_built_for() -> None:
+    from echinus.eval.runs import firmware_robot_check
+    from echinus.model.robot import RobotSpec
+
+    firmware_robot_check(RobotSpec.paper12())
+    slow = RobotSpec.from_dict({"preset": "paper12", "leg_speed": 0.005})
+    with pytest.raises(ConfigError, match=r"r.toml: robot: plant = 'sil' runs the firmware built for 'paper12'"):
+        firmware_robot_check(slow, "r.toml")
+    with pytest.raises(ConfigError, match="32 legs"):
+        firmware_robot_check(RobotSpec.nozaki32())
+
+
 def test_the_firmwares_own_refusal_stops_a_sil_run(firmware_build: object, tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
@@ -296,3 +309,16 @@ def test_env_action_shape_and_order_errors_are_clear() -> None:
     with pytest.raises(ValueError, match="must be finite"):
         env.step(np.array([np.nan, 0.0]))
     env.step(np.zeros(2))
+
+
+def test_vector_env_action_shape_and_order_errors_are_clear() -> None:
+    pytest.importorskip("gymnasium")
+    from echinus.envs import EchinusVectorEnv
+
+    ve = EchinusVectorEnv(2, settle=0.0, action_period=0.01)
+    with pytest.raises(RuntimeError, match=r"EchinusVectorEnv.step\(\) before reset\(\)"):
+        ve.step(np.zeros((2, 12)))
+    ve.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions has shape \(12,\); the action space expects shape \(2, 12\)"):
+        ve.step(np.zeros(12))
+    ve.step(np.zeros((2, 12)))

@@ -134,3 +134,34 @@ def test_a_full_disk_is_a_clear_error_not_a_traceback(tmp_path: Path, monkeypatc
     err = capsys.readouterr().err
     assert "No space left on device" in err and "trajectory.csv" in err
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(files.STAGE_PREFIX)]
+
+
+def test_calibrate_interrupted_while_writing_keeps_the_earlier_calibration(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    # The case: Ctrl-C right after model.toml was replaced left the new model beside the old report.
+    from echinus.control.routes import Route
+    from echinus.eval import calibration_report as cr
+    from echinus.eval.runs import RunConfig, execute, write_run
+
+    cfg = RunConfig(plant="prototype", prototype=3, seed=1, path=Route.preset("line"), timeout=8.0)
+    run, score, extra = execute(cfg, progress=False)
+    write_run(tmp_path / "run", cfg, run, score, extra, html=False, plot=False)
+    out = tmp_path / "cal"
+    out.mkdir()
+    old = {name: f"old {name}" for name in cr.CALIBRATE_OUTPUTS}
+    for name, text in old.items():
+        (out / name).write_text(text)
+    real = files.write_text
+
+    def ctrl_c_at_the_report(path: object, text: str) -> None:
+        if str(path).endswith("report.md"):
+            raise KeyboardInterrupt
+        real(path, text)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(files, "write_text", ctrl_c_at_the_report)
+    with pytest.raises(KeyboardInterrupt):
+        cr.calibrate([tmp_path / "run"], out, per_run=3, max_iter=1, progress=False)
+    assert {p.name: p.read_text() for p in out.iterdir()} == old  # all old, nothing new, no debris
+    monkeypatch.setattr(files, "write_text", real)
+    cr.calibrate([tmp_path / "run"], out, per_run=3, max_iter=1, progress=False)
+    assert all((out / name).read_text() != old[name] for name in ("model.toml", "fit.json", "report.md"))

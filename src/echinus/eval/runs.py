@@ -199,6 +199,7 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
                 raise v.ConfigError("fast = false with plant = 'sil': the firmware is the law, there is no Python "
                                     "reference controller to run")
             firmware_gait_check(cfg.gait, cfg.source)
+            firmware_robot_check(cfg.robot, cfg.source)
             # the firmware against the nominal simulator with this run's dt, terrain, robot and contact
             run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant=cfg.make_plant("nominal"),
                           gait=cfg.gait, progress=bar, faults=cfg.faults or None, yaw_align=cfg.yaw_align)
@@ -244,6 +245,23 @@ def firmware_gait_check(gait: GaitParams, source: str | None = None) -> None:
             raise v.ConfigError(f"{v.where(source, f'gait.{key}')} = {val:g} is outside what the firmware accepts "
                                 f"(plant = 'sil'): {'below' if strict else 'at most'} {hi:g}{unit} ([wire] in "
                                 "defaults.toml)")
+
+
+def firmware_robot_check(robot: RobotSpec, source: str | None = None) -> None:
+    """The firmware is built for one robot (robot_config.h, from defaults.toml's [robot]): its legs, stroke
+    and full-duty leg speed. Another [robot] would be driven as if it were that one (a slower leg_speed
+    scaled twice: duty from the firmware's speed, then times the plant's), so it is refused."""
+    fw = RobotSpec.paper12()
+    same = (robot.n_legs == fw.n_legs and np.allclose(robot.leg_directions, fw.leg_directions, atol=1e-6)
+            and math.isclose(robot.leg_length_max - robot.leg_length_min, fw.leg_length_max - fw.leg_length_min,
+                             rel_tol=1e-6)
+            and math.isclose(robot.leg_speed, fw.leg_speed, rel_tol=1e-6))
+    if not same:
+        raise v.ConfigError(f"{v.where(source, 'robot')}: plant = 'sil' runs the firmware built for {fw.name!r} ("
+                            f"{fw.n_legs} legs, stroke {fw.leg_length_max - fw.leg_length_min:g} m, leg_speed "
+                            f"{fw.leg_speed:g} m/s); this [robot] ({robot.name!r}, {robot.n_legs} legs, leg_speed "
+                            f"{robot.leg_speed:g} m/s) differs: rebuild the firmware for it (tools/gen_defaults.py) "
+                            "or use plant = 'nominal'")
 
 
 def _check_gait_ack(acks: Any, cfg: RunConfig) -> None:
