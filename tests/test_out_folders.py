@@ -165,3 +165,17 @@ def test_calibrate_interrupted_while_writing_keeps_the_earlier_calibration(tmp_p
     monkeypatch.setattr(files, "write_text", real)
     cr.calibrate([tmp_path / "run"], out, per_run=3, max_iter=1, progress=False)
     assert all((out / name).read_text() != old[name] for name in ("model.toml", "fit.json", "report.md"))
+
+
+@pytest.mark.parametrize("command", ["tune", "sweep"])
+def test_tune_and_sweep_refuse_a_users_folder_under_an_outputs_name_first(command: str, tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("cma" if command == "tune" else "pyarrow")
+    f = tmp_path / "c.toml"
+    f.write_text("[tune]\ngenerations = 1\n" if command == "tune" else '[sweep.grid]\n"gait.alpha_deg" = [10.0]\n')
+    out = tmp_path / "o"
+    name = "gait.toml" if command == "tune" else "results.parquet"
+    (out / name).mkdir(parents=True)
+    assert main([command, str(f), "--out", str(out), "--quiet"]) == 2
+    assert f"{name} there is a folder that this command did not write" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == [name]  # nothing was computed or written

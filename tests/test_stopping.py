@@ -76,7 +76,7 @@ def test_a_signal_stops_the_sweep_and_its_workers(how: str, tmp_path: Path) -> N
         while any(_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not [w for w in workers if _alive(w)], "workers left running"
-        assert proc.returncode in (130, 143, 1), err.decode()
+        assert proc.returncode == (130 if how == "sigint-group" else 143), err.decode()
         assert b"Traceback" not in err, err.decode()
     finally:
         if proc.poll() is None:

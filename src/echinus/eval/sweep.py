@@ -241,8 +241,8 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     t0 = time.perf_counter()
     old = signal.getsignal(signal.SIGTERM)
 
-    def on_term(*_a: Any) -> None:
-        raise KeyboardInterrupt
+    def on_term(signum: int, _frame: Any) -> None:
+        raise files.Terminated(128 + signum)  # unwinds like Ctrl-C (commit, stop the workers), exit 143
 
     try:
         signal.signal(signal.SIGTERM, on_term)

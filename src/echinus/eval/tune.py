@@ -183,7 +183,7 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
     except ImportError:
         raise v.ConfigError("echinus tune needs the cma package: pip install 'echinus[tune]'") from None
 
-    outp = files.check_out_dir(out)
+    outp = files.check_out_dir(out, outputs=("gait.toml", "tune.json", "objective.png", "checkpoint.pkl", "tune.toml"))
     jobs = v.workers(jobs)
     test = v.integer(test, "--test", 0, SPLIT_SIZE)
     for plant in test_plants:
@@ -285,12 +285,13 @@ def _write(outp: FsPath, cfg: TuneConfig, state: dict[str, Any]) -> dict[str, An
             f"plant;\nchosen on {fin['trials']} validation trials: {fin['chosen']} (objective {fin['objective']:.4f}, "
             f"reached {100 * won['reached']:.0f} %).\n"
             "Use: echinus run --config THIS; echinus reproduce --gait THIS; tools/gen_defaults.py --gait THIS")
-    files.write_text(outp / "gait.toml", gait_toml(tuned, note))
     result = {"config": cfg.raw, "source": cfg.source, "setup": T.setup_dict(cfg.setup),
               "ranges": {k: list(r) for k, r in cfg.ranges.items()}, "history": hist, "validation": fin,
               "gait": tuned.to_dict()}
-    files.write_json(outp / "tune.json", result)
-    _plot(outp / "objective.png", hist, fin)
+    with files.staged_dir(outp, owned=("gait.toml", "tune.json", "objective.png")) as d:  # replaced together
+        files.write_text(d / "gait.toml", gait_toml(tuned, note))
+        files.write_json(d / "tune.json", result)
+        _plot(d / "objective.png", hist, fin)
     return result
 
 
