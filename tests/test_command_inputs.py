@@ -322,3 +322,19 @@ def test_vector_env_action_shape_and_order_errors_are_clear() -> None:
     with pytest.raises(ValueError, match=r"actions has shape \(12,\); the action space expects shape \(2, 12\)"):
         ve.step(np.zeros(12))
     ve.step(np.zeros((2, 12)))
+
+
+@pytest.mark.parametrize(("kw", "want"), [({"dt": 0.0}, r"dt = 0.0 is outside the allowed range \(0, 0.002\] s"),
+                                          ({"action_period": 1e-6}, r"action_period = 1e-06 is outside .*\[0.0005,"),
+                                          ({"action_period": 1e9}, "action_period = 1000000000.0 is outside"),
+                                          ({"settle": float("nan")}, "settle = nan must be finite"),
+                                          ({"robot": "paper12"}, "robot = 'paper12' must be a RobotSpec")])
+def test_env_arguments_are_checked_by_name(kw: dict[str, object], want: str) -> None:
+    pytest.importorskip("gymnasium")
+    from echinus.envs import EchinusEnv, EchinusVectorEnv
+
+    for make in (EchinusEnv, lambda **k: EchinusVectorEnv(2, **k)):
+        with pytest.raises((ConfigError, TypeError), match=want):
+            make(**kw)
+    with pytest.raises(ConfigError, match=r"num_envs = 1000000000 is outside the allowed range \[1, 65536\]"):
+        EchinusVectorEnv(10**9)  # refused before 45 GiB of observation space is allocated

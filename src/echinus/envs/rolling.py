@@ -32,7 +32,17 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import GaitParams, random_quaternions
-from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, check_action, not_reset, obs_bounds, pose
+from echinus.envs.task import (
+    OBS_SIZE,
+    FallCheck,
+    RouteTask,
+    check_action,
+    check_robot,
+    check_timing,
+    not_reset,
+    obs_bounds,
+    pose,
+)
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -81,16 +91,15 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise v.ConfigError(f"engine = {engine!r} is unknown; allowed: echinus, mujoco")
         if isinstance(terrain, str) and terrain not in FAMILIES:
             raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
-        self.spec_robot = robot if robot is not None else RobotSpec.paper12()
+        self.spec_robot = check_robot(robot)
         self.task = task if task is not None else RouteTask()
         self.terrain_spec = terrain
-        self.action_mode, self.engine, self.dt = action_mode, engine, float(dt)
-        self.steps = int(round(v.positive(action_period, "action_period", unit="s") / dt))
+        self.dt, self.steps, self.settle_steps = check_timing(dt, action_period, settle)
+        self.action_mode, self.engine = action_mode, engine
         self.period = self.steps * self.dt
         if action_mode == "law" and abs(self.period / LAW_TICK - round(self.period / LAW_TICK)) > 1e-9:
             raise v.ConfigError(f"action_period = {action_period!r}: law mode needs a multiple of {LAW_TICK} s")
         self.random_attitude, self.random_heading = bool(random_attitude), bool(random_heading)
-        self.settle_steps = int(round(v.nonneg(settle, "settle") / dt))
         n = self.spec_robot.n_legs
         shape = (n,) if action_mode == "legs" else (2,)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)

@@ -160,3 +160,28 @@ def check_action(action: Any, shape: tuple[int, ...], what: str = "action") -> N
 
 def not_reset(env: str) -> RuntimeError:
     return RuntimeError(f"{env}.step() before reset(): call reset() first (Gymnasium's order)")
+
+
+MAX_NUM_ENVS = 65_536  # robots of a vector env: its per-robot arrays are allocated at once
+
+
+def check_timing(dt: Any, action_period: Any, settle: Any) -> tuple[float, int, int]:
+    """An env's time step [s] in (0, 0.002], its action period [s] in [dt, 3600] (a whole number of steps,
+    at least one: a shorter period stepped nothing) and settling time [s] in [0, 3600]: (dt, steps per
+    action, settling steps), each refused by name before anything is built."""
+    from echinus.util import validation as v
+
+    dt = v.in_range(dt, "dt", 0.0, 0.002, lo_open=True, unit="s")
+    period = v.in_range(action_period, "action_period", dt, 3600.0, unit="s")
+    return dt, int(round(period / dt)), int(round(v.in_range(settle, "settle", 0.0, 3600.0, unit="s") / dt))
+
+
+def check_robot(robot: Any) -> Any:
+    from echinus.model.robot import RobotSpec
+
+    if robot is None:
+        return RobotSpec.paper12()
+    if not isinstance(robot, RobotSpec):
+        raise TypeError(f"robot = {robot!r} must be a RobotSpec (e.g. RobotSpec.preset('paper12')), not "
+                        f"{type(robot).__name__}")
+    return robot

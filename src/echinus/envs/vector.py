@@ -17,7 +17,17 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from echinus.envs.rolling import start_pose
-from echinus.envs.task import OBS_SIZE, FallCheck, RouteTask, check_action, not_reset, obs_bounds
+from echinus.envs.task import (
+    MAX_NUM_ENVS,
+    OBS_SIZE,
+    FallCheck,
+    RouteTask,
+    check_action,
+    check_robot,
+    check_timing,
+    not_reset,
+    obs_bounds,
+)
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.model.terrain_gen import FAMILIES, generate
@@ -34,18 +44,16 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
     def __init__(self, num_envs: int, terrain: Terrain | str | None = None, task: RouteTask | None = None,
                  robot: RobotSpec | None = None, action_period: float = 0.05, dt: float = DEFAULT_DT,
                  random_attitude: bool = True, settle: float = 0.5, threads: int = 0) -> None:
-        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
-            raise v.ConfigError(f"num_envs = {num_envs!r} must be an integer >= 1")
+        v.integer(num_envs, "num_envs", 1, MAX_NUM_ENVS)
         if isinstance(terrain, str) and terrain not in FAMILIES:
             raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
         self.num_envs = int(num_envs)
-        self.robot = robot if robot is not None else RobotSpec.paper12()
+        self.robot = check_robot(robot)
         self.task = task if task is not None else RouteTask()
-        self.terrain_spec, self.dt = terrain, float(dt)
-        self.steps = int(round(v.positive(action_period, "action_period", unit="s") / dt))
+        self.dt, self.steps, self.settle_steps = check_timing(dt, action_period, settle)
+        self.terrain_spec = terrain
         self.period = self.steps * self.dt
         self.random_attitude = bool(random_attitude)
-        self.settle_steps = int(round(v.nonneg(settle, "settle") / dt))
         n = self.robot.n_legs
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         lo, hi = obs_bounds(self.task.length)
