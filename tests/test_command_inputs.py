@@ -338,3 +338,12 @@ def test_env_arguments_are_checked_by_name(kw: dict[str, object], want: str) -> 
             make(**kw)
     with pytest.raises(ConfigError, match=r"num_envs = 1000000000 is outside the allowed range \[1, 65536\]"):
         EchinusVectorEnv(10**9)  # refused before 45 GiB of observation space is allocated
+
+
+def test_a_binary_run_log_is_named_as_binary(tmp_path: Path) -> None:
+    from echinus.eval.calibration_logs import load_run
+
+    (tmp_path / "trajectory.csv").write_bytes(b"\x00\x01\x02" * 100)
+    (tmp_path / "summary.json").write_text('{"config": {}}')
+    with pytest.raises(ConfigError, match=r"trajectory.csv: a binary file, not a text \(UTF-8\) CSV file$"):
+        load_run(tmp_path)

@@ -93,6 +93,8 @@ def load_run(folder: str | Path, robot: RobotSpec | None = None) -> RunLog:
     dt = v.in_range(run_t.get("dt", DEFAULT_DT), "config.run.dt", 0.0, 0.01, lo_open=True, source=str(js), unit="s")
     try:
         names, data = read_csv(csv)
+    except v.ConfigError:
+        raise  # it names the file already
     except ValueError as e:
         raise v.ConfigError(f"{csv}: unreadable ({e})") from None
     col = {n: i for i, n in enumerate(names)}

@@ -268,22 +268,23 @@ def write_csv(path: str | os.PathLike[str], columns: dict[str, Any], units: dict
 
 def read_csv(path: str | os.PathLike[str]) -> tuple[list[str], Any]:
     """Read a CSV written by ``write_csv``: (column names without units, (T, k) array)."""
+    import io
     import warnings
 
     import numpy as np
 
-    from echinus.util.validation import ConfigError
+    from echinus.util.validation import ConfigError, read_text
 
     p = Path(path)
+    text = read_text(p, "file", "CSV")  # the one loading path: a binary or non-UTF-8 file is named
     try:
-        with open(p, encoding="utf-8") as f:
-            header = f.readline().strip()
+        header = text.split("\n", 1)[0].strip()
         if not header:
             raise ConfigError(f"{p}: empty file (no header)")
         names = [h.split(" [")[0] for h in header.split(",")]
         with warnings.catch_warnings():  # a header-only file is 0 rows, not a warning
             warnings.simplefilter("ignore", UserWarning)
-            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+            data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except (UnicodeDecodeError, ValueError) as e:
         if isinstance(e, ConfigError):
             raise
