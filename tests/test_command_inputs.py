@@ -347,3 +347,12 @@ def test_a_binary_run_log_is_named_as_binary(tmp_path: Path) -> None:
     (tmp_path / "summary.json").write_text('{"config": {}}')
     with pytest.raises(ConfigError, match=r"trajectory.csv: a binary file, not a text \(UTF-8\) CSV file$"):
         load_run(tmp_path)
+
+
+def test_robot_refuses_a_users_folder_in_its_run_folder_before_driving(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    csv = tmp_path / "p.csv"
+    csv.write_text("t,x,y\n0,0,0\n")
+    (tmp_path / "o" / "summary.json").mkdir(parents=True)
+    assert main(["robot", "--port", "/dev/null", "--position-source", f"csv:{csv}", "--out", str(tmp_path / "o")]) == 2
+    assert "summary.json there is a folder that this command did not write" in _err(capsys)

@@ -72,7 +72,8 @@ def cmd_robot(args: argparse.Namespace) -> int:
                          "--camera-latency", 0.0, 1.0, unit="s")
     _check_serial(args.port, args.baud)
     v.in_range(args.timeout, "--timeout", 0.0, 1e6, lo_open=True, unit="s")
-    files.check_out_dir(args.out)
+    # the names runlog.write_robot_run writes: a user's folder there is refused now, not after the run
+    files.check_out_dir(args.out, outputs=("trajectory.csv", "summary.json", "telemetry.csv", "positions.csv"))
     path = Route.preset(args.path) if FsPath(args.path).suffix not in (".csv", ".toml") else (
         Route.from_csv(args.path) if args.path.endswith(".csv") else Route.from_toml(args.path))
     kind, _, arg = args.position_source.partition(":")

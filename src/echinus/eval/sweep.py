@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from echinus.eval.sweep_spec import SweepSpec
+from echinus.eval.sweep_spec import SweepSpec, _seeds  # noqa: F401 - _seeds: tests/test_seeds.py imports it here
 from echinus.util import files
 from echinus.util import validation as v
 
