@@ -21,6 +21,8 @@ def _udp_source(args: argparse.Namespace, arg: str) -> Any:
         raise ConfigError(f"--position-source udp:{arg} and --bind {args.bind} name different addresses")
     try:
         port = v.integer(int(port_s) if port_s else 5005, "--position-source udp: PORT", 0, 65535)
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError(f"--position-source udp:{arg}: PORT = {port_s!r} is not a number") from None
     key = None
@@ -39,6 +41,23 @@ def _udp_source(args: argparse.Namespace, arg: str) -> Any:
         raise ConfigError(str(e)) from None
     except OSError as e:
         raise ConfigError(f"--position-source udp:{arg}: cannot bind: {e.strerror or e}") from None
+
+
+BAUD_RATES = (300, 1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600,
+              1000000, 2000000)
+
+
+def _check_serial(port: str, baud: int) -> None:
+    """Before any work: a baud rate a serial line has, and a port that exists (a pyserial URL passes)."""
+    if baud not in BAUD_RATES:
+        raise ConfigError(f"--baud {baud} is not a serial baud rate; allowed: {', '.join(map(str, BAUD_RATES))}")
+    if "://" not in str(port):
+        try:
+            ok = FsPath(port).exists()
+        except OSError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"--port {str(port)[:200]}: no such device (is the robot plugged in? e.g. /dev/ttyACM0)")
 
 
 def _position_source(args: argparse.Namespace) -> Any:
@@ -85,7 +104,11 @@ def cmd_robot(args: argparse.Namespace) -> int:
     cfg = _config(args)
     latency = v.in_range(cfg.sensors.camera_latency if args.camera_latency is None else args.camera_latency,
                          "--camera-latency", 0.0, 1.0, unit="s")
-    files.check_out_dir(args.out)
+    _check_serial(args.port, args.baud)
+    if cfg.timeout is not None:
+        v.in_range(cfg.timeout, "--timeout", 0.0, 1e6, lo_open=True, unit="s")
+    # the names runlog.write_robot_run writes: a user's folder there is refused now, not after the run
+    files.check_out_dir(args.out, outputs=("trajectory.csv", "summary.json", "telemetry.csv", "positions.csv"))
     spec, path = cfg.robot, cfg.path
     gait_file = GaitFile.read(args.gait, robot=spec) if args.gait else None
     if gait_file is None and not args.position_source:

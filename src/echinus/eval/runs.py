@@ -45,6 +45,12 @@ PLANTS = ("nominal", "prototype", "mujoco")
 MAX_TIMEOUT = 1e5  # [s] longest run, whether given or the path's default
 
 
+GAIT_OUTPUTS = ("gait.csv", "gait.json")
+
+
+RUN_OUTPUTS = ("trajectory.csv", "summary.json", "trajectory.png", "replay.html")  # every file a run may write
+
+
 RUN_KEYS = {"path", "controller", "plant", "seed", "prototype", "timeout", "dt", "fast"}
 
 
@@ -80,6 +86,9 @@ class RunConfig:
         self.seed = v.seed(self.seed, "run.seed", self.source)
         if self.prototype is not None:
             self.prototype = v.seed(self.prototype, "run.prototype", self.source)
+            if self.plant != "prototype":  # only the prototype plant draws a robot K: refused, not ignored
+                raise v.ConfigError(f"{v.where(self.source, 'run.prototype')} = {self.prototype} (--prototype) is for "
+                                    f"plant = 'prototype' only; plant = {self.plant!r} has no prototype draw")
         self.fast = v.boolean(self.fast, "run.fast", self.source)
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
@@ -189,11 +198,14 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
             if not cfg.fast:
                 raise v.ConfigError("fast = false with plant = 'sil': the firmware is the law, there is no Python "
                                     "reference controller to run")
+            firmware_gait_check(cfg.gait, cfg.source)
+            firmware_robot_check(cfg.robot, cfg.source)
             # the firmware against the nominal simulator with this run's dt, terrain, robot and contact
             run = run_sil(cfg.path, cfg.timeout_s, seed=cfg.seed, sensors=cfg.sensors, plant=cfg.make_plant("nominal"),
                           gait=cfg.gait, progress=bar, faults=cfg.faults or None, yaw_align=cfg.yaw_align)
             extra["firmware"] = {k: run.extra[k] for k in ("update_cycles", "faults_seen", "gait_ack",
                                                            "yaw_align_sent", "yaw_align_ack") if k in run.extra}
+            _check_gait_ack(run.extra.get("gait_ack"), cfg)
         elif cfg.controller == "closed":
             plant = cfg.make_plant()
             sensors = cfg.sensors.scaled(getattr(plant, "noise_scale", 1.0))
@@ -217,12 +229,64 @@ def execute(cfg: RunConfig, progress: bool = True) -> tuple[Run, Score, dict[str
     return run, score_run(run, cfg.path, cfg.robot), extra
 
 
+def firmware_gait_check(gait: GaitParams, source: str | None = None) -> None:
+    """Before a SIL run: the [gait] values the firmware's fixed-point law refuses ([wire] in defaults.toml),
+    each named with its range; the GAIT ACK (_check_gait_ack) catches anything else after the run."""
+    from echinus.util import defaults as D
+
+    w = D.WIRE
+    t, a = w["time_max"], math.degrees(w["kick_angle_max"])
+    limits = (("stall_time", gait.stall_time, t, True, " s"), ("kick_duration", gait.kick_duration, t, True, " s"),
+              ("kick_angle_deg", gait.kick_angle_deg, a, True, " deg"),
+              ("drift_gain", gait.drift_gain, w["drift_gain_max"], False, ""),
+              ("still_distance", gait.still_distance, w["still_distance_max"], False, " centre heights"))
+    for key, val, hi, strict, unit in limits:
+        if (val >= hi) if strict else (val > hi):
+            raise v.ConfigError(f"{v.where(source, f'gait.{key}')} = {val:g} is outside what the firmware accepts "
+                                f"(plant = 'sil'): {'below' if strict else 'at most'} {hi:g}{unit} ([wire] in "
+                                "defaults.toml)")
+
+
+def firmware_robot_check(robot: RobotSpec, source: str | None = None) -> None:
+    """The firmware is built for one robot (robot_config.h, from defaults.toml's [robot]): its legs, stroke
+    and full-duty leg speed. Another [robot] would be driven as if it were that one (a slower leg_speed
+    scaled twice: duty from the firmware's speed, then times the plant's), so it is refused."""
+    fw = RobotSpec.paper12()
+    same = (robot.n_legs == fw.n_legs and np.allclose(robot.leg_directions, fw.leg_directions, atol=1e-6)
+            and math.isclose(robot.leg_length_max - robot.leg_length_min, fw.leg_length_max - fw.leg_length_min,
+                             rel_tol=1e-6)
+            and math.isclose(robot.leg_speed, fw.leg_speed, rel_tol=1e-6))
+    if not same:
+        raise v.ConfigError(f"{v.where(source, 'robot')}: plant = 'sil' runs the firmware built for {fw.name!r} ("
+                            f"{fw.n_legs} legs, stroke {fw.leg_length_max - fw.leg_length_min:g} m, leg_speed "
+                            f"{fw.leg_speed:g} m/s); this [robot] ({robot.name!r}, {robot.n_legs} legs, leg_speed "
+                            f"{robot.leg_speed:g} m/s) differs: rebuild the firmware for it (tools/gen_defaults.py) "
+                            "or use plant = 'nominal'")
+
+
+def _check_gait_ack(acks: Any, cfg: RunConfig) -> None:
+    """The firmware answers GAIT with an ACK; anything but "ok" means it kept its own defaults, so the
+    run did not use the [gait] the summary would record: an error, and no outputs are written."""
+    from echinus.hw import wire
+
+    if not acks:
+        raise v.ConfigError("plant = 'sil': the firmware never acknowledged the GAIT parameters; the run did not "
+                            "use the [gait] table")
+    bad = [a for a in acks if a != wire.ACK_OK]
+    if bad:
+        raise v.ConfigError(f"{v.where(cfg.source, 'gait')}: the firmware refused the GAIT parameters "
+                            f"({wire.ACK_NAMES.get(bad[0], bad[0])}) and would run on its own defaults; a value is "
+                            f"outside what its fixed-point law accepts ([wire] in defaults.toml): {cfg.gait.to_dict()}")
+
+
 def write_run(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra: dict[str, Any],
               html: bool = True, plot: bool = True) -> list[FsPath]:
     """Write trajectory.csv, summary.json, trajectory.png (if ``plot``) and replay.html (if ``html``) into
     ``out``. All are made in a hidden staging folder inside ``out`` first and moved in only when every one is complete
-    (files.staged_dir), so a failure or a signal leaves the previous outputs as they were."""
-    with files.staged_dir(out) as tmp:
+    (files.staged_dir), so a failure or a signal leaves the previous outputs as they were. An older run's output
+    that this run does not write (replay.html under --no-html) is removed in the same commit: the folder holds
+    one run."""
+    with files.staged_dir(out, owned=RUN_OUTPUTS) as tmp:
         made = _write_run_files(tmp, cfg, run, score, extra, html, plot)
     return [out / p.name for p in made]
 
@@ -261,7 +325,7 @@ def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True) -> list[FsPath]
     with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
         gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
                                 progress=bar)
-    with files.staged_dir(out) as tmp:
+    with files.staged_dir(out, owned=GAIT_OUTPUTS) as tmp:
         made = gait.write(tmp / "gait.csv")
     return [out / p.name for p in made]
 
@@ -299,4 +363,4 @@ def describe(score: Score) -> str:
             f"{score.duration:.0f} s simulated")
 
 
-__all__ = ["RunConfig", "describe", "execute", "gait_job", "replay_job", "write_run"]
+__all__ = ["GAIT_OUTPUTS", "RUN_OUTPUTS", "RunConfig", "describe", "execute", "gait_job", "replay_job", "write_run"]

@@ -33,84 +33,13 @@ from typing import Any
 
 import numpy as np
 
+from echinus.eval.sweep_spec import SweepSpec, _seeds  # noqa: F401 - _seeds: tests/test_seeds.py imports it here
 from echinus.util import files
 from echinus.util import validation as v
 
 RESULT_COLUMNS = {"trial_id": "string", "seed": "int64", "outcome": "string", "completion": "float64",
                   "duration_s": "float64", "mean_cross_track_m": "float64", "speed_m_s": "float64",
                   "wall_s": "float64", "run_id": "string", "error": "string"}
-
-
-@dataclass
-class SweepSpec:
-    """A parsed sweep file: the base run config (nested tables), the axes and the seeds."""
-
-    base: dict[str, Any]
-    mode: str
-    axes: dict[str, Any]  # grid: key -> list of values; random: key -> {uniform|loguniform|choice|int}
-    seeds: list[int]
-    draws: int = 0
-    random_seed: int = 0
-    stuck_time: float | None = 30.0
-    plot: dict[str, str] = field(default_factory=dict)
-    source: str | None = None
-
-    @classmethod
-    def from_toml(cls, file: str | FsPath) -> SweepSpec:
-        return cls.from_dict(v.load_toml(file, "sweep file"), str(file), FsPath(file).parent)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str | None = None, root: FsPath | None = None) -> SweepSpec:
-        v.known_keys(data, {"base", "sweep", "plot"}, "top level", source)
-        base = data.get("base", {})
-        if isinstance(base, str):
-            base = v.load_toml((root or FsPath(".")) / base, "run file")
-        sw = dict(data.get("sweep", {}))
-        v.known_keys(sw, {"mode", "seeds", "draws", "random_seed", "stuck_time", "grid", "random"}, "sweep", source)
-        mode = sw.get("mode", "grid")
-        if mode not in ("grid", "random"):
-            raise v.ConfigError(f"{v.where(source, 'sweep.mode')} = {mode!r} is unknown; allowed: grid, random")
-        axes = dict(sw.get(mode, {}))
-        for k, val in axes.items():
-            if "." not in k:
-                raise v.ConfigError(f"{v.where(source, f'sweep.{mode}')}: key {k!r} must be dotted, "
-                                    "e.g. gait.alpha_deg")
-            if mode == "grid" and (not isinstance(val, list) or not val):
-                raise v.ConfigError(f"{v.where(source, f'sweep.grid.{k}')} = {val!r} must be a non-empty list")
-            if mode == "random":
-                _check_dist(val, f"sweep.random.{k}", source)
-        draws = int(sw.get("draws", 0 if mode == "grid" else 10))
-        if mode == "random" and draws < 1:
-            raise v.ConfigError(f"{v.where(source, 'sweep.draws')} = {draws!r} must be >= 1")
-        st = sw.get("stuck_time", 30.0)
-        return cls(dict(base), mode, axes, _seeds(sw.get("seeds", 1), source), draws, int(sw.get("random_seed", 0)),
-                   None if st in (0, False) else v.positive(st, "sweep.stuck_time", source=source, unit="s"),
-                   {k: str(x) for k, x in dict(data.get("plot", {})).items()}, source)
-
-
-def _seeds(s: Any, source: str | None) -> list[int]:
-    if isinstance(s, int) and not isinstance(s, bool) and s >= 1:
-        return list(range(s))
-    if isinstance(s, list) and s and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s):
-        return [int(x) for x in s]
-    if isinstance(s, dict):
-        from echinus.util.seeds import seeds
-
-        v.known_keys(s, {"split", "n", "purpose", "start"}, "sweep.seeds", source)
-        return seeds(str(s.get("split", "")), s.get("n", 1), start=s.get("start", 0),
-                     purpose=str(s.get("purpose", "evaluate")))
-    raise v.ConfigError(f"{v.where(source, 'sweep.seeds')} = {s!r}: give a count >= 1, a list of integers >= 0 "
-                        "or {split = ..., n = ...}")
-
-
-def _check_dist(d: Any, key: str, source: str | None) -> None:
-    ok = isinstance(d, dict) and len(d) == 1 and next(iter(d)) in ("uniform", "loguniform", "int", "choice")
-    if ok:
-        kind, a = next(iter(d.items()))
-        ok = isinstance(a, list) and (len(a) >= 1 if kind == "choice" else len(a) == 2)
-    if not ok:
-        raise v.ConfigError(f"{v.where(source, key)} = {d!r}: give one of {{uniform = [lo, hi]}}, "
-                            "{loguniform = [lo, hi]}, {int = [lo, hi]} or {choice = [a, b, ...]}")
 
 
 # ============================================================================ trials
@@ -177,8 +106,9 @@ def _build(data: dict[str, Any]) -> Any:
     cfg = RunConfig.from_dict({k: x for k, x in data.items() if k != "terrain"})
     try:  # the rest of the table overrides the family's ranges
         cfg.terrain = generate(str(kind), cfg.seed, **(ter or {})).terrain
-    except TypeError as e:
-        raise v.ConfigError(f"terrain.kind = {kind!r}: {e}") from None
+    except TypeError as e:  # an argument the family does not take: a key's name, as a typo is
+        err = v.UnknownKeyError if "unexpected keyword" in str(e) else v.ConfigError
+        raise err(f"terrain.kind = {kind!r}: {e}") from None
     return cfg
 
 
@@ -233,12 +163,20 @@ def _schema(spec: SweepSpec, trials: list[dict[str, Any]]) -> Any:
     return pa.schema(cols)
 
 
+def _column_values(schema: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """A trial's parameters as its row holds them: text in a string column (an axis of mixed types)."""
+    import pyarrow as pa
+
+    return {k: (str(x) if schema.field(k).type == pa.string() and not isinstance(x, str) else x)
+            for k, x in params.items()}
+
+
 def _read_done(out: FsPath) -> Any:
     """Every committed row (results.parquet and the parts not yet merged), one per trial id."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
-    tables = [pq.read_table(p) for p in [out / "results.parquet", *sorted((out / "parts").glob("*.parquet"))]
+    tables = [files.read_parquet(p, "sweep results file") for p in [out / "results.parquet",
+                                                                     *sorted((out / "parts").glob("*.parquet"))]
               if p.is_file()]
     if not tables:
         return None
@@ -268,6 +206,8 @@ class SweepStats:
     complete: bool
     results: FsPath
     figure: FsPath | None = None
+    invalid: int = 0  # rows of this sweep whose config was refused (outcome "invalid")
+    reasons: dict[str, int] = field(default_factory=dict)  # their errors, with counts
 
     @property
     def trials_per_s(self) -> float:
@@ -280,11 +220,15 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     then merge and plot when all are done."""
     import pyarrow.parquet as pq
 
-    from echinus.eval.executors import make_executor
+    from echinus.eval.executors import check_jobs, make_executor
 
-    out = FsPath(out)
-    (out / "parts").mkdir(parents=True, exist_ok=True)
+    if limit is not None:
+        limit = v.integer(limit, "--limit", 0, None)
+    check_jobs(executor, jobs, address)
+    out = files.check_out_dir(out, outputs=("results.parquet", "sweep.png"))
     trials = expand(spec)
+    check_keys(spec, trials)
+    (out / "parts").mkdir(parents=True, exist_ok=True)
     schema = _schema(spec, trials)
     done = _read_done(out)
     have = set(done.column("trial_id").to_pylist()) if done is not None else set()
@@ -297,8 +241,8 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     t0 = time.perf_counter()
     old = signal.getsignal(signal.SIGTERM)
 
-    def on_term(*_a: Any) -> None:
-        raise KeyboardInterrupt
+    def on_term(signum: int, _frame: Any) -> None:
+        raise files.Terminated(128 + signum)  # unwinds like Ctrl-C (commit, stop the workers), exit 143
 
     try:
         signal.signal(signal.SIGTERM, on_term)
@@ -310,7 +254,7 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
         with make_executor(executor, jobs, address) as ex, tqdm(total=len(jobs_), unit="trial",
                                                                  disable=not progress) as bar:
             for i, row in ex.imap_unordered(run_trial, jobs_):
-                buf.append({**todo[i]["params"], **row})
+                buf.append({**_column_values(schema, todo[i]["params"]), **row})
                 bar.update(1)
                 if time.monotonic() - last > 2.0 or len(buf) >= 64:
                     _commit(out, schema, buf)
@@ -332,7 +276,33 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
         if complete:
             ids = {t["id"] for t in trials}
             fig = _figure(spec, [r for r in table.to_pylist() if r["trial_id"] in ids], out / "sweep.png")
-    return SweepStats(len(trials), len(have), len(todo), wall, complete, res, fig)
+    ids = {t["id"] for t in trials}
+    bad = [r for r in (table.to_pylist() if table is not None else []) if r["trial_id"] in ids
+           and r["outcome"] == "invalid"]
+    return SweepStats(len(trials), len(have), len(todo), wall, complete, res, fig, len(bad),
+                      _reasons(bad))
+
+
+def _reasons(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """How many invalid rows each distinct error has, most frequent first."""
+    from collections import Counter
+
+    return dict(Counter(str(r["error"]) for r in rows).most_common())
+
+
+def check_keys(spec: SweepSpec, trials: list[dict[str, Any]]) -> None:
+    """Before any trial: every swept key must name a key of the run config. The first trial is built;
+    an unknown key there (a typo) is the sweep file's error, not a column of invalid rows."""
+    if not trials:
+        return
+    try:
+        _build(resolve(spec.base, trials[0]["params"], trials[0]["seed"]))
+    except v.UnknownKeyError as e:
+        keys = ", ".join(spec.axes) or "(none)"
+        raise v.ConfigError(f"{v.where(spec.source, f'sweep.{spec.mode}')}: a swept key is not a key of the run "
+                            f"config ({keys}): {e}") from None
+    except v.ConfigError:  # a value this combination cannot have: its row says why
+        pass
 
 
 def _figure(spec: SweepSpec, rows: list[dict[str, Any]], path: FsPath) -> FsPath:

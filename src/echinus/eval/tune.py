@@ -21,7 +21,6 @@ import hashlib
 import json
 import os
 import pickle
-import tomllib
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -75,7 +74,7 @@ class TuneConfig:
 
     def __init__(self, data: dict[str, Any], source: str = "<tune>") -> None:
         v.known_keys(data, {"tune", "trials", "params", "gait"}, "top level", source)
-        t = dict(data.get("tune", {}))
+        t = v.table(data, "tune", source)
         v.known_keys(t, set(TUNE_KEYS), "tune", source)
         self.raw, self.source = data, source
         self.seed = v.integer(t.get("seed", 0), "tune.seed", 0, 2**31 - 1, source)
@@ -101,22 +100,27 @@ class TuneConfig:
         if self.generations * self.trials > SPLIT_SIZE:
             raise v.ConfigError(f"{source}: tune.generations x tune.trials = {self.generations * self.trials} > "
                                 f"{SPLIT_SIZE} tuning seeds")
-        tr = dict(data.get("trials", {}))
+        tr = v.table(data, "trials", source)
         v.known_keys(tr, set(T.TrialSetup.__dataclass_fields__), "trials", source)
         if "slope_deg" in tr:
+            if not isinstance(tr["slope_deg"], list):
+                raise v.ConfigError(f"{source}: trials.slope_deg = {tr['slope_deg']!r} must be [lo, hi] degrees")
             tr["slope_deg"] = tuple(tr["slope_deg"])
         try:
             self.setup = T.TrialSetup(**tr)
-            self.start = GaitParams.from_dict(dict(data.get("gait", {})), source)
+            self.start = GaitParams.from_dict(v.table(data, "gait", source), source)
         except v.ConfigError as e:
             raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
+        except (TypeError, ValueError) as e:  # a value of the wrong type that a check did not name
+            raise v.ConfigError(f"{source}: [trials]/[gait]: {e}") from None
         self.ranges = self._ranges(data.get("params"), source)
 
     def _ranges(self, table: Any, source: str) -> dict[str, tuple[float, float]]:
         table = {k: list(r) for k, r in DEFAULT_RANGES.items()} if table is None else table
         v.known_keys(table, set(LIMITS), "params", source)
-        if not table:
-            raise v.ConfigError(f"{source}: [params] is empty: name at least one of {', '.join(LIMITS)}")
+        if len(table) < 2:  # the cma package needs a dimension >= 2
+            raise v.ConfigError(f"{source}: [params] names {len(table)} parameter(s): CMA-ES needs at least 2; name "
+                                f"two or more of {', '.join(LIMITS)}")
         out: dict[str, tuple[float, float]] = {}
         for k, r in table.items():
             if not (isinstance(r, list) and len(r) == 2):
@@ -138,13 +142,7 @@ class TuneConfig:
 
     @classmethod
     def from_toml(cls, file: str | os.PathLike[str]) -> TuneConfig:
-        try:
-            with open(file, "rb") as f:
-                return cls(tomllib.load(f), str(file))
-        except FileNotFoundError:
-            raise v.ConfigError(f"{file}: no such tune file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+        return cls(v.load_toml(file, "tune file"), str(file))
 
     def digest(self) -> str:
         """What a checkpoint must match to be continued: everything that changes the generations (the
@@ -185,7 +183,7 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
     except ImportError:
         raise v.ConfigError("echinus tune needs the cma package: pip install 'echinus[tune]'") from None
 
-    outp = files.check_out_dir(out)
+    outp = files.check_out_dir(out, outputs=("gait.toml", "tune.json", "objective.png", "checkpoint.pkl", "tune.toml"))
     jobs = cores.jobs(jobs)
     test = v.integer(test, "--test", 0, SPLIT_SIZE)
     for plant in test_plants:
@@ -193,8 +191,9 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
             raise v.ConfigError(f"--test-plants: {plant!r} is unknown; allowed: {', '.join(T.PLANTS)}, flat")
     ck = outp / "checkpoint.pkl"
     if ck.exists():
-        with open(ck, "rb") as fh:
-            state = pickle.load(fh)
+        state = files.read_pickle(ck, "tune checkpoint")
+        if not isinstance(state, dict) or not {"digest", "es", "history", "final"} <= set(state):
+            raise v.ConfigError(f"{ck}: not a tune checkpoint; remove it to start again")
         if state["digest"] != config.digest():
             raise v.ConfigError(f"--out {outp}: holds a tune of another config ({ck}); use another folder or "
                                 "remove it")
@@ -286,12 +285,13 @@ def _write(outp: FsPath, cfg: TuneConfig, state: dict[str, Any]) -> dict[str, An
             f"plant;\nchosen on {fin['trials']} validation trials: {fin['chosen']} (objective {fin['objective']:.4f}, "
             f"reached {100 * won['reached']:.0f} %).\n"
             "Use: echinus run --config THIS; echinus reproduce --gait THIS; tools/gen_defaults.py --gait THIS")
-    files.write_text(outp / "gait.toml", gait_toml(tuned, note))
     result = {"config": cfg.raw, "source": cfg.source, "setup": T.setup_dict(cfg.setup),
               "ranges": {k: list(r) for k, r in cfg.ranges.items()}, "history": hist, "validation": fin,
               "gait": tuned.to_dict()}
-    files.write_json(outp / "tune.json", result)
-    _plot(outp / "objective.png", hist, fin)
+    with files.staged_dir(outp, owned=("gait.toml", "tune.json", "objective.png")) as d:  # replaced together
+        files.write_text(d / "gait.toml", gait_toml(tuned, note))
+        files.write_json(d / "tune.json", result)
+        _plot(d / "objective.png", hist, fin)
     return result
 
 
@@ -347,7 +347,7 @@ def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, 
     lines = ["| plant | gait | family | reached (95 % Wilson CI) | outcomes | median time [s] |",
              "|---|---|---|---|---|---|"]
     for path in sorted(outp.glob("test-*.json")):
-        d = json.loads(path.read_text(encoding="utf-8"))
+        d = v.load_json(path, "test result")
         plant = path.stem[len("test-"):]
         if plant == "flat":
             lines += [f"| flat, {d['starts']} omnidirectional starts | {n} | - | {d[n]['text']} | - | "

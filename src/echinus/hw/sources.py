@@ -32,9 +32,15 @@ def _parse_row(row: list[str]) -> tuple[float, float, float] | None:
         t, x, y = (float(c) for c in row[:3])
     except (ValueError, IndexError):
         return None  # a header or a broken line
-    if not all(math.isfinite(v) for v in (t, x, y)):
-        return None
+    if not all(math.isfinite(v) for v in (t, x, y)) or abs(t) > MAX_FIX_TIME or max(abs(x), abs(y)) > MAX_FIX_XY:
+        return None  # a fix at t = 1e300 would make every later one "back in time"
     return t, x, y
+
+
+MAX_FIX_TIME = 1e10  # [s] |t| of a fix at most (Unix time until the year 2286)
+
+
+MAX_FIX_XY = 1e6  # [m] |x|, |y| of a fix at most
 
 
 class CsvSource:
@@ -306,17 +312,11 @@ def tracker_from_toml(file: str | os.PathLike[str]) -> ArucoTracker:
     world_R (3x3) and world_t (3,) [m] (p_world = R p_camera + t), marker_length [m], marker_id,
     dictionary, marker_height [m]."""
     import pathlib
-    import tomllib
 
     from echinus.util import validation as v
 
     p = pathlib.Path(file)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8")).get("camera", {})
-    except FileNotFoundError:
-        raise v.ConfigError(f"{p}: no such camera calibration file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise v.ConfigError(f"{p}: not valid TOML: {e}") from None
+    data = v.table(v.load_toml(p, "camera calibration file"), "camera", str(p))
     v.known_keys(data, {"camera_matrix", "dist_coeffs", "world_R", "world_t", "marker_length", "marker_id",
                         "dictionary", "marker_height"}, "camera", str(p))
     if "camera_matrix" not in data:

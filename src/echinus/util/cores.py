@@ -16,12 +16,18 @@ def available() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+MAX_PER_CORE = 4  # more local workers than this many per core only thrash (and fork without end)
+
+
 def jobs(value: int | None, name: str = "--jobs") -> int:
-    """``value`` workers, or every available core when it is None or 0; a clear error otherwise."""
-    if value is None:
+    """Local worker processes or threads: ``value``, or every available core when it is None or 0; an
+    integer in [1, MAX_PER_CORE x the cores], else a clear error before anything is started (``--jobs
+    100000`` once forked 100000 workers)."""
+    if value is None or (not isinstance(value, bool) and isinstance(value, int) and value == 0):
         return available()
-    n = v.integer(value, name, 0, 1024)
-    return n or available()
+    n = available()
+    return v.integer(value, name, 0, MAX_PER_CORE * n, unit=f"(0 = every core; at most {MAX_PER_CORE} x the {n} "
+                     "cores)") or n
 
 
-__all__ = ["available", "jobs"]
+__all__ = ["MAX_PER_CORE", "available", "jobs"]
