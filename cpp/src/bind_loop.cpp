@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "echinus/loop.hpp"
+#include "echinus/policy_drive.hpp"
 
 namespace nb = nanobind;
 using namespace echinus;
@@ -92,6 +93,7 @@ struct Loop {
     int n;
     loop::Engine eng;
     std::unique_ptr<loop::GaitDrive> gait;
+    std::unique_ptr<loop::PolicyDrive> policy;  // set_policy: the learned policy drives instead of the law
     Terrain terrain;
     bool has_terrain = false;
     std::vector<nb::object> keep;  // records, camera draws
@@ -103,6 +105,7 @@ struct Loop {
         if (!gait) throw nb::value_error("Loop: set_gait first");
         if (w.robot().n_legs() != n) throw nb::value_error("Loop: the world has another number of legs");
         loop::WorldPlant plant(w);
+        if (policy) return eng.run(plant, *policy);
         return eng.run(plant, *gait);
     }
 };
@@ -261,6 +264,12 @@ void bind_loop(nb::module_& m) {
                  need(dirs, 3 * static_cast<size_t>(l.n), "dirs");
                  l.gait = std::make_unique<loop::GaitDrive>(p, dirs.data(), l.n);
              })
+        .def("set_policy",  // after set_gait (which it needs): the policy drives from now on
+             [](Loop& l, const policy::Params<double>& p, const CArr& dirs) {
+                 need(dirs, 3 * static_cast<size_t>(l.n), "dirs");
+                 if (l.n > policy::kMaxLegs) throw nb::value_error("Loop.set_policy: at most 64 legs");
+                 l.policy = std::make_unique<loop::PolicyDrive>(p, dirs.data(), l.n);
+             })
         .def("set_terrain", [](Loop& l, const Terrain& t) { l.terrain = t; l.has_terrain = true; l.eng.terrain = &l.terrain; })
         .def("set_records",
              [](Loop& l, size_t n_max, nb::handle time, nb::handle pos, nb::handle quat, nb::handle legs, nb::handle cmd,
@@ -299,6 +308,7 @@ void bind_loop(nb::module_& m) {
                  else p = std::make_unique<PyPlant>(plant, l.n);
                  if (drive.is_none()) {
                      if (!l.gait) throw nb::value_error("Loop: set_gait first");
+                     if (l.policy) return l.eng.run(*p, *l.policy);
                      return l.eng.run(*p, *l.gait);
                  }
                  PyDrive d(drive, l.n);

@@ -20,6 +20,7 @@ using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 using NpArr = nb::ndarray<nb::numpy, double>;
 
 void bind_loop(nb::module_& m);  // bind_loop.cpp
+void bind_policy(nb::module_& m);  // bind_policy.cpp
 
 namespace {
 
@@ -102,6 +103,7 @@ NB_MODULE(_core, m) {
     m.doc() = "echinus compiled core (C++17): rigid body Eq. 1-5, soft-sphere contact Eq. 6-16";
     nb::exception<SimulationError>(m, "SimulationError", PyExc_RuntimeError);
     bind_loop(m);
+    bind_policy(m);
 
     nb::class_<Robot>(m, "Robot")
         .def("__init__",

@@ -54,8 +54,9 @@ class ClosedLoopController:
     stall_distance: float = 0.03  # [m] smoothed camera motion below this for gait.stall_time = stalled
     stall_smoothing: float = 0.5  # [s] time constant of the camera position average the watchdog uses
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # the IMU-to-camera yaw estimator
+    policy: Any = None  # a learned PolicyParams (echinus.control.policy) in place of the law; its law = gait
     tracker: Tracker = field(init=False)
-    law: Gait = field(init=False)
+    law: Any = field(init=False)  # Gait, or PolicyLaw with a policy
     heading: float = field(init=False, default=0.0)
     done: bool = field(init=False, default=False)
     last_command: Any = field(init=False, default=None)
@@ -67,7 +68,13 @@ class ClosedLoopController:
         # circle rule cuts inside a curve, so no leg touches them.
         self.tracker = Tracker(self.path, lookahead=look, obstacles=list(self.obstacles),
                                clearance=self.spec.leg_length_max + 0.5 * look)
-        self.law = Gait(self.spec, self.gait)
+        if self.policy is not None:
+            from echinus.control.policy import PolicyLaw
+
+            self.gait = self.policy.gait
+            self.law = PolicyLaw(self.spec, self.policy)
+        else:
+            self.law = Gait(self.spec, self.gait)
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
         self._mode = ""
         v.in_range(self.heading_deadband_deg, "heading_deadband_deg", 0.0, 45.0, unit="deg")

@@ -107,6 +107,12 @@ class LoopRun:
                           np.ascontiguousarray([e[2] for e in self.schedule], dtype=np.float64),
                           np.ascontiguousarray([e[3] for e in self.schedule], dtype=np.float64))
         lp.set_gait(core_gait_params(g, spec), np.ascontiguousarray(spec.leg_directions))
+        if controller.policy is not None:  # the learned policy drives (docs/learning.md)
+            if drive is not None:
+                raise v.ConfigError("a learned policy and a drive (the SIL firmware) cannot both drive the loop")
+            from echinus.control.policy import core_policy_params
+
+            lp.set_policy(core_policy_params(controller.policy, spec), np.ascontiguousarray(spec.leg_directions))
         terrain = getattr(plant, "terrain", None)
         if terrain is not None:
             lp.set_terrain(terrain._to_core())

@@ -1,0 +1,177 @@
+// echinus/policy.hpp -- a learned leg-speed field on top of the gait law (docs/learning.md).
+//
+// Freestanding C++11 like gait.hpp (math.h only, no allocation): the firmware could build it. One small
+// function shared by every leg, fed that leg's direction r = (i, j, k) in the law's steered heading frame
+// (Eq. 17), so the same parameters run on any leg count (the learned form of Sec. 3.2's symmetry argument):
+//
+//   u_n = v * clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+//   L*_n = clamp(0.5 + A_n, 0, 1)            target length, as a fraction of the stroke
+//   A_n = sum_g sigma_g (a_g . phi(r_n)),   B_n = sum_g sigma_g (b_g . phi(r_n))
+//
+// law_n = the omnidirectional law's command (gait::step: odometry, drift steering, stall kicks, escapes
+// run unchanged underneath), l_n = the leg's length estimate (its own commands integrated, clipped to the
+// stroke: the prototype cannot sense leg length), phi = the 16 real polynomials of degree <= 3 on the
+// sphere, sigma_g the global signals: 1, the estimated ground slope along / across the heading (the plane
+// through the three lowest estimated feet), the stall signal (still_time / stall_time, <= 1).
+// w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
+#ifndef ECHINUS_POLICY_HPP
+#define ECHINUS_POLICY_HPP
+
+#include <math.h>
+
+#include "echinus/gait.hpp"
+
+namespace echinus {
+namespace policy {
+
+const int kBasis = 16;
+const int kMaxSignals = 4;
+const int kMaxLegs = 64;  // length-estimate slots (nozaki32, fibonacci(n <= 64))
+
+enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3 };
+
+template <class T>
+struct Params {
+  gait::Params<T> law;                // the law underneath (its speed v is the policy's too)
+  T w_law;                            // weight of the law's own command (+-1)
+  T gain;                             // length feedback [per stroke]
+  T leg_min, stroke;                  // [m] the length estimate's range
+  int n_signals;                      // <= kMaxSignals
+  unsigned char signals[kMaxSignals];  // Signal per field row
+  T a[kMaxSignals * kBasis];          // target field, row g = signal signals[g]
+  T b[kMaxSignals * kBasis];          // speed-bias field
+};
+
+template <class T>
+struct State {
+  gait::State<T> law;
+  T length[kMaxLegs];  // [m] leg length estimate
+  T slope[2];          // diagnostic: the last ground estimate (uphill along, across the heading) [sin]
+};
+
+template <class T>
+inline void reset_state(State<T>& st, const Params<T>& p) {
+  gait::reset_state(st.law);
+  for (int a = 0; a < kMaxLegs; ++a) st.length[a] = p.leg_min;
+  st.slope[0] = st.slope[1] = T(0);
+}
+
+// The 16 basis polynomials (spherical harmonics l <= 3, unnormalised), the order of benchmarks/climb_limit.py.
+template <class T>
+inline void basis(const T r[3], T phi[kBasis]) {
+  const T x = r[0], y = r[1], z = r[2];
+  phi[0] = T(1);
+  phi[1] = x;
+  phi[2] = y;
+  phi[3] = z;
+  phi[4] = x * y;
+  phi[5] = x * z;
+  phi[6] = y * z;
+  phi[7] = x * x - y * y;
+  phi[8] = T(3) * z * z - T(1);
+  phi[9] = x * (x * x - T(3) * y * y);
+  phi[10] = y * (T(3) * x * x - y * y);
+  phi[11] = z * (x * x - y * y);
+  phi[12] = x * y * z;
+  phi[13] = x * (T(5) * z * z - T(1));
+  phi[14] = y * (T(5) * z * z - T(1));
+  phi[15] = z * (T(5) * z * z - T(3));
+}
+
+// The heading the law steered to at this call (after its step): psi + drift correction + running kick.
+template <class T>
+inline T steered(const State<T>& st, const Params<T>& p, T psi) {
+  if (p.law.law != gait::Law::omni) return psi;
+  const T c0 = T(cos(psi)), s0 = T(sin(psi));
+  const T lat = -s0 * st.law.drift[0] + c0 * st.law.drift[1];
+  T corr = -p.law.drift_gain * lat;
+  corr = corr < -p.law.steer_max ? -p.law.steer_max : (corr > p.law.steer_max ? p.law.steer_max : corr);
+  T h = psi + corr;
+  if (st.law.kick_time > T(0)) h = h + T(st.law.sign) * (st.law.escape ? p.law.escape_angle : p.law.kick_angle);
+  return h;
+}
+
+// One control call: attitude q (w, x, y, z), heading psi [rad], time step dt [s] -> v_out[n] [m/s];
+// n <= kMaxLegs (the caller checks).
+template <class T>
+inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt, T* v_out) {
+  gait::step(st.law, p.law, dirs, n, q, psi, dt, v_out);
+  const T h = steered(st, p, psi);
+  const T c = T(cos(h)), s = T(sin(h));
+  T m[9];
+  gait::quat_matrix(q, m);
+  // ground estimate: the plane through the three lowest estimated feet (strictly lower wins: lowest index)
+  int lo[3] = {-1, -1, -1};
+  T zl[3] = {T(0), T(0), T(0)};
+  for (int a = 0; a < n; ++a) {
+    const T* d = dirs + 3 * a;
+    const T z = st.length[a] * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2]);
+    if (lo[0] < 0 || z < zl[0]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = lo[0]; zl[1] = zl[0]; lo[0] = a; zl[0] = z;
+    } else if (lo[1] < 0 || z < zl[1]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = a; zl[1] = z;
+    } else if (lo[2] < 0 || z < zl[2]) {
+      lo[2] = a; zl[2] = z;
+    }
+  }
+  T up = T(0), side = T(0);
+  if (lo[2] >= 0) {
+    T f[3][3];
+    for (int e = 0; e < 3; ++e) {
+      const T* d = dirs + 3 * lo[e];
+      const T L = st.length[lo[e]];
+      f[e][0] = L * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]);
+      f[e][1] = L * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]);
+      f[e][2] = zl[e];
+    }
+    const T u0 = f[1][0] - f[0][0], u1 = f[1][1] - f[0][1], u2 = f[1][2] - f[0][2];
+    const T w0 = f[2][0] - f[0][0], w1 = f[2][1] - f[0][1], w2 = f[2][2] - f[0][2];
+    T nx = u1 * w2 - u2 * w1, ny = u2 * w0 - u0 * w2, nz = u0 * w1 - u1 * w0;
+    if (nz < T(0)) { nx = -nx; ny = -ny; nz = -nz; }
+    const T nn = T(sqrt(nx * nx + ny * ny + nz * nz));
+    if (nn > T(1e-12)) {
+      up = -(c * nx + s * ny) / nn;     // the ground rises along the heading: normal tilts backwards
+      side = -(-s * nx + c * ny) / nn;  // ... to the left
+    }
+  }
+  st.slope[0] = up;
+  st.slope[1] = side;
+  const T stall = st.law.still_time < p.law.stall_time ? st.law.still_time / p.law.stall_time : T(1);
+  T sig[kMaxSignals];
+  for (int g = 0; g < p.n_signals; ++g) {
+    const unsigned char k = p.signals[g];
+    sig[g] = k == sig_uphill ? up : (k == sig_lateral ? side : (k == sig_stall ? stall : T(1)));
+  }
+  const T v = p.law.speed, hi = p.leg_min + p.stroke;
+  for (int a = 0; a < n; ++a) {
+    const T* d = dirs + 3 * a;
+    T r[3], phi[kBasis];
+    gait::forward_direction_m(m, c, s, d, r);
+    basis(r, phi);
+    T A = T(0), B = T(0);
+    for (int g = 0; g < p.n_signals; ++g) {
+      const T* ag = p.a + kBasis * g;
+      const T* bg = p.b + kBasis * g;
+      T fa = T(0), fb = T(0);
+      for (int k = 0; k < kBasis; ++k) {
+        fa = fa + ag[k] * phi[k];
+        fb = fb + bg[k] * phi[k];
+      }
+      A = A + sig[g] * fa;
+      B = B + sig[g] * fb;
+    }
+    T target = T(0.5) + A;
+    target = target < T(0) ? T(0) : (target > T(1) ? T(1) : target);
+    const T ell = (st.length[a] - p.leg_min) / p.stroke;
+    T u = p.w_law * (v_out[a] / v) + p.gain * (target - ell) + B;
+    u = u < T(-1) ? T(-1) : (u > T(1) ? T(1) : u);
+    v_out[a] = v * u;
+    const T L = st.length[a] + v_out[a] * dt;
+    st.length[a] = L < p.leg_min ? p.leg_min : (L > hi ? hi : L);
+  }
+}
+
+}  // namespace policy
+}  // namespace echinus
+
+#endif  // ECHINUS_POLICY_HPP

@@ -1,0 +1,49 @@
+// echinus/policy_drive.hpp -- the learned policy (policy.hpp) behind the compiled loop's Drive interface:
+// a controller alternative to loop::GaitDrive (docs/learning.md). Kicks and the yaw alignment act on the
+// law underneath exactly as GaitDrive's do on the law.
+#pragma once
+
+#include <vector>
+
+#include "echinus/loop.hpp"
+#include "echinus/policy.hpp"
+
+namespace echinus {
+namespace loop {
+
+class PolicyDrive final : public Drive {
+  public:
+    PolicyDrive(const policy::Params<double>& p, const double* dirs, int n) : p_(p), dirs_(dirs, dirs + 3 * n), n_(n) {
+        policy::reset_state(st_, p_);
+    }
+    void tick(Plant& plant, const double q[4], double heading, double tick_dt, long steps, double* u) override {
+        policy::step(st_, p_, dirs_.data(), n_, q, aligned_ ? heading + yaw_ : heading, tick_dt, u);
+        plant.step(u, steps);
+    }
+    void align(double yaw) override {
+        yaw_ = yaw;
+        aligned_ = true;
+    }
+    void kick(double duration) override {  // GaitDrive::kick on the law's state
+        gait::State<double>& g = st_.law;
+        if (g.kick_time <= 0.0) {
+            g.sign = static_cast<signed char>(-g.sign);
+            g.kick_time = gait::kick_length(g, p_.law, duration);
+            g.still_time = 0.0;
+            g.progress = 0.0;
+            if (p_.law.dead_stalls > 0) gait::on_stall(g, duration);
+        }
+    }
+    policy::State<double>& state() { return st_; }
+
+  private:
+    policy::Params<double> p_;
+    policy::State<double> st_;
+    std::vector<double> dirs_;
+    int n_;
+    double yaw_ = 0.0;
+    bool aligned_ = false;
+};
+
+}  // namespace loop
+}  // namespace echinus

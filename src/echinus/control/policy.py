@@ -1,0 +1,271 @@
+"""The learned policy (docs/learning.md): a leg-speed field on the sphere on top of the gait law, shared by
+every leg, and its Python reference (``PolicyLaw``), bit-equal to ``cpp/include/echinus/policy.hpp``.
+
+    u_n = v * clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+    L*_n = clamp(0.5 + A_n, 0, 1),  A_n = sum_g sigma_g (a_g . phi(r_n)),  B_n = sum_g sigma_g (b_g . phi(r_n))
+
+r_n: leg n's unit direction in the law's steered heading frame (Eq. 17); law_n: the omnidirectional law's
+command (its odometry, drift steering, kicks and escapes run unchanged underneath); l_n: the leg's length
+estimate [fraction of the stroke] (its own commands integrated, clipped to the stroke); phi: the 16 real
+polynomials of degree <= 3 on the sphere; sigma_g: global signals, "one", "uphill" / "lateral" (the
+ground plane through the three lowest estimated feet: sine of its rise along / to the left of the heading)
+and "stall" (the law's still_time / stall_time, <= 1).
+
+The reference keeps the parts whose bits matter NumPy-free (``math``, sequential sums in the header's
+order); the law underneath is echinus.control.gait's reference, itself bit-equal to gait.hpp.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus import _core
+from echinus.control.gait import Gait, GaitParams
+from echinus.model.robot import RobotSpec
+from echinus.util import files
+from echinus.util import validation as v
+
+SIGNALS = ("one", "uphill", "lateral", "stall")
+NB = 16  # basis polynomials per field
+MAX_LEGS = 64  # policy.hpp kMaxLegs
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    """The policy's numbers: ``signals`` (names from SIGNALS, 1-4), ``w_law``, ``gain`` and the fields
+    ``a``, ``b`` (len(signals) x 16 each, row g for signal g). The law underneath: ``gait``."""
+
+    signals: tuple[str, ...] = ("one", "uphill", "stall")
+    w_law: float = 1.0
+    gain: float = 0.0
+    a: tuple[float, ...] = ()
+    b: tuple[float, ...] = ()
+    gait: GaitParams = field(default_factory=GaitParams)
+
+    def __post_init__(self) -> None:
+        sig = tuple(self.signals)
+        if not 1 <= len(sig) <= 4 or len(set(sig)) != len(sig) or any(s not in SIGNALS for s in sig):
+            raise v.ConfigError(f"policy.signals = {list(sig)!r}: 1 to 4 distinct names of {', '.join(SIGNALS)}")
+        object.__setattr__(self, "signals", sig)
+        n = NB * len(sig)
+        for key in ("a", "b"):
+            val = tuple(float(x) for x in getattr(self, key)) or (0.0,) * n
+            if len(val) != n or not all(math.isfinite(x) for x in val):
+                raise v.ConfigError(f"policy.{key} has {len(val)} values; it needs {n} finite ones "
+                                    f"(16 per signal, {len(sig)} signals)")
+            object.__setattr__(self, key, val)
+        object.__setattr__(self, "w_law", v.finite(self.w_law, "policy.w_law"))
+        object.__setattr__(self, "gain", v.finite(self.gain, "policy.gain"))
+
+    @property
+    def size(self) -> int:
+        """Number of trainable numbers: w_law, gain, a, b."""
+        return 2 + 2 * NB * len(self.signals)
+
+    def vector(self) -> NDArray[np.float64]:
+        return np.array([self.w_law, self.gain, *self.a, *self.b], dtype=np.float64)
+
+    def with_vector(self, x: Any) -> PolicyParams:
+        x = [float(t) for t in np.asarray(x, dtype=np.float64).reshape(-1)]
+        if len(x) != self.size:
+            raise v.ConfigError(f"policy vector has {len(x)} values; this policy has {self.size}")
+        n = NB * len(self.signals)
+        return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:]), self.gait)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"policy": {"signals": list(self.signals), "w_law": self.w_law, "gain": self.gain,
+                           "a": list(self.a), "b": list(self.b)}, "gait": self.gait.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str | None = None) -> PolicyParams:
+        v.known_keys(data, {"policy", "gait", "meta"}, "top level", source)
+        p = data.get("policy")
+        if not isinstance(p, dict):
+            raise v.ConfigError(f"{source or '<policy>'}: no [policy] table")
+        v.known_keys(p, {"signals", "w_law", "gain", "a", "b"}, "policy", source)
+        gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
+        try:
+            return cls(tuple(p.get("signals", ("one", "uphill", "stall"))), p.get("w_law", 1.0), p.get("gain", 0.0),
+                       tuple(p.get("a", ())), tuple(p.get("b", ())), gait)
+        except v.ConfigError as e:
+            raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
+
+
+def load_policy(path: Any) -> PolicyParams:
+    """A policy.toml (``echinus train``'s output; docs/formats.md)."""
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise v.ConfigError(f"{path}: no such policy file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise v.ConfigError(f"{path}: not valid TOML: {e}") from None
+    return PolicyParams.from_dict(data, str(path))
+
+
+def _toml_value(x: Any) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, str):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_toml_value(t) for t in x) + "]"
+    if isinstance(x, float):
+        return repr(x)  # round-trips exactly
+    return str(x)
+
+
+def save_policy(path: Any, params: PolicyParams, meta: dict[str, Any] | None = None) -> None:
+    """Write policy.toml atomically: [policy], [gait] (the law underneath), [meta] (strings / numbers)."""
+    d = params.to_dict()
+    lines = ["# echinus learned policy (docs/learning.md, docs/formats.md)", "[policy]"]
+    lines += [f"{k} = {_toml_value(x)}" for k, x in d["policy"].items()]
+    lines += ["", "[gait]"] + [f"{k} = {_toml_value(x)}" for k, x in d["gait"].items()]
+    if meta:
+        lines += ["", "[meta]"] + [f"{k} = {_toml_value(x)}" for k, x in meta.items()]
+    files.write_text(path, "\n".join(lines) + "\n")
+
+
+def core_policy_params(params: PolicyParams, spec: RobotSpec) -> Any:
+    """The C++ ``policy::Params<double>``."""
+    from echinus.control.controller import core_gait_params
+
+    idx = [SIGNALS.index(s) for s in params.signals]
+    return _core.PolicyParams(core_gait_params(params.gait, spec), params.w_law, params.gain, spec.leg_length_min,
+                              spec.leg_length_max - spec.leg_length_min, idx,
+                              np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64))
+
+
+def basis(r: tuple[float, float, float]) -> list[float]:
+    """policy.hpp basis(): the 16 polynomials, written out in the same operation order."""
+    x, y, z = r
+    return [1.0, x, y, z, x * y, x * z, y * z, x * x - y * y, 3.0 * z * z - 1.0, x * (x * x - 3.0 * y * y),
+            y * (3.0 * x * x - y * y), z * (x * x - y * y), x * y * z, x * (5.0 * z * z - 1.0),
+            y * (5.0 * z * z - 1.0), z * (5.0 * z * z - 3.0)]
+
+
+def _mat(q: Any) -> list[float]:
+    """gait.hpp quat_matrix, operation for operation."""
+    w, x, y, z = (float(t) for t in q)
+    out = []
+    for a, one in (((y * y + z * z), True), ((x * y - w * z), False), ((x * z + w * y), False),
+                   ((x * y + w * z), False), ((x * x + z * z), True), ((y * z - w * x), False),
+                   ((x * z - w * y), False), ((y * z + w * x), False), ((x * x + y * y), True)):
+        out.append(1.0 - (a + a) if one else a + a)
+    return out
+
+
+class PolicyLaw:
+    """The policy for one robot as a controller component, the interface of ``Gait`` (``__call__(q,
+    heading, dt)``, ``reset()``, ``state`` = the law's ``GaitState``, ``params`` = the law's)."""
+
+    def __init__(self, spec: RobotSpec, params: PolicyParams) -> None:
+        if spec.n_legs > MAX_LEGS:
+            raise v.ConfigError(f"the policy runs on at most {MAX_LEGS} legs; this robot has {spec.n_legs}")
+        self.spec, self.policy = spec, params
+        self.gait = Gait(spec, params.gait)
+        self.params = params.gait
+        self.dirs = [tuple(float(t) for t in d) for d in spec.leg_directions]
+        self.lo = float(spec.leg_length_min)
+        self.stroke = float(spec.leg_length_max) - self.lo
+        self.reset()
+
+    @property
+    def state(self) -> Any:
+        return self.gait.state
+
+    def reset(self) -> None:
+        self.gait.reset()
+        self.length = [self.lo] * self.spec.n_legs
+        self.slope = (0.0, 0.0)
+
+    def steered(self, psi: float) -> float:
+        g, st = self.params, self.gait.state
+        if g.law != "omni":
+            return psi
+        c0, s0 = math.cos(psi), math.sin(psi)
+        lat = -s0 * float(st.drift[0, 0]) + c0 * float(st.drift[0, 1])
+        m = math.radians(g.steer_max_deg)
+        corr = -g.drift_gain * lat
+        corr = -m if corr < -m else (m if corr > m else corr)
+        h = psi + corr
+        if float(st.kick_time[0]) > 0.0:
+            ang = math.radians(g.escape_angle_deg) if bool(st.escape[0]) else math.radians(g.kick_angle_deg)
+            h = h + float(st.sign[0]) * ang
+        return h
+
+    def __call__(self, orientation: Any, heading: Any, dt: float) -> NDArray[np.float64]:
+        q = np.asarray(orientation, dtype=np.float64).reshape(4)
+        psi = float(np.asarray(heading, dtype=np.float64).reshape(-1)[0])
+        law = [float(x) for x in np.asarray(self.gait(q, psi, dt)).reshape(-1)]
+        p, n = self.policy, self.spec.n_legs
+        h = self.steered(psi)
+        c, s = math.cos(h), math.sin(h)
+        m = _mat(q)
+        L = self.length
+        lo: list[int] = [-1, -1, -1]
+        zl = [0.0, 0.0, 0.0]
+        for a, d in enumerate(self.dirs):
+            z = L[a] * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2])
+            if lo[0] < 0 or z < zl[0]:
+                lo, zl = [a, lo[0], lo[1]], [z, zl[0], zl[1]]
+            elif lo[1] < 0 or z < zl[1]:
+                lo, zl = [lo[0], a, lo[1]], [zl[0], z, zl[1]]
+            elif lo[2] < 0 or z < zl[2]:
+                lo[2], zl[2] = a, z
+        up = side = 0.0
+        if lo[2] >= 0:
+            f = []
+            for e in range(3):
+                d, Le = self.dirs[lo[e]], L[lo[e]]
+                f.append((Le * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]),
+                          Le * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]), zl[e]))
+            u0, u1, u2 = f[1][0] - f[0][0], f[1][1] - f[0][1], f[1][2] - f[0][2]
+            w0, w1, w2 = f[2][0] - f[0][0], f[2][1] - f[0][1], f[2][2] - f[0][2]
+            nx, ny, nz = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0
+            if nz < 0.0:
+                nx, ny, nz = -nx, -ny, -nz
+            nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+            if nn > 1e-12:
+                up = -(c * nx + s * ny) / nn
+                side = -(-s * nx + c * ny) / nn
+        self.slope = (up, side)
+        st = self.gait.state
+        still, stall_t = float(st.still_time[0]), self.params.stall_time
+        stall = still / stall_t if still < stall_t else 1.0
+        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall}[k] for k in p.signals]
+        vv = self.params.speed(self.spec)
+        hi = self.lo + self.stroke
+        out = np.empty(n)
+        for a, d in enumerate(self.dirs):
+            wx = m[0] * d[0] + m[1] * d[1] + m[2] * d[2]
+            wy = m[3] * d[0] + m[4] * d[1] + m[5] * d[2]
+            wz = m[6] * d[0] + m[7] * d[1] + m[8] * d[2]
+            phi = basis((c * wx + s * wy, -s * wx + c * wy, wz))
+            A = B = 0.0
+            for g in range(len(sig)):
+                fa = fb = 0.0
+                for k in range(NB):
+                    fa = fa + p.a[NB * g + k] * phi[k]
+                    fb = fb + p.b[NB * g + k] * phi[k]
+                A = A + sig[g] * fa
+                B = B + sig[g] * fb
+            target = 0.5 + A
+            target = 0.0 if target < 0.0 else (1.0 if target > 1.0 else target)
+            ell = (L[a] - self.lo) / self.stroke
+            u = p.w_law * (law[a] / vv) + p.gain * (target - ell) + B
+            u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+            out[a] = vv * u
+            La = L[a] + out[a] * dt
+            L[a] = self.lo if La < self.lo else (hi if La > hi else La)
+        return out
+
+
+__all__ = ["MAX_LEGS", "NB", "SIGNALS", "PolicyLaw", "PolicyParams", "basis", "core_policy_params",
+           "load_policy", "save_policy"]

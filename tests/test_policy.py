@@ -1,0 +1,145 @@
+"""The learned policy (echinus.control.policy, cpp/include/echinus/policy.hpp): the compiled policy equals
+its Python reference bit for bit, the law-imitating policy is the law, the zero policy stops, and the
+shared per-leg function makes it permutation-equivariant and leg-count free (docs/learning.md)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+import pytest
+
+import echinus as ec
+from echinus import _core
+from echinus.control.controller import ClosedLoopController
+from echinus.control.gait import Gait, GaitParams
+from echinus.control.loop import run_closed_loop
+from echinus.control.policy import NB, PolicyLaw, PolicyParams, core_policy_params, load_policy, save_policy
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.sim.plants import make_plant
+from echinus.util.validation import ConfigError
+
+SPEC = ec.RobotSpec.paper12()
+
+
+def _random_policy(rng: np.random.Generator, signals: tuple[str, ...] = ("one", "uphill", "lateral", "stall"),
+                   scale: float = 0.6, gait: GaitParams | None = None) -> PolicyParams:
+    n = NB * len(signals)
+    return PolicyParams(signals, float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, 3.0)),
+                        tuple(rng.normal(0, scale, n)), tuple(rng.normal(0, scale, n)), gait or GaitParams())
+
+
+def _walk(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random walk of attitudes (so the law's odometry, kicks and the ground estimate all move) and headings."""
+    q = np.empty((k, 4))
+    cur = rng.normal(size=4)
+    for i in range(k):
+        cur = cur + rng.normal(0, 0.02, 4) * (0.0 if 100 < i < 500 else 1.0)  # a still spell: the law kicks
+        q[i] = cur / np.linalg.norm(cur)
+    return q, rng.uniform(-math.pi, math.pi) + np.cumsum(rng.normal(0, 0.01, k))
+
+
+def _python_rollout(spec: ec.RobotSpec, pol: PolicyParams, q: np.ndarray, h: np.ndarray,
+                    dt: float) -> tuple[np.ndarray, np.ndarray]:
+    law = PolicyLaw(spec, pol)
+    u, g = [], []
+    for qi, hi in zip(q, h, strict=True):
+        u.append(law(qi, hi, dt))
+        g.append(law.slope)
+    return np.array(u), np.array(g)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_policy_equals_the_python_reference_bit_for_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pol = _random_policy(rng)
+    q, h = _walk(rng, 800)
+    uc, gc = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
+    up, gp = _python_rollout(SPEC, pol, q, h, 0.01)
+    np.testing.assert_array_equal(uc, up)
+    np.testing.assert_array_equal(gc, gp)
+    assert np.ptp(uc) > 0 and np.any(np.abs(uc) < SPEC.leg_speed)  # graded speeds, not only the law's +-v
+    assert np.ptp(gc[:, 0]) > 0.0  # the ground estimate moves
+
+
+def test_law_imitating_policy_commands_exactly_the_law() -> None:
+    rng = np.random.default_rng(5)
+    q, h = _walk(rng, 800)
+    pol = PolicyParams(("one",), 1.0, 0.0)
+    uc, _ = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
+    law = Gait(SPEC, GaitParams())
+    ul = np.array([law(qi, hi, 0.01) for qi, hi in zip(q, h, strict=True)])
+    np.testing.assert_array_equal(uc, ul)
+
+
+def test_zero_policy_stops_every_leg() -> None:
+    rng = np.random.default_rng(6)
+    q, h = _walk(rng, 50)
+    pol = PolicyParams(("one", "stall"), 0.0, 0.0)
+    uc, _ = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
+    assert np.all(uc == 0.0)
+
+
+def test_permuting_the_legs_permutes_the_commands() -> None:
+    """One function shared by every leg: the legs' order is no input (Sec. 3.2's symmetry, learned)."""
+    rng = np.random.default_rng(7)
+    pol = _random_policy(rng)
+    q, h = _walk(rng, 600)
+    perm = rng.permutation(SPEC.n_legs)
+    d = np.ascontiguousarray(SPEC.leg_directions)
+    u, _ = _core.policy_rollout(core_policy_params(pol, SPEC), d, q, h, 0.01)
+    up, _ = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(d[perm]), q, h, 0.01)
+    np.testing.assert_array_equal(up, u[:, perm])
+
+
+def _both(spec: ec.RobotSpec, pol: PolicyParams, plant_kind: str, timeout: float, seed: int) -> list[Any]:
+    runs = []
+    for fast in (True, False):
+        plant = make_plant(plant_kind, spec, seed=seed)
+        ctl = ClosedLoopController(spec, Route.line(1.0), policy=pol)
+        runs.append(run_closed_loop(plant, ctl, SensorConfig().scaled(getattr(plant, "noise_scale", 1.0)), timeout,
+                                    seed, fast=fast))
+    a, b = runs
+    for key in ("time", "position", "orientation", "leg_lengths", "commands", "heading", "imu", "camera"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert a.outcome == b.outcome
+    return runs
+
+
+def test_policy_in_the_compiled_loop_equals_the_python_controller() -> None:
+    a, _ = _both(SPEC, _random_policy(np.random.default_rng(8), scale=0.3), "prototype", 6.0, 3)
+    assert np.ptp(a.commands) > 0
+
+
+def test_same_policy_runs_on_nozaki32_and_equals_its_reference() -> None:
+    spec = ec.RobotSpec.nozaki32()
+    a, _ = _both(spec, _random_policy(np.random.default_rng(9), scale=0.3), "nominal", 3.0, 1)
+    assert a.commands.shape[1] == 32
+
+
+def test_law_imitating_policy_in_the_loop_is_the_law_run() -> None:
+    plant = make_plant("prototype", SPEC, seed=4)
+    law = run_closed_loop(plant, ClosedLoopController(SPEC, Route.line(1.0)), SensorConfig(), 8.0, 4)
+    plant = make_plant("prototype", SPEC, seed=4)
+    pol = run_closed_loop(plant, ClosedLoopController(SPEC, Route.line(1.0), policy=PolicyParams(("one",), 1.0)),
+                          SensorConfig(), 8.0, 4)
+    np.testing.assert_array_equal(law.position, pol.position)
+    np.testing.assert_array_equal(law.commands, pol.commands)
+
+
+def test_policy_file_round_trips_and_bad_files_are_refused(tmp_path: FsPath) -> None:
+    pol = _random_policy(np.random.default_rng(10), signals=("one", "uphill"))
+    save_policy(tmp_path / "p.toml", pol, {"note": "test"})
+    back = load_policy(tmp_path / "p.toml")
+    assert back == pol
+    (tmp_path / "bad.toml").write_text('[policy]\nsignals = ["one"]\na = [1.0]\n')
+    with pytest.raises(ConfigError, match=r"bad\.toml.*policy\.a has 1 values; it needs 16"):
+        load_policy(tmp_path / "bad.toml")
+    (tmp_path / "sig.toml").write_text('[policy]\nsignals = ["wind"]\n')
+    with pytest.raises(ConfigError, match="policy.signals"):
+        load_policy(tmp_path / "sig.toml")
+    with pytest.raises(ConfigError, match="no such policy file"):
+        load_policy(tmp_path / "none.toml")
