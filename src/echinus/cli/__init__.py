@@ -7,12 +7,12 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from echinus.cli import calibrate, demo, export_mjcf, reproduce, robot, run, simulate, sweep, tune
+from echinus.cli import calibrate, demo, export_mjcf, reproduce, robot, run, simulate, sweep, train, tune
 from echinus.sim.world import SimulationError
 from echinus.util.meta import __version__
 from echinus.util.validation import ConfigError
 
-COMMANDS = (simulate, run, calibrate, export_mjcf, robot, reproduce, sweep, tune, demo)  # --help's order
+COMMANDS = (simulate, run, calibrate, export_mjcf, robot, reproduce, sweep, tune, train, demo)  # --help's order
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,6 +21,11 @@ def run_config(args: argparse.Namespace) -> Any:
             ".csv", ".toml") else Route.preset(args.path)
     if getattr(args, "slow", False):
         over["fast"] = False
+    if getattr(args, "policy", None):  # a learned policy (echinus train): it and the law under it drive
+        from echinus.control.policy import load_policy
+
+        pol = load_policy(args.policy)
+        over["policy"], over["gait"] = pol, pol.gait
     return RunConfig.from_toml(args.config, **over) if args.config else RunConfig(
         **{k: val for k, val in over.items() if val is not None})
 

@@ -53,6 +53,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--prototype", type=int, help="the prototype robot K (default: the seed's); --seed is then the "
                                                  "deployment (placement, sensor noise)")
     p.add_argument("--slow", action="store_true", help="call the Python controller at every IMU sample")
+    p.add_argument("--policy", help="a learned policy.toml (echinus train) drives instead of the law")
     p.add_argument("--no-html", action="store_true", help="skip replay.html")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("gait", help="generate an open-loop gait on the nominal model (gait.csv + gait.json)")

@@ -69,6 +69,7 @@ class RunConfig:
     model: Any = None  # a [model] table: the calibrated model (eval.calibration.ModelTable)
     faults: Faults = field(default_factory=Faults)  # a [faults] table (echinus.sim.faults)
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # [yaw_align] (echinus.control.yaw_align)
+    policy: Any = None  # `run --policy FILE`: a learned PolicyParams drives; its [gait] replaces gait
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -81,6 +82,9 @@ class RunConfig:
         if self.prototype is not None:
             self.prototype = v.seed(self.prototype, "run.prototype", self.source)
         self.fast = v.boolean(self.fast, "run.fast", self.source)
+        if self.policy is not None and self.plant == "sil":
+            raise v.ConfigError("--policy: the learned policy runs in the compiled loop (not in the SIL firmware); "
+                                "choose another plant")
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
         try:
@@ -155,6 +159,7 @@ class RunConfig:
             "gait": self.gait.to_dict(), "sensors": self.sensors.to_dict(), "yaw_align": self.yaw_align.to_dict(),
             **({} if self.model is None else {"model": self.model.to_dict()}),
             **({"faults": self.faults.to_dict()} if self.faults else {}),
+            **({} if self.policy is None else {"policy": self.policy.to_dict()["policy"]}),
         }
 
     # ---------------------------------------------------------------- pieces
@@ -165,7 +170,7 @@ class RunConfig:
         return make_plant(kind, self.robot, self.terrain, self.contact, self.dt, self.seed, prototype=self.prototype)
 
     def make_controller(self) -> ClosedLoopController:
-        return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align)
+        return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align, policy=self.policy)
 
 
 def _progress(total: float, desc: str, enabled: bool) -> Any:

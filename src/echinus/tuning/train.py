@@ -1,0 +1,272 @@
+"""``echinus train TRAIN.toml --out DIR``: CMA-ES over the learned policy (docs/learning.md).
+
+Each generation CMA-ES (the ``cma`` package, its normal draws from a seeded Generator pickled with it)
+proposes ``population`` policy vectors around the start (default: the law itself, w_law = 1); each runs the
+same fresh batch of tuning-seed trials of the current curriculum stage (``[[stage]]``: families and
+difficulty, from generation ``from`` on) on the compiled loop; its objective is the mean of
+``tune_trials.trial_objective`` (reached = 1 + time_weight x (1 - t / timeout), else the completion).
+The state is checkpointed atomically after every generation (``DIR/checkpoint.pkl``): the same command
+continues an interrupted training bit for bit (and a larger ``train.generations`` extends it); a checkpoint of
+another config is refused. After the last
+generation the start, the CMA mean and the best of each of the last ``candidates`` generations run on
+validation seeds of the last stage; the best there is the result.
+
+Outputs: ``policy.toml`` (``run --policy``), ``train.json`` (history, validation), ``learning_curve.png``,
+``train.toml`` (the config as read).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pickle
+import tomllib
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from echinus.control.gait import GaitParams
+from echinus.control.policy import PolicyParams, save_policy
+from echinus.eval import tune_trials as TT
+from echinus.tuning import policy_trials as P
+from echinus.util import files
+from echinus.util import validation as v
+from echinus.util.seeds import SPLIT_SIZE
+
+TRAIN_KEYS = {"seed": 0, "generations": 20, "population": 12, "sigma0": 0.2, "trials": 4, "validation": 8,
+              "candidates": 3, "time_weight": 0.5}
+TRIAL_KEYS = {"plant": "prototype", "timeout": 300.0, "stuck_time": 30.0}
+STAGE_KEYS = {"from", "families", "boards_max_height", "slope_deg", "dead_at"}
+# The final pick only, or more generations of the same run: changing them keeps the generations done.
+PICK_KEYS = ("validation", "candidates", "generations")
+
+
+class _Randn:
+    """CMA-ES's normal draws from a seeded Generator (pickled with the CMA state: resume = no interruption)."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng([0x7472_6169, int(seed)])
+
+    def __call__(self, *shape: int) -> np.ndarray:
+        return self.rng.standard_normal(shape)
+
+
+class TrainConfig:
+    """A training: ``[train]`` (TRAIN_KEYS), ``[trials]`` (plant, timeout, stuck_time), ``[[stage]]`` (the
+    curriculum), ``[policy]`` (the start and its signals; default the law) and ``[gait]`` (the law under it)."""
+
+    def __init__(self, data: dict[str, Any], source: str = "<train>") -> None:
+        v.known_keys(data, {"train", "trials", "stage", "policy", "gait"}, "top level", source)
+        self.raw, self.source = data, source
+        t = dict(data.get("train", {}))
+        v.known_keys(t, set(TRAIN_KEYS), "train", source)
+        g = {**TRAIN_KEYS, **t}
+        self.seed = v.integer(g["seed"], "train.seed", 0, 2**31 - 1, source)
+        self.generations = v.integer(g["generations"], "train.generations", 1, 10_000, source)
+        self.population = v.integer(g["population"], "train.population", 2, 1000, source)
+        self.sigma0 = v.in_range(g["sigma0"], "train.sigma0", 0.0, 10.0, lo_open=True, source=source)
+        self.trials = v.integer(g["trials"], "train.trials", 1, 1000, source)
+        self.validation = v.integer(g["validation"], "train.validation", 1, SPLIT_SIZE, source)
+        self.candidates = v.integer(g["candidates"], "train.candidates", 1, 1000, source)
+        self.time_weight = v.in_range(g["time_weight"], "train.time_weight", 0.0, 10.0, source=source)
+        if self.generations * self.trials > SPLIT_SIZE:
+            raise v.ConfigError(f"{source}: train.generations x train.trials = {self.generations * self.trials} > "
+                                f"{SPLIT_SIZE} tuning seeds")
+        tr = dict(data.get("trials", {}))
+        v.known_keys(tr, set(TRIAL_KEYS), "trials", source)
+        tr = {**TRIAL_KEYS, **tr}
+        if tr["plant"] not in TT.PLANTS:
+            raise v.ConfigError(f"{source}: trials.plant = {tr['plant']!r} is unknown; allowed: {', '.join(TT.PLANTS)}")
+        self.plant = str(tr["plant"])
+        self.timeout = v.in_range(tr["timeout"], "trials.timeout", 1.0, 3600.0, source=source, unit="s")
+        self.stuck_time = v.in_range(tr["stuck_time"], "trials.stuck_time", 1.0, 3600.0, source=source, unit="s")
+        stages = data.get("stage", [{"from": 0}])
+        if not isinstance(stages, list) or not stages:
+            raise v.ConfigError(f"{source}: [[stage]] must be a non-empty array of tables")
+        self.stages: list[tuple[int, P.Difficulty]] = []
+        for i, st in enumerate(stages):
+            if not isinstance(st, dict):
+                raise v.ConfigError(f"{source}: stage {i} must be a table")
+            v.known_keys(st, STAGE_KEYS, f"stage[{i}]", source)
+            at = v.integer(st.get("from", 0), f"stage[{i}].from", 0, self.generations - 1, source)
+            if (i == 0 and at != 0) or (i > 0 and at <= self.stages[-1][0]):
+                raise v.ConfigError(f"{source}: stage[{i}].from = {at}: the first stage starts at 0, each later one "
+                                    "after the previous")
+            kw: dict[str, Any] = {k: (tuple(x) if isinstance(x, list) else x) for k, x in st.items() if k != "from"}
+            try:
+                self.stages.append((at, P.Difficulty(**kw)))
+            except (v.ConfigError, TypeError) as e:
+                raise v.ConfigError(f"{source}: stage[{i}]: {e}") from None
+        try:
+            gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
+            self.start = PolicyParams.from_dict({"policy": dict(data.get("policy", {})), "gait": gait.to_dict()},
+                                                source)
+        except v.ConfigError as e:
+            raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
+
+    @classmethod
+    def from_toml(cls, file: str | os.PathLike[str]) -> TrainConfig:
+        try:
+            with open(file, "rb") as f:
+                return cls(tomllib.load(f), str(file))
+        except FileNotFoundError:
+            raise v.ConfigError(f"{file}: no such training file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+
+    def stage(self, generation: int) -> P.Difficulty:
+        return [d for at, d in self.stages if at <= generation][-1]
+
+    def digest(self) -> str:
+        """What a checkpoint must match to be continued (the pick's keys excluded)."""
+        raw = {**self.raw, "train": {k: x for k, x in self.raw.get("train", {}).items() if k not in PICK_KEYS}}
+        return hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def pick(self) -> dict[str, Any]:
+        return {"validation": self.validation, "candidates": self.candidates, "generations": self.generations}
+
+
+def objectives(rows: list[list[dict[str, Any]]], timeout: float, time_weight: float) -> list[float]:
+    return [float(np.mean([TT.trial_objective(r, timeout, time_weight) for r in rs])) for rs in rows]
+
+
+def _rate(rows: list[dict[str, Any]]) -> float:
+    return sum(r["outcome"] == "reached" for r in rows) / max(1, len(rows))
+
+
+def _checkpoint(path: FsPath, state: dict[str, Any]) -> None:
+    with files.atomic_open(path, "wb") as f:
+        pickle.dump(state, f)
+
+
+def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int = 1, executor: str = "local",
+          address: str | None = None, progress: bool = True, stop_after: int | None = None) -> dict[str, Any]:
+    """Run (or continue) the training in ``out``; returns train.json's content. ``stop_after``: stop once
+    that many generations are done (a checkpoint, no outputs: tests of the resume)."""
+    try:
+        import cma
+    except ImportError:
+        raise v.ConfigError("echinus train needs the cma package: pip install 'echinus[tune]'") from None
+    from tqdm import tqdm
+
+    outp = files.check_out_dir(out)
+    jobs = v.integer(jobs, "--jobs", 1, 1024)
+    ck = outp / "checkpoint.pkl"
+    if ck.exists():
+        with open(ck, "rb") as fh:
+            state = pickle.load(fh)
+        if state.get("digest") != config.digest():
+            raise v.ConfigError(f"--out {outp}: {ck} is a checkpoint of another training config; resuming needs "
+                                "the same TRAIN.toml (only train.generations (more), train.validation and "
+                                "train.candidates may change): use another folder or remove it")
+        if len(state["history"]) > config.generations:
+            raise v.ConfigError(f"--out {outp}: its checkpoint has {len(state['history'])} generations, more than "
+                                f"train.generations = {config.generations}; a training can be extended, not cut")
+    else:
+        es = cma.CMAEvolutionStrategy(config.start.vector(), config.sigma0, {
+            "popsize": config.population, "randn": _Randn(config.seed), "verbose": -9})
+        state = {"digest": config.digest(), "es": es, "history": [], "final": None}
+    files.write_text(outp / "train.toml", _toml_text(config.raw))
+    start = config.start
+    with tqdm(total=config.generations, initial=len(state["history"]), desc="train", unit="gen",
+              disable=not progress) as bar:
+        while len(state["history"]) < config.generations:
+            if stop_after is not None and len(state["history"]) >= stop_after:
+                return {"stopped": len(state["history"])}
+            g = len(state["history"])
+            es = state["es"]
+            xs = es.ask()
+            pols = [start.with_vector(x) for x in xs]
+            diff = config.stage(g)
+            trials = P.trial_list(diff.families, "tuning", config.trials, g * config.trials, purpose="tune")
+            rows = P.evaluate(pols, trials, diff, config.plant, config.timeout, config.stuck_time, jobs, executor,
+                              address)
+            f = objectives(rows, config.timeout, config.time_weight)
+            es.tell(xs, [-fi for fi in f])  # cma minimises
+            b = int(np.argmax(f))
+            state["history"].append({
+                "generation": g, "families": list(diff.families), "seeds": [trials[0][1], trials[-1][1]],
+                "objective_best": f[b], "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]),
+                "reached_mean": float(np.mean([_rate(r) for r in rows])), "vector_best": [float(t) for t in xs[b]],
+                "vector_mean": [float(t) for t in es.mean], "sigma": float(es.sigma), "objectives": f})
+            _checkpoint(ck, state)
+            bar.update(1)
+            bar.set_postfix(best=f"{f[b]:.3f}", mean=f"{np.mean(f):.3f}", reached=f"{_rate(rows[b]):.2f}")
+        if state["final"] is None or state["final"].get("pick") != config.pick():
+            state["final"] = _validate(state, config, jobs, executor, address)
+            _checkpoint(ck, state)
+    return _write(outp, config, state)
+
+
+def _validate(state: dict[str, Any], cfg: TrainConfig, jobs: int, executor: str,
+              address: str | None) -> dict[str, Any]:
+    """The start, the CMA mean and the best of each of the last ``candidates`` generations on validation
+    seeds of the last stage; the best mean objective wins (the start on a tie)."""
+    hist = state["history"]
+    cands = [("start", cfg.start.vector()), ("cma mean", np.asarray(state["es"].mean))]
+    cands += [(f"best of generation {h['generation']}", np.asarray(h["vector_best"])) for h in hist[-cfg.candidates:]]
+    diff = cfg.stages[-1][1]
+    trials = P.trial_list(diff.families, "validation", cfg.validation, 0, purpose="tune")
+    rows = P.evaluate([cfg.start.with_vector(x) for _, x in cands], trials, diff, cfg.plant, cfg.timeout,
+                      cfg.stuck_time, jobs, executor, address)
+    f = objectives(rows, cfg.timeout, cfg.time_weight)
+    best = max(range(len(cands)), key=lambda i: (f[i], -i))
+    return {"seeds": [trials[0][1], trials[-1][1]], "trials": len(trials), "pick": cfg.pick(),
+            "candidates": [{"name": n, "vector": [float(t) for t in x], "objective": fi, "reached": _rate(rs)}
+                           for (n, x), fi, rs in zip(cands, f, rows, strict=True)],
+            "chosen": cands[best][0], "vector": [float(t) for t in cands[best][1]], "objective": f[best]}
+
+
+def _toml_text(data: dict[str, Any]) -> str:
+    import tomli_w
+
+    return tomli_w.dumps(data)
+
+
+def _write(outp: FsPath, cfg: TrainConfig, state: dict[str, Any]) -> dict[str, Any]:
+    fin, hist = state["final"], state["history"]
+    pol = cfg.start.with_vector(fin["vector"])
+    won = next(c for c in fin["candidates"] if c["name"] == fin["chosen"])
+    save_policy(outp / "policy.toml", pol, {
+        "source": f"echinus train {cfg.source}", "generations": len(hist), "population": cfg.population,
+        "plant": cfg.plant, "chosen": fin["chosen"], "validation_objective": fin["objective"],
+        "validation_reached": won["reached"], "validation_seeds": fin["seeds"]})
+    result = {"config": cfg.raw, "source": cfg.source, "history": hist, "validation": fin,
+              "policy": pol.to_dict()}
+    files.write_json(outp / "train.json", result)
+    _plot(outp / "learning_curve.png", hist, fin)
+    return result
+
+
+def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    g = [h["generation"] for h in hist]
+    for h in hist:
+        ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
+    ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
+    ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
+    for i, h in enumerate(hist):
+        if i and h["families"] != hist[i - 1]["families"]:
+            ax.axvline(h["generation"] - 0.5, color="0.5", ls=":", lw=0.8)
+    start = fin["candidates"][0]["objective"]
+    ax.axhline(start, color="k", ls=":", label=f"start (the law) on validation ({start:.3f})")
+    ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
+    ax.set_xlabel("generation (dotted: a new curriculum stage)")
+    ax.set_ylabel("objective (mean over tuning trials)")
+    ax.set_title("per trial: reached = 1 + speed bonus, else completion", fontsize=9)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+
+__all__ = ["TrainConfig", "objectives", "train"]

@@ -1,0 +1,84 @@
+"""``echinus train`` (echinus.tuning.train): a tiny training end to end; resuming an interrupted training
+gives what an uninterrupted one gives; a checkpoint of another config is refused (docs/learning.md)."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path as FsPath
+
+import pytest
+
+from echinus.cli import main
+from echinus.control.policy import load_policy
+from echinus.tuning.train import TrainConfig, train
+from echinus.util.validation import ConfigError
+
+TINY = """
+[train]
+generations = 2
+population = 3
+trials = 1
+validation = 1
+candidates = 1
+sigma0 = 0.3
+[trials]
+timeout = 8.0
+stuck_time = 4.0
+[[stage]]
+families = ["flat"]
+[[stage]]
+from = 1
+families = ["flat", "dead_leg"]
+dead_at = [1.0, 2.0]
+"""
+
+
+def _cfg(tmp: FsPath, text: str = TINY, name: str = "t.toml") -> TrainConfig:
+    (tmp / name).write_text(text)
+    return TrainConfig.from_toml(tmp / name)
+
+
+def test_tiny_training_end_to_end_and_resume_equals_uninterrupted(tmp_path: FsPath) -> None:
+    cfg = _cfg(tmp_path)
+    full = train(cfg, tmp_path / "a", jobs=2, progress=False)
+    assert [h["families"] for h in full["history"]] == [["flat"], ["flat", "dead_leg"]]
+    assert all(h["seeds"][0] >= 10000 and h["seeds"][1] < 20000 for h in full["history"])  # tuning seeds only
+    assert 20000 <= full["validation"]["seeds"][0] <= full["validation"]["seeds"][1] < 30000
+    for f in ("policy.toml", "train.json", "learning_curve.png", "train.toml"):
+        assert (tmp_path / "a" / f).stat().st_size > 0
+    assert train(cfg, tmp_path / "b", jobs=1, progress=False, stop_after=1) == {"stopped": 1}
+    assert not (tmp_path / "b" / "policy.toml").exists()
+    resumed = train(cfg, tmp_path / "b", jobs=1, progress=False)
+    assert resumed["history"] == full["history"]
+    assert resumed["validation"] == full["validation"]
+    assert load_policy(tmp_path / "b" / "policy.toml") == load_policy(tmp_path / "a" / "policy.toml")
+    # the CMA search moved off the start: the objectives of a generation differ
+    assert len(set(full["history"][0]["objectives"])) > 1
+
+
+def test_resume_refuses_a_changed_config(tmp_path: FsPath) -> None:
+    train(_cfg(tmp_path), tmp_path / "a", progress=False, stop_after=1)
+    other = _cfg(tmp_path, TINY.replace("sigma0 = 0.3", "sigma0 = 0.2"), "u.toml")
+    with pytest.raises(ConfigError, match="checkpoint of another training config"):
+        train(other, tmp_path / "a", progress=False)
+
+
+def test_bad_training_files_name_the_key(tmp_path: FsPath) -> None:
+    with pytest.raises(ConfigError, match="train.population"):
+        _cfg(tmp_path, TINY.replace("population = 3", "population = 1"))
+    with pytest.raises(ConfigError, match=r"stage\[0\].*families"):
+        _cfg(tmp_path, TINY.replace('families = ["flat"]', 'families = ["lava"]', 1))
+    with pytest.raises(ConfigError, match=r"stage\[1\]\.from"):
+        _cfg(tmp_path, TINY.replace("from = 1", "from = 0"))
+
+
+def test_cli_train_then_run_with_the_policy(tmp_path: FsPath) -> None:
+    one = TINY.replace("generations = 2", "generations = 1").replace('[[stage]]\nfamilies = ["flat"]\n', "")
+    (tmp_path / "t.toml").write_text(one.replace("from = 1\n", "from = 0\n"))
+    assert main(["train", str(tmp_path / "t.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert main(["run", "--path", "line", "--timeout", "5", "--policy", str(tmp_path / "o" / "policy.toml"),
+                 "--out", str(tmp_path / "r"), "--quiet", "--no-html"]) == 0
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    pol = tomllib.loads((tmp_path / "o" / "policy.toml").read_text())["policy"]
+    assert summary["config"]["policy"]["a"] == pol["a"]  # the run records the policy that drove it
