@@ -82,3 +82,18 @@ def test_cli_train_then_run_with_the_policy(tmp_path: FsPath) -> None:
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     pol = tomllib.loads((tmp_path / "o" / "policy.toml").read_text())["policy"]
     assert summary["config"]["policy"]["a"] == pol["a"]  # the run records the policy that drove it
+
+
+def test_held_out_evaluation_pairs_the_law_with_the_policy_on_test_seeds() -> None:
+    """The law-imitating policy is the law: every paired outcome agrees (McNemar 0 / 0), on test seeds."""
+    from echinus.control.policy import PolicyParams
+    from echinus.tuning.evaluate import evaluate_policy, markdown
+
+    res = evaluate_policy(PolicyParams(("one",), 1.0), boards=1, slopes=1, flat=1, jobs=2, log=lambda s: None,
+                          dead_legs=1)
+    for name in ("boards", "uphill", "slope", "flat"):
+        assert res[name]["seeds"][0] >= 30000
+        assert res[name]["mcnemar"]["gained"] == res[name]["mcnemar"]["lost"] == 0
+        assert res[name]["law"] == res[name]["policy"]
+    assert res["dead_leg"]["law"] == res["dead_leg"]["policy"]
+    assert "McNemar" in markdown(res)

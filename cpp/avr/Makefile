@@ -14,12 +14,19 @@ LDFLAGS   = -mmcu=$(MCU) -Wl,--gc-sections -lm
 .PHONY: all check clean
 all: check
 
-check: $(BUILD)/gait_avr_check.elf
-	$(AVR_SIZE) --format=avr --mcu=$(MCU) $< 2>/dev/null || $(AVR_SIZE) $<
+check: $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf
+	$(AVR_SIZE) --format=avr --mcu=$(MCU) $(BUILD)/gait_avr_check.elf 2>/dev/null || $(AVR_SIZE) $(BUILD)/gait_avr_check.elf
+	$(AVR_SIZE) --format=avr --mcu=$(MCU) $(BUILD)/policy_avr_check.elf 2>/dev/null || $(AVR_SIZE) $(BUILD)/policy_avr_check.elf
 
 $(BUILD)/gait_avr_check.elf: gait_avr_check.cpp ../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) gait_avr_check.cpp -o $@ $(LDFLAGS)
 
+# the learned policy (policy.hpp) on top of the law: freestanding too (docs/learning.md)
+$(BUILD)/policy_avr_check.elf: policy_avr_check.cpp ../include/echinus/policy.hpp ../include/echinus/gait.hpp \
+		../include/echinus/defaults.hpp Makefile
+	@mkdir -p $(BUILD)
+	$(AVR_CXX) $(CXXFLAGS) policy_avr_check.cpp -o $@ $(LDFLAGS)
+
 clean:
-	rm -f $(BUILD)/gait_avr_check.elf
+	rm -f $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf

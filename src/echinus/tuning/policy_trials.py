@@ -7,6 +7,7 @@ place of the law, scored by echinus.eval.tune_trials' objective.
 | ``flat`` | 3 m line | nothing: flat ground (the prototype plant and sensor noise from s) |
 | ``boards`` | 3 m line | ``Terrain.boards(seed=s)`` with piles up to ``boards_max_height`` (tune_trials) |
 | ``slope`` | 3 m line | a plane tilted by U(``slope_deg``), uphill U(0, 360) deg off the route (tune_trials) |
+| ``uphill`` | 3 m line | a plane rising straight along the route by U(``slope_deg``) ("straight up") |
 | ``dead_leg`` | 2 m line | leg s mod N stuck from t ~ U(``dead_at``) s (``faults.legs``, kind "stuck") |
 """
 
@@ -24,10 +25,12 @@ from echinus.control.policy import PolicyParams
 from echinus.control.routes import Route
 from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
+from echinus.model.terrain import Terrain
 from echinus.util import validation as v
 
-FAMILIES = ("flat", "boards", "slope", "dead_leg")
+FAMILIES = ("flat", "boards", "slope", "uphill", "dead_leg")
 _DEAD_TAG = 0x6465_6164  # the dead-leg family's random stream: default_rng([tag, seed])
+_UP_TAG = 0x7570_6869  # the uphill family's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +69,11 @@ def trial_spec(policy: PolicyParams | None, family: str, seed: int, diff: Diffic
     length = 3.0
     if family in ("boards", "slope"):
         terrain, drawn = T.terrain(family, seed, setup)
+    elif family == "uphill":
+        a = float(np.random.default_rng([_UP_TAG, int(seed)]).uniform(*diff.slope_deg))
+        ra = math.radians(a)
+        terrain = Terrain.plane((-math.sin(ra), 0.0, math.cos(ra)), -T.SLOPE_CLEAR * math.tan(ra) * math.cos(ra))
+        drawn = {"angle_deg": a, "uphill_deg": 0.0}
     elif family == "dead_leg":
         rng = np.random.default_rng([_DEAD_TAG, int(seed)])
         at = float(rng.uniform(*diff.dead_at))
@@ -77,7 +85,7 @@ def trial_spec(policy: PolicyParams | None, family: str, seed: int, diff: Diffic
     law = policy.gait if policy is not None else gait
     sp = closed_spec(Route.line(length), plant, seed, timeout, terrain=terrain, stuck_time=stuck_time,
                      faults=faults, gait_params=law)
-    if family == "slope":  # the level resting pose above the sunk plane (tune_trials)
+    if family in ("slope", "uphill"):  # the level resting pose above the sunk plane (tune_trials)
         sp.initial = {"position": (0.0, 0.0, SPEC.rest_height())}
     if policy is not None:
         sp.controller = dataclasses.replace(sp.controller, policy=policy)

@@ -1,0 +1,41 @@
+// Instantiates echinus/policy.hpp (the learned policy on top of the law) with float for the 12-leg robot on the atmega2560 (Arduino Mega):
+// proves the header stays freestanding (no STL, no heap, C++11) and measures its flash/RAM cost.
+// Built by cpp/avr/Makefile (`make -C cpp/avr`), which prints avr-size; not meant to be flashed.
+#include "echinus/policy.hpp"
+
+namespace {
+
+// paper12 leg directions (RobotSpec.paper12().leg_directions), float.
+const float kDirs[12 * 3] = {
+    0.303531f,  -0.525731f, -0.794654f, -0.491123f, -0.850651f, -0.187592f,
+    -0.607062f, 0.0f,       -0.794654f, -0.303531f, -0.525731f, 0.794654f,
+    -0.491123f, 0.850651f,  -0.187592f, 0.982247f,  0.0f,       -0.187592f,
+    0.303531f,  0.525731f,  -0.794654f, 0.491123f,  -0.850651f, 0.187592f,
+    -0.982247f, 0.0f,       0.187592f,  -0.303531f, 0.525731f,  0.794654f,
+    0.491123f,  0.850651f,  0.187592f,  0.607062f,  0.0f,       0.794654f};
+
+echinus::policy::State<float> g_state;
+volatile float g_q[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // volatile: the compiler cannot fold the law away
+volatile float g_psi = 0.0f;
+volatile float g_out[12];
+
+}  // namespace
+
+int main() {
+  echinus::policy::Params<float> p;
+  p.law = echinus::gait::make_params<float>(0.2617994f, 1.3089969f, 0.056f);
+  p.w_law = 0.0f;
+  p.gain = 8.0f;
+  p.leg_min = 0.20592f;
+  p.stroke = 0.2f;
+  p.n_signals = 3;
+  for (int g = 0; g < 3; ++g) p.signals[g] = static_cast<unsigned char>(g == 2 ? 3 : g);
+  for (int i = 0; i < echinus::policy::kMaxSignals * echinus::policy::kBasis; ++i) p.a[i] = p.b[i] = g_psi;
+  echinus::policy::reset_state(g_state, p);
+  float v[12];
+  for (;;) {
+    const float q[4] = {g_q[0], g_q[1], g_q[2], g_q[3]};
+    echinus::policy::step(g_state, p, kDirs, 12, q, float(g_psi), 0.02f, v);
+    for (int n = 0; n < 12; ++n) g_out[n] = v[n];
+  }
+}

@@ -1,0 +1,129 @@
+// Unit tests of echinus/policy.hpp (the learned policy on top of the law; docs/learning.md). The Python
+// reference src/echinus/control/policy.py is compared bit for bit in tests/test_policy.py.
+#include "echinus/policy.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+namespace ep = echinus::policy;
+namespace eg = echinus::gait;
+
+namespace {
+
+std::vector<double> fib_dirs(int n) {  // Fibonacci sphere, unit vectors
+  std::vector<double> d(3 * n);
+  const double ga = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
+  for (int a = 0; a < n; ++a) {
+    const double z = 1.0 - 2.0 * (a + 0.5) / n, r = std::sqrt(1.0 - z * z);
+    d[3 * a] = r * std::cos(ga * a);
+    d[3 * a + 1] = r * std::sin(ga * a);
+    d[3 * a + 2] = z;
+  }
+  return d;
+}
+
+ep::Params<double> params(double w_law, double gain, double scale, unsigned seed) {
+  ep::Params<double> p;
+  p.law = eg::default_params<double>(0.056);
+  p.w_law = w_law;
+  p.gain = gain;
+  p.leg_min = 0.206;
+  p.stroke = 0.2;
+  p.n_signals = 3;
+  p.signals[0] = ep::sig_one;
+  p.signals[1] = ep::sig_uphill;
+  p.signals[2] = ep::sig_stall;
+  std::mt19937 g(seed);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  for (int i = 0; i < ep::kMaxSignals * ep::kBasis; ++i) {
+    p.a[i] = scale * nd(g);
+    p.b[i] = scale * nd(g);
+  }
+  return p;
+}
+
+// A random walk of attitudes with a still spell (the law's watchdog kicks), with headings.
+void walk(unsigned seed, int k, std::vector<double>& q, std::vector<double>& h) {
+  std::mt19937 g(seed);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  double c[4] = {nd(g), nd(g), nd(g), nd(g)}, psi = 0.3;
+  q.resize(4 * k);
+  h.resize(k);
+  for (int i = 0; i < k; ++i) {
+    const double s = (i > 100 && i < 500) ? 0.0 : 0.02;
+    double n = 0.0;
+    for (double& x : c) { x += s * nd(g); n += x * x; }
+    for (int j = 0; j < 4; ++j) q[4 * i + j] = c[j] / std::sqrt(n);
+    psi += 0.01 * nd(g);
+    h[i] = psi;
+  }
+}
+
+}  // namespace
+
+// w_law = 1, gain = 0, fields 0: the law's commands exactly.
+TEST(Policy, LawImitatingIsTheLaw) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  ep::Params<double> p = params(1.0, 0.0, 0.0, 1);
+  ep::State<double> st;
+  ep::reset_state(st, p);
+  eg::State<double> gs;
+  eg::reset_state(gs);
+  std::vector<double> q, h;
+  walk(2, 800, q, h);
+  double u[n], v[n];
+  for (int k = 0; k < 800; ++k) {
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    eg::step(gs, p.law, d.data(), n, &q[4 * k], h[k], 0.01, v);
+    for (int a = 0; a < n; ++a) ASSERT_EQ(u[a], v[a]) << "tick " << k << " leg " << a;
+  }
+}
+
+TEST(Policy, ZeroPolicyStops) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  ep::Params<double> p = params(0.0, 0.0, 0.0, 1);
+  ep::State<double> st;
+  ep::reset_state(st, p);
+  std::vector<double> q, h;
+  walk(3, 50, q, h);
+  double u[n];
+  for (int k = 0; k < 50; ++k) {
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    for (int a = 0; a < n; ++a) ASSERT_EQ(u[a], 0.0);
+  }
+}
+
+// One function for every leg: reversing the legs' order reverses the commands, on 20 legs; every speed is
+// within +-v and every length estimate within the stroke.
+TEST(Policy, LegOrderIsNoInput) {
+  const int n = 20;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> r(3 * n);
+  for (int a = 0; a < n; ++a)
+    for (int j = 0; j < 3; ++j) r[3 * a + j] = d[3 * (n - 1 - a) + j];
+  ep::Params<double> p = params(0.5, 3.0, 0.5, 4);
+  ep::State<double> s1, s2;
+  ep::reset_state(s1, p);
+  ep::reset_state(s2, p);
+  std::vector<double> q, h;
+  walk(5, 600, q, h);
+  double u1[n], u2[n];
+  bool graded = false;
+  for (int k = 0; k < 600; ++k) {
+    ep::step(s1, p, d.data(), n, &q[4 * k], h[k], 0.01, u1);
+    ep::step(s2, p, r.data(), n, &q[4 * k], h[k], 0.01, u2);
+    for (int a = 0; a < n; ++a) {
+      ASSERT_EQ(u1[a], u2[n - 1 - a]);
+      ASSERT_LE(std::fabs(u1[a]), 0.056);
+      ASSERT_GE(s1.length[a], p.leg_min);
+      ASSERT_LE(s1.length[a], p.leg_min + p.stroke);
+      graded = graded || std::fabs(u1[a]) < 0.05;
+    }
+  }
+  EXPECT_TRUE(graded);
+}
