@@ -143,3 +143,8 @@ def test_policy_file_round_trips_and_bad_files_are_refused(tmp_path: FsPath) -> 
         load_policy(tmp_path / "sig.toml")
     with pytest.raises(ConfigError, match="no such policy file"):
         load_policy(tmp_path / "none.toml")
+
+
+def test_policy_on_the_mujoco_plant_equals_the_python_controller() -> None:
+    pytest.importorskip("mujoco")
+    _both(SPEC, _random_policy(np.random.default_rng(11), scale=0.3), "mujoco", 1.0, 2)

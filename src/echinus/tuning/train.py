@@ -257,7 +257,7 @@ def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None
         if i and h["families"] != hist[i - 1]["families"]:
             ax.axvline(h["generation"] - 0.5, color="0.5", ls=":", lw=0.8)
     start = fin["candidates"][0]["objective"]
-    ax.axhline(start, color="k", ls=":", label=f"start (the law) on validation ({start:.3f})")
+    ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
     ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
     ax.set_xlabel("generation (dotted: a new curriculum stage)")
     ax.set_ylabel("objective (mean over tuning trials)")
