@@ -111,3 +111,12 @@ def test_trial_takes_the_law_parameters_and_the_escape_frees_a_board_dead_point(
     on = b.trial("boards", 14, "nominal")
     assert off["outcome"] == "stuck" and 0.3 < off["completion"] < 0.6
     assert on["outcome"] == "reached" and on["completion"] > 0.95
+
+
+def test_trial_with_the_law_imitating_policy_is_the_law_trial() -> None:
+    # The learned policy with w_law = 1 and no field is the law (docs/learning.md): the same benchmark row.
+    from echinus.control.policy import PolicyParams
+
+    law = b.trial("boards", 14, "nominal")
+    pol = b.trial("boards", 14, "nominal", policy=PolicyParams(("one",), 1.0))
+    assert pol == law

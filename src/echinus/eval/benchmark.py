@@ -7,6 +7,7 @@ Seeds come from the one seed rule, ``echinus.util.seeds`` (tuning 10000-, valida
 
     python -m echinus.eval.benchmark --plant prototype --split test --n 100 --out out/bench --jobs 2
     python -m echinus.eval.benchmark ... --gait gait.toml     # the law with a [gait] table's parameters
+    python -m echinus.eval.benchmark ... --policy policy.toml # a learned policy (echinus train) instead
 """
 
 from __future__ import annotations
@@ -31,35 +32,39 @@ STUCK_TIME = 30.0  # [s] no 5 cm of progress for this long = stuck (a failure), 
 TIMEOUT = 300.0  # [s]
 
 
-def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None) -> dict[str, Any]:
+def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None,
+          policy: Any = None) -> dict[str, Any]:
     """One benchmark trial: the closed loop (``trial_closed``, the law with ``gait``'s parameters, default
-    defaults.toml's) along a ``length`` [m] line on the family's terrain for ``seed``; the plant
-    (prototype draw, sensor noise) uses the same seed. Returns the score and the terrain's drawn parameters."""
+    defaults.toml's, or a learned ``policy``) along a ``length`` [m] line on the family's terrain for
+    ``seed``; the plant (prototype draw, sensor noise) uses the same seed. Returns the score and the
+    terrain's drawn parameters."""
     d = generate(family, seed)
     r = trial_closed(Route.line(length), plant, int(seed), TIMEOUT, terrain=d.terrain, stuck_time=STUCK_TIME,
-                     gait_params=gait)
+                     gait_params=gait, policy=policy)
     return {"family": family, "seed": int(seed), "plant": plant, **{f"terrain_{k}": x for k, x in d.params.items()},
             **r.score}
 
 
-def _job(family: str, seed: int, plant: str, length: float, gait: GaitParams | None = None) -> dict[str, Any]:
+def _job(family: str, seed: int, plant: str, length: float, gait: GaitParams | None = None,
+         policy: Any = None) -> dict[str, Any]:
     from echinus.sim.world import SimulationError
 
     try:
-        return trial(family, seed, plant, length, gait)
+        return trial(family, seed, plant, length, gait, policy)
     except SimulationError as e:  # a diverged simulation is a failed trial, not an abort
         return {"family": family, "seed": int(seed), "plant": plant, "outcome": "diverged", "completion": 0.0,
                 "error": str(e)}
 
 
 def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int = 1,
-        length: float = LENGTH, gait: GaitParams | None = None) -> list[dict[str, Any]]:
-    """n trials per family on ``split``'s first n seeds (the law with ``gait``); one row per trial, in order."""
+        length: float = LENGTH, gait: GaitParams | None = None, policy: Any = None) -> list[dict[str, Any]]:
+    """n trials per family on ``split``'s first n seeds (the law with ``gait``, or ``policy``); one row per
+    trial, in order."""
     for f in families:
         if f not in FAMILIES:
             raise v.ConfigError(f"family = {f!r} is unknown; allowed: {', '.join(FAMILIES)}")
     work: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = [
-        (_job, (f, s, plant, length, gait), {}) for f in families for s in seeds(split, n)]
+        (_job, (f, s, plant, length, gait, policy), {}) for f in families for s in seeds(split, n)]
     out: list[dict[str, Any]] = run_jobs(work, jobs)
     return out
 
@@ -98,14 +103,22 @@ def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - a res
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default="out/benchmark")
     ap.add_argument("--gait", default=None, help="a TOML whose [gait] table replaces the law's defaults")
+    ap.add_argument("--policy", default=None, help="a learned policy.toml (echinus train) drives instead of the law")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     gait = load_gait(a.gait) if a.gait else None
-    rows = run(a.families.split(","), a.split, a.n, a.plant, a.jobs, gait=gait)
+    pol = None
+    if a.policy:
+        from echinus.control.policy import load_policy
+
+        pol = load_policy(a.policy)
+        gait = pol.gait
+    rows = run(a.families.split(","), a.split, a.n, a.plant, a.jobs, gait=gait, policy=pol)
     summ = summarize(rows)
     out = FsPath(a.out)
     files.write_json(out / f"rows-{a.plant}-{a.split}.json", {"rows": rows, "summary": summ,
                                                                "gait": (gait or GaitParams()).to_dict(),
+                                                               **({"policy": pol.to_dict()["policy"]} if pol else {}),
                                                                "wall_s": time.perf_counter() - t0})
     lines = [f"| {s['plant']} | {s['family']} | {s['text']} | {s['outcomes']} | {s['median_time_s']:.0f} |"
              for s in summ]

@@ -186,17 +186,18 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                 stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                 gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                yaw_align: dict[str, Any] | None = None) -> TrialSpec:
+                yaw_align: dict[str, Any] | None = None, policy: Any = None) -> TrialSpec:
     """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
     push (impulse, or a force for push["duration"] s), the stuck watchdog (echinus.control.events), a
     [faults] table (echinus.sim.faults), and the law's parameters: ``gait_params`` (default:
     defaults.toml's) with a [gait] table of overrides on top (e.g. the faults experiment's dead_stalls);
-    ``yaw_align``: a [yaw_align] table of overrides (echinus.control.yaw_align, e.g. enabled = false)."""
+    ``yaw_align``: a [yaw_align] table of overrides (echinus.control.yaw_align, e.g. enabled = false);
+    ``policy``: a learned PolicyParams drives (echinus.control.policy; its [gait] is the law under it)."""
     p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
     law = gait_params or GaitParams()
     if gait:
         law = GaitParams.from_dict({**law.to_dict(), **gait})
-    ctl = ClosedLoopController(SPEC, path, law, yaw_align=YawAlignParams.from_dict(yaw_align or {}))
+    ctl = ClosedLoopController(SPEC, path, law, yaw_align=YawAlignParams.from_dict(yaw_align or {}), policy=policy)
     obstacles: tuple[ObstacleAppears, ...] = ()
     if obstacle is not None:
         obs = CircleObstacle((float(obstacle["center"][0]), float(obstacle["center"][1])), float(obstacle["radius"]))
@@ -229,10 +230,10 @@ def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = Non
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                  stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                  gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                 yaw_align: dict[str, Any] | None = None) -> TrialResult:
+                 yaw_align: dict[str, Any] | None = None, policy: Any = None) -> TrialResult:
     """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
     spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread, faults, gait,
-                       gait_params, yaw_align)
+                       gait_params, yaw_align, policy)
     return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
 
