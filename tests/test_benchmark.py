@@ -179,6 +179,15 @@ def test_benchmark_command_writes_parquet_rows_and_summary(tmp_path: Any, capsys
     assert summ["summary"][-1]["successes"] == k and summ["summary"][-1]["wilson95"] == list(wilson_interval(k, 4))
     assert "nominal all" in capsys.readouterr().out
     assert main(["benchmark", "--families", "lava", "--n", "1", "--out", str(tmp_path / "x")]) == 2
-    assert main(["benchmark", "--policy", "p.npz", "--out", str(tmp_path / "x")]) == 2
+    assert main(["benchmark", "--policy", str(tmp_path / "p.toml"), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
-    assert "family = 'lava' is unknown" in err and "not available yet" in err and not (tmp_path / "x").exists()
+    assert "family = 'lava' is unknown" in err and "p.toml" in err and not (tmp_path / "x").exists()
+
+
+def test_trial_with_the_law_imitating_policy_is_the_law_trial() -> None:
+    # The learned policy with w_law = 1 and no field is the law (docs/learning.md): the same benchmark row.
+    from echinus.control.policy import PolicyParams
+
+    law = b.trial("boards", 14, "nominal")
+    pol = b.trial("boards", 14, "nominal", policy=PolicyParams(("one",), 1.0))
+    assert pol == law

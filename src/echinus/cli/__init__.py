@@ -7,13 +7,26 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from echinus.cli import benchmark, calibrate, demo, export, export_mjcf, reproduce, robot, run, simulate, sweep, tune
+from echinus.cli import (
+    benchmark,
+    calibrate,
+    demo,
+    export,
+    export_mjcf,
+    reproduce,
+    robot,
+    run,
+    simulate,
+    sweep,
+    train,
+    tune,
+)
 from echinus.sim.world import SimulationError
 from echinus.util import files
 from echinus.util.meta import __version__
 from echinus.util.validation import ConfigError
 
-COMMANDS = (simulate, run, calibrate, export_mjcf, export, robot, reproduce, sweep, tune, benchmark,
+COMMANDS = (simulate, run, calibrate, export_mjcf, export, robot, reproduce, sweep, tune, train, benchmark,
             demo)  # --help's order
 
 

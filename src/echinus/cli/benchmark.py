@@ -14,29 +14,34 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from echinus.util import cores
     from echinus.util import validation as v
 
-    if args.policy is not None:
-        raise v.ConfigError(f"--policy {args.policy}: a learned policy is not available yet (no policy file "
-                            "format exists); use --gait FILE for the gait law's parameters")
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     if not families:
         raise v.ConfigError(f"--families = {args.families!r}: name at least one of {', '.join(B.FAMILIES)}")
     n = v.integer(args.n, "--n", 1, 10_000)
     jobs = cores.jobs(args.jobs)
-    gait = None
+    gait, policy = None, None
+    if args.gait and args.policy:
+        raise v.ConfigError("--gait and --policy: give one (a policy.toml carries the law it runs on)")
     if args.gait:
         from echinus.eval.tune_trials import load_gait
 
         gait = load_gait(args.gait)
+    if args.policy:
+        from echinus.control.policy import load_policy
+
+        policy = load_policy(args.policy)
+        gait = policy.gait
     t0 = time.perf_counter()
     from tqdm import tqdm
 
     with tqdm(total=len(families) * n, desc=f"benchmark {args.plant} {args.split}", unit="trial",
               disable=args.quiet or not sys.stderr.isatty()) as bar:
-        rows = B.run(families, args.split, n, args.plant, jobs, gait=gait, bar=bar)
+        rows = B.run(families, args.split, n, args.plant, jobs, gait=gait, bar=bar, policy=policy)
     summary = B.summarize(rows)
     wall = time.perf_counter() - t0
     meta = {"plant": args.plant, "split": args.split, "families": families, "n": n, "jobs": jobs,
-            "gait": (gait or GaitParams()).to_dict(), "gait_file": args.gait, "wall_s": wall}
+            "gait": (gait or GaitParams()).to_dict(), "gait_file": args.gait, "policy_file": args.policy,
+            **({"policy": policy.to_dict()["policy"]} if policy is not None else {}), "wall_s": wall}
     paths = B.write(args.out, rows, summary, meta)
     for s in summary:
         print(f"{s['plant']} {s['family']}: {s['text']}")
@@ -57,7 +62,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--families", default=",".join(FAMILIES), help="comma-separated (default: all four)")
     p.add_argument("--n", type=int, default=100, help="trials per family: the split's first n seeds (default 100)")
     p.add_argument("--gait", help="a TOML whose [gait] table replaces the law's defaults (tune's gait.toml)")
-    p.add_argument("--policy", help="a learned policy (not available yet)")
+    p.add_argument("--policy", help="a learned policy.toml (echinus train) drives instead of the law")
     p.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     p.add_argument("--out", default="out/benchmark",
                    help="folder for rows.parquet, summary.json, summary.md (default: %(default)s)")

@@ -7,6 +7,7 @@ Seeds come from the one seed rule, ``echinus.util.seeds`` (tuning 10000-, valida
 
     echinus benchmark --plant prototype --split test --n 100 --out out/bench   # (echinus.cli.benchmark)
     echinus benchmark ... --gait gait.toml     # the law with a [gait] table's parameters
+    echinus benchmark ... --policy policy.toml  # a learned policy (echinus train) instead
 """
 
 from __future__ import annotations
@@ -32,39 +33,42 @@ PLANTS = ("nominal", "prototype", "mujoco")
 
 
 def trial(family: str, seed: int, plant: str, length: float = LENGTH, gait: GaitParams | None = None,
-          records: str = "score") -> dict[str, Any]:
+          records: str = "score", policy: Any = None) -> dict[str, Any]:
     """One benchmark trial: the closed loop (``trial_closed``, the law with ``gait``'s parameters, default
-    defaults.toml's) along a ``length`` [m] line on the family's terrain for ``seed``; the plant
-    (prototype draw, sensor noise) uses the same seed. Returns the score and the terrain's drawn parameters.
-    Only what the score reads is recorded (``records="all"`` records everything: the same score)."""
+    defaults.toml's, or a learned ``policy``) along a ``length`` [m] line on the family's terrain for
+    ``seed``; the plant (prototype draw, sensor noise) uses the same seed. Returns the score and the
+    terrain's drawn parameters. Only what the score reads is recorded (``records="all"`` records
+    everything: the same score)."""
     d = generate(family, seed)
     r = trial_closed(Route.line(length), plant, int(seed), TIMEOUT, terrain=d.terrain, stuck_time=STUCK_TIME,
-                     gait_params=gait, records=records)
+                     gait_params=gait, records=records, policy=policy)
     return {"family": family, "seed": int(seed), "plant": plant, **{f"terrain_{k}": x for k, x in d.params.items()},
             **r.score}
 
 
-def _job(family: str, seed: int, plant: str, length: float, gait: GaitParams | None = None) -> dict[str, Any]:
+def _job(family: str, seed: int, plant: str, length: float, gait: GaitParams | None = None,
+         policy: Any = None) -> dict[str, Any]:
     from echinus.sim.world import SimulationError
 
     try:
-        return trial(family, seed, plant, length, gait)
+        return trial(family, seed, plant, length, gait, policy=policy)
     except SimulationError as e:  # a diverged simulation is a failed trial, not an abort
         return {"family": family, "seed": int(seed), "plant": plant, "outcome": "diverged", "completion": 0.0,
                 "error": str(e)}
 
 
 def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int | None = None,
-        length: float = LENGTH, gait: GaitParams | None = None, bar: Any = None) -> list[dict[str, Any]]:
-    """n trials per family on ``split``'s first n seeds (the law with ``gait``), on ``jobs`` processes
-    (default: every core); one row per trial, in order. ``bar``: a tqdm-like progress bar."""
+        length: float = LENGTH, gait: GaitParams | None = None, bar: Any = None,
+        policy: Any = None) -> list[dict[str, Any]]:
+    """n trials per family on ``split``'s first n seeds (the law with ``gait``, or ``policy``), on ``jobs``
+    processes (default: every core); one row per trial, in order. ``bar``: a tqdm-like progress bar."""
     for f in families:
         if f not in FAMILIES:
             raise v.ConfigError(f"family = {f!r} is unknown; allowed: {', '.join(FAMILIES)}")
     if plant not in PLANTS:
         raise v.ConfigError(f"plant = {plant!r} is unknown; allowed: {', '.join(PLANTS)}")
     work: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = [
-        (_job, (f, s, plant, length, gait), {}) for f in families for s in seeds(split, n)]
+        (_job, (f, s, plant, length, gait, policy), {}) for f in families for s in seeds(split, n)]
     out: list[dict[str, Any]] = run_jobs(work, cores.jobs(jobs), bar)
     return out
 
