@@ -58,6 +58,12 @@ def test_tuning_entry_points_refuse_test_seeds_and_use_the_rule() -> None:
     # tune's config refuses more generations x trials than the tuning split holds
     with pytest.raises(ConfigError, match="tuning seeds"):
         TuneConfig({"tune": {"generations": 1000, "trials": 11}, "params": {"k_p": [0.1, 2.0]}})
+    # train (the learned policy): the same rule, the same refusal
+    from echinus.tuning import policy_trials as P
+
+    assert {S.split_of(s) for _, s in P.trial_list(["flat", "boards"], "tuning", 3, 6, purpose="tune")} == {"tuning"}
+    with pytest.raises(ConfigError, match="never used for tuning"):
+        P.trial_list(["boards"], "test", 1, purpose="tune")
     # sweep: {split, n, purpose} tables go through the same rule
     assert _seeds({"split": "validation", "n": 3}, None) == S.seeds("validation", 3)
     with pytest.raises(ConfigError, match="never used for tuning"):
