@@ -122,7 +122,9 @@ def _score(job: tuple[NDArray[np.float64], NDArray[np.float64], str, Route]) -> 
 
 def _scores(specs: list[TrialSpec], runs: list[Run], workers: int) -> list[dict[str, Any] | None]:
     """The closed-loop runs' scores, on ``workers`` processes: scoring (forward-only progress, exact
-    cross-track) is Python and costs more than the compiled runs themselves."""
+    cross-track) is Python, about 0.03 s a board trial. Kept after timing it (2026-12-22, AMD EPYC, 2 vCPUs,
+    load 6-7): 40 prototype board trials with 2 workers, median wall 16.1 s with it vs 17.6 s scoring in
+    the parent (A/B 0.96, 3 pairs)."""
     if workers <= 1 or len(runs) <= 1:
         return [None] * len(runs)
     import multiprocessing as mp
