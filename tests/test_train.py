@@ -97,3 +97,22 @@ def test_held_out_evaluation_pairs_the_law_with_the_policy_on_test_seeds() -> No
         assert res[name]["law"] == res[name]["policy"]
     assert res["dead_leg"]["law"] == res["dead_leg"]["policy"]
     assert "McNemar" in markdown(res)
+
+
+def test_bad_files_and_outputs_are_clear_errors(tmp_path: FsPath) -> None:
+    # the one loading path (issue 24): a binary training file, a truncated checkpoint, a user's folder
+    # under an output's name; nothing is computed before the check
+    (tmp_path / "bin.toml").write_bytes(b"\x00\x01\x02[train]\n")
+    with pytest.raises(ConfigError, match="bin.toml"):
+        TrainConfig.from_toml(tmp_path / "bin.toml")
+    cfg = _cfg(tmp_path)
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "checkpoint.pkl").write_bytes(b"\x80\x04\x95")  # a pickle cut short
+    with pytest.raises(ConfigError, match="checkpoint"):
+        train(cfg, tmp_path / "c", jobs=1, progress=False)
+    (tmp_path / "d" / "policy.toml").mkdir(parents=True)  # a folder of the user's
+    with pytest.raises(ConfigError, match="policy.toml"):
+        train(cfg, tmp_path / "d", jobs=1, progress=False)
+    assert (tmp_path / "d" / "policy.toml").is_dir()
+    with pytest.raises(ConfigError, match="--jobs"):
+        train(cfg, tmp_path / "e", jobs=100_000, progress=False)

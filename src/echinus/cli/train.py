@@ -24,6 +24,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", default="out/train", help="output folder; run again to continue (default: %(default)s)")
     p.add_argument("--executor", choices=["local", "ray"], default="local", help="default: %(default)s")
     p.add_argument("--address", help="ray: the cluster's address (default: a local Ray instance)")
-    p.add_argument("--jobs", type=int, default=1, help="threads (default: %(default)s)")
+    p.add_argument("--jobs", type=int, help="threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)

@@ -21,7 +21,6 @@ import hashlib
 import json
 import os
 import pickle
-import tomllib
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -31,7 +30,7 @@ from echinus.control.gait import GaitParams
 from echinus.control.policy import PolicyParams, save_policy
 from echinus.eval import tune_trials as TT
 from echinus.tuning import policy_trials as P
-from echinus.util import files
+from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
 
@@ -108,13 +107,7 @@ class TrainConfig:
 
     @classmethod
     def from_toml(cls, file: str | os.PathLike[str]) -> TrainConfig:
-        try:
-            with open(file, "rb") as f:
-                return cls(tomllib.load(f), str(file))
-        except FileNotFoundError:
-            raise v.ConfigError(f"{file}: no such training file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise v.ConfigError(f"{file}: not valid TOML: {e}") from None
+        return cls(v.load_toml(file, "training file"), str(file))
 
     def stage(self, generation: int) -> P.Difficulty:
         return [d for at, d in self.stages if at <= generation][-1]
@@ -126,6 +119,9 @@ class TrainConfig:
 
     def pick(self) -> dict[str, Any]:
         return {"validation": self.validation, "candidates": self.candidates, "generations": self.generations}
+
+
+OUTPUTS = ("policy.toml", "train.json", "learning_curve.png")  # what a finished training writes
 
 
 def objectives(rows: list[list[dict[str, Any]]], timeout: float, time_weight: float) -> list[float]:
@@ -141,7 +137,7 @@ def _checkpoint(path: FsPath, state: dict[str, Any]) -> None:
         pickle.dump(state, f)
 
 
-def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int = 1, executor: str = "local",
+def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int | None = None, executor: str = "local",
           address: str | None = None, progress: bool = True, stop_after: int | None = None) -> dict[str, Any]:
     """Run (or continue) the training in ``out``; returns train.json's content. ``stop_after``: stop once
     that many generations are done (a checkpoint, no outputs: tests of the resume)."""
@@ -151,12 +147,11 @@ def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int = 1, execu
         raise v.ConfigError("echinus train needs the cma package: pip install 'echinus[tune]'") from None
     from tqdm import tqdm
 
-    outp = files.check_out_dir(out)
-    jobs = v.integer(jobs, "--jobs", 1, 1024)
+    outp = files.check_out_dir(out, outputs=(*OUTPUTS, "checkpoint.pkl", "train.toml"))
+    jobs = cores.jobs(jobs)
     ck = outp / "checkpoint.pkl"
     if ck.exists():
-        with open(ck, "rb") as fh:
-            state = pickle.load(fh)
+        state = files.read_pickle(ck, "training checkpoint")
         if state.get("digest") != config.digest():
             raise v.ConfigError(f"--out {outp}: {ck} is a checkpoint of another training config; resuming needs "
                                 "the same TRAIN.toml (only train.generations (more), train.validation and "
@@ -229,14 +224,16 @@ def _write(outp: FsPath, cfg: TrainConfig, state: dict[str, Any]) -> dict[str, A
     fin, hist = state["final"], state["history"]
     pol = cfg.start.with_vector(fin["vector"])
     won = next(c for c in fin["candidates"] if c["name"] == fin["chosen"])
-    save_policy(outp / "policy.toml", pol, {
+    meta = {
         "source": f"echinus train {cfg.source}", "generations": len(hist), "population": cfg.population,
         "plant": cfg.plant, "chosen": fin["chosen"], "validation_objective": fin["objective"],
-        "validation_reached": won["reached"], "validation_seeds": fin["seeds"]})
+        "validation_reached": won["reached"], "validation_seeds": fin["seeds"]}
     result = {"config": cfg.raw, "source": cfg.source, "history": hist, "validation": fin,
               "policy": pol.to_dict()}
-    files.write_json(outp / "train.json", result)
-    _plot(outp / "learning_curve.png", hist, fin)
+    with files.staged_dir(outp, owned=OUTPUTS) as d:  # replaced together
+        save_policy(d / "policy.toml", pol, meta)
+        files.write_json(d / "train.json", result)
+        _plot(d / "learning_curve.png", hist, fin)
     return result
 
 
