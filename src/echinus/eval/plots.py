@@ -91,3 +91,36 @@ def plot_run(run: Any, path: Any, terrain: Terrain, title: str, file: str) -> No
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def plot_search(path: Any, hist: list[dict[str, Any]], fin: dict[str, Any], stage_key: str | None = None) -> None:
+    """The learning curve of a CMA-ES search (``echinus tune``'s objective.png, ``echinus train``'s
+    learning_curve.png): every candidate's objective per generation, the best and the mean, the start and
+    the chosen result on validation seeds; with ``stage_key``, a dotted line where that entry of the
+    history changes (a new curriculum stage)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    from echinus.util import files
+
+    fig, ax = _figure(figsize=(7, 4))
+    g = [h["generation"] for h in hist]
+    for h in hist:
+        ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
+    ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
+    ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
+    if stage_key is not None:
+        for i, h in enumerate(hist):
+            if i and h[stage_key] != hist[i - 1][stage_key]:
+                ax.axvline(h["generation"] - 0.5, color="0.5", ls=":", lw=0.8)
+    start = fin["candidates"][0]["objective"]
+    ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
+    ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
+    ax.set_xlabel("generation" + (" (dotted: a new curriculum stage)" if stage_key else ""))
+    ax.set_ylabel("objective (mean over tuning trials)")
+    ax.set_title("per trial: reached = 1 + speed bonus, else completion", fontsize=9)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)

@@ -28,6 +28,7 @@ import numpy as np
 
 from echinus.control.gait import GaitParams
 from echinus.eval import tune_trials as T
+from echinus.eval.plots import plot_search
 from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
@@ -291,35 +292,8 @@ def _write(outp: FsPath, cfg: TuneConfig, state: dict[str, Any]) -> dict[str, An
     with files.staged_dir(outp, owned=("gait.toml", "tune.json", "objective.png")) as d:  # replaced together
         files.write_text(d / "gait.toml", gait_toml(tuned, note))
         files.write_json(d / "tune.json", result)
-        _plot(d / "objective.png", hist, fin)
+        plot_search(d / "objective.png", hist, fin)
     return result
-
-
-def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    g = [h["generation"] for h in hist]
-    for h in hist:
-        ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
-    ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
-    ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
-    start = fin["candidates"][0]["objective"]
-    ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
-    ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("objective (mean over trials)")
-    ax.set_title("per trial: reached = 1 + speed bonus, else completion", fontsize=9)
-    from matplotlib.ticker import MaxNLocator
-
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
 
 
 def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, ...], jobs: int,

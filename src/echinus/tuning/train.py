@@ -29,6 +29,7 @@ import numpy as np
 from echinus.control.gait import GaitParams
 from echinus.control.policy import PolicyParams, save_policy
 from echinus.eval import tune_trials as TT
+from echinus.eval.plots import plot_search
 from echinus.tuning import policy_trials as P
 from echinus.util import cores, files
 from echinus.util import validation as v
@@ -233,37 +234,8 @@ def _write(outp: FsPath, cfg: TrainConfig, state: dict[str, Any]) -> dict[str, A
     with files.staged_dir(outp, owned=OUTPUTS) as d:  # replaced together
         save_policy(d / "policy.toml", pol, meta)
         files.write_json(d / "train.json", result)
-        _plot(d / "learning_curve.png", hist, fin)
+        plot_search(d / "learning_curve.png", hist, fin, stage_key="families")
     return result
-
-
-def _plot(path: FsPath, hist: list[dict[str, Any]], fin: dict[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    g = [h["generation"] for h in hist]
-    for h in hist:
-        ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
-    ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
-    ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
-    for i, h in enumerate(hist):
-        if i and h["families"] != hist[i - 1]["families"]:
-            ax.axvline(h["generation"] - 0.5, color="0.5", ls=":", lw=0.8)
-    start = fin["candidates"][0]["objective"]
-    ax.axhline(start, color="k", ls=":", label=f"start on validation ({start:.3f})")
-    ax.axhline(fin["objective"], color="r", ls="--", label=f"chosen on validation ({fin['objective']:.3f})")
-    ax.set_xlabel("generation (dotted: a new curriculum stage)")
-    ax.set_ylabel("objective (mean over tuning trials)")
-    ax.set_title("per trial: reached = 1 + speed bonus, else completion", fontsize=9)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    files.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
 
 
 __all__ = ["TrainConfig", "objectives", "train"]
