@@ -1,10 +1,14 @@
-"""Why board trials fail: the failure taxonomy of docs/tuning.md ("Why board trials fail").
+"""Why do board trials fail? The failure taxonomy written up in docs/tuning.md ("Why board trials fail").
 
-    python benchmarks/board_failures.py [--n 100] [--law FILE] [--jobs 2] [--figures DIR]
-    python benchmarks/board_failures.py --compare-keep K [--grow G] [--n 100]   # the side-rule prototype
-    python benchmarks/board_failures.py --probe [--n 100]      # parameter probes and perturbations, paired
-    python benchmarks/board_failures.py --versus-defaults --split test --start 0 --n 300   # the law vs the defaults
-    python benchmarks/board_failures.py --versus-defaults --plant mujoco --split test --start 50 --n 100
+    python studies/board_failures.py [--n 100] [--law FILE] [--jobs 2] [--figures DIR]
+    python studies/board_failures.py --compare-keep K [--grow G] [--n 100]   # the side-rule prototype
+    python studies/board_failures.py --probe [--n 100]      # parameter probes and perturbations, paired
+    python studies/board_failures.py --versus-defaults --split test --start 0 --n 300   # the law vs the defaults
+    python studies/board_failures.py --versus-defaults --plant mujoco --split test --start 50 --n 100
+
+Prints its tables; the failures' records (taxonomy) or the paired counts (the other modes) go to
+``--out`` (default ``docs/results/board_failures/``) as ``taxonomy.json``, ``compare_keep.json``,
+``probe.json`` or ``versus_defaults.json``; ``--figures DIR`` also writes ``DIR/board_failures.png``.
 
 The trials of ``echinus tune`` (echinus.eval.tune_trials): family ``boards``, the prototype plant, the 3 m
 line, stuck = < 5 cm of progress in 30 s, timeout 300 s, on the first N VALIDATION seeds (20000..; never
@@ -41,6 +45,8 @@ import math
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,11 +58,13 @@ from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, mcnemar
 from echinus.util import cores
+from echinus.util.files import write_json, write_with
 from echinus.util.quat import quat_to_matrix
 from echinus.util.seeds import seeds
 
 SETUP = T.TrialSetup(plant="prototype")  # 3 m, timeout 300 s, stuck 30 s, boards up to 0.2 m
-TUNED = "src/echinus/data/tuned.toml"
+TUNED = resources.files("echinus").joinpath("data/tuned.toml")  # the packaged tuned law (run 4)
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "board_failures"  # the default --out
 
 
 def spec(seed: int, law: GaitParams, timeout: float = 300.0, stuck: float | None = 30.0) -> Any:
@@ -223,10 +231,10 @@ def figure(examples: list[dict[str, Any]], law: GaitParams, file: str) -> None:
     fig.suptitle("failed validation boards (tuned law, prototype plant): escapes black, kicks grey; "
                  "triangle up / solid line = left, down / dotted = right", fontsize=9)
     fig.tight_layout()
-    fig.savefig(file, dpi=100)
+    write_with(file, lambda tmp: fig.savefig(tmp, dpi=100))
 
 
-def taxonomy(seeds: list[int], law: GaitParams, jobs: int, figures: str | None) -> None:
+def taxonomy(seeds: list[int], law: GaitParams, jobs: int, figures: str | None) -> dict[str, Any]:
     t0 = time.time()
     base = batch(seeds, law, 300.0, 30.0, jobs)
     ok = [r["outcome"] == "reached" for r in base]
@@ -277,9 +285,11 @@ def taxonomy(seeds: list[int], law: GaitParams, jobs: int, figures: str | None) 
         pick = [f for f in fails if f["class"].startswith("rocking")][:2] + [
             f for f in fails if not f["class"].startswith("rocking")][:1]
         figure(pick, law, f"{figures}/board_failures.png")
+    return {"seeds": seeds, "reached": [r["outcome"] == "reached" for r in base],
+            "rules": {name: [r["outcome"] for r in rows] for name, rows in later.items()}, "failures": fails}
 
 
-def compare_keep(seeds: list[int], law: GaitParams, keep: int, grow: float, jobs: int) -> None:
+def compare_keep(seeds: list[int], law: GaitParams, keep: int, grow: float, jobs: int) -> dict[str, Any]:
     """The law as it is (compiled loop: bit-equal to the reference) against the prototype rule, paired."""
     t0 = time.time()
     ra = [r["outcome"] == "reached" for r in batch(seeds, law, 300.0, 30.0, jobs)]
@@ -289,6 +299,8 @@ def compare_keep(seeds: list[int], law: GaitParams, keep: int, grow: float, jobs
     print(f"law as it is: {format_rate(sum(ra), len(ra))}; side kept for {keep} escapes, grow {grow:g}: "
           f"{format_rate(sum(rb), len(rb))}; "
           f"gained {gained} / lost {lost}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
+    return {"seeds": seeds, "keep": keep, "grow": grow, "law": ra, "variant": rb, "gained": gained, "lost": lost,
+            "p": p}
 
 
 PROBES: dict[str, tuple[dict[str, float], float | None]] = {  # [gait] overrides, tracker lookahead [m]
@@ -302,13 +314,14 @@ PROBES: dict[str, tuple[dict[str, float], float | None]] = {  # [gait] overrides
 }
 
 
-def probe(seeds: list[int], law: GaitParams, jobs: int) -> None:
+def probe(seeds: list[int], law: GaitParams, jobs: int) -> dict[str, Any]:
     """The law as it is against each of PROBES on the compiled loop, paired (exact McNemar)."""
     import dataclasses
 
     ra = [r["outcome"] == "reached" for r in batch(seeds, law, 300.0, 30.0, jobs)]
     print(f"law as it is: {format_rate(sum(ra), len(ra))}\n")
     print("| variant | reached | gained / lost | p |\n|---|---|---|---|")
+    out: dict[str, Any] = {"seeds": seeds, "law": ra, "variants": {}}
     for name, (over, look) in PROBES.items():
         specs = [spec(s, GaitParams.from_dict({**law.to_dict(), **over})) for s in seeds]
         if look is not None:
@@ -317,11 +330,14 @@ def probe(seeds: list[int], law: GaitParams, jobs: int) -> None:
         rb = [r.outcome == "reached" for r in run_closed_loop_batch(specs, threads=jobs)]
         g, lo, p = mcnemar(ra, rb)
         print(f"| {name} | {format_rate(sum(rb), len(rb))} | {g} / {lo} | {p:.2g} |")
+        out["variants"][name] = {"reached": rb, "gained": g, "lost": lo, "p": p}
+    return out
 
 
-def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> None:
+def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> dict[str, Any]:
     """The law against the defaults (GaitParams(), the escape on), paired, as tune scores (stuck 30 s) and
     with no stuck rule (arrived within the 300 s timeout)."""
+    out: dict[str, Any] = {"seeds": seeds}
     for stuck in (30.0, None):
         t0 = time.time()
         ra, rb = ([r["outcome"] == "reached" for r in batch(seeds, g, 300.0, stuck, jobs)] for g in (GaitParams(), law))
@@ -329,9 +345,11 @@ def versus_defaults(seeds: list[int], law: GaitParams, jobs: int) -> None:
         rule = "stuck 30 s" if stuck else "no stuck rule"
         print(f"{rule}: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
               f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
+        out[rule] = {"defaults": ra, "law": rb, "gained": g, "lost": lo, "p": p}
+    return out
 
 
-def versus_defaults_mujoco(split: str, n: int, start: int, law: GaitParams, jobs: int) -> None:
+def versus_defaults_mujoco(split: str, n: int, start: int, law: GaitParams, jobs: int) -> dict[str, Any]:
     """The same pairing on the MuJoCo plant, as tune scores it (stuck 30 s; ~6.6 s a trial a process)."""
     t0 = time.time()
     ra, rb = ([r["outcome"] == "reached" for r in rows] for rows in
@@ -340,12 +358,15 @@ def versus_defaults_mujoco(split: str, n: int, start: int, law: GaitParams, jobs
     g, lo, p = mcnemar(ra, rb)
     print(f"MuJoCo, stuck 30 s: defaults {format_rate(sum(ra), len(ra))}, law {format_rate(sum(rb), len(rb))}, "
           f"gained {g} / lost {lo}, McNemar p = {p:.3g} ({time.time() - t0:.0f} s wall)")
+    return {"split": split, "start": start, "n": n, "plant": "mujoco",
+            "stuck 30 s": {"defaults": ra, "law": rb, "gained": g, "lost": lo, "p": p}}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="validation seeds 20000.. (default 100)")
-    ap.add_argument("--law", default=TUNED, help="a [gait] TOML (default: the packaged tuned law)")
+    ap.add_argument("--law", default=None, help="a [gait] TOML (default: the packaged tuned law)")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of the JSON results (default: %(default)s)")
     ap.add_argument("--jobs", type=int, default=0, help="threads / processes (default 0: all cores)")
     ap.add_argument("--figures", help="write DIR/board_failures.png")
     ap.add_argument("--compare-keep", type=int, default=0, metavar="K", help="the side-rule prototype instead")
@@ -359,20 +380,20 @@ def main() -> None:
                     help="for --versus-defaults (mujoco: the stuck rule only)")
     a = ap.parse_args()
     a.jobs = cores.jobs(a.jobs)
-    law = T.load_gait(a.law)
-    if a.versus_defaults and a.plant == "mujoco":
-        versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)
-        return
-    if a.versus_defaults:
-        versus_defaults(seeds(a.split, a.n, a.start), law, a.jobs)
-        return
+    with resources.as_file(TUNED) as tuned:
+        law = T.load_gait(a.law or tuned)
     val = seeds("validation", a.n, purpose="tune")
-    if a.probe:
-        probe(val, law, a.jobs)
+    if a.versus_defaults and a.plant == "mujoco":
+        name, res = "versus_defaults", versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)
+    elif a.versus_defaults:
+        name, res = "versus_defaults", versus_defaults(seeds(a.split, a.n, a.start), law, a.jobs)
+    elif a.probe:
+        name, res = "probe", probe(val, law, a.jobs)
     elif a.compare_keep:
-        compare_keep(val, law, a.compare_keep, a.grow, a.jobs)
+        name, res = "compare_keep", compare_keep(val, law, a.compare_keep, a.grow, a.jobs)
     else:
-        taxonomy(val, law, a.jobs, a.figures)
+        name, res = "taxonomy", taxonomy(val, law, a.jobs, a.figures)
+    write_json(Path(a.out) / f"{name}.json", {"law": a.law or "packaged tuned.toml", **res})
 
 
 if __name__ == "__main__":

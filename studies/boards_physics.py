@@ -1,11 +1,13 @@
-"""The rough-terrain closed loop on the same board layouts in echinus (nominal, prototype) and MuJoCo.
+"""Does the rough-terrain closed loop fare the same on the same board layouts in echinus (nominal, prototype)
+and in MuJoCo? The physics cross-check on boards, written up in docs/cross-check.md.
 
-    python benchmarks/boards_physics.py [--layouts 10] [--first-seed 100] [--plants nominal,prototype,mujoco]
+    python studies/boards_physics.py [--layouts 10] [--first-seed 100] [--plants nominal,prototype,mujoco]
 
 Layouts are the experiment's boards (3 m line, boards up to 0.2 m, 24 boards per 6.4 m^2) with seeds
 from --first-seed on (the experiment itself uses seeds 0-19, so the default 100.. are layouts it never
-saw). Prints per plant: reached / layouts with a Wilson 95 % interval, and the mean completion. This
-is the physics cross-check on boards of docs/cross-check.md; it is a measurement, not a test.
+saw). Prints per plant: reached / layouts with a Wilson 95 % interval, and the mean completion; the
+per-layout outcomes go to ``--out`` (default ``docs/results/boards_physics/``) as ``boards_physics.json``.
+It is a measurement, not a test.
 """
 
 from __future__ import annotations
@@ -14,13 +16,16 @@ import argparse
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import trial_closed
 from echinus.model.terrain import Terrain
 from echinus.util import cores
+from echinus.util.files import write_json
 
 LENGTH = 3.0  # [m]
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "boards_physics"  # the default --out
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -52,6 +57,7 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--plants", default="nominal,prototype,mujoco")
     ap.add_argument("--jobs", type=int, default=0, help="processes (default 0: all cores)")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of boards_physics.json (default: %(default)s)")
     a = ap.parse_args()
     plants = a.plants.split(",")
     jobs = [(p, a.first_seed + i) for p in plants for i in range(a.layouts)]
@@ -67,6 +73,8 @@ def main() -> None:
         print(f"{p:10s} reached {k}/{len(rows)} (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %), "
               f"mean completion {100 * comp:.0f} %   [{outs}]")
     print(f"wall {time.perf_counter() - t0:.0f} s")
+    rows = [{"plant": p, "seed": s, "outcome": o, "completion": c} for p, s, o, c in res]
+    write_json(Path(a.out) / "boards_physics.json", {"plants": plants, "rows": rows})
 
 
 if __name__ == "__main__":

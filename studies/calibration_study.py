@@ -1,7 +1,11 @@
-"""Proof by recovery (docs/calibration.md): calibrate prototypes never used elsewhere from two recorded
-closed-loop runs each and compare the fitted mu_s and leg gains with the drawn ones.
+"""Does the calibration recover a robot's parameters? Proof by recovery, written up in docs/calibration.md
+("Recovery"): calibrate prototypes never used elsewhere from two recorded closed-loop runs each and compare
+the fitted mu_s and leg gains with the drawn ones.
 
-    PYTHONPATH=src python benchmarks/calibration_study.py --first 1000 --count 10 --out out/calib_study
+    python studies/calibration_study.py --first 1000 --count 10 [--out DIR]
+
+Writes the runs (``DIR/p<k>_s<s>/``), the fits (``DIR/p<k>_fit/``) and the rows with the recovery rates
+(``DIR/recovery.json``) under ``--out`` (default ``docs/results/calibration_study/``).
 """
 
 from __future__ import annotations
@@ -16,6 +20,9 @@ import numpy as np
 from echinus.control.routes import Route
 from echinus.eval.calibration_report import calibrate
 from echinus.eval.runs import RunConfig, execute, write_run
+from echinus.util.files import write_json
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "calibration_study"  # the default --out
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -28,13 +35,14 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--first", type=int, default=1000)
     ap.add_argument("--count", type=int, default=10)
     ap.add_argument("--path", default="s")
     ap.add_argument("--windows", type=int, default=20)
     ap.add_argument("--iterations", type=int, default=4)
-    ap.add_argument("--out", default="out/calib_study")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of the runs, fits and recovery.json "
+                    "(default: %(default)s)")
     a = ap.parse_args()
     rows = []
     for k in range(a.first, a.first + a.count):
@@ -60,9 +68,12 @@ def main() -> None:
     ok_mu = sum(abs(r["mu_err"]) <= 0.05 for r in rows)
     ok_g = sum(r["gain_rms_err"] <= 0.01 for r in rows)
     ok = sum(abs(r["mu_err"]) <= 0.05 and r["gain_rms_err"] <= 0.01 for r in rows)
+    rates = {}
     for name, kk in (("mu_s within 5 %", ok_mu), ("gains within 1 % RMS", ok_g), ("both", ok)):
         lo, hi = wilson(kk, len(rows))
         print(f"{name}: {kk}/{len(rows)} (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %)")
+        rates[name] = {"count": kk, "of": len(rows), "wilson_95": [lo, hi]}
+    write_json(Path(a.out) / "recovery.json", {"rows": rows, "rates": rates})
 
 
 if __name__ == "__main__":

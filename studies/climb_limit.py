@@ -1,10 +1,14 @@
-"""What is the steepest slope the robot can climb steadily, with ANY leg commands? (not a speed measurement)
+"""What is the steepest slope the robot can climb steadily, with ANY leg commands? (a study)
 
-    python benchmarks/climb_limit.py --json climb.json                   # paper12, mu_s 0.6, 0-20 deg
-    python benchmarks/climb_limit.py --slopes 10 15 20 --mu 1.0          # counterfactual: more friction
-    python benchmarks/climb_limit.py --slopes 10 15 20 --leg-max 0.50592 # counterfactual: 0.3 m stroke
-    python benchmarks/climb_limit.py --eval climb.json                   # re-validate saved policies (no search)
-    python benchmarks/climb_limit.py --static                            # only the static analysis (seconds)
+    python studies/climb_limit.py                                      # paper12, mu_s 0.6, 0-20 deg
+    python studies/climb_limit.py --slopes 10 15 20 --mu 1.0 --json mu1.json          # counterfactual: friction
+    python studies/climb_limit.py --slopes 10 15 20 --leg-max 0.50592 --json long.json # counterfactual: 0.3 m stroke
+    python studies/climb_limit.py --eval docs/results/climb_limit/climb.json   # re-validate saved policies
+    python studies/climb_limit.py --static                             # only the static analysis (seconds)
+
+Writes every number to ``--json`` (default ``docs/results/climb_limit/climb.json``; with ``--eval``,
+``eval.json`` there, so a re-validation never replaces the policies it reads), atomically after each slope.
+The answer is written up in docs/tuning.md, "What the robot can climb".
 
 Issue 11's slopes (up to 20 deg) asked of the robot, not of the gait law. A slope of a deg is flat ground
 under tilted gravity, ``World(gravity=(-g sin a, 0, -g cos a))``: uphill is +x and the ground frame is the world
@@ -54,6 +58,8 @@ import json
 import math
 import os
 import time
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -66,13 +72,15 @@ from echinus.eval.tune_trials import load_gait
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.sim.world import BatchWorld, SimulationError, World
+from echinus.util.files import write_json
 from echinus.util.quat import quat_to_matrix
 
 G = 9.81
 TICK = 0.02  # [s] control period of the policy and of the law
 CLIMB = 0.002  # [m/s] sustained speed above which a start counts as climbing (3 cm in the last 15 s of 30 s)
 NB = 16  # basis functions per field
-TUNED = os.path.join(os.path.dirname(__file__), "..", "src", "echinus", "data", "tuned.toml")
+TUNED = resources.files("echinus").joinpath("data/tuned.toml")  # the packaged tuned law (run 4 of docs/tuning.md)
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "climb_limit"  # this study's write-up folder
 
 
 def basis(d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -423,7 +431,8 @@ def main() -> None:
     ap.add_argument("--beam-phase", type=float, default=0.5, help="[s] one command of the beam search")
     ap.add_argument("--beam-yaws", type=float, nargs="+", default=[10.0, 70.0], help="its start yaws [deg]")
     ap.add_argument("--static", action="store_true", help="only the static analysis")
-    ap.add_argument("--json", default=None, help="write every number here")
+    ap.add_argument("--json", default=None, help="write every number here (default: docs/results/climb_limit/"
+                    "climb.json, with --eval eval.json)")
     ap.add_argument("--init", default=None, help="start the first search from the policy saved in this --json file "
                     "for the steepest slope <= the first --slopes")
     ap.add_argument("--eval", default=None, help="re-validate the policies saved in this --json file (no search)")
@@ -466,7 +475,9 @@ def main() -> None:
 
     setup = Setup(spec, contact, args.threads, args.settle, args.horizon, args.hold, args.gain)
     laws: dict[str, tuple[GaitParams, float]] = {}
-    for name, law in ({} if args.no_law else {"defaults": GaitParams(), "tuned": load_gait(TUNED)}).items():
+    with resources.as_file(TUNED) as tuned_file:
+        tuned = None if args.no_law else load_gait(tuned_file)
+    for name, law in ({} if tuned is None else {"defaults": GaitParams(), "tuned": tuned}).items():
         for hd in args.law_headings:
             laws[name if hd == 0 else f"{name} @{hd:g}"] = (law, hd)
     old = {r["slope"]: r for r in json.load(open(args.eval))["slopes"]} if args.eval else {}
@@ -509,10 +520,7 @@ def main() -> None:
         print(f"{a:4.1f} deg: " + "  ".join(f"{n}: {c}" for n, c in row_cells(row, laws, args.horizon)) +
               f"  [{time.time() - t0:.0f} s, load {os.getloadavg()[0]:.2f}]", flush=True)
         result["slopes"], result["failed"] = rows, FAILED
-        if args.json:
-            with open(args.json + ".tmp", "w") as fh:
-                json.dump(result, fh, indent=1)
-            os.replace(args.json + ".tmp", args.json)
+        write_json(args.json or RESULTS / ("eval.json" if args.eval else "climb.json"), result)
 
     n = len(args.val_yaws)
     names = ["search"] + (["beam"] if rows and "beam_kept" in rows[0] else []) + [f"law {m}" for m in laws]

@@ -3,13 +3,17 @@
 drawn parameters (the "true model" of experiment 9) and on copies with one parameter off by a known
 amount, and each gait is deployed on the robot (deployments 3 and 4, as in experiment 9).
 
-    PYTHONPATH=src python benchmarks/open_loop_tolerance.py --first 3000 --count 8
+    python studies/open_loop_tolerance.py --first 3000 --count 8 [--out FILE]
+
+Prints the per-robot rows and the table of docs/experiments.md (experiment 9, "how exact"); the rows go to
+``--out`` (default ``docs/results/open_loop_tolerance/rows.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -22,8 +26,10 @@ from echinus.eval.scoring import score_run
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.sim.plants import _rescale_contact, draw_prototype, make_plant
+from echinus.util.files import write_json
 
 SPEC = RobotSpec.paper12()
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "open_loop_tolerance"  # the default --out
 
 
 def _model(k_n: float, mu_s: float, gains: np.ndarray) -> ModelTable:
@@ -32,10 +38,11 @@ def _model(k_n: float, mu_s: float, gains: np.ndarray) -> ModelTable:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--first", type=int, default=3000)
     ap.add_argument("--count", type=int, default=8)
-    ap.add_argument("--out", default=None, help="write the per-robot rows as JSON here")
+    ap.add_argument("--out", default=str(RESULTS / "rows.json"), help="write the per-robot rows as JSON here "
+                    "(default: %(default)s)")
     a = ap.parse_args()
     paths = {q: Route.preset(q) for q in ("line", "s", "o")}
     table: dict[tuple[str, str], list[float]] = {}
@@ -71,10 +78,7 @@ def main() -> None:
     for name in dict.fromkeys(n for _, n in table):
         cells = [f"{100 * np.mean(table[(q, name)]):.1f} ({100 * np.median(table[(q, name)]):.1f})" for q in paths]
         print(f"| {name} | " + " | ".join(cells) + " |")
-    if a.out:
-        from pathlib import Path
-
-        Path(a.out).write_text(json.dumps(rows, indent=1))
+    write_json(a.out, rows)
 
 
 if __name__ == "__main__":

@@ -1,18 +1,21 @@
-"""Does any setting of the gait law climb? The probe of docs/tuning.md, run 4 (escape included).
+"""Does any setting of the gait law climb? The probe written up in docs/tuning.md, run 4 (escape included).
 
-    python benchmarks/slope_probe.py [N]     # N slope seeds (default 60), ~1 min on 2 busy cores
+    python studies/slope_probe.py [N] [--out DIR]    # N slope seeds (default 60), ~1 min on 2 busy cores
 
 Prototype plant, the 3 m line of ``echinus tune`` (stuck 30 s, timeout 300 s). Each setting (the defaults
 with a few [gait] overrides) runs straight up 5, 6, 7, 8 and 10 deg (plant seed 20000 + angle) and the
 ``slope`` family of ``echinus.eval.tune_trials`` on validation seeds 20000.. (5-20 deg, random uphill
 direction), counted as climbing (the route has an uphill component) or descending, below and above 10 deg.
+Prints one row per setting; the same counts go to ``DIR/slope_probe.json`` (default
+``docs/results/slope_probe/``).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
-import sys
 import time
+from pathlib import Path
 
 from echinus.control.gait import GaitParams
 from echinus.control.loop import run_closed_loop_batch
@@ -20,8 +23,10 @@ from echinus.control.routes import Route
 from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.model.terrain import Terrain
+from echinus.util.files import write_json
 from echinus.util.seeds import seeds
 
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "slope_probe"  # the default --out
 RUN3 = {"alpha_deg": 17.16, "beta_deg": 75.72, "stall_time": 1.75, "kick_duration": 2.62, "kick_angle_deg": 59.8,
         "drift_gain": 0.922, "steer_max_deg": 7.2, "still_distance": 0.193}
 SETTINGS: dict[str, dict[str, float]] = {
@@ -36,7 +41,7 @@ SETTINGS: dict[str, dict[str, float]] = {
 }
 
 
-def main(n: int) -> None:
+def probe(n: int) -> dict[str, dict[str, list[tuple[bool, float]]]]:
     setup, route = T.TrialSetup(plant="prototype"), Route.line(3.0)
     specs, info = [], []
     for name, over in SETTINGS.items():
@@ -66,7 +71,17 @@ def main(n: int) -> None:
         cells = [f"{k}: {sum(ok for ok, _ in x)}/{len(x)}" + (f" ({x[0][1]:.2f})" if k.startswith("up") else "")
                  for k, x in sorted(d.items())]
         print(f"{name:27s} " + "  ".join(cells))
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("n", nargs="?", type=int, default=60, help="slope seeds of the validation split (default 60)")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of slope_probe.json (default: %(default)s)")
+    a = ap.parse_args()
+    res = probe(a.n)
+    write_json(Path(a.out) / "slope_probe.json", {"n": a.n, "settings": SETTINGS, "reached_completion": res})
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 60)
+    main()

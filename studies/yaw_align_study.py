@@ -1,22 +1,24 @@
-"""The IMU-to-camera yaw alignment (docs/control.md, "Yaw alignment"): closed loop on the prototype plant
-with the IMU's yaw off the camera frame by A, with and without the estimator.
+"""Does the IMU-to-camera yaw alignment hold the route when the IMU's yaw is off the camera frame? Closed
+loop on the prototype plant with the IMU's yaw off by A, with and without the estimator; written up in
+docs/control.md, "Yaw alignment".
 
-    PYTHONPATH=src python benchmarks/yaw_align_study.py                       # line + S, A = 0 10 30 90, 5 seeds
-    PYTHONPATH=src python benchmarks/yaw_align_study.py --paths s --angles 30 --seeds 2 --json out.json
-    PYTHONPATH=src python benchmarks/yaw_align_study.py --set process_deg=0.1   # a parameter of [yaw_align]
+    python studies/yaw_align_study.py                       # line + S, A = 0 10 30 90, 5 seeds
+    python studies/yaw_align_study.py --paths s --angles 30 --seeds 2 --json out.json
+    python studies/yaw_align_study.py --set process_deg=0.1   # a parameter of [yaw_align]
 
 Prints one row per (path, A, estimator): reached / trials, mean cross-track [cm] (mean over the seeds of each
 run's mean, and its std over seeds), mean duration [s] and, with the estimator, the mean |final estimate -
 (A + the IMU's drift at the end)| [deg]. Runs on the compiled loop, all trials together on --threads.
+The rows go to ``--json`` (default ``docs/results/yaw_align_study/yaw_align.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +27,9 @@ from echinus.control.yaw_align import YawAlignParams
 from echinus.eval.experiments.common import closed_spec, make_path
 from echinus.eval.scoring import score_run
 from echinus.util import cores
+from echinus.util.files import write_json
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "yaw_align_study"  # the default --json's folder
 
 
 def main() -> None:
@@ -35,7 +40,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="default 0: all cores")
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE of [yaw_align] for the 'on' runs")
     ap.add_argument("--only", choices=["on", "off"], help="only the runs with / without the estimator")
-    ap.add_argument("--json", help="write the rows here")
+    ap.add_argument("--json", default=str(RESULTS / "yaw_align.json"), help="write the rows here "
+                    "(default: %(default)s)")
     a = ap.parse_args()
     a.threads = cores.jobs(a.threads, "--threads")
     over = {k: float(x) for k, x in (s.split("=", 1) for s in a.set)}
@@ -71,9 +77,7 @@ def main() -> None:
               f"{dur.mean():8.1f}  {e}")
         rows.append({"path": p, "angle_deg": ang, "estimator": m, "reached": ok, "trials": len(items),
                      "mean_cross_track_cm": xt.tolist(), "duration_s": dur.tolist(), "final_error_deg": err})
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"yaw_align": on.to_dict(), "rows": rows, "wall_s": wall}, f, indent=1)
+    write_json(a.json, {"yaw_align": on.to_dict(), "rows": rows, "wall_s": wall})
 
 
 if __name__ == "__main__":
