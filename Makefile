@@ -56,7 +56,7 @@ pytest-narrow: install-test
 	$(PY) tools/fp_narrow.py -- $(PY) -m pytest -q -n $(JOBS) -m fp_sensitive
 
 lint: install-test
-	$(VENV)/bin/ruff check src tests benchmarks tools
+	$(VENV)/bin/ruff check src tests benchmarks studies tools
 	$(VENV)/bin/lint-imports  # the package's layers (pyproject.toml [tool.importlinter])
 
 typecheck: install-test

@@ -208,7 +208,7 @@ def test_calibrated_column_true_model_is_as_precise_as_no_mismatch(quick: tuple[
 
 @pytest.mark.xfail(strict=True, reason="issue 10 item 4 is not met: within 1.5x of no mismatch on the S the "
                    "open-loop gait needs the leg gains to better than 0.1 % RMS and mu_s to better than 1 % "
-                   "(benchmarks/open_loop_tolerance.py: 5 and 3 of 8 robots miss at those errors); the "
+                   "(studies/open_loop_tolerance.py: 5 and 3 of 8 robots miss at those errors); the "
                    "calibration fits the gains to 1.0-2.2 % RMS (the nominal 1.0: 1.4-2.4 %), and on 10 "
                    "robots the calibrated gait is worse than the nominal one (docs/experiments.md, experiment 9)")
 def test_calibrated_model_is_close_enough_for_an_open_loop_gait(quick: tuple[Path, dict]) -> None:

@@ -83,7 +83,7 @@ def test_closed_loop_recovers_a_known_offset() -> None:
     """Prototype seed 0, the 2 m line, the IMU 30 deg off: the final estimate is the offset plus the IMU's
     drift by then within 3 deg. The filter's steady-state std is about 1.7 deg (5 deg a window, a gain of
     ~0.2 from the 0.3 deg / sqrt(s) random walk at ~4 s a window); measured over 5 seeds x line and S at
-    10, 30, 90 deg the largest error was 3.3 deg, seed 0 here 0.45 deg (benchmarks/yaw_align_study.py)."""
+    10, 30, 90 deg the largest error was 3.3 deg, seed 0 here 0.45 deg (studies/yaw_align_study.py)."""
     run, score = _line_run(30.0, True)
     assert run.outcome == "reached"
     assert run.yaw_estimate is not None and run.extra["yaw_used"] >= 8
