@@ -79,7 +79,8 @@ def test_docs_and_comments_name_modules_that_exist() -> None:
 
     root = SRC.parents[1]
     files_ = [root / "README.md", root / "BENCHMARKS.md", *(root / "docs").rglob("*.md"), *SRC.rglob("*.py"),
-              *(root / "tests").rglob("*.py"), *(root / "benchmarks").rglob("*.py"), *(root / "tools").rglob("*.py"),
+              *(root / "tests").rglob("*.py"), *(root / "benchmarks").rglob("*.py"), *(root / "studies").rglob("*.py"),
+              *(root / "tools").rglob("*.py"),
               *(root / "cpp").rglob("*.hpp"), *(root / "cpp").rglob("*.cpp"), *(root / "firmware").rglob("*.[ch]"),
               *(root / "firmware").rglob("*.cpp"), *SRC.rglob("*.toml")]
     stale = []

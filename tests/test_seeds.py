@@ -36,7 +36,7 @@ def test_no_other_module_defines_a_seed_split() -> None:
     # One rule: a second split_of/seeds function anywhere (package, studies, benchmarks) is a second rule.
     allowed = ROOT / "src" / "echinus" / "util" / "seeds.py"
     offenders = []
-    for p in [*(ROOT / "src").rglob("*.py"), *(ROOT / "benchmarks").rglob("*.py")]:
+    for p in [*(ROOT / "src").rglob("*.py"), *(ROOT / "benchmarks").rglob("*.py"), *(ROOT / "studies").rglob("*.py")]:
         if p == allowed:
             continue
         for node in ast.walk(ast.parse(p.read_text())):

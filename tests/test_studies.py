@@ -1,0 +1,104 @@
+"""The research scripts in studies/ (studies/README.md) are not imported by the package, so nothing else
+would notice a moved or renamed name breaking one: every study loads, answers ``--help`` in-process,
+says its question, command and write-up, writes under docs/results/<study>/ by default, finds packaged data
+through package resources, and the cheap modes run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = sorted((ROOT / "studies").glob("*.py"))
+
+
+def _load(path: Path) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"_study_{path.stem}", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up while the class is made
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(path: Path, args: list[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    mod = _load(path)
+    monkeypatch.setattr(sys, "argv", [str(path), *args])
+    mod.main()
+
+
+def test_the_studies_are_the_readmes_rows() -> None:
+    assert STUDIES, "studies/ holds no study"
+    rows = re.findall(r"^\| `([a-z_]+\.py)` \|", (ROOT / "studies" / "README.md").read_text(), flags=re.M)
+    assert sorted(rows) == [p.name for p in STUDIES]
+    # benchmarks/ keeps speed measurements only: no study was left there or copied back
+    assert not {p.name for p in STUDIES} & {p.name for p in (ROOT / "benchmarks").glob("*.py")}
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
+def test_study_loads_answers_help_and_says_where_it_writes(path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    mod = _load(path)
+    doc = mod.__doc__ or ""
+    assert "?" in doc.split("\n\n")[0], f"{path.name}: the docstring's first paragraph asks its question"
+    assert f"python studies/{path.name}" in doc, f"{path.name}: the docstring says how to run it"
+    assert re.search(r"docs/[a-z_-]+\.md", doc), f"{path.name}: the docstring names where it is written up"
+    assert mod.RESULTS == ROOT / "docs" / "results" / path.stem  # the default output folder
+    text = path.read_text()
+    # packaged data through package resources, never a path into the source tree or the working folder
+    assert not re.search(r"""["']src/echinus|"src", "echinus\"""", text), path.name
+    assert "open(" not in text.replace("json.load(open(", ""), f"{path.name}: write through echinus.util.files"
+    monkeypatch.setattr(sys, "argv", [str(path), "--help"])
+    with pytest.raises(SystemExit) as e:
+        mod.main()
+    assert e.value.code == 0
+    assert capsys.readouterr().out.startswith("usage:")
+
+
+def test_climb_limit_static_bounds_are_the_documented_ones() -> None:
+    # The static half of ``--static`` (2-3 s CPU; its stance-and-tip half takes ~30 s and is left out):
+    # docs/tuning.md's table gives the best tip past an edge as 6.8 deg for a face (63/63/63) and 20.3 deg
+    # for 63/63/117 on the 21^3 grid; 0.05 deg = the table's rounding.
+    from echinus.model.robot import RobotSpec
+
+    mod = _load(ROOT / "studies" / "climb_limit.py")
+    spec = RobotSpec.paper12()
+    st = mod.static_margins(spec, n_grid=21)
+    assert len(st) == 220 and [b for _, b, _ in st] == sorted((b for _, b, _ in st), reverse=True)  # C(12, 3)
+    best = {k: max(b for t, b, _ in st if mod.triple_kind(spec, t) == k) for k in ("63/63/63", "63/63/117")}
+    assert best["63/63/63"] == pytest.approx(6.8, abs=0.05)
+    assert best["63/63/117"] == pytest.approx(20.3, abs=0.05)
+
+
+def test_yaw_align_study_cheap_run_writes_its_rows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # One closed-loop run (the line, the IMU 30 deg off, the estimator on): the JSON row it writes.
+    out = tmp_path / "yaw.json"
+    _run(ROOT / "studies" / "yaw_align_study.py", ["--paths", "line", "--angles", "30", "--seeds", "1", "--only", "on",
+                                                   "--threads", "1", "--json", str(out)], monkeypatch)
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["path"], r["angle_deg"], r["estimator"], r["trials"]) for r in rows] == [("line", 30.0, "on", 1)]
+    assert len(rows[0]["mean_cross_track_cm"]) == 1 and len(rows[0]["final_error_deg"]) == 1
+
+
+def test_ik_statics_trace_writes_what_it_prints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    _run(ROOT / "studies" / "ik_statics.py", ["trace", "--every", "5", "--out", str(tmp_path)], monkeypatch)
+    printed = capsys.readouterr().out
+    assert printed.startswith("start yaw ") and (tmp_path / "trace.txt").read_text() == printed
+
+
+def test_slope_probe_on_one_seed_counts_every_setting(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # 14 settings x (5 straight-up slopes + 1 validation seed) on the compiled loop: a few seconds.
+    mod = _load(ROOT / "studies" / "slope_probe.py")
+    monkeypatch.setattr(sys, "argv", ["slope_probe.py", "1", "--out", str(tmp_path)])
+    mod.main()
+    res = json.loads((tmp_path / "slope_probe.json").read_text())["reached_completion"]
+    assert list(res) == list(mod.SETTINGS)
+    for kinds in res.values():
+        assert sum(len(x) for x in kinds.values()) == 6 and {f"up {a}" for a in (5, 6, 7, 8, 10)} <= set(kinds)
