@@ -13,30 +13,19 @@ It is a measurement, not a test.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import trial_closed
+from echinus.eval.stats import wilson_interval
 from echinus.model.terrain import Terrain
 from echinus.util import cores
 from echinus.util.files import write_json
 
 LENGTH = 3.0  # [m]
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "boards_physics"  # the default --out
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of k successes in n trials."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 def layout(seed: int) -> Terrain:
@@ -67,7 +56,7 @@ def main() -> None:
     for p in plants:
         rows = [r for r in res if r[0] == p]
         k = sum(r[2] == "reached" for r in rows)
-        lo, hi = wilson(k, len(rows))
+        lo, hi = wilson_interval(k, len(rows))
         comp = sum(r[3] for r in rows) / len(rows)
         outs = " ".join(f"{r[1]}:{r[2][0]}" for r in rows)
         print(f"{p:10s} reached {k}/{len(rows)} (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %), "

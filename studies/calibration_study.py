@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -20,18 +19,10 @@ import numpy as np
 from echinus.control.routes import Route
 from echinus.eval.calibration_report import calibrate
 from echinus.eval.runs import RunConfig, execute, write_run
+from echinus.eval.stats import wilson_interval
 from echinus.util.files import write_json
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "calibration_study"  # the default --out
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 def main() -> None:
@@ -70,7 +61,7 @@ def main() -> None:
     ok = sum(abs(r["mu_err"]) <= 0.05 and r["gain_rms_err"] <= 0.01 for r in rows)
     rates = {}
     for name, kk in (("mu_s within 5 %", ok_mu), ("gains within 1 % RMS", ok_g), ("both", ok)):
-        lo, hi = wilson(kk, len(rows))
+        lo, hi = wilson_interval(kk, len(rows))
         print(f"{name}: {kk}/{len(rows)} (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %)")
         rates[name] = {"count": kk, "of": len(rows), "wilson_95": [lo, hi]}
     write_json(Path(a.out) / "recovery.json", {"rows": rows, "rates": rates})
