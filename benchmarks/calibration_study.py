@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from echinus.calibration.report import calibrate
 from echinus.control.routes import Route
-from echinus.eval.calibration_report import calibrate
 from echinus.eval.runs import RunConfig, execute, write_run
 
 

@@ -17,10 +17,10 @@ from echinus.control.controller import ClosedLoopController, default_timeout
 from echinus.control.gait import GaitParams
 from echinus.control.loop import generate_gait, replay_gait
 from echinus.control.routes import Route
-from echinus.eval.calibration import ModelTable
 from echinus.eval.scoring import score_run
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
+from echinus.sim.model_table import ModelTable
 from echinus.sim.plants import _rescale_contact, draw_prototype, make_plant
 
 SPEC = RobotSpec.paper12()

@@ -1,4 +1,5 @@
-"""Calibration from recorded runs: robot vs deployment, the [model] table, log checks, the job's files."""
+"""echinus.calibration: fitting to recorded runs (robot vs deployment, log checks, the residual, the fit,
+the job's files); the [model] table it writes is tests/test_model_table.py."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import numpy as np
 import pytest
 
 import echinus as ec
+from echinus.calibration.logs import RunLog, choose_windows, integrate_legs, load_run, rest_attitude
+from echinus.calibration.problem import Params, Problem
 from echinus.control.routes import Route
 from echinus.control.yaw_align import YawAlignParams
-from echinus.eval.calibration import ModelTable, Params, Problem
-from echinus.eval.calibration_logs import RunLog, choose_windows, integrate_legs, load_run, rest_attitude
 from echinus.eval.runs import RunConfig, execute, write_run
 from echinus.sim.plants import draw_prototype, make_plant
 from echinus.util.files import read_csv, write_csv
@@ -41,25 +42,6 @@ def test_run_prototype_key_and_bad_values() -> None:
     assert cfg.prototype == 7 and cfg.make_plant().draw.seed == 7
     with pytest.raises(ec.ConfigError, match="run.prototype"):
         RunConfig.from_dict({"run": {"prototype": -1}}, "x.toml")
-
-
-def test_model_table_is_the_nominal_plant_and_is_validated() -> None:
-    gains = [1.02] * 6 + [0.98] * 6
-    cfg = RunConfig.from_dict({"model": {"mu_s": 0.5, "k_n": 3e4, "leg_gains": gains}})
-    p = cfg.make_plant("nominal")
-    assert p.contact.mu_s == 0.5 and p.contact.k_n == 3e4
-    np.testing.assert_allclose(p.leg_gains, gains)
-    # A gain above 1 must not be cut by the speed clamp: the leg moves at 1.02 x the command.
-    p.step(np.full(12, SPEC.leg_speed), 100)
-    moved = p.state.leg_lengths - SPEC.leg_length_min
-    np.testing.assert_allclose(moved[0], 1.02 * SPEC.leg_speed * 100 * p.dt, rtol=1e-9)
-    assert cfg.make_plant("prototype").contact.mu_s != 0.5  # prototypes are still drawn around [contact]
-    with pytest.raises(ec.ConfigError, match=r"model.leg_gains\[0\] = 2"):
-        RunConfig.from_dict({"model": {"leg_gains": [2.0] + [1.0] * 11}}, "m.toml")
-    with pytest.raises(ec.ConfigError, match="leg_gains"):
-        RunConfig.from_dict({"model": {"leg_gains": [1.0] * 5}}, "m.toml")
-    with pytest.raises(ec.ConfigError, match="mass_x"):
-        ModelTable.from_dict({"mass_x": 1}, SPEC, "m.toml")
 
 
 @cache

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import echinus as ec
+from echinus.calibration.problem import Params
 from echinus.control.sensors import SensorConfig
 from echinus.eval import calibration_mujoco as cm
-from echinus.eval.calibration import Params
 from echinus.sim.plants import draw_prototype
 
 

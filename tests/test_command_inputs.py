@@ -170,7 +170,7 @@ def test_calibrate_refuses_a_run_given_twice_and_a_bad_out_before_the_fit(tmp_pa
 
 
 def test_a_run_without_its_summary_is_refused(tmp_path: Path) -> None:
-    from echinus.eval.calibration_logs import load_run
+    from echinus.calibration.logs import load_run
 
     (tmp_path / "trajectory.csv").write_text("t [s]\n0.01\n")
     with pytest.raises(ConfigError, match="summary.json: no such file.*fitted as flat ground"):
@@ -341,7 +341,7 @@ def test_env_arguments_are_checked_by_name(kw: dict[str, object], want: str) -> 
 
 
 def test_a_binary_run_log_is_named_as_binary(tmp_path: Path) -> None:
-    from echinus.eval.calibration_logs import load_run
+    from echinus.calibration.logs import load_run
 
     (tmp_path / "trajectory.csv").write_bytes(b"\x00\x01\x02" * 100)
     (tmp_path / "summary.json").write_text('{"config": {}}')

@@ -1,4 +1,4 @@
-"""Run folders as MCAP (issue 25; eval.mcap_log, ``echinus export RUN --mcap``): written for a closed-loop
+"""Run folders as MCAP (issue 25; hw.mcap_log, ``echinus export RUN --mcap``): written for a closed-loop
 run, an open-loop replay and a robot run folder, and read back with the mcap package's own reader: the
 schemas, the channels, one message per row and the values of the CSV, contacts true to the geometry."""
 
@@ -70,7 +70,7 @@ def test_closed_loop_run_as_mcap(tmp_path: pathlib.Path) -> None:
     assert ev[0]["kind"] == "start" and ev[-1]["kind"] == "end"
     assert msgs["/echinus/summary"][0][1]["controller"] == "closed"
     # calibrate reads the MCAP as it reads the folder: the same log, bit for bit
-    from echinus.eval.calibration_logs import load_run
+    from echinus.calibration.logs import load_run
 
     a, b = load_run(out), load_run(out / "run.mcap")
     assert a.tick == b.tick and a.dt == b.dt and a.robot.to_dict() == b.robot.to_dict()
@@ -123,8 +123,8 @@ def test_robot_mcap_reads_back_as_the_folder(tmp_path: pathlib.Path) -> None:
     """A robot folder's columns (leg_est, camera_t) come back from its MCAP unchanged."""
     from echinus.control.gait import GaitParams
     from echinus.control.routes import Route
-    from echinus.eval.mcap_log import read_mcap, write_mcap
     from echinus.hw import bridge, runlog
+    from echinus.hw.mcap_log import read_mcap, write_mcap
     from echinus.model.robot import RobotSpec
 
     n = 900

@@ -139,8 +139,8 @@ def test_a_full_disk_is_a_clear_error_not_a_traceback(tmp_path: Path, monkeypatc
 def test_calibrate_interrupted_while_writing_keeps_the_earlier_calibration(tmp_path: Path,
                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     # The case: Ctrl-C right after model.toml was replaced left the new model beside the old report.
+    from echinus.calibration import report as cr
     from echinus.control.routes import Route
-    from echinus.eval import calibration_report as cr
     from echinus.eval.runs import RunConfig, execute, write_run
 
     cfg = RunConfig(plant="prototype", prototype=3, seed=1, path=Route.preset("line"), timeout=8.0)

@@ -115,7 +115,7 @@ def cfg_legs(preset: str) -> int:
 @SETTINGS
 @given(text=st.text(alphabet="abcdefgimnoprstuwy_=,.0123456789-+e", max_size=30))
 def test_any_hold_text_is_finite_values_or_a_config_error(text: str) -> None:
-    from echinus.eval.calibration_fit import parse_hold
+    from echinus.calibration.fit import parse_hold
 
     try:
         out = parse_hold(text)
@@ -187,7 +187,7 @@ def test_a_results_file_or_checkpoint_cut_short_is_named(real_files: dict[str, b
 @SETTINGS
 @given(data=st.binary(max_size=200))
 def test_any_bytes_as_a_run_summary_are_a_run_or_a_config_error(data: bytes) -> None:
-    from echinus.eval.calibration_logs import load_run
+    from echinus.calibration.logs import load_run
 
     with tempfile.TemporaryDirectory() as d:
         (Path(d) / "trajectory.csv").write_text("t [s],cmd_0 [m/s]\n0.01,0\n")

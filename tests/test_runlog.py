@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import echinus as ec
+from echinus.calibration.logs import choose_windows, integrate_legs, load_run
+from echinus.calibration.problem import Params, Problem
 from echinus.control.gait import GaitParams
 from echinus.control.routes import Route
-from echinus.eval.calibration import Params, Problem
-from echinus.eval.calibration_logs import choose_windows, integrate_legs, load_run
 from echinus.eval.runs import RunConfig
 from echinus.hw import runlog
 from echinus.hw.bridge import BridgeResult

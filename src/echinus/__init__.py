@@ -2,7 +2,7 @@
 
 After Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
 Radial-skeleton Robots". See docs/ for the model equations and file formats, docs/architecture.md
-for the layers: util -> model -> sim -> control -> planners | hw -> eval -> cli.
+for the layers: util -> model -> sim -> control -> planners | hw -> calibration -> eval | envs -> cli.
 """
 
 from echinus.control.gait import GaitParams

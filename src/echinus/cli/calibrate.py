@@ -6,8 +6,8 @@ import argparse
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from echinus.eval.calibration_fit import parse_hold
-    from echinus.eval.calibration_report import calibrate
+    from echinus.calibration.fit import parse_hold
+    from echinus.calibration.report import calibrate
 
     res, made = calibrate(args.runs, args.out, holdout=args.holdout, window_s=args.window, per_run=args.windows,
                           cma_generations=args.cma, max_iter=args.iterations, progress=not args.quiet,

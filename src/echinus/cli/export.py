@@ -8,7 +8,7 @@ from echinus.util.validation import ConfigError
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from echinus.eval.mcap_log import write_mcap
+    from echinus.hw.mcap_log import write_mcap
 
     if not args.mcap:
         raise ConfigError("echinus export: say what to write: --mcap (Rerun recordings are not offered: "

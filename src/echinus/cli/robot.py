@@ -138,7 +138,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
                                     controller=cfg.controller):
         print(f"  {p}")
     if args.mcap:  # the run folder also as MCAP (docs/formats.md "MCAP logs")
-        from echinus.eval.mcap_log import write_mcap
+        from echinus.hw.mcap_log import write_mcap
 
         print(f"  {write_mcap(args.out)}")
     if isinstance(source, sources.UdpSource):

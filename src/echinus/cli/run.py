@@ -48,10 +48,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _mcap(args: argparse.Namespace) -> list[FsPath]:
-    """--mcap: the run folder also as run.mcap (echinus.eval.mcap_log; docs/formats.md "MCAP logs")."""
+    """--mcap: the run folder also as run.mcap (echinus.hw.mcap_log; docs/formats.md "MCAP logs")."""
     if not getattr(args, "mcap", False):
         return []
-    from echinus.eval.mcap_log import write_mcap
+    from echinus.hw.mcap_log import write_mcap
 
     return [write_mcap(args.out)]
 

@@ -32,15 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from echinus.calibration.logs import choose_windows, load_run
+from echinus.calibration.problem import Params, Problem, value_of
+from echinus.calibration.report import calibrate, prediction_error
 from echinus.control.controller import ClosedLoopController, default_timeout
 from echinus.control.gait import GaitParams
 from echinus.control.loop import Run, generate_gait, replay_gait
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
-from echinus.eval.calibration import Params, Problem
-from echinus.eval.calibration_fit import value_of
-from echinus.eval.calibration_logs import choose_windows, load_run
-from echinus.eval.calibration_report import calibrate, prediction_error
 from echinus.eval.runs import RunConfig, execute, write_run
 from echinus.eval.scoring import score_run
 from echinus.model.contact import ContactParams

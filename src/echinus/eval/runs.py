@@ -72,7 +72,7 @@ class RunConfig:
     gait: GaitParams = field(default_factory=GaitParams)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     source: str | None = None
-    model: Any = None  # a [model] table: the calibrated model (eval.calibration.ModelTable)
+    model: Any = None  # a [model] table: the calibrated model (sim.model_table.ModelTable)
     faults: Faults = field(default_factory=Faults)  # a [faults] table (echinus.sim.faults)
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # [yaw_align] (echinus.control.yaw_align)
 
@@ -148,7 +148,7 @@ class RunConfig:
         kw.update(v.tables(data, {**WORLD_TABLES, "gait": GaitParams.from_dict, "sensors": SensorConfig.from_dict,
                                   "yaw_align": YawAlignParams.from_dict}, source))
         if "model" in data:
-            from echinus.eval.calibration import ModelTable
+            from echinus.sim.model_table import ModelTable
 
             kw["model"] = ModelTable.from_dict(data["model"], kw.get("robot", RobotSpec.paper12()), source)
         kw.update({k: val for k, val in overrides.items() if val is not None})

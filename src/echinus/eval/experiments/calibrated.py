@@ -94,7 +94,7 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
                    logs: Path) -> tuple[dict[int, Any], dict[str, Any]]:
     """Record each robot's runs (in ``logs``), calibrate, and return its [model] table and fit summary
     (keyed by robot as a string, as results.json has it)."""
-    from echinus.eval.calibration_report import calibrate
+    from echinus.calibration.report import calibrate
 
     jobs: list[Any] = [(_record, (str(p["record_path"]), k, int(s), str(logs / "recorded" / f"p{k}_s{s}")), {})
                        for k in robots for s in p["record_seeds"]]

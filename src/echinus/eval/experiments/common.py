@@ -145,7 +145,7 @@ def trial_generate(path: Route, gait_params: GaitParams | None = None) -> GaitFi
 def trial_generate_model(path: Route, model: dict[str, Any], gait_params: GaitParams | None = None) -> GaitFile:
     """The proposed gait generated on echinus's model ``model`` (a [model] table, e.g. a calibrated
     model.toml's) instead of the nominal one."""
-    from echinus.eval.calibration import ModelTable
+    from echinus.sim.model_table import ModelTable
 
     plant = ModelTable.from_dict(model, SPEC).make_plant(SPEC, None, DEFAULT_DT, 0)
     gait, _ = generate_gait(plant, ClosedLoopController(SPEC, path, gait_params or GaitParams()),

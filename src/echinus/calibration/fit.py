@@ -19,13 +19,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.eval.calibration import RESTITUTION0, Params, Problem, decode, param_names
+from echinus.calibration.problem import RESTITUTION0, Params, Problem, decode, param_names, value_of
 from echinus.util import exact
 
 F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the other way count ~linearly
 
 
-# theta steps for the finite differences and the bounds of the search (see calibration.py for theta)
+# theta steps for the finite differences and the bounds of the search (see calibration.problem for theta)
 STEP = {"mu_s": 0.01, "k_n": 0.05, "gain": 0.002, "imu_yaw_offset": 0.002, "imu_yaw_rate": 2e-5,
         "restitution": 0.05, "k_s_ratio": 0.05}
 
@@ -295,13 +295,6 @@ def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: ND
     return ci, ident
 
 
-def value_of(p: Params, name: str) -> float:
-    if name.startswith("leg_gain_"):
-        return float(p.gains[int(name[9:])])
-    return float({"mu_s": p.mu_s, "k_n": p.k_n, "imu_yaw_offset": p.yaw0, "imu_yaw_rate": p.yaw_rate,
-                  "restitution": p.restitution, "k_s_ratio": p.k_s_ratio}[name])
-
-
 def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[np.float64], generations: int,
          seed: int, history: list[float]) -> NDArray[np.float64]:
     try:
@@ -323,4 +316,4 @@ def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[
     return out
 
 
-__all__ = ["FitResult", "fit", "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm", "value_of"]
+__all__ = ["FitResult", "fit", "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm"]

@@ -10,9 +10,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.eval.calibration import Params, Problem, _conj, _rotvec_between
-from echinus.eval.calibration_fit import FitResult, fit, robust_cost, value_of
-from echinus.eval.calibration_logs import RunLog, choose_windows, load_run
+from echinus.calibration.fit import FitResult, fit, robust_cost
+from echinus.calibration.logs import RunLog, choose_windows, load_run
+from echinus.calibration.problem import Params, Problem, conj, rotvec_between, value_of
 from echinus.model.contact import ContactParams
 from echinus.util import files
 from echinus.util.meta import __version__
@@ -35,9 +35,9 @@ def prediction_error(pb: Problem, params: list[Params]) -> list[dict[str, float]
             log = pb.logs[w.run]
             k = w.length - 1
             q0m, xy0 = pb.starts[j]
-            d_meas = quat_mul(_conj(q0m), log.imu[min(w.start + k + 1, log.ticks - 1)])
-            d_pred = quat_mul(_conj(ori[i, j, 0]), ori[i, j, k + 1])
-            att.append(float(np.linalg.norm(_rotvec_between(d_pred[None], d_meas[None]))))
+            d_meas = quat_mul(conj(q0m), log.imu[min(w.start + k + 1, log.ticks - 1)])
+            d_pred = quat_mul(conj(ori[i, j, 0]), ori[i, j, k + 1])
+            att.append(float(np.linalg.norm(rotvec_between(d_pred[None], d_meas[None]))))
             if len(pb.cam_k[j]):
                 kc, rc = pb.cam_k[j][-1], pb.cam_rows[j][-1]
                 xy.append(float(np.linalg.norm((pos[i, j, kc + 1, :2] - pos[i, j, 0, :2]) - (log.camera[rc] - xy0))))
@@ -51,7 +51,7 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
-    kept at given values (calibration_fit.hold_theta)."""
+    kept at given values (calibration.fit.hold_theta)."""
     import sys
 
     from tqdm import tqdm

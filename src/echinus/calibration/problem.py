@@ -1,6 +1,7 @@
-"""``echinus calibrate``: fit the contact and actuator parameters to recorded runs (docs/calibration.md).
+"""The fit problem of ``echinus calibrate`` (docs/calibration.md): the parameters and the multiple-shooting
+residual.
 
-Multiple shooting: every window (calibration_logs) is simulated from its measured start with the
+Multiple shooting: every window (calibration.logs) is simulated from its measured start with the
 recorded commands; the residual is the predicted minus the recorded attitude (IMU, [rad] / SIGMA_ATT)
 and position (camera, [m] / SIGMA_POS) at the window's samples. The parameter vector theta is
 
@@ -16,17 +17,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.eval.calibration_logs import RunLog, Window, integrate_legs, measured_start
+from echinus.calibration.logs import RunLog, Window, integrate_legs, measured_start
 from echinus.model.contact import ContactParams, damping_ratio_from_restitution
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
-from echinus.sim.world import BatchWorld, World
-from echinus.util import validation as v
+from echinus.sim.model_table import gained_world
+from echinus.sim.world import BatchWorld
 from echinus.util.quat import quat_exp, quat_mul, quat_to_matrix
 
 SIGMA_ATT = math.radians(1.0)  # [rad] residual unit for attitude (the prototype IMU's noise)
@@ -48,56 +48,6 @@ START_SIGMA = math.radians(0.5)  # [rad] start tilt error assumed by the sensiti
 
 
 FLIP = math.radians(5.0)  # [rad] attitude change between start tilts -START_SIGMA..+START_SIGMA that marks a flip
-
-
-# -------------------------------------------------------------------------- the model table
-@dataclass
-class ModelTable:
-    """``[model]`` of a run file: echinus's own model of the robot, used wherever echinus simulates
-    itself (gait generation, ``--plant nominal``); prototypes are still drawn around ``[contact]``.
-    contact: ContactParams; leg_gains: per-leg speed gains [-] (leg i moves at g_i x command)."""
-
-    contact: ContactParams
-    leg_gains: NDArray[np.float64] | None = None
-
-    @classmethod
-    def from_dict(cls, table: dict[str, Any], robot: RobotSpec, source: str | None = None) -> ModelTable:
-        v.known_keys(table, {"k_n", "c_n", "k_s", "c_s", "mu_s", "leg_gains"}, "model", source)
-        t = dict(table)
-        gains = t.pop("leg_gains", None)
-        contact = ContactParams.from_dict(t, source)
-        g = None
-        if gains is not None:
-            g = v.vector(gains, "model.leg_gains", robot.n_legs, source)
-            bad = np.flatnonzero((g < 0.5) | (g > 1.5))
-            if bad.size:
-                i = int(bad[0])
-                raise v.ConfigError(f"{v.where(source, f'model.leg_gains[{i}]')} = {g[i]:g} is outside the "
-                                    "allowed range [0.5, 1.5]")
-        return cls(contact, g)
-
-    def to_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = dict(self.contact.to_dict())
-        if self.leg_gains is not None:
-            d["leg_gains"] = [float(x) for x in self.leg_gains]
-        return d
-
-    def make_plant(self, robot: RobotSpec, terrain: Terrain | None, dt: float, seed: int) -> Any:
-        from echinus.sim.plants import SimPlant
-
-        return _world(robot, terrain, self.contact, self.leg_gains, dt, SimPlant, seed)
-
-
-def _world(robot: RobotSpec, terrain: Terrain | None, contact: ContactParams, gains: Any, dt: float,
-           cls: Any = World, seed: int = 0) -> Any:
-    if gains is None:
-        return cls(robot, terrain, contact, dt, seed)
-    g = np.asarray(gains, dtype=np.float64)
-    # The clamp must not cut a leg faster than nominal (as for the prototype plant).
-    fast = RobotSpec(**{**robot.__dict__, "leg_speed": robot.leg_speed * max(1.0, float(np.max(g)))})
-    w = cls(fast, terrain, contact, dt, seed)
-    w.set_leg_gains(g)
-    return w
 
 
 # -------------------------------------------------------------------------- parameters
@@ -134,6 +84,14 @@ def param_names(n: int, extra: bool = False) -> list[str]:
             + (["restitution", "k_s_ratio"] if extra else []))
 
 
+def value_of(p: Params, name: str) -> float:
+    """The physical value of parameter ``name`` (a name of ``param_names``) in ``p``."""
+    if name.startswith("leg_gain_"):
+        return float(p.gains[int(name[9:])])
+    return float({"mu_s": p.mu_s, "k_n": p.k_n, "imu_yaw_offset": p.yaw0, "imu_yaw_rate": p.yaw_rate,
+                  "restitution": p.restitution, "k_s_ratio": p.k_s_ratio}[name])
+
+
 # -------------------------------------------------------------------------- the residual
 @dataclass
 class Problem:
@@ -143,7 +101,7 @@ class Problem:
     windows: list[Window]
     contact0: ContactParams
     threads: int = 0
-    dropped: int = 0  # windows left out by the start-sensitivity screen (calibration_report.calibrate)
+    dropped: int = 0  # windows left out by the start-sensitivity screen (calibration.report.calibrate)
 
     def __post_init__(self) -> None:
         self.robot = self.logs[0].robot
@@ -183,7 +141,7 @@ class Problem:
             seen[w.run] += 1
         for i, p in enumerate(params):
             contact = p.contact(self.contact0)
-            base = _world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
+            base = gained_world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
             for j, w in enumerate(self.windows):
                 log = self.logs[w.run]
                 q_imu, xy = self.starts[j]
@@ -212,7 +170,7 @@ class Problem:
         k_s for it (docs/calibration.md)."""
         base = self.starts
         _, o0 = self.simulate([params])
-        d0 = [quat_mul(_conj(o0[0, j, 0]), o0[0, j, 1:w.length + 1]) for j, w in enumerate(self.windows)]
+        d0 = [quat_mul(conj(o0[0, j, 0]), o0[0, j, 1:w.length + 1]) for j, w in enumerate(self.windows)]
         flip = np.zeros(len(self.windows), dtype=bool)
         try:
             for axis in ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0)):
@@ -220,8 +178,8 @@ class Problem:
                 self.starts = [(quat_mul(tilt, q), xy) for q, xy in base]
                 _, o = self.simulate([params])
                 for j, w in enumerate(self.windows):
-                    d = quat_mul(_conj(o[0, j, 0]), o[0, j, 1:w.length + 1])
-                    flip[j] |= bool(np.max(np.linalg.norm(_rotvec_between(d0[j], d), axis=1)) > FLIP)
+                    d = quat_mul(conj(o[0, j, 0]), o[0, j, 1:w.length + 1])
+                    flip[j] |= bool(np.max(np.linalg.norm(rotvec_between(d0[j], d), axis=1)) > FLIP)
         finally:
             self.starts = base
         return flip
@@ -240,9 +198,9 @@ class Problem:
                 rows = w.start + k + 1  # the reading at the next tick's start sees the state after tick k
                 ok = rows < log.ticks
                 q0m, xy0 = self.starts[j]
-                d_meas = quat_mul(_conj(q0m), log.imu[rows[ok]])
-                d_pred = quat_mul(_conj(ori[i, j, 0]), ori[i, j, k[ok] + 1])
-                parts.append(_rotvec_between(d_pred, d_meas).ravel() / SIGMA_ATT)
+                d_meas = quat_mul(conj(q0m), log.imu[rows[ok]])
+                d_pred = quat_mul(conj(ori[i, j, 0]), ori[i, j, k[ok] + 1])
+                parts.append(rotvec_between(d_pred, d_meas).ravel() / SIGMA_ATT)
                 kc, rc = self.cam_k[j], self.cam_rows[j]
                 parts.append(((pos[i, j, kc + 1, :2] - pos[i, j, :1, :2]) - (log.camera[rc] - xy0)).ravel()
                              / SIGMA_POS)
@@ -254,13 +212,14 @@ def _qz(yaw: float) -> NDArray[np.float64]:
     return np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
 
 
-def _conj(q: NDArray[np.float64]) -> NDArray[np.float64]:
+def conj(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The conjugate (inverse of a unit quaternion), rows (w, x, y, z)."""
     return np.asarray(q * np.array([1.0, -1.0, -1.0, -1.0]))
 
 
-def _rotvec_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+def rotvec_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Body-frame rotation vectors [rad] taking rows of a to rows of b (small-angle: 2 x vector part)."""
-    d = quat_mul(_conj(a), b)
+    d = quat_mul(conj(a), b)
     d *= np.where(d[:, :1] < 0, -1.0, 1.0)
     return np.asarray(2.0 * d[:, 1:])
 
@@ -275,4 +234,4 @@ def _rest_height(robot: RobotSpec, q: NDArray[np.float64], legs: NDArray[np.floa
     return ground + low - robot.mass * 9.81 / (3.0 * k_n)
 
 
-__all__ = ["ModelTable", "Params", "Problem", "decode", "param_names"]
+__all__ = ["Params", "Problem", "conj", "decode", "param_names", "rotvec_between", "value_of"]

@@ -78,7 +78,7 @@ def load_run(folder: str | Path, robot: RobotSpec | None = None) -> RunLog:
     if d.suffix == ".mcap" and d.is_file():  # the folder made again from the MCAP, then read as one
         import tempfile
 
-        from echinus.eval.mcap_log import read_mcap
+        from echinus.hw.mcap_log import read_mcap
 
         with tempfile.TemporaryDirectory(prefix="echinus-mcap-") as tmp:
             log = load_run(read_mcap(d, Path(tmp) / "run"), robot)
