@@ -31,6 +31,7 @@ from echinus.control.reference import centre_clearances, run_reference
 from echinus.control.sensors import SensorConfig
 from echinus.control.yaw_align import YawAlignParams
 from echinus.sim.faults import Faults
+from echinus.sim.plant import Plant
 from echinus.util import validation as v
 
 
@@ -60,7 +61,7 @@ class Run:
 class TrialSpec:
     """One closed-loop run for ``run_closed_loop_batch``: the arguments of ``run_closed_loop``."""
 
-    plant: Any
+    plant: Plant
     controller: ClosedLoopController
     sensors: SensorConfig
     timeout: float
@@ -71,7 +72,7 @@ class TrialSpec:
     records: str = "all"  # "score": only time and position are recorded (engine.RECORDS); the others 0 rows
 
 
-def _start(plant: Any, controller: ClosedLoopController, initial: dict[str, Any] | None) -> dict[str, Any]:
+def _start(plant: Plant, controller: ClosedLoopController, initial: dict[str, Any] | None) -> dict[str, Any]:
     """Reset plant and controller; the initial state defaults to resting on whatever terrain is under
     the path's start."""
     init = dict(initial or {})
@@ -104,7 +105,7 @@ def _engine_extra(lr: LoopRun) -> dict[str, Any]:
 
 
 def run_closed_loop(
-    plant: Any,
+    plant: Plant,
     controller: ClosedLoopController,
     sensors: SensorConfig,
     timeout: float,
@@ -172,7 +173,7 @@ def run_closed_loop_batch(trials: list[TrialSpec], threads: int = 0) -> list[Run
 
 
 def generate_gait(
-    plant: Any, controller: ClosedLoopController, timeout: float, seed: int = 0,
+    plant: Plant, controller: ClosedLoopController, timeout: float, seed: int = 0,
     initial: dict[str, Any] | None = None, progress: Any = None,
 ) -> tuple[GaitFile, Run]:
     """Open-loop gait generation (Fig. 7, left): the closed loop run inside the nominal model with
@@ -192,7 +193,7 @@ def generate_gait(
     return g, run
 
 
-def replay_gait(plant: Any, gait: GaitFile, initial: dict[str, Any] | None = None) -> Run:
+def replay_gait(plant: Plant, gait: GaitFile, initial: dict[str, Any] | None = None) -> Run:
     """Open-loop deployment: the gait's commands applied tick by tick, no feedback at all."""
     steps = int(round(gait.tick_period / plant.dt))
     if steps < 1 or abs(steps * plant.dt - gait.tick_period) > 1e-9:

@@ -19,6 +19,7 @@ from echinus.control.gait import GaitParams
 from echinus.control.sensors import Reading, SensorConfig
 from echinus.control.yaw_align import YawAlign
 from echinus.sim.faults import IMU_FAILSAFE, IMU_OUTAGE, Faults
+from echinus.sim.plant import Plant
 
 
 def kick_state(state: Any, params: GaitParams) -> None:
@@ -47,7 +48,7 @@ def centre_clearances(terrain: Any, positions: Any) -> NDArray[np.float64]:
     return np.asarray(terrain.signed_distance(p)[0])
 
 
-def run_reference(plant: Any, controller: ClosedLoopController, sensors: SensorConfig, tick: float, steps: int,
+def run_reference(plant: Plant, controller: ClosedLoopController, sensors: SensorConfig, tick: float, steps: int,
                   n_max: int, seed: int, events: Events | None, disturbance: Any,
                   rec: dict[str, Any], faults: Faults | None = None) -> tuple[int, str, float | None, dict[str, Any]]:
     """Fills ``rec`` (n_max rows); returns (ticks run, outcome, stuck time or None, the yaw alignment's

@@ -19,6 +19,7 @@ from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Heightfield, Terrain
 from echinus.sim.mjcf import MjcfOptions, _check, _mujoco, mjcf_string
+from echinus.sim.plant import check_leg_fault, check_reset, check_step, default_position
 from echinus.sim.world import DEFAULT_DT, SimulationError, State
 from echinus.util import validation as v
 from echinus.util.files import atomic_open, staged_dir, write_text
@@ -46,13 +47,14 @@ def set_state(
     """
     mujoco = _mujoco()
     n = spec.n_legs
-    data.qpos[0:3] = v.vector(position, "position", 3)
-    data.qpos[3:7] = v.unit_quaternion(orientation, "orientation")
-    lo, hi = spec.leg_length_min, spec.leg_length_max
-    legs = np.full(n, lo) if leg_lengths is None else v.leg_lengths(leg_lengths, n, lo, hi)
-    data.qpos[7 : 7 + n] = legs - lo
-    data.qvel[0:3] = v.vector(velocity, "velocity", 3)
-    data.qvel[3:6] = v.vector(angular_velocity, "angular_velocity", 3)
+    # the checks of every plant's reset (sim/plant.py), so that World and MujocoWorld cannot drift apart
+    pos, q, legs, vel, om = check_reset(spec, position, orientation, leg_lengths, velocity, angular_velocity)
+    lo = spec.leg_length_min
+    data.qpos[0:3] = pos
+    data.qpos[3:7] = q
+    data.qpos[7 : 7 + n] = (np.full(n, lo) if legs is None else legs) - lo
+    data.qvel[0:3] = vel
+    data.qvel[3:6] = om
     data.qvel[6 : 6 + n] = 0.0 if leg_rates is None else v.vector(leg_rates, "leg_rates", n)
     data.qacc_warmstart[:] = 0.0
     mujoco.mj_forward(model, data)
@@ -144,7 +146,7 @@ class MujocoWorld:
 
     def default_position(self) -> tuple[float, float, float]:
         """Resting on three retracted legs at the origin of flat ground (ignoring the overlap)."""
-        return (0.0, 0.0, self.robot.rest_height())
+        return default_position(self.robot)
 
     def reset(
         self,
@@ -161,9 +163,7 @@ class MujocoWorld:
 
     def step(self, leg_speeds: Sequence[float] | NDArray[np.float64], n: int = 1) -> None:
         """Advance n steps of dt holding the commanded leg speeds [m/s]."""
-        u = v.vector(leg_speeds, "leg_speeds", self.robot.n_legs)
-        if int(n) != n or n < 0:
-            raise v.ConfigError(f"n = {n!r} is outside the allowed range [0, inf) (an integer)")
+        u, n = check_step(self.robot.n_legs, leg_speeds, n)
         if n == 0:
             return
         s = self.robot.leg_speed
@@ -187,11 +187,10 @@ class MujocoWorld:
     def set_leg_fault(self, leg: int, factor: float, force_limit: float) -> None:
         """A leg fault (echinus.sim.faults): the velocity servo of leg i is commanded factor [0, 1] x the
         command and its force range is +-force_limit [N]. Kept across reset()."""
-        i = v.integer(leg, "leg", 0, self.robot.n_legs - 1)
+        i, k, f = check_leg_fault(self.robot, leg, factor, force_limit)
         if not hasattr(self, "_fault_factor"):
             self._fault_factor = np.ones(self.robot.n_legs)
-        self._fault_factor[i] = v.in_range(factor, "factor", 0.0, 1.0)
-        f = v.positive(force_limit, "force_limit", unit="N")
+        self._fault_factor[i] = k
         self.model.actuator_forcerange[i] = (-f, f)
 
     def set_external_wrench(self, force: Sequence[float] = (0, 0, 0), torque: Sequence[float] = (0, 0, 0)) -> None:

@@ -1,8 +1,9 @@
 """Plants behind one interface (Fig. 7): the nominal simulator and a "prototype" stand-in.
 
-A plant is what a controller drives. Every plant offers the ``World`` interface (``reset``, ``step``,
-``state``, ``robot``, ``dt``, ``time``) plus ``run_gait`` (the gait law closed around the plant at
-IMU rate) and the sensor noise levels it implies. Controllers never know which plant they drive.
+A plant is what a controller drives: the ``Plant`` protocol (sim/plant.py: ``reset``, ``step``,
+``state``, ``time``, ``robot``, ``dt``, ``set_leg_fault``, pushes). A plant made here is a ``GaitPlant``:
+that plus ``run_gait`` (the gait law closed around the plant at IMU rate) and the sensor noise levels it
+implies. Controllers never know which plant they drive.
 
 The prototype plant stands in for the real robot *after* the nominal model has been calibrated
 against it (the paper fits k_N, C_N and friction to prototype runs, Sec. 3.1): its physical
@@ -34,34 +35,21 @@ from numpy.typing import NDArray
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
-from echinus.sim.world import DEFAULT_DT, State, World
+from echinus.sim.plant import Plant
+from echinus.sim.world import DEFAULT_DT, World
 from echinus.util import validation as v
 from echinus.util.quat import quat_mul
 
 
-class Plant(Protocol):
-    robot: RobotSpec
-    dt: float
+class GaitPlant(Plant, Protocol):
+    """A plant of ``make_plant``: the Plant protocol (sim/plant.py) plus its name, the sensor noise it
+    implies and the gait law closed around it at IMU rate (``run_gait``)."""
+
     kind: str
     noise_scale: float
 
-    def reset(self, position: Any = None, orientation: Any = (1, 0, 0, 0), leg_lengths: Any = None,
-              velocity: Any = (0, 0, 0), angular_velocity: Any = (0, 0, 0)) -> None: ...
-
-    def step(self, leg_speeds: Any, n: int = 1) -> None: ...
-
-    @property
-    def state(self) -> State: ...
-
-    @property
-    def time(self) -> float: ...
-
     def run_gait(self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
                  attitude_error: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]: ...
-
-    def set_external_wrench(self, force: Any = (0, 0, 0), torque: Any = (0, 0, 0)) -> None: ...
-
-    def apply_impulse(self, impulse: Any, angular_impulse: Any = (0, 0, 0)) -> None: ...
 
 
 @dataclass
@@ -208,4 +196,4 @@ class _Adapter:
         self.plant.set_leg_fault(leg, factor, force_limit)
 
 
-__all__ = ["Plant", "PrototypeDraw", "SimPlant", "draw_prototype", "make_plant"]
+__all__ = ["GaitPlant", "Plant", "PrototypeDraw", "SimPlant", "draw_prototype", "make_plant"]

@@ -19,6 +19,7 @@ from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.model.terrain import Terrain
 from echinus.sim import stability
+from echinus.sim.plant import MAX_STEPS, check_leg_fault, check_reset, check_step, default_position
 from echinus.util import validation as v
 
 SimulationError = _core.SimulationError
@@ -28,10 +29,6 @@ SimulationError = _core.SimulationError
 
 
 DEFAULT_DT = 5.0e-4  # [s]; see docs/model.md for the dt study
-
-
-MAX_STEPS = 2**28
-"""Most steps one ``step`` call may take (the compiled core's limit; about 37 h simulated at DEFAULT_DT)."""
 
 
 def _typed(value: Any, cls: type, key: str, hint: str) -> Any:
@@ -114,7 +111,7 @@ class World:
     # ------------------------------------------------------------------ state
     def default_position(self) -> tuple[float, float, float]:
         """Resting on three retracted legs at the origin of flat ground (less the static overlap)."""
-        return (0.0, 0.0, self.robot.rest_height())
+        return default_position(self.robot)
 
     def reset(
         self,
@@ -130,13 +127,8 @@ class World:
         leg_lengths [m] within the stroke (default all retracted), velocity [m/s] world frame,
         angular_velocity [rad/s] body frame. A start inside the terrain is refused (sim/stability.py).
         """
-        pos = v.vector(self.default_position() if position is None else position, "position", 3)
-        q = v.unit_quaternion(orientation, "orientation")
-        vel = v.vector(velocity, "velocity", 3)
-        om = v.vector(angular_velocity, "angular_velocity", 3)
-        legs = None
-        if leg_lengths is not None:
-            legs = v.leg_lengths(leg_lengths, self.robot.n_legs, self.robot.leg_length_min, self.robot.leg_length_max)
+        pos, q, legs, vel, om = check_reset(self.robot, self.default_position() if position is None else position,
+                                            orientation, leg_lengths, velocity, angular_velocity)
         self._w.reset(pos, q, legs, vel, om)
         self._start_checked = not self._in_init
         if self._start_checked:
@@ -181,7 +173,7 @@ class World:
         # finiteness and the full checks run only to name what is wrong (~8 us of Python saved a call).
         if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (self.robot.n_legs,)
                 and u.flags.c_contiguous and type(n) is int and 0 <= n <= MAX_STEPS):
-            u, n = self._speeds(u), v.integer(n, "n", 0, MAX_STEPS, unit="steps")
+            u, n = check_step(self.robot.n_legs, u, n)
         if not self._run(self._w.step, u, n):
             self._speeds(u)  # names the entry that is not finite
             raise v.ConfigError("leg_speeds must be finite")  # not reached
@@ -232,9 +224,7 @@ class World:
     def set_leg_fault(self, leg: int, factor: float, force_limit: float) -> None:
         """A leg fault (echinus.sim.faults): leg moves at factor [0, 1] x its gain x its command and
         stalls above force_limit [N]; (1, robot.force_limit) is healthy. Kept across reset()."""
-        i = v.integer(leg, "leg", 0, self.robot.n_legs - 1)
-        self._w.set_leg_fault(i, v.in_range(factor, "factor", 0.0, 1.0), v.positive(force_limit, "force_limit",
-                                                                                      unit="N"))
+        self._w.set_leg_fault(*check_leg_fault(self.robot, leg, factor, force_limit))
 
     def run_gait(
         self, state: Any, params: Any, heading: float, steps_per_tick: int, ticks: int,
