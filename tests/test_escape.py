@@ -12,9 +12,9 @@ import pytest
 
 import echinus as ec
 from echinus import _core
+from echinus.control import reference
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import Gait, GaitParams
-from echinus.control.reference import kick_state
 
 SPEC = ec.RobotSpec.paper12()
 # A dead point met climbing a 5 deg slope (the terrain benchmark's slope generator, uphill along the route,
@@ -105,7 +105,7 @@ def _numpy_trace(params: GaitParams) -> str:
     for q, heading, kick in _attitudes():
         u = g(q, heading, 0.02)
         if kick:
-            kick_state(g.state, params)
+            reference.kick(g.state, params)
         st = g.state
         _trace(h, u, st.kick_time[0], st.still_time[0], st.sign[0], st.progress[0])
     return h.hexdigest()
@@ -143,7 +143,7 @@ def test_escape_off_is_the_law_before_it() -> None:
 @pytest.mark.fp_sensitive
 def test_compiled_closed_loop_equals_the_reference_with_escapes_and_camera_kicks() -> None:
     # The closed loop of Fig. 7 (tracker, IMU and camera noise, the camera's stall watchdog, whose kicks
-    # go through the same escape rule: loop.hpp GaitDrive::kick / reference.kick_state) started at the
+    # go through the same escape rule: loop.hpp GaitDrive::kick / reference.kick) started at the
     # dead point, on the prototype plant: the compiled loop and the Python reference agree bit for bit
     # over 25 s in which escapes fire.
     from echinus.control.controller import ClosedLoopController

@@ -111,7 +111,7 @@ int main() {
     out = subprocess.run([str(exe)], input=inp, capture_output=True, text=True, check=True).stdout
     got = np.array([[int(c) for c in line.split()] for line in out.splitlines()])
     alpha, beta = np.radians(15.0), np.radians(75.0)
-    r_ = np.stack([G.forward_frame_directions(spec.leg_directions, qq, h) for qq, h in zip(q, psi, strict=True)])
+    r_ = np.stack([G.forward_direction(spec.leg_directions, qq, h) for qq, h in zip(q, psi, strict=True)])
     want = np.sign(G.region_speeds(r_, alpha, beta, 1.0))
     i, j, kk = r_[..., 0], r_[..., 1], r_[..., 2]
     margin = np.minimum.reduce([np.abs(kk), np.abs(i * i + j * j - np.cos(alpha) ** 2), np.abs(i + np.cos(beta)),

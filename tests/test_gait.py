@@ -11,7 +11,7 @@ import echinus as ec
 from echinus.control.gait import (
     Gait,
     GaitParams,
-    forward_frame_directions,
+    forward_direction,
     pattern_hash,
     random_quaternions,
     region,
@@ -30,13 +30,13 @@ def unit(x):
 # ------------------------------------------------------------------ Eq. (17)
 def test_frame_identity_is_body_frame():
     d = ec.RobotSpec.paper12().leg_directions
-    np.testing.assert_array_equal(forward_frame_directions(d, (1, 0, 0, 0), 0.0), d)
+    np.testing.assert_array_equal(forward_direction(d, (1, 0, 0, 0), 0.0), d)
 
 
 def test_frame_heading_rotates_about_z():
     # heading 90 deg: forward x = world y, so a world +y leg has i = 1; world +x has j = -1.
     d = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    r = forward_frame_directions(d, (1, 0, 0, 0), math.pi / 2)
+    r = forward_direction(d, (1, 0, 0, 0), math.pi / 2)
     np.testing.assert_allclose(r, [[1, 0, 0], [0, -1, 0], [0, 0, -1]], atol=1e-15)  # cos(pi/2) = 6e-17
 
 
@@ -44,11 +44,11 @@ def test_frame_attitude_by_hand():
     # body rotated +90 deg about world x: q = (cos 45, sin 45, 0, 0); body y -> world z, body z -> -y.
     c = math.sqrt(0.5)
     d = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    r = forward_frame_directions(d, (c, c, 0, 0), 0.0)
+    r = forward_direction(d, (c, c, 0, 0), 0.0)
     np.testing.assert_allclose(r, [[0, 0, 1], [0, -1, 0]], atol=1e-15)
     # yaw of 30 deg and heading 30 deg cancel: r = d.
     h = math.radians(15)
-    r = forward_frame_directions(d, (math.cos(h), 0, 0, math.sin(h)), math.radians(30))
+    r = forward_direction(d, (math.cos(h), 0, 0, math.sin(h)), math.radians(30))
     np.testing.assert_allclose(r, d, atol=1e-15)
 
 
@@ -56,9 +56,9 @@ def test_frame_batch_matches_single():
     d = ec.RobotSpec.paper12().leg_directions
     q = random_quaternions(np.random.default_rng(3), 4)
     psi = np.array([0.0, 1.0, -2.0, 3.0])
-    rb = forward_frame_directions(d, q, psi)
+    rb = forward_direction(d, q, psi)
     for n in range(4):
-        np.testing.assert_array_equal(rb[n], forward_frame_directions(d, q[n], psi[n]))
+        np.testing.assert_array_equal(rb[n], forward_direction(d, q[n], psi[n]))
     # and equals R(q) d rotated by -psi (einsum, to 1e-15)
     R = quat_to_matrix(q)
     dw = np.einsum("bij,nj->bni", R, d)
@@ -103,7 +103,7 @@ def test_resting_robot_regions():
     # leg 2 points back (i = -0.607) and pushes, legs 0 and 6 (i = +0.304) shrink; leg 5 (front,
     # 10.8 deg below, shallow) extends; leg 8 (rear, 10.8 deg above) shrinks.
     spec = ec.RobotSpec.paper12()
-    r = forward_frame_directions(spec.leg_directions, (1, 0, 0, 0), 0.0)
+    r = forward_direction(spec.leg_directions, (1, 0, 0, 0), 0.0)
     reg = region(r, A, B)
     assert reg[2] == 2 and reg[0] == 1 and reg[6] == 1 and reg[5] == 4 and reg[8] == 3
 

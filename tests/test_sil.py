@@ -93,7 +93,7 @@ def rig(artifacts: tuple[pathlib.Path, pathlib.Path]) -> Rig:
 def expected(q: np.ndarray, psi: float) -> tuple[np.ndarray, np.ndarray]:
     """Reference commands (+-1) of Eq. 19 and whether each leg is clear of a region boundary."""
     spec = ec.RobotSpec.paper12()
-    r = G.forward_frame_directions(spec.leg_directions, q, psi)
+    r = G.forward_direction(spec.leg_directions, q, psi)
     i, j, k = r[:, 0], r[:, 1], r[:, 2]
     margin = np.minimum.reduce([np.abs(k), np.abs(i * i + j * j - math.cos(ALPHA) ** 2), np.abs(i + math.cos(BETA)),
                                 np.abs(i)])

@@ -221,7 +221,7 @@ def _gait_golden_hpp() -> str:
     dirs = spec.leg_directions
     q = G.random_quaternions(np.random.default_rng(7), 2)
     alpha, beta = math.radians(PAPER_ALPHA_DEG), math.radians(PAPER_BETA_DEG)
-    r = [G.forward_frame_directions(dirs, q[b], PAPER_PSI[b]) for b in range(2)]
+    r = [G.forward_direction(dirs, q[b], PAPER_PSI[b]) for b in range(2)]
     sign = [np.where(G.region_speeds(r[b], alpha, beta, 1.0) > 0, 1, -1) for b in range(2)]
     hashes = [int(G.pattern_hash(G.region_speeds(r[b], alpha, beta, 1.0))) for b in range(2)]
 

@@ -44,7 +44,7 @@ stall watchdog, both driven by a rolling odometry from the attitude alone (no po
    ``kick_duration``. The side s: the other side (s = -s) if the robot rolled less than
    still_distance along the heading since the last kick (that kick did not get it off the dead
    point); else towards the heading line (s = -sign(drift)); with no drift at all, alternate.
-4. Dead legs (dead_stalls > 0, off by default): GaitState.on_stall and gait_steps.arm_replan.
+4. Dead legs (dead_stalls > 0, off by default): GaitState.on_stall and arm_replan.
 5. Escape (escape_kicks > 0): a stall after which the robot got less than escape_gain further along the
    heading is a failed kick; from the escape_kicks-th in a row on, the kick is an escape: escape_angle_deg
    for escape_duration (the first escape_retract seconds with every leg retracting). At a dead point
@@ -56,6 +56,9 @@ State: the extend bits (diagnostic), two timers and a sign (as before), the prev
 numbers), drift (2), moved (2) and progress (1): 49 bytes on the MCU in float.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math
@@ -65,8 +68,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.control.gait_state import MAX_LEGS, GaitState
-from echinus.control.gait_steps import arm_replan, law_frame, rolling_odometry
 from echinus.model.robot import RobotSpec
 from echinus.util import defaults as D
 from echinus.util import validation as v
@@ -224,7 +225,7 @@ class GaitParams:
 
 
 # ----------------------------------------------------------------------------- Eq. (17)
-def forward_frame_directions(leg_directions: Any, orientation: Any, heading: Any) -> NDArray[np.float64]:
+def forward_direction(leg_directions: Any, orientation: Any, heading: Any) -> NDArray[np.float64]:
     """Eq. (17): each leg's unit direction r_n = (i, j, k) in the forward-direction frame.
 
     Args:
@@ -290,6 +291,152 @@ def pattern_hash(speeds: Any) -> NDArray[np.int64]:
     for n in range(s.shape[-1]):
         h = ((h ^ bits[..., n]) * FNV_PRIME) & 0xFFFFFFFF
     return h
+
+
+# ---- the law's memory: the NumPy twin of gait.hpp's State<T>
+
+MAX_LEGS = 16  # legs watched by the dead-leg detection (gait.hpp kMaxLegs: a 16-bit mask on the AVR)
+
+
+_OMNI_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
+    "q_prev": ((4,), np.float64), "drift": ((2,), np.float64), "moved": ((2,), np.float64),
+    "progress": ((), np.float64), "blame": ((MAX_LEGS,), np.int64), "push": ((MAX_LEGS,), bool),
+    "turn": ((2,), np.float64), "turn_rho2": ((), np.float64), "turn_time": ((), np.float64),
+    "next_turn": ((3,), np.float64), "turn_ok": ((), bool), "fails": ((), np.int64), "escape": ((), bool)}
+
+
+@dataclass
+class GaitState:
+    """The law's memory (omni only), per robot in a batch: the C++ ``GaitState<T>``.
+
+    pattern: extend bits of legs 0-31 at the last call (diagnostic); still_time: time since the robot last
+    rolled ``still_distance`` [s]; kick_time: time left in the current kick [s]; sign: side of the last
+    kick (+1 before any); q_prev: (B, 4) attitude of the previous call (zeros before any: the first
+    call adds nothing); drift: (B, 2) estimated sideways displacement from the heading line, as a
+    world-horizontal vector; moved: (B, 2) rolling displacement since still_time was last reset;
+    progress: (B,) rolled distance along the heading since the last kick (1 before any, so that the first
+    kick's side comes from the drift); fails: (B,) stalls in a row after which the robot had rolled less
+    than escape_gain along the heading; escape: (B,) the running kick is an escape. Distances in centre
+    heights."""
+
+    pattern: NDArray[np.int64]
+    still_time: NDArray[np.float64]
+    kick_time: NDArray[np.float64]
+    sign: NDArray[np.float64]
+    q_prev: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+    drift: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    moved: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    progress: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    blame: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=np.int64))
+    push: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, MAX_LEGS), dtype=bool))
+    turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    turn_rho2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    turn_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    next_turn: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    turn_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    fails: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    escape: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def __post_init__(self) -> None:  # omitted omni fields get their reset values (progress: 1)
+        b = np.shape(self.pattern)[0]
+        for name, (shape, dtype) in _OMNI_FIELDS.items():
+            if len(getattr(self, name)) != b:
+                setattr(self, name, (np.ones if name == "progress" else np.zeros)((b, *shape), dtype=dtype))
+
+    @classmethod
+    def zeros(cls, batch: int = 1) -> GaitState:
+        return cls(pattern=np.zeros(batch, dtype=np.int64), still_time=np.zeros(batch), kick_time=np.zeros(batch),
+                   sign=np.ones(batch))
+
+    def on_stall(self, rows: Any, kick_duration: float) -> None:
+        """A stall seen by any watchdog (gait.hpp on_stall; ``rows``: a mask of the robots that stalled):
+        the legs pushing at the last call get one more stall of blame (up to 255); where only legs held
+        dead were pushing, the re-planned frame starts for kick_duration [s]."""
+        r = np.asarray(rows, dtype=bool).reshape(-1)
+        hit = self.push & r[:, None] & (self.blame < 255)
+        self.blame = np.where(hit, self.blame + 1, self.blame)
+        go = r & self.turn_ok
+        self.turn = np.where(go[:, None], self.next_turn[:, :2], self.turn)
+        self.turn_rho2 = np.where(go, self.next_turn[:, 2], self.turn_rho2)
+        self.turn_time = np.where(go, kick_duration, self.turn_time)
+
+    def kick_length(self, rows: Any, p: Any, kick_duration: float) -> NDArray[np.float64]:
+        """The length [s] of the kick a stall starts now in ``rows`` (gait.hpp kick_length), called before
+        progress restarts: with the escape on (p.escape_kicks > 0) a stall after which the robot rolled
+        less than p.escape_gain along the heading is one more failure, and from the escape_kicks-th
+        failure in a row on the kick is an escape (p.escape_duration, at p.escape_angle_deg)."""
+        r = np.asarray(rows, dtype=bool).reshape(-1)
+        if p.escape_kicks == 0:
+            return np.full(r.shape, kick_duration)
+        f = np.where(self.progress >= p.escape_gain, 0, np.minimum(self.fails + 1, 255))
+        self.fails = np.where(r, f, self.fails)
+        self.escape = np.where(r, self.fails >= p.escape_kicks, self.escape)
+        return np.where(self.escape, p.escape_duration, kick_duration)
+
+
+# ---- the steps of omni, operation for operation as gait.hpp
+
+def law_frame(leg_directions: Any, q: NDArray[np.float64], fx: NDArray[np.float64],
+              fy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """What the law evaluates of Eq. 17, as gait.hpp does: R(q) (B, 3, 3) and each leg's i and k (B, N),
+    i through the row fx R_0 + fy R_1 (fx, fy = cos, sin of the heading: the i row of H^T R) and k
+    through the last row of R(q): 6 multiplies a leg."""
+    d = np.asarray(leg_directions, dtype=np.float64)
+    m = quat_to_matrix(q)
+    e = fx[:, None] * m[:, 0, :] + fy[:, None] * m[:, 1, :]
+    i = e[:, None, 0] * d[None, :, 0] + e[:, None, 1] * d[None, :, 1] + e[:, None, 2] * d[None, :, 2]
+    k = m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2]
+    return m, i, k
+
+
+def arm_replan(leg_directions: Any, m: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64],
+               i: NDArray[np.float64], steep: NDArray[np.bool_], push: NDArray[np.bool_],
+               turning: NDArray[np.bool_], st: Any, p: Any) -> None:
+    """Omni step 4 (gait.hpp), armed when no re-plan runs: ``turn_ok`` where only legs held dead push;
+    then ``next_turn`` = the frame whose rear is the most rear healthy steep leg (the pivot, (i, j) =
+    (pi, pj) at the heading): x' = -(pi, pj) / rho as a world-horizontal vector times rho, and rho^2.
+    A stall starts it (``GaitState.on_stall``)."""
+    d = np.asarray(leg_directions, dtype=np.float64)
+    nw = push.shape[1]
+    dead = st.blame[:, :nw] >= p.dead_stalls
+    st_w, i_w = steep[:, :nw], i[:, :nw]
+    dead_push = np.any(dead & push, axis=1)
+    live_push = np.any(~dead & push, axis=1)
+    cand = ~dead & st_w
+    any_cand = np.any(cand, axis=1)
+    pivot = np.argmin(np.where(cand, i_w, np.inf), axis=1)
+    st.turn_ok = ~turning & dead_push & ~live_push & any_cand
+    b = np.arange(len(c))
+    pi = i_w[b, pivot]
+    dp = d[pivot]
+    pj = ((-s * m[:, 0, 0] + c * m[:, 1, 0]) * dp[:, 0] + (-s * m[:, 0, 1] + c * m[:, 1, 1]) * dp[:, 1]
+          + (-s * m[:, 0, 2] + c * m[:, 1, 2]) * dp[:, 2])
+    new = np.stack([c * -pi + -s * -pj, s * -pi + c * -pj, pi * pi + pj * pj], axis=1)
+    st.next_turn = np.where(st.turn_ok[:, None], new, st.next_turn)
+
+
+def rolling_odometry(state: Any, q: NDArray[np.float64], c: NDArray[np.float64],
+                     s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Omni step 1: the rotation between ``state.q_prev`` and ``q`` (B, 4) as a rolling move (heading
+    cos, sin = c, s); updates drift (projected on the heading's left axis), moved, progress and q_prev.
+    Returns the sideways drift [centre heights, left of the heading +] per robot."""
+    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    p = state.q_prev
+    w0, x0, y0, z0 = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
+    # dq = q (x) conj(q_prev): the world-frame rotation since the previous call (w and x, y only)
+    dw = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0
+    dx = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0
+    dy = -w1 * y0 + x1 * z0 + y1 * w0 - z1 * x0
+    t = np.where(dw < 0.0, -2.0, 2.0)
+    ax = t * dx  # rotation angle about world x [rad]
+    ay = t * dy  # about world y
+    # rolling on the ground: the centre moves by h * (a_y, -a_x)
+    lat = (-s * state.drift[:, 0] + c * state.drift[:, 1]) + -(c * ax + s * ay)
+    state.drift = np.stack([-s * lat, c * lat], axis=1)
+    state.moved = np.stack([state.moved[:, 0] + ay, state.moved[:, 1] - ax], axis=1)
+    state.progress = state.progress + (-s * ax + c * ay)
+    state.q_prev = q.copy()
+    return lat
 
 
 @dataclass

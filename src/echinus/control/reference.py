@@ -22,7 +22,7 @@ from echinus.sim.faults import IMU_FAILSAFE, IMU_OUTAGE, Faults
 from echinus.sim.plant import Plant
 
 
-def kick_state(state: Any, params: GaitParams) -> None:
+def kick(state: Any, params: GaitParams) -> None:
     """Start a heading kick in the NumPy law state, as loop.hpp's GaitDrive::kick: the sign alternates,
     the kick lasts params.kick_duration [s] (or is an escape: GaitState.kick_length), the legs that were
     pushing are blamed (dead_stalls > 0); nothing while a kick runs."""
@@ -83,7 +83,7 @@ def run_reference(plant: Plant, controller: ClosedLoopController, sensors: Senso
             rec["camera"][k] = frame.value
             controller.on_camera(frame)
             if controller.kick_request:
-                kick_state(controller.law.state, controller.gait)
+                kick(controller.law.state, controller.gait)
                 controller.kick_request = False
             if controller.done:
                 outcome = "reached"
@@ -128,4 +128,4 @@ def run_reference(plant: Plant, controller: ClosedLoopController, sensors: Senso
     return k, outcome, stuck_at, ({"yaw_windows": align.windows, "yaw_used": align.used} if align is not None else {})
 
 
-__all__ = ["centre_clearance", "centre_clearances", "kick_state", "run_reference"]
+__all__ = ["centre_clearance", "centre_clearances", "kick", "run_reference"]
