@@ -11,7 +11,9 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "echinus"
 MODULES = sorted(p for p in SRC.rglob("*.py"))
-MAX_LINES = 400
+# One concept per module, named after it (docs/architecture.md): a ceiling far above any module's size,
+# where a module certainly holds more than one concept, and no cut by size ("split from" another).
+MAX_LINES = 1000
 
 
 def _rel(p: Path) -> str:
@@ -19,9 +21,12 @@ def _rel(p: Path) -> str:
 
 
 @pytest.mark.parametrize("path", MODULES, ids=_rel)
-def test_module_is_small_and_imports_only_the_core_from_the_package_root(path: Path) -> None:
+def test_module_is_one_concept_and_imports_only_the_core_from_the_package_root(path: Path) -> None:
     text = path.read_text()
-    assert len(text.splitlines()) <= MAX_LINES, f"{_rel(path)} has {len(text.splitlines())} lines (> {MAX_LINES})"
+    assert len(text.splitlines()) <= MAX_LINES, (f"{_rel(path)} has {len(text.splitlines())} lines: more than one "
+                                                 "concept; split it by concept (docs/architecture.md)")
+    doc = ast.get_docstring(ast.parse(text)) or ""
+    assert "split from" not in doc.lower(), f"{_rel(path)} was cut by size ('split from'): merge it or name its concept"
     if path == SRC / "__init__.py":
         return
     for node in ast.walk(ast.parse(text)):
@@ -110,3 +115,22 @@ def test_docs_and_comments_name_modules_that_exist() -> None:
             if not ok:
                 stale.append(f"{f.relative_to(root)}: {m.group(0)}")
     assert not stale, "stale module names:\n" + "\n".join(sorted(set(stale))[:40])
+
+
+def test_every_file_that_cites_the_papers_equations_names_the_paper() -> None:
+    # Drake's headers cite their papers so: a reader of "Eq. 11" in any file learns which paper it is.
+    import re
+
+    root = SRC.parents[1]
+    title = "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for Radial-skeleton Robots"
+    found, missing = 0, []
+    for f in [*SRC.rglob("*.py"), *(root / "cpp" / "include").rglob("*.hpp"), *(root / "cpp" / "src").glob("*.cpp"),
+              *(root / "firmware" / "src").glob("*.[ch]*")]:
+        text = f.read_text()
+        if not re.search(r"\bEqs?\. ?\(?[0-9]", text):
+            continue
+        found += 1
+        flat = " ".join(re.sub(r"^\s*(//+|#+|\*+)?\s*", "", line) for line in text.splitlines())
+        if "Yang et al." not in flat or title not in flat:
+            missing.append(str(f.relative_to(root)))
+    assert found >= 10 and not missing, missing
