@@ -12,6 +12,8 @@
 // driven for ECHINUS_END_MARGIN of a full-stroke time past its estimated arrival, then its PWM is cut
 // and it holds there (lead-screw cylinders hold unpowered). A leg whose length is not known yet (after
 // reset) is assumed to be at the far end of every move until it has once been held at a stop.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #include <math.h>
 #include <stdint.h>
 #include <string.h>

@@ -1,5 +1,7 @@
 // Telescopic leg actuator: commanded speed -> leg length, clamped at both stroke ends, stalled by
 // an axial load above the force limit and pushed back in above the back-drive force.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <algorithm>

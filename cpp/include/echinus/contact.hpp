@@ -1,5 +1,7 @@
 // Soft-sphere DEM contact between a leg-end shell and a terrain primitive (paper Eq. 6-16).
 // One function per equation group; world.hpp composes them per (leg, primitive) pair.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <cmath>

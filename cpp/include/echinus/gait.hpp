@@ -68,6 +68,8 @@
 // Cost: one 3x3 matrix from q, then per leg 9 mul for R d, 4 for the heading, 2 compares; omni adds
 // ~40 flops and one more cos/sin pair per call. State: 49 bytes in float on the atmega2560 (before the
 // dead-leg watch and the escape).
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 
 #ifndef ECHINUS_GAIT_HPP
 #define ECHINUS_GAIT_HPP

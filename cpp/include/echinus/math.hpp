@@ -1,5 +1,7 @@
 // Small fixed-size linear algebra: 3-vectors, quaternions (w, x, y, z), 3x3 matrices.
 // Header-only, no allocation; everything is inline so the step loop compiles to straight code.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <cmath>

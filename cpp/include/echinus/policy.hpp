@@ -14,6 +14,8 @@
 // sphere, sigma_g the global signals: 1, the estimated ground slope along / across the heading (the plane
 // through the three lowest estimated feet), the stall signal (still_time / stall_time, <= 1).
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #ifndef ECHINUS_POLICY_HPP
 #define ECHINUS_POLICY_HPP
 

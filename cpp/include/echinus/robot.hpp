@@ -1,5 +1,7 @@
 // Robot description for the core: leg directions (body frame), stroke, actuator limits, mass and
 // principal inertia. Validation and presets live in Python (echinus.model.robot.RobotSpec).
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <vector>

@@ -1,5 +1,7 @@
 // Terrain primitives: each answers the signed distance from a point to its surface (positive outside
 // the solid) and the outward unit normal there. Contact (Eq. 6) takes overlap and normal from these.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <algorithm>

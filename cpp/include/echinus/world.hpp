@@ -1,6 +1,8 @@
 // The simulated robot: single rigid body (Eq. 1-5), soft-sphere contact at each leg end (Eq. 6-16),
 // telescopic actuators, terrain. Semi-implicit (symplectic) Euler: velocities are updated from the
 // forces at the start of the step, positions and attitude from the new velocities.
+// Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+// Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
 #pragma once
 
 #include <cmath>

@@ -4,6 +4,9 @@ progress watchdog and the gait law. This Python class is the readable reference;
 against it (``run_closed_loop(..., fast=False)``).
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math

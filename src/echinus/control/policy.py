@@ -15,6 +15,9 @@ The reference keeps the parts whose bits matter NumPy-free (``math``, sequential
 order); the law underneath is echinus.control.gait's reference, itself bit-equal to gait.hpp.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math

@@ -9,6 +9,9 @@ robot's mass (one of three stance feet). k_s = 2/7 k_n and c_s = c_n / 2 are the
 mu_s = 0.6 is a rubber foot on a wooden or concrete floor.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math

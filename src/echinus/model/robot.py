@@ -7,6 +7,9 @@ Conventions (see docs/model.md):
   sits at ``leg_length - foot_radius`` along the leg direction.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math

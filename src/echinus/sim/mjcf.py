@@ -88,6 +88,9 @@ in the local frame; ``tests/test_mujoco.py`` checks it against ``mj_integratePos
 These are exactly echinus' conventions, so ``set_state`` / ``get_state`` copy without conversion.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 from collections.abc import Sequence

@@ -4,6 +4,9 @@ The step loop runs in C++ (``echinus._core``); call ``step(leg_speeds, n)`` with
 time, or ``rollout`` for a recorded sequence of commands, so that Python is not paid per step.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import copy

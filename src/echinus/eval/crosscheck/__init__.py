@@ -19,6 +19,9 @@ Three studies, each running the *same* controller on both physics from the *same
 (PNG) into DIR; ``cross_check(out_dir, quick)`` does the same and returns the summary dict.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import argparse

@@ -1,6 +1,9 @@
 """Experiment 5 (Fig. 12): the closed loop straight across scattered boards (rough terrain).
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import tomllib
