@@ -10,7 +10,9 @@ with other kernels makes such a golden fail on the developer's own machine. NumP
 dispatched features this CPU has (it ignores the others with a warning, or errors on baseline ones), so
 they are read from NumPy itself: the AVX-512 ones when the CPU has any, else all of them (AVX2/FMA3, i.e.
 X86_V3 on NumPy 2.4). OPENBLAS_CORETYPE: Prescott (SSE3), which runs on every x86-64 CPU and is the one
-no current CPU picks by itself; only on x86-64 (elsewhere OpenBLAS has other names).
+no current CPU picks by itself; only on x86-64 (elsewhere OpenBLAS has other names). GLIBC_TUNABLES turns
+off glibc's AVX2/FMA variants of libm (sin, cos, exp, ... are chosen by CPU too), so a golden of the
+compiled core's libm output is checked against the other variants as well (x86-64 Linux only).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ def narrow_env(everything: bool = False) -> dict[str, str]:
     env = {"NPY_DISABLE_CPU_FEATURES": " ".join(off)} if off else {}
     if platform.machine().lower() in ("x86_64", "amd64"):
         env["OPENBLAS_CORETYPE"] = "Prescott"
+        if sys.platform.startswith("linux"):
+            env["GLIBC_TUNABLES"] = "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F"
     return env
 
 
