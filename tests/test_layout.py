@@ -110,7 +110,10 @@ def test_docs_and_comments_name_modules_that_exist() -> None:
                     ok = True
                     break
                 else:
-                    ok = i > 0  # echinus.pkg.attr: attributes of a package are fine
+                    # echinus.pkg.attr: an attribute the package's __init__ defines or imports (a module
+                    # moved away from an existing package is not one)
+                    init = (p / "__init__.py").read_text() if i > 0 else ""
+                    ok = i > 0 and re.search(rf"\b{re.escape(part)}\b", init) is not None
                     break
             if not ok:
                 stale.append(f"{f.relative_to(root)}: {m.group(0)}")

@@ -50,7 +50,7 @@ inline double advance_leg(const P& r, double length, double u, double load, doub
 // The legs' lengths as the commands alone predict them (no load): from `start`, each tick a leg moves
 // by (gain x command) x tick and stops at the stroke ends. lengths (C, N) and gains (C, N): C gain sets
 // of N legs; commands (K, N) per tick. For each of the `n_at` ticks in `at`, out[c, i] receives the
-// lengths at the start of tick at[i] ((C, n_at, N); echinus.eval.calibration_logs.integrate_legs, with
+// lengths at the start of tick at[i] ((C, n_at, N); echinus.calibration.logs.integrate_legs, with
 // the same operations as its NumPy form).
 inline void integrate_commanded(double* lengths, const double* gains, long C, long N, const double* commands,
                                 double tick, double lo, double hi, const long* at, long n_at, double* out) {
