@@ -10,7 +10,7 @@ Prints its tables; the failures' records (taxonomy) or the paired counts (the ot
 ``--out`` (default ``docs/results/board_failures/``) as ``taxonomy.json``, ``compare_keep.json``,
 ``probe.json`` or ``versus_defaults.json``; ``--figures DIR`` also writes ``DIR/board_failures.png``.
 
-The trials of ``echinus tune`` (echinus.eval.tune_trials): family ``boards``, the prototype plant, the 3 m
+The trials of ``echinus tune`` (echinus.tuning.tune_trials): family ``boards``, the prototype plant, the 3 m
 line, stuck = < 5 cm of progress in 30 s, timeout 300 s, on the first N VALIDATION seeds (20000..; never
 the test seeds 30000..), with the law of ``--law`` (default: the packaged tuned law, run 4).
 
@@ -52,11 +52,12 @@ from typing import Any
 import numpy as np
 
 from echinus.control.gait import GaitParams
+from echinus.control.law_files import load_gait
 from echinus.control.loop import run_closed_loop, run_closed_loop_batch
 from echinus.control.routes import Route
-from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, mcnemar
+from echinus.tuning import tune_trials as T
 from echinus.util import cores
 from echinus.util.files import write_json, write_with
 from echinus.util.quat import quat_to_matrix
@@ -381,7 +382,7 @@ def main() -> None:
     a = ap.parse_args()
     a.jobs = cores.jobs(a.jobs)
     with resources.as_file(TUNED) as tuned:
-        law = T.load_gait(a.law or tuned)
+        law = load_gait(a.law or tuned)
     val = seeds("validation", a.n, purpose="tune")
     if a.versus_defaults and a.plant == "mujoco":
         name, res = "versus_defaults", versus_defaults_mujoco(a.split, a.n, a.start, law, a.jobs)

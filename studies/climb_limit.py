@@ -68,7 +68,7 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import GaitParams
-from echinus.eval.tune_trials import load_gait
+from echinus.control.law_files import load_gait
 from echinus.model.contact import ContactParams
 from echinus.model.robot import RobotSpec
 from echinus.sim.world import BatchWorld, SimulationError, World

@@ -4,7 +4,7 @@
 
 Prototype plant, the 3 m line of ``echinus tune`` (stuck 30 s, timeout 300 s). Each setting (the defaults
 with a few [gait] overrides) runs straight up 5, 6, 7, 8 and 10 deg (plant seed 20000 + angle) and the
-``slope`` family of ``echinus.eval.tune_trials`` on validation seeds 20000.. (5-20 deg, random uphill
+``slope`` family of ``echinus.tuning.tune_trials`` on validation seeds 20000.. (5-20 deg, random uphill
 direction), counted as climbing (the route has an uphill component) or descending, below and above 10 deg.
 Prints one row per setting; the same counts go to ``DIR/slope_probe.json`` (default
 ``docs/results/slope_probe/``).
@@ -20,9 +20,9 @@ from pathlib import Path
 from echinus.control.gait import GaitParams
 from echinus.control.loop import run_closed_loop_batch
 from echinus.control.routes import Route
-from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.model.terrain import Terrain
+from echinus.tuning import tune_trials as T
 from echinus.util.files import write_json
 from echinus.util.seeds import seeds
 

@@ -15,8 +15,9 @@ import echinus as ec
 from echinus import _core
 from echinus.control.controller import ClosedLoopController
 from echinus.control.gait import Gait, GaitParams
+from echinus.control.law_files import load_policy
 from echinus.control.loop import run_closed_loop
-from echinus.control.policy import NB, PolicyLaw, PolicyParams, core_policy_params, load_policy, save_policy
+from echinus.control.policy import NB, PolicyLaw, PolicyParams, core_policy_params, save_policy
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.sim.plants import make_plant

@@ -48,7 +48,7 @@ grid_axes = st.dictionaries(st.sampled_from(["gait.alpha_deg", "gait.beta_deg", 
 def test_any_sweep_file_is_a_spec_or_a_config_error(sweep: dict[str, Any], grid: dict[str, Any],
                                                     plot: dict[str, Any]) -> None:
     pytest.importorskip("pyarrow")
-    from echinus.eval import sweep as sw
+    from echinus.tuning import sweep as sw
 
     data = {"base": {"run": {"plant": "nominal", "timeout": 5.0}}, "sweep": {**sweep, "grid": grid}, "plot": plot}
     try:
@@ -72,7 +72,7 @@ def test_any_sweep_file_is_a_spec_or_a_config_error(sweep: dict[str, Any], grid:
        trials=table_of(["length", "timeout", "stuck_time", "slope_deg", "plant"]))
 def test_any_tune_file_is_a_config_or_a_config_error(tune: dict[str, Any], params: dict[str, Any],
                                                      trials: dict[str, Any]) -> None:
-    from echinus.eval.tune import LIMITS, TuneConfig
+    from echinus.tuning.tune import LIMITS, TuneConfig
 
     try:
         cfg = TuneConfig({"tune": tune, "params": params, "trials": trials}, "t.toml")

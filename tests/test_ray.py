@@ -19,8 +19,8 @@ import ray  # noqa: E402
 
 pq = pytest.importorskip("pyarrow.parquet", reason="the sweep writes parquet: pip install 'echinus[sweep]'")
 
-from echinus.eval import sweep as sw  # noqa: E402
-from echinus.eval.tune import TuneConfig, tune  # noqa: E402
+from echinus.tuning import sweep as sw  # noqa: E402
+from echinus.tuning.tune import TuneConfig, tune  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ray")  # one xdist worker, one Ray instance (make pytest: --dist loadgroup)
 
@@ -53,6 +53,18 @@ TUNE = {
 }
 
 
+def test_a_ray_that_a_run_starts_is_shut_down_with_it() -> None:
+    """With no Ray running, a tune's or a training's executor starts one and shuts it down at the end (this
+    test runs before the module's instance starts)."""
+    from echinus.tuning.tune_trials import held_executor
+
+    assert not ray.is_initialized()
+    with held_executor("ray") as ex:
+        assert ray.is_initialized()
+        assert sorted(ex.imap_unordered(json.dumps, [1, 2])) == [(0, "1"), (1, "2")]
+    assert not ray.is_initialized()
+
+
 def test_ray_sweep_gives_the_local_rows(tmp_path: Path, local_ray: None) -> None:
     spec = sw.SweepSpec.from_dict(json.loads(json.dumps(SWEEP)))
     local = sw.run_sweep(spec, tmp_path / "local", jobs=1, progress=False)
@@ -73,3 +85,20 @@ def test_ray_tune_gives_the_local_tune(tmp_path: Path, local_ray: None) -> None:
     assert remote["history"] == local["history"]
     assert remote["gait"] == local["gait"]
     assert (tmp_path / "ray" / "gait.toml").read_text() == (tmp_path / "local" / "gait.toml").read_text()
+
+
+def test_ray_policy_trials_give_the_local_rows(local_ray: None) -> None:
+    """The learned policy's trials on Ray (several chunks) give the local rows, the law's trials (policy None)
+    with the ``gait`` given, as locally."""
+    from echinus.control.gait import GaitParams
+    from echinus.control.policy import PolicyParams
+    from echinus.tuning import policy_trials as P
+
+    diff = P.Difficulty(families=("flat", "dead_leg"), dead_at=(1.0, 2.0))
+    trials = P.trial_list(diff.families, "validation", 2)
+    args = ([PolicyParams(("one",), 1.0), None], trials, diff, "prototype", 8.0, 4.0)
+    law = GaitParams(alpha_deg=20.0)
+    local = P.evaluate(*args, jobs=2, gait=law)
+    remote = P.evaluate(*args, jobs=2, executor="ray", gait=law)
+    assert [len(r) for r in local] == [4, 4]
+    assert json.dumps(remote) == json.dumps(local)  # NaN-safe, leaf for leaf

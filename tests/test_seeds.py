@@ -46,9 +46,9 @@ def test_no_other_module_defines_a_seed_split() -> None:
 
 
 def test_tuning_entry_points_refuse_test_seeds_and_use_the_rule() -> None:
-    from echinus.eval import tune_trials as T
-    from echinus.eval.sweep import _seeds
-    from echinus.eval.tune import TuneConfig
+    from echinus.tuning import tune_trials as T
+    from echinus.tuning.sweep import _seeds
+    from echinus.tuning.tune import TuneConfig
 
     # tune: its generations draw from the tuning split, its pick from validation
     pairs = T.trial_list(["boards", "slope"], "tuning", 5, 0, purpose="tune")
@@ -72,7 +72,7 @@ def test_tuning_entry_points_refuse_test_seeds_and_use_the_rule() -> None:
 
 def test_held_out_evaluations_draw_test_seeds_of_the_rule() -> None:
     from echinus.eval import benchmark as b
-    from echinus.eval import tune_trials as T
+    from echinus.tuning import tune_trials as T
 
     assert [s for _, s in T.trial_list(["boards"], "test", 4)] == S.seeds("test", 4)
     assert b.seeds is S.seeds  # the terrain benchmark hands out the rule's seeds, not its own

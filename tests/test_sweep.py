@@ -10,7 +10,7 @@ import pytest
 
 pq = pytest.importorskip("pyarrow.parquet", reason="the sweep writes parquet: pip install 'echinus[sweep]'")
 
-from echinus.eval import sweep as sw  # noqa: E402
+from echinus.tuning import sweep as sw  # noqa: E402
 from echinus.util.validation import ConfigError  # noqa: E402
 
 TINY = {

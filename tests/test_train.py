@@ -10,7 +10,7 @@ from pathlib import Path as FsPath
 import pytest
 
 from echinus.cli import main
-from echinus.control.policy import load_policy
+from echinus.control.law_files import load_policy
 from echinus.tuning.train import TrainConfig, train
 from echinus.util.validation import ConfigError
 

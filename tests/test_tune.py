@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 
 from echinus.control.gait import GaitParams
-from echinus.eval import tune_trials as T
+from echinus.control.law_files import load_gait
 from echinus.eval.runs import RunConfig
 from echinus.eval.stats import format_rate, wilson_interval
-from echinus.eval.tune import TuneConfig, tune
+from echinus.tuning import tune_trials as T
+from echinus.tuning.tune import TuneConfig, tune
 from echinus.util.seeds import seeds
 from echinus.util.validation import ConfigError
 
@@ -54,7 +55,7 @@ def test_tune_writes_outputs_and_gait_toml_loads(tuned: tuple[Path, dict]) -> No
     names = [c["name"] for c in r["validation"]["candidates"]]
     assert names == ["start", "cma mean", "best of generation 1"]
     assert r["validation"]["objective"] == max(c["objective"] for c in r["validation"]["candidates"])
-    g = T.load_gait(out / "gait.toml")
+    g = load_gait(out / "gait.toml")
     assert g.to_dict() == r["gait"] == GaitParams.from_dict(r["validation"]["params"]).to_dict()
     # Untuned parameters keep the start's values; tuned ones stay in their ranges.
     assert g.stall_time == GaitParams().stall_time
@@ -98,7 +99,7 @@ def test_gait_toml_accepted_by_reproduce_and_firmware_generator(tuned: tuple[Pat
 
     seen: list = []
     monkeypatch.setattr(common, "run_jobs", lambda jobs, workers, bar=None: seen.extend(jobs) or [None] * len(jobs))
-    ctx = common.Context(tmp_path, 1, False, T.load_gait(out / "gait.toml"))
+    ctx = common.Context(tmp_path, 1, False, load_gait(out / "gait.toml"))
     path = common.make_path("line@1")
     ctx.run([(common.trial_closed, (path, "nominal", 0), {}), (common.trial_replay, (None, path, "nominal", 0), {})],
             "x")
@@ -118,12 +119,12 @@ def test_gait_toml_accepted_by_reproduce_and_firmware_generator(tuned: tuple[Pat
     assert gen_defaults.main(["--gait", str(bad), "--out", str(tmp_path / "gen2")]) == 2
     (tmp_path / "run.toml").write_text("[run]\nseed = 1\n")
     with pytest.raises(ConfigError, match="no \\[gait\\] table"):
-        T.load_gait(tmp_path / "run.toml")
+        load_gait(tmp_path / "run.toml")
 
 
 def test_held_out_uses_test_seeds(tuned: tuple[Path, dict]) -> None:
     out, r = tuned
-    from echinus.eval.tune import held_out
+    from echinus.tuning.tune import held_out
 
     res = held_out(out, TuneConfig(json.loads(json.dumps(TINY)), "tiny"), 1, ("nominal",), 2, progress=False)
     d = json.loads((out / "test-nominal.json").read_text())
@@ -161,7 +162,7 @@ def test_flat_check_vetoes_and_a_new_pick_keeps_the_generations(tuned: tuple[Pat
                                                                monkeypatch: pytest.MonkeyPatch) -> None:
     import shutil
 
-    from echinus.eval import tune as tune_mod
+    from echinus.tuning import tune as tune_mod
 
     out, r = tuned
     shutil.copytree(out, tmp_path / "c")
@@ -178,7 +179,7 @@ def test_flat_check_vetoes_and_a_new_pick_keeps_the_generations(tuned: tuple[Pat
 
 
 def test_flat_penalty() -> None:
-    from echinus.eval.tune import _flat_penalty
+    from echinus.tuning.tune import _flat_penalty
 
     data = json.loads(json.dumps(TINY))
     data["tune"].update({"flat_attitudes": 2, "flat_weight": 3.0})
@@ -274,7 +275,7 @@ def test_packaged_tuned_law_is_a_valid_firmware_law(tmp_path: Path) -> None:
     # config that tuned it, whose start is the defaults with the escape on; the firmware generator (its
     # fixed-point limits) accepts it.
     file = ROOT / "src/echinus/data/tuned.toml"
-    law = T.load_gait(file)
+    law = load_gait(file)
     cfg = TuneConfig.from_toml(ROOT / "examples" / "tune-escape-flat.toml")
     assert cfg.start == GaitParams() and cfg.start.escape_kicks > 0
     assert {"escape_gain", "escape_angle_deg", "escape_duration"} <= set(cfg.ranges)
@@ -289,3 +290,16 @@ def test_packaged_tuned_law_is_a_valid_firmware_law(tmp_path: Path) -> None:
     finally:
         sys.path.remove(str(ROOT / "tools"))
     assert gen_defaults.main(["--gait", str(file), "--out", str(tmp_path / "gen")]) == 0
+
+
+def test_mujoco_trials_in_forked_workers_give_the_in_process_rows() -> None:
+    """On MuJoCo (which holds the GIL) jobs > 1 runs the chunks in a LocalExecutor's forked workers: the rows
+    are those of jobs = 1, in the same order."""
+    pytest.importorskip("mujoco", reason="the mujoco plant: pip install 'echinus[mujoco]'")
+    setup = T.TrialSetup(plant="mujoco", length=0.5, timeout=3.0, stuck_time=2.0)
+    trials = T.trial_list(["boards", "slope"], "validation", 1)
+    gaits = [GaitParams(), GaitParams(alpha_deg=20.0)]
+    one = T.evaluate(gaits, trials, setup, jobs=1)
+    two = T.evaluate(gaits, trials, setup, jobs=2)
+    assert [len(r) for r in one] == [2, 2]
+    assert json.dumps(two) == json.dumps(one)  # NaN-safe, leaf for leaf

@@ -23,11 +23,11 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.gait and args.policy:
         raise v.ConfigError("--gait and --policy: give one (a policy.toml carries the law it runs on)")
     if args.gait:
-        from echinus.eval.tune_trials import load_gait
+        from echinus.control.law_files import load_gait
 
         gait = load_gait(args.gait)
     if args.policy:
-        from echinus.control.policy import load_policy
+        from echinus.control.law_files import load_policy
 
         policy = load_policy(args.policy)
         gait = policy.gait

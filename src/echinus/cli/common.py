@@ -22,7 +22,7 @@ def run_config(args: argparse.Namespace) -> Any:
     if getattr(args, "slow", False):
         over["fast"] = False
     if getattr(args, "policy", None):  # a learned policy (echinus train): it and the law under it drive
-        from echinus.control.policy import load_policy
+        from echinus.control.law_files import load_policy
 
         pol = load_policy(args.policy)
         over["policy"], over["gait"] = pol, pol.gait

@@ -7,7 +7,7 @@ import sys
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from echinus.eval.sweep import SweepSpec, run_sweep
+    from echinus.tuning.sweep import SweepSpec, run_sweep
 
     st = run_sweep(SweepSpec.from_toml(args.sweep), args.out, args.executor, args.jobs, args.address, args.limit,
                    progress=not args.quiet)

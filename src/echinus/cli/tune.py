@@ -7,7 +7,7 @@ from pathlib import Path as FsPath
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from echinus.eval.tune import TuneConfig, tune
+    from echinus.tuning.tune import TuneConfig, tune
 
     plants = tuple(p.strip() for p in args.test_plants.split(",") if p.strip())
     r = tune(TuneConfig.from_toml(args.config), args.out, jobs=args.jobs or 0, executor=args.executor,

@@ -96,11 +96,6 @@ class PolicyParams:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
 
-def load_policy(path: Any) -> PolicyParams:
-    """A policy.toml (``echinus train``'s output; docs/formats.md)."""
-    return PolicyParams.from_dict(v.load_toml(path, "policy file"), str(path))
-
-
 def _toml_value(x: Any) -> str:
     if isinstance(x, bool):
         return "true" if x else "false"
@@ -260,4 +255,4 @@ class PolicyLaw:
 
 
 __all__ = ["MAX_LEGS", "NB", "SIGNALS", "PolicyLaw", "PolicyParams", "basis", "core_policy_params",
-           "load_policy", "save_policy"]
+           "save_policy"]

@@ -150,7 +150,7 @@ def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - run b
     import argparse
     from pathlib import Path as FsPath
 
-    from echinus.control.policy import load_policy
+    from echinus.control.law_files import load_policy
     from echinus.util import files
 
     ap = argparse.ArgumentParser(description="A learned policy vs the packaged law on held-out test seeds")

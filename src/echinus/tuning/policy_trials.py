@@ -1,6 +1,6 @@
 """The trials ``echinus train`` optimises on (docs/learning.md): terrain families with a difficulty,
 seeded by the one seed rule (echinus.util.seeds), run in batches on the compiled loop with the policy in
-place of the law, scored by echinus.eval.tune_trials' objective.
+place of the law, scored by echinus.tuning.tune_trials' objective.
 
 | family | route | what seed s draws |
 |---|---|---|
@@ -23,9 +23,10 @@ import numpy as np
 from echinus.control.loop import run_closed_loop_batch
 from echinus.control.policy import PolicyParams
 from echinus.control.routes import Route
-from echinus.eval import tune_trials as T
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.model.terrain import Terrain
+from echinus.tuning import tune_trials as T
+from echinus.tuning.executors import EXECUTORS
 from echinus.util import validation as v
 
 FAMILIES = ("flat", "boards", "slope", "uphill", "dead_leg")
@@ -104,41 +105,42 @@ def run_trials(policies: Sequence[PolicyParams | None], pairs: Sequence[tuple[in
     return [{**row, **closed_result(sp, r).score} for row, sp, r in zip(info, specs, runs, strict=True)]
 
 
-def _ray_run(policies: list[Any], chunks: list[list[tuple[int, str, int]]], diff: Difficulty, plant: str,
-             timeout: float, stuck_time: float, address: str | None) -> list[list[dict[str, Any]]]:
-    try:
-        import ray
-    except ImportError:
-        raise v.ConfigError("--executor ray needs Ray: pip install 'ray[default]'") from None
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(run_trials)
-    return list(ray.get([task.remote(policies, c, diff, plant, timeout, stuck_time, 1) for c in chunks]))
+def _run_chunk(job: tuple[list[Any], list[tuple[int, str, int]], Difficulty, str, float, float, Any]
+               ) -> list[dict[str, Any]]:
+    """One executor item: a chunk of trials on one thread."""
+    policies, pairs, diff, plant, timeout, stuck_time, gait = job
+    return run_trials(policies, pairs, diff, plant, timeout, stuck_time, 1, gait)
 
 
 def evaluate(policies: Sequence[PolicyParams | None], trials: Sequence[tuple[str, int]], diff: Difficulty,
-             plant: str, timeout: float, stuck_time: float, jobs: int = 1, executor: str = "local",
+             plant: str, timeout: float, stuck_time: float, jobs: int = 1, executor: Any = "local",
              address: str | None = None, bar: Any = None, gait: Any = None) -> list[list[dict[str, Any]]]:
-    """Every policy on every (family, seed) trial: ``out[p][j]``. Seeded trials: the result does not
-    depend on ``jobs`` or the executor."""
-    if executor not in ("local", "ray"):
-        raise v.ConfigError(f"executor = {executor!r} is unknown; allowed: local, ray")
+    """Every policy on every (family, seed) trial: ``out[p][j]``. ``executor``: ``local`` (threads in this
+    process), ``ray``, or an open executor of echinus.tuning.executors (a training run holds one Ray).
+    Seeded trials: the result does not depend on ``jobs`` or the executor."""
+    if isinstance(executor, str) and executor not in EXECUTORS:
+        raise v.ConfigError(f"executor = {executor!r} is unknown; allowed: {', '.join(EXECUTORS)}")
     pairs = [(pi, f, s) for pi in range(len(policies)) for f, s in trials]
     jobs = max(1, int(jobs))
     chunk = max(1, math.ceil(len(pairs) / (4 * jobs)))
     chunks = [pairs[i:i + chunk] for i in range(0, len(pairs), chunk)]
     rows: list[dict[str, Any]] = []
-    if executor == "ray":
-        for part in _ray_run(list(policies), chunks, diff, plant, timeout, stuck_time, address):
-            rows += part
-            if bar is not None:
-                bar.update(len(part))
-    else:
+    if executor == "local":
         for c in chunks:
             part = run_trials(policies, c, diff, plant, timeout, stuck_time, jobs, gait)
             rows += part
             if bar is not None:
                 bar.update(len(part))
+    else:
+        parts: list[list[dict[str, Any]]] = [[] for _ in chunks]
+        items = [(list(policies), c, diff, plant, timeout, stuck_time, gait) for c in chunks]
+        with T.open_executor(executor, jobs, address) as ex:
+            for i, part in ex.imap_unordered(_run_chunk, items):
+                parts[i] = part
+                if bar is not None:
+                    bar.update(len(part))
+        for part in parts:  # in chunk order, whatever order they finished in
+            rows += part
     out: list[list[dict[str, Any]]] = [[] for _ in policies]
     for r in rows:
         out[r["policy"]].append(r)

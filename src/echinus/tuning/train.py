@@ -28,9 +28,9 @@ import numpy as np
 
 from echinus.control.gait import GaitParams
 from echinus.control.policy import PolicyParams, save_policy
-from echinus.eval import tune_trials as TT
 from echinus.eval.plots import plot_search
 from echinus.tuning import policy_trials as P
+from echinus.tuning import tune_trials as TT
 from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
@@ -166,37 +166,38 @@ def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int | None = N
         state = {"digest": config.digest(), "es": es, "history": [], "final": None}
     files.write_text(outp / "train.toml", _toml_text(config.raw))
     start = config.start
-    with tqdm(total=config.generations, initial=len(state["history"]), desc="train", unit="gen",
-              disable=not progress) as bar:
-        while len(state["history"]) < config.generations:
-            if stop_after is not None and len(state["history"]) >= stop_after:
-                return {"stopped": len(state["history"])}
-            g = len(state["history"])
-            es = state["es"]
-            xs = es.ask()
-            pols = [start.with_vector(x) for x in xs]
-            diff = config.stage(g)
-            trials = P.trial_list(diff.families, "tuning", config.trials, g * config.trials, purpose="tune")
-            rows = P.evaluate(pols, trials, diff, config.plant, config.timeout, config.stuck_time, jobs, executor,
-                              address)
-            f = objectives(rows, config.timeout, config.time_weight)
-            es.tell(xs, [-fi for fi in f])  # cma minimises
-            b = int(np.argmax(f))
-            state["history"].append({
-                "generation": g, "families": list(diff.families), "seeds": [trials[0][1], trials[-1][1]],
-                "objective_best": f[b], "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]),
-                "reached_mean": float(np.mean([_rate(r) for r in rows])), "vector_best": [float(t) for t in xs[b]],
-                "vector_mean": [float(t) for t in es.mean], "sigma": float(es.sigma), "objectives": f})
-            _checkpoint(ck, state)
-            bar.update(1)
-            bar.set_postfix(best=f"{f[b]:.3f}", mean=f"{np.mean(f):.3f}", reached=f"{_rate(rows[b]):.2f}")
-        if state["final"] is None or state["final"].get("pick") != config.pick():
-            state["final"] = _validate(state, config, jobs, executor, address)
-            _checkpoint(ck, state)
-    return _write(outp, config, state)
+    with TT.held_executor(executor, address) as executor:  # one Ray for the whole training
+        with tqdm(total=config.generations, initial=len(state["history"]), desc="train", unit="gen",
+                  disable=not progress) as bar:
+            while len(state["history"]) < config.generations:
+                if stop_after is not None and len(state["history"]) >= stop_after:
+                    return {"stopped": len(state["history"])}
+                g = len(state["history"])
+                es = state["es"]
+                xs = es.ask()
+                pols = [start.with_vector(x) for x in xs]
+                diff = config.stage(g)
+                trials = P.trial_list(diff.families, "tuning", config.trials, g * config.trials, purpose="tune")
+                rows = P.evaluate(pols, trials, diff, config.plant, config.timeout, config.stuck_time, jobs, executor,
+                                  address)
+                f = objectives(rows, config.timeout, config.time_weight)
+                es.tell(xs, [-fi for fi in f])  # cma minimises
+                b = int(np.argmax(f))
+                state["history"].append({
+                    "generation": g, "families": list(diff.families), "seeds": [trials[0][1], trials[-1][1]],
+                    "objective_best": f[b], "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]),
+                    "reached_mean": float(np.mean([_rate(r) for r in rows])), "vector_best": [float(t) for t in xs[b]],
+                    "vector_mean": [float(t) for t in es.mean], "sigma": float(es.sigma), "objectives": f})
+                _checkpoint(ck, state)
+                bar.update(1)
+                bar.set_postfix(best=f"{f[b]:.3f}", mean=f"{np.mean(f):.3f}", reached=f"{_rate(rows[b]):.2f}")
+            if state["final"] is None or state["final"].get("pick") != config.pick():
+                state["final"] = _validate(state, config, jobs, executor, address)
+                _checkpoint(ck, state)
+        return _write(outp, config, state)
 
 
-def _validate(state: dict[str, Any], cfg: TrainConfig, jobs: int, executor: str,
+def _validate(state: dict[str, Any], cfg: TrainConfig, jobs: int, executor: Any,
               address: str | None) -> dict[str, Any]:
     """The start, the CMA mean and the best of each of the last ``candidates`` generations on validation
     seeds of the last stage; the best mean objective wins (the start on a tie)."""

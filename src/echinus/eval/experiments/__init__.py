@@ -84,7 +84,7 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
     proto = load_protocol(protocol, quick)
     params = None
     if gait is not None:
-        from echinus.eval.tune_trials import load_gait
+        from echinus.control.law_files import load_gait
 
         params = load_gait(gait)
     if trials is not None:

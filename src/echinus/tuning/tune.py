@@ -2,7 +2,7 @@
 
 Each generation, CMA-ES (the ``cma`` package, in the box [0, 1]^d that maps linearly onto each
 tuned parameter's [lo, hi]) proposes ``population`` parameter sets; each runs the same fresh batch of
-tuning trials (``echinus.eval.tune_trials``: boards and slopes, seeds from the tuning split only,
+tuning trials (``echinus.tuning.tune_trials``: boards and slopes, seeds from the tuning split only,
 every set on the same seeds) on the compiled loop, and its objective is the mean of
 ``trial_objective`` (success first, then speed). After the last generation the start, the CMA mean
 and the best set of each of the last ``candidates`` generations run on the validation seeds; the best
@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from echinus.control.gait import GaitParams
-from echinus.eval import tune_trials as T
+from echinus.control.law_files import load_gait
 from echinus.eval.plots import plot_search
+from echinus.tuning import tune_trials as T
 from echinus.util import cores, files
 from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
@@ -205,31 +206,32 @@ def tune(config: TuneConfig, out: str | os.PathLike[str], jobs: int = 0, executo
     files.write_text(outp / "tune.toml", _toml_text(config.raw))
     per_gen = config.population * config.trials * len(config.families)
     total = config.generations * per_gen + (config.candidates + 2) * config.validation * len(config.families)
-    with _bar(total, len(state["history"]) * per_gen, progress) as bar:
-        while len(state["history"]) < config.generations:
-            g = len(state["history"])
-            es = state["es"]
-            xs = es.ask()
-            gaits = [config.decode(x) for x in xs]
-            trials = T.trial_list(config.families, "tuning", config.trials, g * config.trials, purpose="tune")
-            rows = T.evaluate(gaits, trials, config.setup, jobs, executor, address, bar)
-            f = _objectives(rows, config)
-            flat = [_flat_penalty(gi, g, config) for gi in gaits] if config.flat_attitudes else [0.0] * len(f)
-            f = [fi - pi for fi, pi in zip(f, flat, strict=True)]
-            es.tell(xs, [-fi for fi in f])  # cma minimises
-            b = int(np.argmax(f))
-            state["history"].append({
-                "generation": g, "seeds": [trials[0][1], trials[-1][1]], "objective_best": f[b],
-                "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]), "params_best": gaits[b].to_dict(),
-                "params_mean": config.decode(es.mean).to_dict(), "sigma": float(es.sigma), "objectives": f,
-                "flat_penalties": flat})
-            _checkpoint(ck, state)
-        if state["final"] is None or state["final"].get("pick") != config.pick():
-            state["final"] = _validate(state, config, jobs, executor, address, bar)
-            _checkpoint(ck, state)
-    result = _write(outp, config, state)
-    if test > 0:
-        result["test"] = held_out(outp, config, test, test_plants, jobs, executor, address, progress)
+    with T.held_executor(executor, address) as executor:  # one Ray for the whole tune
+        with _bar(total, len(state["history"]) * per_gen, progress) as bar:
+            while len(state["history"]) < config.generations:
+                g = len(state["history"])
+                es = state["es"]
+                xs = es.ask()
+                gaits = [config.decode(x) for x in xs]
+                trials = T.trial_list(config.families, "tuning", config.trials, g * config.trials, purpose="tune")
+                rows = T.evaluate(gaits, trials, config.setup, jobs, executor, address, bar)
+                f = _objectives(rows, config)
+                flat = [_flat_penalty(gi, g, config) for gi in gaits] if config.flat_attitudes else [0.0] * len(f)
+                f = [fi - pi for fi, pi in zip(f, flat, strict=True)]
+                es.tell(xs, [-fi for fi in f])  # cma minimises
+                b = int(np.argmax(f))
+                state["history"].append({
+                    "generation": g, "seeds": [trials[0][1], trials[-1][1]], "objective_best": f[b],
+                    "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]),
+                    "params_best": gaits[b].to_dict(), "params_mean": config.decode(es.mean).to_dict(),
+                    "sigma": float(es.sigma), "objectives": f, "flat_penalties": flat})
+                _checkpoint(ck, state)
+            if state["final"] is None or state["final"].get("pick") != config.pick():
+                state["final"] = _validate(state, config, jobs, executor, address, bar)
+                _checkpoint(ck, state)
+        result = _write(outp, config, state)
+        if test > 0:
+            result["test"] = held_out(outp, config, test, test_plants, jobs, executor, address, progress)
     return result
 
 
@@ -242,7 +244,7 @@ def _checkpoint(path: FsPath, state: dict[str, Any]) -> None:
         pickle.dump(state, f)
 
 
-def _validate(state: dict[str, Any], cfg: TuneConfig, jobs: int, executor: str, address: str | None,
+def _validate(state: dict[str, Any], cfg: TuneConfig, jobs: int, executor: Any, address: str | None,
               bar: Any) -> dict[str, Any]:
     """The start, the CMA mean and the best of each of the last ``candidates`` generations on the
     validation seeds; the best mean objective there wins (the start on a tie: no change without gain).
@@ -297,13 +299,13 @@ def _write(outp: FsPath, cfg: TuneConfig, state: dict[str, Any]) -> dict[str, An
 
 
 def held_out(outp: FsPath, cfg: TuneConfig, per_family: int, plants: tuple[str, ...], jobs: int,
-             executor: str = "local", address: str | None = None, progress: bool = True) -> dict[str, Any]:
+             executor: Any = "local", address: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Start vs tuned on the first ``per_family`` test seeds of each family, on each plant: success
     rates with Wilson 95 % intervals, in ``test-PLANT.json`` (one file per plant, so plants can be run
     with different counts) and ``test.md`` (every test-*.json in the folder)."""
     import dataclasses
 
-    tuned = T.load_gait(outp / "gait.toml")
+    tuned = load_gait(outp / "gait.toml")
     trials = T.trial_list(cfg.families, "test", per_family)
     res: dict[str, Any] = {}
     for plant in plants:

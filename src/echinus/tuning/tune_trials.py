@@ -18,11 +18,9 @@ raises, so the test seeds (and experiment 5's seeds 0-19) never steer a tune.
 
 from __future__ import annotations
 
+import contextlib
 import math
-import os
-import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -34,6 +32,7 @@ from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain import Terrain
+from echinus.tuning.executors import EXECUTORS, make_executor
 from echinus.util import validation as v
 from echinus.util.seeds import seeds
 
@@ -131,58 +130,63 @@ def _run_pairs(gaits: list[dict[str, Any]], pairs: list[tuple[int, str, int]], s
     return [{**row, **closed_result(sp, r).score} for row, sp, r in zip(info, specs, runs, strict=True)]
 
 
-def _ray_run(gaits: list[dict[str, Any]], chunks: list[list[tuple[int, str, int]]], setup: TrialSetup,
-             address: str | None) -> list[list[dict[str, Any]]]:
-    try:
-        import ray
-    except ImportError:
-        raise v.ConfigError("--executor ray needs Ray: pip install 'ray[default]'") from None
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(_run_pairs)
-    return list(ray.get([task.remote(gaits, c, setup, 1) for c in chunks]))
+def _run_chunk(job: tuple[list[dict[str, Any]], list[tuple[int, str, int]], TrialSetup]) -> list[dict[str, Any]]:
+    """One executor item: a chunk of trials on one thread."""
+    gaits, pairs, setup = job
+    return _run_pairs(gaits, pairs, setup, 1)
 
 
 def evaluate(gaits: Sequence[GaitParams], trials: Sequence[tuple[str, int]], setup: TrialSetup, jobs: int = 1,
-             executor: str = "local", address: str | None = None, bar: Any = None) -> list[list[dict[str, Any]]]:
+             executor: Any = "local", address: str | None = None, bar: Any = None) -> list[list[dict[str, Any]]]:
     """Every gait on every (family, seed) trial; ``out[g][j]`` = gait g's score row on trial j.
 
     ``local``: all trials at once on the compiled loop on ``jobs`` threads (MuJoCo holds the GIL, so on
-    that plant ``jobs`` > 1 forks processes instead); ``ray``: chunks of trials as Ray tasks (a local
-    instance, or the cluster at ``address``). Results do not depend on jobs or executor (seeded trials)."""
-    if executor not in ("local", "ray"):
-        raise v.ConfigError(f"executor = {executor!r} is unknown; allowed: local, ray")
+    that plant ``jobs`` > 1 forks processes instead: echinus.tuning.executors.LocalExecutor); ``ray``:
+    chunks of trials as Ray tasks (a local instance, or the cluster at ``address``), or an open executor
+    of echinus.tuning.executors (a tune holds one Ray for all its generations). Results do not depend on
+    jobs or executor (seeded trials)."""
+    if isinstance(executor, str) and executor not in EXECUTORS:
+        raise v.ConfigError(f"executor = {executor!r} is unknown; allowed: {', '.join(EXECUTORS)}")
     g = [p.to_dict() for p in gaits]
     pairs = [(gi, f, s) for gi in range(len(g)) for f, s in trials]
     jobs = max(1, int(jobs))
     chunk = max(1, math.ceil(len(pairs) / (4 * jobs)))
     chunks = [pairs[i:i + chunk] for i in range(0, len(pairs), chunk)]
     rows: list[dict[str, Any]] = []
-    if executor == "ray":
-        for part in _ray_run(g, chunks, setup, address):
-            rows += part
-    elif setup.plant == "mujoco" and jobs > 1:
-        ctx = __import__("multiprocessing").get_context("fork" if sys.platform.startswith("linux") else None)
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            for part in pool.map(_run_pairs, [g] * len(chunks), chunks, [setup] * len(chunks),
-                                 [1] * len(chunks)):
-                rows += part
-                if bar is not None:
-                    bar.update(len(part))
-        bar = None
-    else:
+    if executor == "local" and not (setup.plant == "mujoco" and jobs > 1):
         for c in chunks:  # chunked so that the bar moves; each chunk runs on all threads
             part = _run_pairs(g, c, setup, jobs)
             rows += part
             if bar is not None:
                 bar.update(len(part))
-        bar = None
-    if bar is not None:
-        bar.update(len(rows))
+    else:
+        parts: list[list[dict[str, Any]]] = [[] for _ in chunks]
+        with open_executor(executor, jobs, address) as ex:
+            for i, part in ex.imap_unordered(_run_chunk, [(g, c, setup) for c in chunks]):
+                parts[i] = part
+                if bar is not None:
+                    bar.update(len(part))
+        for part in parts:  # in chunk order, whatever order they finished in
+            rows += part
     out: list[list[dict[str, Any]]] = [[] for _ in g]
     for r in rows:
         out[r["gait"]].append(r)
     return out
+
+
+def open_executor(executor: Any, jobs: int, address: str | None) -> Any:
+    """A new executor by name (closed after the call), or the caller's open one (left open)."""
+    if not isinstance(executor, str):
+        return contextlib.nullcontext(executor)
+    return make_executor(executor, jobs if executor == "local" else None, address)
+
+
+def held_executor(executor: str, address: str | None = None) -> Any:
+    """For a run of many ``evaluate`` calls (a tune, a training): ``ray`` opens one Ray executor for all
+    of them (closed with the run, Ray shut down if it started it); ``local`` stays the name."""
+    if executor == "ray":
+        return make_executor("ray", None, address)
+    return contextlib.nullcontext(executor)
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -209,22 +213,11 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def load_gait(file: str | os.PathLike[str]) -> GaitParams:
-    """The ``[gait]`` table of a TOML file (``echinus tune``'s gait.toml, or a run TOML), checked as
-    ``run --config`` checks it."""
-    from echinus.eval.runs import RunConfig
-
-    data = v.load_toml(file, "gait file")
-    if not isinstance(data.get("gait"), dict):
-        raise v.ConfigError(f"{file}: no [gait] table (the gait law's parameters)")
-    return RunConfig.from_dict(data, str(file)).gait
-
-
 def setup_dict(setup: TrialSetup) -> dict[str, Any]:
     d = asdict(setup)
     d["slope_deg"] = list(setup.slope_deg)
     return d
 
 
-__all__ = ["FAMILIES", "TrialSetup", "evaluate", "load_gait", "summarize", "terrain",
+__all__ = ["FAMILIES", "TrialSetup", "evaluate", "summarize", "terrain",
            "trial_list", "trial_objective"]

@@ -1,5 +1,5 @@
 """The sweep file (``echinus sweep``; docs/experiments.md, "Sweeps"): its tables parsed and every value
-checked before any trial runs (echinus.eval.sweep runs them)."""
+checked before any trial runs (echinus.tuning.sweep runs them)."""
 
 from __future__ import annotations
 

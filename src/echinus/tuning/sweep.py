@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from echinus.eval.sweep_spec import SweepSpec, _seeds  # noqa: F401 - _seeds: tests/test_seeds.py imports it here
+from echinus.tuning.sweep_spec import SweepSpec, _seeds  # noqa: F401 - _seeds: tests/test_seeds.py imports it here
 from echinus.util import files
 from echinus.util import validation as v
 
@@ -220,7 +220,7 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     then merge and plot when all are done."""
     import pyarrow.parquet as pq
 
-    from echinus.eval.executors import check_jobs, make_executor
+    from echinus.tuning.executors import check_jobs, make_executor
 
     if limit is not None:
         limit = v.integer(limit, "--limit", 0, None)
@@ -307,7 +307,7 @@ def check_keys(spec: SweepSpec, trials: list[dict[str, Any]]) -> None:
 
 def _figure(spec: SweepSpec, rows: list[dict[str, Any]], path: FsPath) -> FsPath:
     """Success rate and mean speed of the reached trials over the plot's x (and y) parameters."""
-    from echinus.eval.sweep_plot import plot_sweep
+    from echinus.tuning.sweep_plot import plot_sweep
 
     num = [k for k in spec.axes if all(isinstance(r[k], float) for r in rows)]
     x = spec.plot.get("x", num[0] if num else (next(iter(spec.axes)) if spec.axes else "seed"))
