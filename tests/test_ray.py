@@ -97,8 +97,9 @@ def test_ray_policy_trials_give_the_local_rows(local_ray: None) -> None:
     diff = P.Difficulty(families=("flat", "dead_leg"), dead_at=(1.0, 2.0))
     trials = P.trial_list(diff.families, "validation", 2)
     args = ([PolicyParams(("one",), 1.0), None], trials, diff, "prototype", 8.0, 4.0)
-    law = GaitParams(alpha_deg=20.0)
+    law = GaitParams(alpha_deg=8.0, beta_deg=60.0)  # its rows differ from the default law's
     local = P.evaluate(*args, jobs=2, gait=law)
     remote = P.evaluate(*args, jobs=2, executor="ray", gait=law)
     assert [len(r) for r in local] == [4, 4]
+    assert json.dumps(local[1]) != json.dumps(P.evaluate(*args, jobs=2)[1])
     assert json.dumps(remote) == json.dumps(local)  # NaN-safe, leaf for leaf
