@@ -77,3 +77,31 @@ def test_vector_env_is_one_world_per_robot_and_resets_next_step() -> None:
                 assert np.array_equal(w.state.position, ve._batch.positions()[i])  # bit-identical
         done_seen |= bool(term.any())
     assert done_seen  # a 5 cm route is reached: episodes ended and restarted
+
+
+def test_registered_ids_build_the_envs_with_kwargs_passed_through() -> None:
+    from echinus.envs import ROLLING_ID
+
+    env = gym.make(ROLLING_ID, action_mode="law", random_attitude=False)
+    assert isinstance(env.unwrapped, EchinusEnv) and env.unwrapped.action_mode == "law"
+    assert env.unwrapped.random_attitude is False and env.action_space.shape == (2,)
+    # The module-prefixed id imports echinus.envs itself (Gymnasium 1.x loads no plugin entry points).
+    assert isinstance(gym.make("echinus.envs:" + ROLLING_ID).unwrapped, EchinusEnv)
+    venv = gym.make_vec(ROLLING_ID, num_envs=3, settle=0.1)
+    assert isinstance(venv, EchinusVectorEnv) and venv.num_envs == 3 and venv.settle_steps == 200
+    sync = gym.make_vec(ROLLING_ID, num_envs=2, vectorization_mode="sync", settle=0.1)
+    obs, _ = sync.reset(seed=0)
+    assert obs.shape == (2, 9) and obs.dtype == sync.single_observation_space.dtype
+
+
+def test_observations_are_in_the_dtype_of_their_spaces() -> None:
+    env = EchinusEnv(settle=0.1)
+    check_env(env, skip_render_check=True)  # checks reset's and step's dtype against the space
+    obs, _ = env.reset(seed=1)
+    step_obs = env.step(env.action_space.sample())[0]
+    assert obs.dtype == step_obs.dtype == env.observation_space.dtype == np.float32
+    ve = EchinusVectorEnv(2, settle=0.1)
+    obs, _ = ve.reset(seed=1)
+    step_obs = ve.step(np.zeros((2, 12)))[0]
+    assert obs.dtype == step_obs.dtype == ve.single_observation_space.dtype == ve.observation_space.dtype
+    assert ve.observation_space.contains(step_obs)

@@ -122,7 +122,8 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _observe(self) -> NDArray[np.float32]:
         p, q = pose(self._world)
-        self._obs = self.task.observe(self.np_random, p[None, :2], q[None, :])[0]
+        obs = self.task.observe(self.np_random, p[None, :2], q[None, :])[0]
+        self._obs = obs.astype(self.observation_space.dtype, copy=False)  # the space's dtype, always
         return self._obs
 
     # ------------------------------------------------------------------ gymnasium

@@ -84,7 +84,8 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         return w
 
     def _observe(self) -> NDArray[np.float32]:
-        return self.task.observe(self._np_random, self._batch.positions()[:, :2], self._batch.orientations())
+        obs = self.task.observe(self._np_random, self._batch.positions()[:, :2], self._batch.orientations())
+        return obs.astype(self.single_observation_space.dtype, copy=False)  # the space's dtype, always
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[
             NDArray[np.float32], dict[str, Any]]:
