@@ -105,3 +105,37 @@ def test_observations_are_in_the_dtype_of_their_spaces() -> None:
     step_obs = ve.step(np.zeros((2, 12)))[0]
     assert obs.dtype == step_obs.dtype == ve.single_observation_space.dtype == ve.observation_space.dtype
     assert ve.observation_space.contains(step_obs)
+
+
+def test_rgb_array_render_draws_the_robot_and_follows_its_state() -> None:
+    from echinus.envs import ROLLING_ID
+    from echinus.envs.render import FOOT_CONTACT
+
+    assert EchinusEnv().render() is None  # render_mode=None
+    env = EchinusEnv(render_mode="rgb_array", random_attitude=False, settle=0.2)
+    assert "rgb_array" in env.metadata["render_modes"] and env.metadata["render_fps"] == pytest.approx(20.0)
+    env.reset(seed=0)
+    img = env.render()
+    assert img is not None and img.shape == (240, 320, 3) and img.dtype == np.uint8
+    assert np.array_equal(img, env.render())  # the same state, the same image
+    # The settled robot stands on feet that touch the ground: their colour is in the image.
+    contact = np.round(np.array(FOOT_CONTACT) * 255).astype(np.uint8)
+    assert np.all(img == contact, axis=-1).sum() > 10
+    for _ in range(10):
+        env.step(np.ones(12, dtype=np.float32))  # every leg out: another state, another image
+    moved = env.render()
+    assert moved is not None and np.mean(np.any(moved != img, axis=-1)) > 0.01
+    with pytest.raises(ValueError, match="render_mode"):
+        EchinusEnv(render_mode="human")
+    check_env(gym.make(ROLLING_ID, render_mode="rgb_array", settle=0.1).unwrapped)  # its render check too
+
+
+def test_vector_env_renders_robot_zero() -> None:
+    ve = EchinusVectorEnv(2, render_mode="rgb_array", settle=0.1)
+    assert EchinusVectorEnv(2).render() is None
+    ve.reset(seed=2)
+    img = ve.render()
+    assert img is not None and img.shape == (240, 320, 3) and img.dtype == np.uint8
+    ve.step(np.ones((2, 12)))
+    after = ve.render()
+    assert after is not None and not np.array_equal(after, img)

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.controller import core_gait_params
 from echinus.control.gait import GaitParams, random_quaternions
+from echinus.envs.render import check_render_mode, render_robot
 from echinus.envs.task import (
     OBS_SIZE,
     FallCheck,
@@ -79,24 +80,27 @@ def start_pose(rng: np.random.Generator, spec: RobotSpec, terrain: Terrain, xy: 
 class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """The robot on a terrain following ``task``'s route; see the module docstring."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    # render_fps: one frame per action (set per instance from action_period; 20 at the default 0.05 s)
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, terrain: Terrain | str | None = None, action_mode: str = "legs", engine: str = "echinus",
                  task: RouteTask | None = None, robot: RobotSpec | None = None, action_period: float = 0.05,
                  dt: float = DEFAULT_DT, random_attitude: bool = True, random_heading: bool = False,
-                 settle: float = 0.5) -> None:
+                 settle: float = 0.5, render_mode: str | None = None) -> None:
         if action_mode not in ("legs", "law"):
             raise v.ConfigError(f"action_mode = {action_mode!r} is unknown; allowed: legs, law")
         if engine not in ("echinus", "mujoco"):
             raise v.ConfigError(f"engine = {engine!r} is unknown; allowed: echinus, mujoco")
         if isinstance(terrain, str) and terrain not in FAMILIES:
             raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.spec_robot = check_robot(robot)
         self.task = task if task is not None else RouteTask()
         self.terrain_spec = terrain
         self.dt, self.steps, self.settle_steps = check_timing(dt, action_period, settle)
         self.action_mode, self.engine = action_mode, engine
         self.period = self.steps * self.dt
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.period}
         if action_mode == "law" and abs(self.period / LAW_TICK - round(self.period / LAW_TICK)) > 1e-9:
             raise v.ConfigError(f"action_period = {action_period!r}: law mode needs a multiple of {LAW_TICK} s")
         self.random_attitude, self.random_heading = bool(random_attitude), bool(random_heading)
@@ -173,6 +177,14 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         truncated = bool(t >= self.task.max_time - 1e-9) and not (reached[0] or fell)
         info.update(progress=self._best, fell=fell, reached=bool(reached[0]), time=t)
         return obs, float(r[0]), bool(reached[0] or fell), truncated, info
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """``render_mode="rgb_array"``: an (H, W, 3) uint8 image of the robot (echinus.envs.render); None: None."""
+        if self.render_mode is None:
+            return None
+        if self._world is None:
+            raise RuntimeError("EchinusEnv.render() before reset(): call reset() first (Gymnasium's order)")
+        return render_robot(self.spec_robot, self._terrain, self._world.state, self.task)
 
     def _run_law(self, params: GaitParams) -> None:
         heading = math.atan2(float(self._obs[7]), float(self._obs[6]))

@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from echinus.envs.render import check_render_mode, render_robot
 from echinus.envs.rolling import start_pose
 from echinus.envs.task import (
     MAX_NUM_ENVS,
@@ -39,20 +40,24 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
     """``num_envs`` robots on ``terrain`` (a Terrain, None = flat, or a benchmark family: one new
     terrain per episode and robot) stepped together on ``threads`` threads (0 = all cores)."""
 
-    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
+                                "render_fps": 20}  # per instance: one frame per action
 
     def __init__(self, num_envs: int, terrain: Terrain | str | None = None, task: RouteTask | None = None,
                  robot: RobotSpec | None = None, action_period: float = 0.05, dt: float = DEFAULT_DT,
-                 random_attitude: bool = True, settle: float = 0.5, threads: int = 0) -> None:
+                 random_attitude: bool = True, settle: float = 0.5, threads: int = 0,
+                 render_mode: str | None = None) -> None:
         v.integer(num_envs, "num_envs", 1, MAX_NUM_ENVS)
         if isinstance(terrain, str) and terrain not in FAMILIES:
             raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
         self.num_envs = int(num_envs)
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.robot = check_robot(robot)
         self.task = task if task is not None else RouteTask()
         self.dt, self.steps, self.settle_steps = check_timing(dt, action_period, settle)
         self.terrain_spec = terrain
         self.period = self.steps * self.dt
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.period}
         self.random_attitude = bool(random_attitude)
         n = self.robot.n_legs
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -124,6 +129,14 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         trunc = (self._t >= self.task.max_time - 1e-9) & ~term & ~reset_now
         self._done = term | trunc
         return self._observe(), r, term, trunc, {"progress": best.copy(), "fell": fell & ~reset_now}
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        """``render_mode="rgb_array"``: robot 0's image (echinus.envs.render), as ``EchinusEnv.render``; None: None."""
+        if self.render_mode is None:
+            return None
+        if not self._reset_done:
+            raise RuntimeError("EchinusVectorEnv.render() before reset(): call reset() first (Gymnasium's order)")
+        return render_robot(self.robot, self._terrains[0], self._batch.world(0).state, self.task)
 
 
 __all__ = ["EchinusVectorEnv"]
