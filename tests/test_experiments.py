@@ -25,11 +25,11 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 
 
 def _tables(report: str) -> dict[str, list[list[str]]]:
-    """The markdown tables of the report, per section title number (1-9)."""
+    """The markdown tables of the report, per section title number (1-10)."""
     tables: dict[str, list[list[str]]] = {}
     section = None
     for line in report.splitlines():
-        m = re.match(r"## (\d)\. ", line)
+        m = re.match(r"## (\d+)\. ", line)
         if m:
             section = m.group(1)
             tables[section] = []
@@ -43,7 +43,7 @@ def test_report_numbers_match_results_json(quick: tuple[Path, dict]) -> None:
     report = (out / "report.md").read_text()
     on_disk = json.loads((out / "results.json").read_text())
     tables = _tables(report)
-    assert sorted(tables) == ["1", "2", "3", "4", "5", "6", "7", "8", "9"]
+    assert sorted(tables, key=int) == [str(k) for k in range(1, len(EXPERIMENTS) + 1)]
     for n, name in enumerate(EXPERIMENTS, start=1):
         rows = on_disk[name]["rows"]
         header, *body = tables[str(n)]
@@ -232,3 +232,71 @@ def test_calibrated_protocol_inputs(tmp_path: Path) -> None:
         exp_calibrated(ctx, {**p, "methods": ["proposed", "discrete"]})
     with pytest.raises(ValueError, match="calibrated.methods"):
         exp_calibrated(ctx, {**p, "methods": ["proposed", "calibrated", "oracle"]})
+
+
+def test_learned_experiment_controllers_side_by_side(quick: tuple[Path, dict]) -> None:
+    from echinus.eval.stats import mcnemar, wilson_interval
+    from echinus.util.seeds import split_of
+
+    n = quick[1]["learned"]["numbers"]
+    p = load_protocol(quick=True)["learned"]
+    counts = {"boards": p["boards"], "slopes": p["slopes"], "flat": p["flat"], "dead leg": p["dead_legs"]}
+    for name, k in counts.items():  # only held-out seeds, the same for every controller
+        first, last = n["seeds"][name]
+        assert last - first + 1 == k and split_of(first) == split_of(last) == "test"
+    for c in ("paper", "law", "policy"):
+        for name, k in counts.items():
+            r = n[c][name]
+            assert r["trials"] == k and 0.0 <= r["rate"] <= 1.0 and r["rate"] == r["successes"] / k
+            assert tuple(r["wilson95"]) == wilson_interval(r["successes"], k)
+            assert r["wilson95"][0] <= r["rate"] <= r["wilson95"][1]
+        for name in ("boards", "slopes", "flat"):
+            runs = n[c]["runs"][name]
+            assert [x["seed"] for x in runs] == list(range(n["seeds"][name][0], n["seeds"][name][1] + 1))
+            assert n[c][name]["successes"] == sum(x["outcome"] == "reached" for x in runs)
+        assert n[c]["dead_leg_reached"] >= n[c]["dead leg"]["successes"]
+        assert [x["leg"] for x in n[c]["dead_leg_per_leg"]] == list(range(p["dead_legs"]))
+    # McNemar recomputed from the paired outcomes of the boards
+    ok = {c: [x["outcome"] == "reached" for x in n[c]["runs"]["boards"]] for c in ("law", "policy")}
+    assert tuple(n["mcnemar_policy_vs_law"]["boards"].values()) == mcnemar(ok["law"], ok["policy"])
+    # Flat ground: the packaged law and the policy reach the end of every line (held-out: 30 of 30 each,
+    # docs/results/README.md); the paper's law stalls at its dead point (docs/gait.md), so no such claim.
+    for c in ("law", "policy"):
+        assert n[c]["flat"]["successes"] == p["flat"]
+    # The policy rolls faster: 88 vs 37.5 mm/s over the full protocol's 30 held-out lines, at least 1.44x
+    # the law on every one of them (same seed), and its slowest run (52 mm/s) is 1.23x the law's fastest
+    # (42 mm/s): 1.2x holds for the means of any subset of those seeds, the quick protocol's included.
+    assert n["policy"]["flat_speed"]["mean_mm_s"] > 1.2 * n["law"]["flat_speed"]["mean_mm_s"]
+    # Every speed is a real roll: a 3 m line at 20-200 mm/s (a 300 s timeout allows >= 10 mm/s)
+    for c in ("law", "policy"):
+        assert 20.0 < n[c]["flat_speed"]["mean_mm_s"] < 200.0
+
+
+def test_learned_trials_are_the_training_families_draws() -> None:
+    # Experiment 10 repeats the training's 'uphill' draw (eval may not import echinus.tuning): the same
+    # seeds must give the same trials, compared here in one process with echinus.tuning.policy_trials.
+    from echinus.eval.experiments import learned
+    from echinus.tuning import policy_trials as P
+
+    pol = learned.packaged_policy()
+    diff = P.Difficulty(families=("uphill",), slope_deg=(0.0, 10.0))
+    want = P.evaluate([None, pol], P.trial_list(("uphill",), "test", 2), diff, "prototype", 300.0, 30.0, 2)
+    from echinus.eval.experiments.common import SPEC
+
+    for k, (kw, rows) in enumerate(zip(({}, {"policy": pol, "gait_params": pol.gait}), want, strict=True)):
+        for row in rows:
+            terrain, a = learned.uphill(row["seed"], 10.0)
+            assert a == row["terrain_angle_deg"]
+            got = trial_closed(make_path("line@3.0"), "prototype", row["seed"], 300.0, terrain=terrain,
+                               stuck_time=30.0, initial={"position": (0.0, 0.0, SPEC.rest_height())}, **kw).score
+            assert (got["outcome"], got["duration_s"], got["completion"]) == (
+                row["outcome"], row["duration_s"], row["completion"]), (k, row["seed"])
+
+
+def test_packaged_policy_is_the_evaluated_one() -> None:
+    # echinus/data/policy.toml is the policy docs/results/learning/eval.md judged
+    from echinus.control.law_files import load_policy
+    from echinus.eval.experiments.learned import packaged_policy
+
+    root = Path(__file__).resolve().parents[1]
+    assert packaged_policy() == load_policy(root / "docs/results/learning/policy.toml")

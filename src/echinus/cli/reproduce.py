@@ -27,8 +27,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("reproduce", help="rerun every experiment of the paper's Sec. 4; write report.md")
     p.add_argument("--out", default="out/reproduce", help="output folder (default: %(default)s)")
-    p.add_argument("--only", help="comma-separated experiments: 1-7 or omni, obstacle, open_loop, "
-                                  "closed_vs_open, rough, disturbance, mismatch")
+    p.add_argument("--only", help="comma-separated experiments: 1-10 or omni, obstacle, open_loop, "
+                                  "closed_vs_open, rough, disturbance, mismatch, faults, calibrated, learned")
     p.add_argument("--trials", type=int, help="override the repeat/trial counts of experiments 3-6")
     p.add_argument("--quick", action="store_true", help="the reduced protocol (CI: under two minutes)")
     p.add_argument("--jobs", type=int, help="worker processes (default: all cores)")

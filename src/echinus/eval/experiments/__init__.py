@@ -20,6 +20,7 @@ from echinus.eval.experiments.closed_vs_open import exp_closed_vs_open
 from echinus.eval.experiments.common import EXPERIMENTS, TITLES, Context, Section, _fmt, load_protocol
 from echinus.eval.experiments.disturbance import exp_disturbance
 from echinus.eval.experiments.faults import exp_faults
+from echinus.eval.experiments.learned import exp_learned
 from echinus.eval.experiments.mismatch import exp_mismatch
 from echinus.eval.experiments.obstacle import exp_obstacle
 from echinus.eval.experiments.omni import exp_omni
@@ -32,7 +33,7 @@ from echinus.util.meta import __version__
 RUNNERS: dict[str, Callable[[Context, dict[str, Any]], Section]] = {
     "omni": exp_omni, "obstacle": exp_obstacle, "open_loop": exp_open_loop, "closed_vs_open": exp_closed_vs_open,
     "rough": exp_rough, "disturbance": exp_disturbance, "mismatch": exp_mismatch, "faults": exp_faults,
-    "calibrated": exp_calibrated,
+    "calibrated": exp_calibrated, "learned": exp_learned,
 }
 # The generated gaits each experiment deploys: made once, together, before the experiments start.
 GAITS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
@@ -40,8 +41,8 @@ GAITS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "calibrated": calibrated.gaits,
 }
 # Roughly the most CPU first (the full protocol, docs/results): run concurrently, the longest start first.
-LONGEST_FIRST = ("calibrated", "faults", "rough", "open_loop", "mismatch", "closed_vs_open", "disturbance", "omni",
-                 "obstacle")
+LONGEST_FIRST = ("calibrated", "faults", "learned", "rough", "open_loop", "mismatch", "closed_vs_open", "disturbance",
+                 "omni", "obstacle")
 _CHILD: Context | None = None  # the context a forked experiment worker inherits (gaits included)
 
 

@@ -45,6 +45,7 @@ TITLES = {
     "mismatch": "7. Extension: accuracy against model mismatch (open loop, discrete, closed loop)",
     "faults": "8. Extension: faults survived (dead legs, IMU and camera outages)",
     "calibrated": "9. Extension of Fig. 10: the proposed gait generated on a calibrated model",
+    "learned": "10. Extension: the paper's law, the packaged law and the learned policy side by side",
 }
 
 
@@ -188,14 +189,16 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                 obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                 stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                 gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                yaw_align: dict[str, Any] | None = None, records: str = "all", policy: Any = None) -> TrialSpec:
+                yaw_align: dict[str, Any] | None = None, records: str = "all", policy: Any = None,
+                initial: dict[str, Any] | None = None) -> TrialSpec:
     """One closed-loop trial as a spec for the compiled loop: optionally an obstacle that appears, a
     push (impulse, or a force for push["duration"] s), the stuck watchdog (echinus.control.events), a
     [faults] table (echinus.sim.faults), and the law's parameters: ``gait_params`` (default:
     defaults.toml's) with a [gait] table of overrides on top (e.g. the faults experiment's dead_stalls);
     ``yaw_align``: a [yaw_align] table of overrides (echinus.control.yaw_align, e.g. enabled = false);
     ``records``: "score" keeps only what a scored trial reads (time, position; engine.RECORDS);
-    ``policy``: a learned PolicyParams drives (echinus.control.policy; its [gait] is the law under it)."""
+    ``policy``: a learned PolicyParams drives (echinus.control.policy; its [gait] is the law under it);
+    ``initial``: the plant's start state (default: resting on the terrain under the path's start)."""
     p = make_plant(plant, SPEC, terrain=terrain, seed=seed, spread=spread)
     law = gait_params or GaitParams()
     if gait:
@@ -211,7 +214,7 @@ def closed_spec(path: Route, plant: str, seed: int, timeout: float | None = None
                        "impulse" if push["kind"] == "impulse" else "force", float(push.get("duration", 0.0))),)
     events = Events(pushes, obstacles, stuck_time)
     sensors = SensorConfig().scaled(getattr(p, "noise_scale", 1.0))
-    return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, events=events,
+    return TrialSpec(p, ctl, sensors, timeout or default_timeout(path), seed, initial=initial, events=events,
                      faults=Faults.from_dict(faults) if faults else None, records=records)
 
 
@@ -233,10 +236,11 @@ def trial_closed(path: Route, plant: str, seed: int, timeout: float | None = Non
                  obstacle: dict[str, Any] | None = None, push: dict[str, Any] | None = None,
                  stuck_time: float | None = None, spread: float = 1.0, faults: dict[str, Any] | None = None,
                  gait: dict[str, Any] | None = None, gait_params: GaitParams | None = None,
-                 yaw_align: dict[str, Any] | None = None, records: str = "all", policy: Any = None) -> TrialResult:
+                 yaw_align: dict[str, Any] | None = None, records: str = "all", policy: Any = None,
+                 initial: dict[str, Any] | None = None) -> TrialResult:
     """One closed-loop run (``closed_spec``); ``run_jobs`` batches these on the compiled loop."""
     spec = closed_spec(path, plant, seed, timeout, terrain, obstacle, push, stuck_time, spread, faults, gait,
-                       gait_params, yaw_align, records, policy)
+                       gait_params, yaw_align, records, policy, initial)
     return closed_result(spec, run_closed_loop_batch([spec], threads=1)[0])
 
 
@@ -371,4 +375,4 @@ def _fmt(x: Any) -> str:
 
 
 EXPERIMENTS = ("omni", "obstacle", "open_loop", "closed_vs_open", "rough", "disturbance", "mismatch", "faults",
-               "calibrated")
+               "calibrated", "learned")
