@@ -177,6 +177,8 @@ def exp_learned(ctx: Context, p: dict[str, Any]) -> Section:
                 err = [[s["mean_mm_s"] - s["ci95_mm_s"][0]], [s["ci95_mm_s"][1] - s["mean_mm_s"]]] if s["n"] > 1 \
                     else None
                 b.bar([k], [s["mean_mm_s"]], 0.7, yerr=err, capsize=3, alpha=0.8, color=f"C{k}")
+            else:
+                b.text(k, 1.0, "none\nreached", ha="center", va="bottom", fontsize=8)
         a.set_xticks(x, [f"boards\n(n = {nb})", f"up 0-{max_deg:g} deg\n(n = {ns})", f"flat\n(n = {nf})",
                          f"dead leg, <= 3x\n(n = {nd})"])
         a.set_ylim(0, 1.05)
