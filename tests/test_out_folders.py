@@ -179,3 +179,20 @@ def test_tune_and_sweep_refuse_a_users_folder_under_an_outputs_name_first(comman
     assert main([command, str(f), "--out", str(out), "--quiet"]) == 2
     assert f"{name} there is a folder that this command did not write" in capsys.readouterr().err
     assert [p.name for p in out.iterdir()] == [name]  # nothing was computed or written
+
+
+def test_a_folder_output_is_replaced_only_when_a_command_wrote_it(tmp_path: Path) -> None:
+    # echinus reproduce writes calibrated/ (a folder of run folders): its own earlier one is replaced,
+    # a user's folder of that name is refused before any work
+    out = tmp_path / "out"
+    for k in (1, 2):
+        with files.staged_dir(out, folders=("calibrated",)) as d:
+            (d / "calibrated").mkdir()
+            (d / "calibrated" / "run.txt").write_text(f"run {k}")
+    assert (out / "calibrated" / "run.txt").read_text() == "run 2"
+    assert (out / "calibrated" / files.OUTPUT_MARK).is_file()
+    (tmp_path / "user" / "calibrated").mkdir(parents=True)
+    (tmp_path / "user" / "calibrated" / "mine.txt").write_text("keep")
+    with pytest.raises(ConfigError, match="calibrated"):
+        files.check_out_dir(tmp_path / "user", folders=("calibrated",))
+    assert (tmp_path / "user" / "calibrated" / "mine.txt").read_text() == "keep"

@@ -41,7 +41,11 @@ def _short(p: Path) -> str:
     return s if len(s) <= 120 else f"{s[:60]}...{s[-40:]} ({len(s)} characters)"
 
 
-def check_out_dir(path: str | os.PathLike[str], flag: str = "--out", outputs: tuple[str, ...] = ()) -> Path:
+OUTPUT_MARK = ".echinus-output"  # inside a folder a command wrote as one of its outputs: it may replace it
+
+
+def check_out_dir(path: str | os.PathLike[str], flag: str = "--out", outputs: tuple[str, ...] = (),
+                  folders: tuple[str, ...] = ()) -> Path:
     """Make sure ``path`` is (or can be made) a folder this process can write, before any work is done.
 
     An existing file, a path under a file, a read-only or immutable folder, one without permission or
@@ -61,17 +65,21 @@ def check_out_dir(path: str | os.PathLike[str], flag: str = "--out", outputs: tu
         os.rmdir(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=p))
     except OSError as e:
         raise ConfigError(f"{flag} {_short(p)}: cannot write there ({e.strerror or e})") from None
-    check_replaceable(p, outputs, flag)
+    check_replaceable(p, (*outputs, *folders), flag, folders)
     return p
 
 
-def check_replaceable(out: Path, names: Any, flag: str = "--out") -> None:
+def check_replaceable(out: Path, names: Any, flag: str = "--out", folders: tuple[str, ...] = ()) -> None:
     """Refuse (ConfigError) when one of ``names`` in ``out`` is a folder or anything but a file or a
-    link: a command replaces only the files it writes, never what a user put there."""
+    link: a command replaces only the files it writes, never what a user put there. ``folders``: the
+    names of folder outputs; an existing folder there is replaced only if it holds OUTPUT_MARK (a
+    command wrote it: ``staged_dir`` marks every folder output it commits)."""
     from echinus.util.validation import ConfigError
 
     for name in names:
         q = out / name
+        if name in folders and q.is_dir() and not q.is_symlink() and (q / OUTPUT_MARK).is_file():
+            continue
         if os.path.lexists(q) and not q.is_symlink() and not q.is_file():
             what = "a folder" if q.is_dir() else "not a file"
             raise ConfigError(f"{flag} {_short(out)}: {name} there is {what} that this command did not write; it "
@@ -105,33 +113,40 @@ def sigterm_raises() -> Iterator[None]:
 
 
 @contextmanager
-def staged_dir(out: str | os.PathLike[str], flag: str = "--out", owned: tuple[str, ...] = ()) -> Iterator[Path]:
+def staged_dir(out: str | os.PathLike[str], flag: str = "--out", owned: tuple[str, ...] = (),
+               folders: tuple[str, ...] = ()) -> Iterator[Path]:
     """A hidden staging folder inside ``out`` (same filesystem: no EXDEV on a mount point). Write every
     output into it; when the block succeeds its entries are moved into ``out`` together. If a move
     fails, the ones already moved are rolled back (``out`` keeps its old files, none of the new).
     ``owned``: every name this command can write (also those a flag turns off); an owned file the
     block did not write is an older run's output and is removed in the same commit, so ``out`` never
-    mixes two runs. An existing folder of the user's under an output's name is refused, not replaced.
+    mixes two runs. An existing folder of the user's under an output's name is refused, not replaced;
+    ``folders``: the names of folder outputs, marked with OUTPUT_MARK so that a later run may replace them.
     The staging folder is removed in every case: an error, Ctrl-C, or SIGTERM."""
     import shutil
 
-    outp = check_out_dir(out, flag, owned)
+    outp = check_out_dir(out, flag, owned, folders)
     with sigterm_raises():
         stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=outp))
         try:
             os.chmod(stage, 0o777 & ~_umask())
             yield stage
-            _commit(stage, outp, owned, flag)
+            for name in folders:
+                if (stage / name).is_dir():
+                    write_text(stage / name / OUTPUT_MARK, "written by echinus; the next run of the command may "
+                               "replace this folder\n")
+            _commit(stage, outp, owned, flag, folders)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _commit(stage: Path, out: Path, owned: tuple[str, ...] = (), flag: str = "--out") -> None:
+def _commit(stage: Path, out: Path, owned: tuple[str, ...] = (), flag: str = "--out",
+            folders: tuple[str, ...] = ()) -> None:
     """Move every entry of ``stage`` into ``out`` and take the stale owned files out; all or nothing
     (old entries parked in stage/.old until the end)."""
     names = sorted(e.name for e in os.scandir(stage))
     stale = [n for n in owned if n not in names and os.path.lexists(out / n)]
-    check_replaceable(out, names + stale, flag)  # nothing moved yet: a user's folder stops it here
+    check_replaceable(out, names + stale, flag, folders)  # nothing moved yet: a user's folder stops it here
     old = stage / ".old"
     old.mkdir()
     done: list[tuple[str, bool]] = []  # (name, had an old one)

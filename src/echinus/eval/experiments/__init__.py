@@ -94,11 +94,15 @@ def reproduce(out: str | os.PathLike[str], only: Sequence[str] | None = None, tr
                             ("disturbance", "trials"), ("faults", "seeds"), ("calibrated", "prototypes")):
             proto[key][field_] = k
     workers = v.integer(workers, "jobs", 1, 1024) if workers is not None else cores.available()
-    outp = files.check_out_dir(out)
+    # Checked before any work: a user's folder under an output's name is refused now, not after the run.
+    outp = files.check_out_dir(out, outputs=("report.md", "results.json"), folders=OUTPUT_FOLDERS)
     # Everything is written into a staging folder inside ``out`` and moved in at the end (all or nothing).
-    with files.staged_dir(outp) as stage:
+    with files.staged_dir(outp, folders=OUTPUT_FOLDERS) as stage:
         results = _run_all(stage, names, proto, workers, progress, out, quick, only, trials, protocol, params, gait)
     return results
+
+
+OUTPUT_FOLDERS = ("calibrated",)  # experiment 9's recorded runs and fits: reproduce owns them
 
 
 def _one(name: str, p: dict[str, Any], ctx: Context | None = None) -> tuple[Section, float]:
