@@ -22,6 +22,7 @@ from echinus.control.loop import run_closed_loop_batch
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.model.terrain import Terrain
+from echinus.model.terrain_gen import sunk_plane
 from echinus.tuning import tune_trials as T
 from echinus.util.files import write_json
 from echinus.util.seeds import seeds
@@ -48,8 +49,7 @@ def probe(n: int) -> dict[str, dict[str, list[tuple[bool, float]]]]:
         law = GaitParams.from_dict({**GaitParams().to_dict(), **over})
         trials: list[tuple[Terrain, int, str]] = []
         for a in (5.0, 6.0, 7.0, 8.0, 10.0):  # straight up along the route, sunk as the slope family is
-            ra = math.radians(a)
-            plane = Terrain.plane((-math.sin(ra), 0.0, math.cos(ra)), -T.SLOPE_CLEAR * math.tan(ra) * math.cos(ra))
+            plane = sunk_plane(a)
             trials.append((plane, 20000 + int(a), f"up {a:g}"))
         for s in seeds("validation", n, purpose="tune"):
             t, drawn = T.terrain("slope", s, setup)

@@ -30,6 +30,40 @@ FAMILIES = ("boards", "slope", "heightfield", "steps")
 _TAGS = {name: 0x7465_7272 + i for i, name in enumerate(FAMILIES)}  # one random stream per family
 
 
+SLOPE_CLEAR = 0.25  # [m] > the resting feet's distance from the centre (0.13 m for paper12)
+
+
+_UP_TAG = 0x7570_6869  # the straight-uphill draw's random stream (training's "uphill", experiment 10)
+
+
+def sunk_plane(angle_deg: float, uphill_deg: float | None = None) -> Terrain:
+    """A plane rising by ``angle_deg`` towards ``uphill_deg`` (from +x towards +y; None: straight along
+    +x), sunk SLOPE_CLEAR x tan(angle) below the start, so the robot's level resting pose (which
+    make_plant and the loop start from) has every foot above it and settles onto the slope. The one
+    construction of tune's, training's and experiment 10's slopes."""
+    ra = math.radians(angle_deg)
+    if uphill_deg is None:
+        n = (-math.sin(ra), 0.0, math.cos(ra))
+    else:
+        ru = math.radians(uphill_deg)
+        n = (-math.sin(ra) * math.cos(ru), -math.sin(ra) * math.sin(ru), math.cos(ra))  # falls away from uphill
+    return Terrain.plane(n, -SLOPE_CLEAR * math.tan(ra) * math.cos(ra))
+
+
+def uphill(seed: int, angle_deg: tuple[float, float]) -> tuple[Terrain, float]:
+    """The plane rising straight along the route (+x) by U(angle_deg) deg drawn from ``seed``, and the
+    angle [deg]."""
+    a = float(np.random.default_rng([_UP_TAG, int(seed)]).uniform(*angle_deg))
+    return sunk_plane(a), a
+
+
+def within_healthy_time(hurt: dict[str, Any], healthy: dict[str, Any], factor: float = 3.0) -> bool:
+    """The dead-leg rule (issue 23, experiment 10): the hurt run reached the end within ``factor`` x the
+    same seed's healthy time (and the healthy run reached it)."""
+    return (hurt.get("outcome") == "reached" and healthy.get("outcome") == "reached"
+            and float(hurt["duration_s"]) <= factor * float(healthy["duration_s"]))
+
+
 @dataclass(frozen=True)
 class TerrainDraw:
     """A generated terrain and the parameters its seed drew (SI units; angles in degrees)."""

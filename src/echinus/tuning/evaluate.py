@@ -27,6 +27,7 @@ import numpy as np
 
 from echinus.control.policy import PolicyParams
 from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.model.terrain_gen import within_healthy_time
 from echinus.tuning import policy_trials as P
 
 TIMEOUT, STUCK = 300.0, 30.0
@@ -96,8 +97,7 @@ def evaluate_policy(policy: PolicyParams, boards: int = 100, slopes: int = 40, f
                     "prototype", jobs)
         res = {}
         for k, hr, dr in zip(NAMES, healthy, hurt, strict=True):
-            ok = [d["outcome"] == "reached" and h["outcome"] == "reached" and d["duration_s"] <= 3 * h["duration_s"]
-                  for h, d in zip(hr, dr, strict=True)]
+            ok = [within_healthy_time(d, h) for h, d in zip(hr, dr, strict=True)]
             res[k] = {"within_3x": sum(ok), "legs": nl, "reached": sum(d["outcome"] == "reached" for d in dr),
                       "healthy_reached": sum(h["outcome"] == "reached" for h in hr),
                       "per_leg": [{"leg": int(d["terrain_leg"]), "outcome": d["outcome"],

@@ -24,14 +24,13 @@ from echinus.control.loop import run_closed_loop_batch
 from echinus.control.policy import PolicyParams
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
-from echinus.model.terrain import Terrain
+from echinus.model.terrain_gen import uphill
 from echinus.tuning import tune_trials as T
 from echinus.tuning.executors import EXECUTORS
 from echinus.util import validation as v
 
 FAMILIES = ("flat", "boards", "slope", "uphill", "dead_leg")
 _DEAD_TAG = 0x6465_6164  # the dead-leg family's random stream: default_rng([tag, seed])
-_UP_TAG = 0x7570_6869  # the uphill family's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,9 +70,7 @@ def trial_spec(policy: PolicyParams | None, family: str, seed: int, diff: Diffic
     if family in ("boards", "slope"):
         terrain, drawn = T.terrain(family, seed, setup)
     elif family == "uphill":
-        a = float(np.random.default_rng([_UP_TAG, int(seed)]).uniform(*diff.slope_deg))
-        ra = math.radians(a)
-        terrain = Terrain.plane((-math.sin(ra), 0.0, math.cos(ra)), -T.SLOPE_CLEAR * math.tan(ra) * math.cos(ra))
+        terrain, a = uphill(seed, diff.slope_deg)
         drawn = {"angle_deg": a, "uphill_deg": 0.0}
     elif family == "dead_leg":
         rng = np.random.default_rng([_DEAD_TAG, int(seed)])

@@ -32,6 +32,7 @@ from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, closed_result, closed_spec
 from echinus.eval.stats import format_rate, wilson_interval
 from echinus.model.terrain import Terrain
+from echinus.model.terrain_gen import sunk_plane
 from echinus.tuning.executors import EXECUTORS, make_executor
 from echinus.util import validation as v
 from echinus.util.seeds import seeds
@@ -42,7 +43,6 @@ FAMILIES = ("boards", "slope")
 PLANTS = ("nominal", "prototype", "mujoco")
 
 
-SLOPE_CLEAR = 0.25  # [m] > the resting feet's distance from the centre (0.13 m for paper12)
 
 
 _SLOPE_TAG = 0x736C_6F70  # the slope family's random stream: default_rng([tag, seed])
@@ -83,11 +83,7 @@ def terrain(family: str, seed: int, setup: TrialSetup) -> tuple[Terrain, dict[st
     if family == "slope":
         rng = np.random.default_rng([_SLOPE_TAG, int(seed)])
         a, up = float(rng.uniform(*setup.slope_deg)), float(rng.uniform(0.0, 360.0))
-        # The plane sinks SLOPE_CLEAR x tan(a) below the start, so the robot's level resting pose (which
-        # make_plant and the loop start from) has every foot above it: it settles onto the slope.
-        ra, ru = math.radians(a), math.radians(up)
-        n = (-math.sin(ra) * math.cos(ru), -math.sin(ra) * math.sin(ru), math.cos(ra))  # falls away from uphill
-        return Terrain.plane(n, -SLOPE_CLEAR * math.tan(ra) * math.cos(ra)), {"angle_deg": a, "uphill_deg": up}
+        return sunk_plane(a, up), {"angle_deg": a, "uphill_deg": up}
     raise v.ConfigError(f"terrain family = {family!r} is unknown; allowed: {', '.join(FAMILIES)}")
 
 

@@ -24,6 +24,7 @@ from echinus.control.policy import PolicyParams
 from echinus.control.routes import Route
 from echinus.eval.experiments.common import SPEC, Context, Section, trial_closed
 from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.model import terrain_gen
 from echinus.model.terrain import Terrain
 from echinus.util import validation as v
 from echinus.util.seeds import seeds
@@ -31,8 +32,6 @@ from echinus.util.seeds import seeds
 CONTROLLERS = {"paper": "paper's law (Eq. 19 only)", "law": "packaged law (omni + escape)",
                "policy": "learned policy"}
 SETS = ("boards", "slopes", "flat", "dead leg")
-_UP_TAG = 0x7570_6869  # the training's "uphill" family stream: default_rng([tag, seed]) (policy_trials)
-_SLOPE_CLEAR = 0.25  # [m] the plane sinks this x tan(a) below the start: the level resting pose settles onto it
 
 
 def packaged_policy() -> PolicyParams:
@@ -43,9 +42,7 @@ def packaged_policy() -> PolicyParams:
 
 def uphill(seed: int, max_deg: float) -> tuple[Terrain, float]:
     """The plane rising straight along +x by U(0, max_deg) deg drawn from ``seed``, and that angle."""
-    a = float(np.random.default_rng([_UP_TAG, int(seed)]).uniform(0.0, max_deg))
-    ra = math.radians(a)
-    return Terrain.plane((-math.sin(ra), 0.0, math.cos(ra)), -_SLOPE_CLEAR * math.tan(ra) * math.cos(ra)), a
+    return terrain_gen.uphill(seed, (0.0, max_deg))
 
 
 def _boards(seed: int, length: float, max_height: float) -> Terrain:
@@ -113,9 +110,7 @@ def exp_learned(ctx: Context, p: dict[str, Any]) -> Section:
         for n in ("boards", "slopes", "flat"):
             ok[n][c] = [r.score["outcome"] == "reached" for r in pick(c, n)]
         hr, dr = pick(c, "dead leg", "healthy"), pick(c, "dead leg", "hurt")
-        ok["dead leg"][c] = [d.score["outcome"] == "reached" and h.score["outcome"] == "reached"
-                             and d.score["duration_s"] <= 3 * h.score["duration_s"]
-                             for h, d in zip(hr, dr, strict=True)]
+        ok["dead leg"][c] = [terrain_gen.within_healthy_time(d.score, h.score) for h, d in zip(hr, dr, strict=True)]
         climbed = [angles[t[2]] for t, r in zip(trials, res[c], strict=True)
                    if t[0] == "slopes" and r.score["outcome"] == "reached"]
         runs = {n: [{"seed": t[2], "outcome": r.score["outcome"], "duration_s": r.score["duration_s"],
