@@ -14,7 +14,6 @@ place of the law, scored by echinus.tuning.tune_trials' objective.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -119,25 +118,10 @@ def evaluate(policies: Sequence[PolicyParams | None], trials: Sequence[tuple[str
         raise v.ConfigError(f"executor = {executor!r} is unknown; allowed: {', '.join(EXECUTORS)}")
     pairs = [(pi, f, s) for pi in range(len(policies)) for f, s in trials]
     jobs = max(1, int(jobs))
-    chunk = max(1, math.ceil(len(pairs) / (4 * jobs)))
-    chunks = [pairs[i:i + chunk] for i in range(0, len(pairs), chunk)]
-    rows: list[dict[str, Any]] = []
-    if executor == "local":
-        for c in chunks:
-            part = run_trials(policies, c, diff, plant, timeout, stuck_time, jobs, gait)
-            rows += part
-            if bar is not None:
-                bar.update(len(part))
-    else:
-        parts: list[list[dict[str, Any]]] = [[] for _ in chunks]
-        items = [(list(policies), c, diff, plant, timeout, stuck_time, gait) for c in chunks]
-        with T.open_executor(executor, jobs, address) as ex:
-            for i, part in ex.imap_unordered(_run_chunk, items):
-                parts[i] = part
-                if bar is not None:
-                    bar.update(len(part))
-        for part in parts:  # in chunk order, whatever order they finished in
-            rows += part
+    rows = T.run_chunked(pairs, jobs, executor, address, bar, in_process=executor == "local",
+                         local=lambda c: run_trials(policies, c, diff, plant, timeout, stuck_time, jobs, gait),
+                         remote=_run_chunk,
+                         item=lambda c: (list(policies), c, diff, plant, timeout, stuck_time, gait))
     out: list[list[dict[str, Any]]] = [[] for _ in policies]
     for r in rows:
         out[r["policy"]].append(r)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -146,28 +146,38 @@ def evaluate(gaits: Sequence[GaitParams], trials: Sequence[tuple[str, int]], set
     g = [p.to_dict() for p in gaits]
     pairs = [(gi, f, s) for gi in range(len(g)) for f, s in trials]
     jobs = max(1, int(jobs))
-    chunk = max(1, math.ceil(len(pairs) / (4 * jobs)))
-    chunks = [pairs[i:i + chunk] for i in range(0, len(pairs), chunk)]
-    rows: list[dict[str, Any]] = []
-    if executor == "local" and not (setup.plant == "mujoco" and jobs > 1):
-        for c in chunks:  # chunked so that the bar moves; each chunk runs on all threads
-            part = _run_pairs(g, c, setup, jobs)
-            rows += part
-            if bar is not None:
-                bar.update(len(part))
-    else:
-        parts: list[list[dict[str, Any]]] = [[] for _ in chunks]
-        with open_executor(executor, jobs, address) as ex:
-            for i, part in ex.imap_unordered(_run_chunk, [(g, c, setup) for c in chunks]):
-                parts[i] = part
-                if bar is not None:
-                    bar.update(len(part))
-        for part in parts:  # in chunk order, whatever order they finished in
-            rows += part
+    rows = run_chunked(pairs, jobs, executor, address, bar,
+                       in_process=executor == "local" and not (setup.plant == "mujoco" and jobs > 1),
+                       local=lambda c: _run_pairs(g, c, setup, jobs), remote=_run_chunk,
+                       item=lambda c: (g, c, setup))
     out: list[list[dict[str, Any]]] = [[] for _ in g]
     for r in rows:
         out[r["gait"]].append(r)
     return out
+
+
+def run_chunked(pairs: list[Any], jobs: int, executor: Any, address: str | None, bar: Any, in_process: bool,
+                local: Callable[[list[Any]], list[dict[str, Any]]], remote: Callable[[Any], list[dict[str, Any]]],
+                item: Callable[[list[Any]], Any]) -> list[dict[str, Any]]:
+    """The score rows of ``pairs`` (trials) in their order, run in about 4 x ``jobs`` chunks so that the bar
+    moves: ``in_process``, each chunk by ``local`` (all threads); else each chunk's ``item`` by ``remote``
+    on the executor (echinus.tuning.executors: a pool or Ray), put back in chunk order. Tune's and
+    train's trials share it."""
+    chunk = max(1, math.ceil(len(pairs) / (4 * jobs)))
+    chunks = [pairs[i:i + chunk] for i in range(0, len(pairs), chunk)]
+    parts: list[list[dict[str, Any]]] = [[] for _ in chunks]
+    if in_process:
+        for i, c in enumerate(chunks):
+            parts[i] = local(c)
+            if bar is not None:
+                bar.update(len(parts[i]))
+    else:
+        with open_executor(executor, jobs, address) as ex:
+            for i, part in ex.imap_unordered(remote, [item(c) for c in chunks]):
+                parts[i] = part
+                if bar is not None:
+                    bar.update(len(part))
+    return [r for part in parts for r in part]  # in chunk order, whatever order they finished in
 
 
 def open_executor(executor: Any, jobs: int, address: str | None) -> Any:
