@@ -24,7 +24,6 @@ from echinus.hw import sil
 from echinus.hw import wire as P
 from echinus.model.robot import RobotSpec
 from echinus.sim.plants import make_plant
-from echinus.util.validation import ConfigError
 
 SPEC = RobotSpec.paper12()
 
@@ -110,9 +109,11 @@ class _OldRobot:
 
     def __init__(self) -> None:
         self.out = b""
+        self.gaits = 0
 
     def write(self, b: bytes) -> None:
         (f,) = P.FrameDecoder().feed(b)
+        self.gaits += f.type == P.MSG_GAIT
         if f.type == P.MSG_PING:
             self.out += P.encode_frame(P.MSG_PONG, f.seq, f.payload)
 
@@ -123,8 +124,18 @@ class _OldRobot:
 
 def test_a_robot_older_than_protocol_5_is_refused() -> None:
     port = _OldRobot()
-    with pytest.raises(ConfigError, match="protocol 4.*needs protocol 5"):
+    with pytest.raises(P.ProtocolVersionError, match="robot speaks protocol 4 or older.*this host protocol 5.*"
+                       "LEGS.*flash the firmware"):
         LS.run_legs(port, lambda s: np.zeros(SPEC.n_legs), SPEC, timeout=1.0)
+
+
+def test_a_robot_older_than_protocol_5_is_refused_in_closed_loop_too() -> None:
+    """run_robot PINGs before its GAIT: the version error, not a telemetry decoder's at the first frame."""
+    from echinus.hw import bridge
+    port = _OldRobot()
+    with pytest.raises(P.ProtocolVersionError, match="robot speaks protocol 4 or older.*this host protocol 5"):
+        bridge.run_robot(port, Route.line(0.3), None, timeout=1.0)  # type: ignore[arg-type]
+    assert port.gaits == 0  # refused before the GAIT
 
 
 def test_replay_cli_on_sil_and_robot_cli_with_a_gait(pty_firmware: tuple[pathlib.Path, pathlib.Path],

@@ -6,13 +6,16 @@ Skips with the reason when avr-gcc or libsimavr is missing."""
 from __future__ import annotations
 
 import pathlib
+import struct
 
 import numpy as np
 import pytest
 
+from echinus.control.gait import GaitParams
 from echinus.hw import firmware as fwm
 from echinus.hw import wire as P
 from echinus.hw import wit as W
+from echinus.model.robot import RobotSpec
 
 V_FULL = 0.056  # [m/s] RobotSpec.paper12().leg_speed, the firmware's ECHINUS_LEG_SPEED_FULL
 TOP = 799  # ECHINUS_PWM_TOP: one PWM count is 1/799 of the full duty
@@ -183,3 +186,48 @@ def test_update_cycles_in_mode_legs(rig: Stream) -> None:
     print(f"\ncycles per control update in mode legs: {c}")
     assert c["update"]["n"] >= 80 and c["law"]["n"] == 0
     assert c["update"]["max"] <= 16000
+
+
+# Protocol 4's TELEMETRY decoder, as a protocol-4 host has it: exactly 50 bytes, else its ProtocolError.
+_TEL_V4 = struct.Struct("<IHBB4hh12b12BHHHH")
+
+
+def _lengths(rig: Stream, since: int) -> list[int]:
+    return [len(f.payload) for f in rig.frames[since:] if f.type == P.MSG_TELEMETRY]
+
+
+def test_a_protocol_4_host_decodes_every_frame_outside_a_legs_stream(rig: Stream) -> None:
+    """Version negotiation (docs/protocol.md): TELEMETRY is protocol 4's 50-byte layout, byte for byte, until
+    the host sends LEGS (which a protocol-4 host never does), 54 bytes in the stream, 50 again after STOP;
+    so a protocol-4 host's closed loop (GAIT, HEADING, YAW_ALIGN, STOP) reads every frame; its PING gets
+    the echo and one byte more: the version."""
+    rig.rate = None
+    rig.send(P.gait_params_frame(rig.seq, GaitParams(), RobotSpec.paper12()))
+    rig.send(P.yaw_align_frame(rig.seq, 0.1))
+    rig.send(P.heading_frame(rig.seq, 0.5))
+    rig.run(0.1)
+    assert [a.status for a in rig.acks()] == [P.ACK_OK, P.ACK_OK]
+    tel = [f for f in rig.frames if f.type == P.MSG_TELEMETRY]
+    assert len(tel) >= 9 and {len(f.payload) for f in tel} == {P.TELEMETRY_LEN_BASE}
+    for f in tel:  # the old decoder's fields are the new decoder's
+        old, new = _TEL_V4.unpack(f.payload), P.decode_telemetry(f)
+        assert old[2] == new.mode and old[36] == new.dead_legs and (new.legs_seq, new.legs_stale) == (0, 0)
+        again = P.decode_telemetry(P.Frame(f.type, f.seq, P.encode_telemetry(new, legs=False)))
+        assert new.to_dict() == again.to_dict()
+    assert P.decode_telemetry(tel[-1]).mode == P.MODE_RUN
+    n = len(rig.frames)
+    rig.send(P.ping_frame(rig.seq, b"v4 host"))
+    rig.run(0.02)
+    (pong,) = [f for f in rig.frames[n:] if f.type == P.MSG_PONG]
+    assert pong.payload == b"v4 host" + bytes([P.PROTOCOL_VERSION])
+    rig.speeds, rig.rate = SPEEDS, 100.0
+    rig.run(0.05)
+    rig.rate = None
+    n = len(rig.frames)
+    rig.run(0.05)
+    assert set(_lengths(rig, n)) == {P.TELEMETRY_LEN} and rig.telemetry().legs_seq == rig.stream
+    rig.send(P.stop_frame(rig.seq))
+    rig.run(0.03)
+    n = len(rig.frames)
+    rig.run(0.05)
+    assert set(_lengths(rig, n)) == {P.TELEMETRY_LEN_BASE}

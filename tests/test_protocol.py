@@ -13,6 +13,7 @@ import pytest
 
 from echinus.hw import wire as P
 from echinus.hw import wit as W
+from echinus.util.validation import ConfigError
 
 VECTORS = json.loads((pathlib.Path(__file__).parent / "vectors" / "protocol.json").read_text())
 
@@ -89,6 +90,28 @@ def test_telemetry_vector_round_trip() -> None:
     assert t.fault_names == ["host_silent"] and t.mode_name == "failsafe"
     assert np.isnan(t.leg_extension[2]) and t.leg_extension[1] == pytest.approx(0.2)
     assert P.encode_frame(P.MSG_TELEMETRY, t.seq, P.encode_telemetry(t)).hex() == v["hex"]
+
+
+def test_telemetry_of_an_older_protocol() -> None:
+    """Protocol 4's 50-byte layout (sent outside a LEGS stream, and by protocol 3-4 robots) decodes with
+    legs_seq = legs_stale = 0 and every other field as in the 54-byte frame; protocol 1-2's 48 bytes give the
+    version error (what each side speaks, what to do), not a bare "not a telemetry frame"."""
+    (v,) = VECTORS["telemetry"]
+    (f,) = P.FrameDecoder().feed(bytes.fromhex(v["hex"]))
+    assert len(f.payload) == P.TELEMETRY_LEN
+    short = P.decode_telemetry(P.Frame(f.type, f.seq, f.payload[:P.TELEMETRY_LEN_BASE]))
+    full = dict(v["fields"], legs_seq=0, legs_stale=0)
+    assert short.to_dict() == full and (v["fields"]["legs_seq"], v["fields"]["legs_stale"]) != (0, 0)
+    assert P.encode_telemetry(short, legs=False) == f.payload[:P.TELEMETRY_LEN_BASE]
+    with pytest.raises(P.ProtocolVersionError, match=r"robot speaks protocol 1-2, this host protocol 5 "
+                       r"\(its TELEMETRY has 48 bytes.*flash the firmware.*make -C firmware flash"):
+        P.decode_telemetry(P.Frame(f.type, f.seq, f.payload[:48]))
+    assert issubclass(P.ProtocolVersionError, ConfigError)  # the CLI prints it without a traceback
+    for n in (0, 49, 53, 55):
+        with pytest.raises(P.ProtocolError, match=f"{n} bytes .50 or 54 expected"):
+            P.decode_telemetry(P.Frame(f.type, f.seq, bytes(n)))
+    with pytest.raises(P.ProtocolError, match="type 0x82"):
+        P.decode_telemetry(P.Frame(P.MSG_ACK, 0, f.payload))
 
 
 def _stream() -> tuple[bytes, list[bytes]]:

@@ -48,7 +48,10 @@
 #define MODE_FAILSAFE 2  // a failsafe fault is active: legs stopped
 #define MODE_LEGS 3      // legs follow the host's LEGS stream (open loop / host controller), not the law
 
+// TELEMETRY is 54 bytes while the robot holds a LEGS stream (legs_seq, legs_stale appended), else 50: protocol
+// 4's layout, byte for byte, so a protocol-4 host (which never sends LEGS) decodes every frame it gets.
 #define TELEMETRY_LEN 54
+#define TELEMETRY_LEN_BASE 50
 #define LEGS_LEN (2 + 2 * 12)
 
 struct LinkFrame {

@@ -426,7 +426,7 @@ static void telemetry() {
   put_u16(p + 48, dead);
   put_u16(p + 50, g_legs_seq);
   put_u16(p + 52, g_legs_stale);
-  send(MSG_TELEMETRY, g_tel_seq++, p, TELEMETRY_LEN);
+  send(MSG_TELEMETRY, g_tel_seq++, p, g_legs_have ? TELEMETRY_LEN : TELEMETRY_LEN_BASE);
 }
 
 // ------------------------------------------------------------------------------------------ main

@@ -111,6 +111,34 @@ class RobotLink:
         return None
 
 
+def robot_version(link: RobotLink, timeout: float = 1.0, tries: int = 3,
+                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> int:
+    """The robot's protocol version (PING "echinus", its PONG, docs/protocol.md "Version negotiation");
+    TimeoutError if it never answers; a robot of protocol 1-2 raises P.ProtocolVersionError at its first
+    TELEMETRY."""
+    for _ in range(tries):
+        seq = link.ping(b"echinus")
+        end = clock() + timeout
+        while clock() < end:
+            link.poll()
+            for f in link.pongs:
+                if f.seq == seq:
+                    return P.pong_version(f, b"echinus")
+            sleep(0.005)
+    raise TimeoutError(f"the robot did not answer PING ({tries} tries, {timeout:g} s each)")
+
+
+def require_protocol(link: RobotLink, need: int = P.PROTOCOL_VERSION, what: str = "",
+                     clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> int:
+    """The robot's protocol version, or P.ProtocolVersionError (what each side speaks, what to do) if it is
+    older than ``need``."""
+    version = robot_version(link, clock=clock, sleep=sleep)
+    if version < need:
+        raise P.version_mismatch(str(version) if version >= 5 else "4 or older (its PONG has no version byte)",
+                                 need, what)
+    return version
+
+
 @dataclass
 class BridgeResult:
     """What a robot run recorded: per position sample its arrival time [s, ``clock`` since start], position
@@ -186,6 +214,7 @@ def run_robot(
     n_tel = 0
     t0 = clock()
     try:
+        require_protocol(link, P.PROTOCOL_VERSION, "the host's 100 Hz telemetry and its GAIT", clock, sleep)
         ack = None
         for _ in range(3):
             ack = link.wait_ack(link.gait(gait, spec), timeout=1.0, clock=clock, sleep=sleep)

@@ -3,7 +3,7 @@
 A *leg controller* is any callable ``controller(state: StreamState) -> speeds | None``: given the host's
 time, the newest telemetry and the newest position fix, it returns every leg's speed [m/s] for the next
 tick (None: done). ``GaitPlayer`` plays an open-loop gait file this way (the paper's Fig. 10 on the robot);
-a host-side policy plugs in the same way.
+``hw.host_controller.HostController`` runs the tracker and the learned policy (or the law) on the host.
 
 - ``run_legs(port, controller, ...)``: the bridge's loop for a real robot (or a ``PtyRobot``): checks the
   robot's protocol (PING/PONG: 5 or newer), sends STOP (a fresh stream), then one LEGS frame per tick at
@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run
 from echinus.hw import wire as P
-from echinus.hw.bridge import BridgeResult, RobotLink, open_port
+from echinus.hw.bridge import BridgeResult, RobotLink, open_port, require_protocol, robot_version
 from echinus.hw.sources import PositionSource
 from echinus.model.robot import RobotSpec
 from echinus.util.validation import ConfigError
@@ -56,21 +56,6 @@ class GaitPlayer:
     def __call__(self, state: StreamState) -> NDArray[np.float64] | None:
         k = int(np.floor(state.time / self.gait.tick_period + 1e-9))
         return self.gait.commands[k] if k < self.gait.ticks else None
-
-
-def robot_version(link: RobotLink, timeout: float = 1.0, tries: int = 3) -> int:
-    """The robot's protocol version (PING "echinus", its PONG, docs/protocol.md); TimeoutError if it never
-    answers."""
-    for _ in range(tries):
-        seq = link.ping(b"echinus")
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            link.poll()
-            for f in link.pongs:
-                if f.seq == seq:
-                    return P.pong_version(f, b"echinus")
-            time.sleep(0.005)
-    raise TimeoutError(f"the robot did not answer PING ({tries} tries, {timeout:g} s each)")
 
 
 def run_legs(
@@ -106,10 +91,7 @@ def run_legs(
     fix: tuple[float, float, float] | None = None
     t0 = clock()
     try:
-        version = robot_version(link)
-        if version < 5:
-            raise ConfigError(f"the robot speaks protocol {version}; streaming leg commands needs protocol 5 "
-                              "(LEGS): flash the current firmware (make -C firmware flash, docs/robot.md)")
+        require_protocol(link, 5, "streaming leg commands needs LEGS, protocol 5")
         ack = link.wait_ack(link.stop(), timeout=1.0)
         if ack is None or not ack.ok:
             raise TimeoutError("the robot did not acknowledge STOP before the stream")
@@ -128,8 +110,8 @@ def run_legs(
                     pos.append((fix[1], fix[2]))
             if now >= tick / rate:
                 u = controller(StreamState(tick, now, link.telemetry, fix))
-                if u is None:
-                    outcome = "done"
+                if u is None:  # done; a controller may say how (HostController: "reached")
+                    outcome = str(getattr(controller, "outcome", None) or "done")
                     break
                 u = np.asarray(u, dtype=np.float64)
                 link.legs(tick & 0xFFFF, u, spec.leg_speed)

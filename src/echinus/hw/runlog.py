@@ -76,7 +76,7 @@ def clock_line(remote: NDArray[np.float64], local: NDArray[np.float64]) -> tuple
 def telemetry_tx_time(baud: int) -> float:
     """[s] a TELEMETRY frame's time on the wire (8N1: 10 bits a byte), the least delay from its time_ms
     to its last byte at the host, taken off the host stamps before the clock fit."""
-    return (P.TELEMETRY_LEN + 7) * 10.0 / float(baud)
+    return (P.TELEMETRY_LEN_BASE + 7) * 10.0 / float(baud)
 
 
 def robot_log(telemetry: list[dict[str, Any]], positions: NDArray[np.float64], spec: RobotSpec,

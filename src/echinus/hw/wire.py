@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.util import defaults as D
+from echinus.util.validation import ConfigError
 
 SYNC = b"\xa5\x5a"
 MAX_PAYLOAD = 64
@@ -64,7 +65,10 @@ MODE_IDLE, MODE_RUN, MODE_FAILSAFE, MODE_LEGS = 0, 1, 2, 3
 MODE_NAMES = {0: "idle", 1: "run", 2: "failsafe", 3: "legs"}
 MODE_NAMES_INV = {name: code for code, name in MODE_NAMES.items()}
 
-TELEMETRY_LEN = 54
+TELEMETRY_LEN = 54  # while the robot holds a LEGS stream; TELEMETRY_LEN_BASE (protocol 4's layout) otherwise
+TELEMETRY_LEN_BASE = 50
+# TELEMETRY payload lengths of older firmware -> the protocols that sent them (docs/protocol.md's table)
+TELEMETRY_LEN_OLD = {48: "1-2"}
 N_LEGS = 12
 LEG_UNKNOWN = 255  # telemetry leg length: not known yet
 LEGS_LEN = 2 + 2 * N_LEGS  # LEGS payload
@@ -73,6 +77,21 @@ LEGS_TIMEOUT = 0.2  # [s] the firmware's ECHINUS_LEGS_TIMEOUT_MS: mode legs stop
 
 class ProtocolError(ValueError):
     """A message that cannot be encoded or decoded (bad length, value out of range)."""
+
+
+class ProtocolVersionError(ProtocolError, ConfigError):
+    """The robot speaks another protocol version than this host (docs/protocol.md "Version negotiation");
+    a ConfigError too, so that the CLI prints it as a plain error."""
+
+
+def version_mismatch(robot: str, need: int = PROTOCOL_VERSION, what: str = "") -> ProtocolVersionError:
+    """The error for a robot of protocol ``robot`` (a version or a range) where this host needs ``need``:
+    what each side speaks and what to do."""
+    why = f" ({what})" if what else ""
+    return ProtocolVersionError(
+        f"the robot speaks protocol {robot}, this host protocol {PROTOCOL_VERSION}{why}: flash the firmware "
+        f"of this echinus release (make -C firmware flash PORT=..., docs/robot.md step 1); a robot of "
+        f"protocol >= {need} is needed")
 
 
 def crc16(data: bytes | bytearray | Iterable[int], crc: int = 0xFFFF) -> int:
@@ -261,7 +280,7 @@ def ping_frame(seq: int, payload: bytes = b"") -> bytes:
 # ------------------------------------------------------------------------------------- robot messages
 @dataclass(frozen=True)
 class Telemetry:
-    """Decoded TELEMETRY (50-byte payload, docs/protocol.md).
+    """Decoded TELEMETRY (54- or 50-byte payload, docs/protocol.md).
 
     time_ms [ms] since reset; faults (FAULT_* bits); mode (MODE_*); last_seq: seq of the newest good
     host frame; attitude (w, x, y, z) the law used; heading [rad]; duty (12,) applied PWM [-1, 1]
@@ -313,9 +332,17 @@ assert _TEL.size == TELEMETRY_LEN
 
 
 def decode_telemetry(frame: Frame) -> Telemetry:
-    if frame.type != MSG_TELEMETRY or len(frame.payload) != TELEMETRY_LEN:
-        raise ProtocolError(f"not a telemetry frame: type 0x{frame.type:02x}, {len(frame.payload)} bytes")
-    f = _TEL.unpack(frame.payload)
+    """A TELEMETRY frame of 54 bytes (in a LEGS stream) or 50 (protocol 4's layout, sent outside one, and
+    by protocol 3-4 robots: legs_seq = legs_stale = 0). Another length is an older robot's layout:
+    ProtocolVersionError naming its protocol."""
+    n = len(frame.payload)
+    if frame.type == MSG_TELEMETRY and n in TELEMETRY_LEN_OLD:
+        raise version_mismatch(TELEMETRY_LEN_OLD[n], what=f"its TELEMETRY has {n} bytes, "
+                               f"protocol {PROTOCOL_VERSION}'s {TELEMETRY_LEN_BASE} or {TELEMETRY_LEN}")
+    if frame.type != MSG_TELEMETRY or n not in (TELEMETRY_LEN, TELEMETRY_LEN_BASE):
+        raise ProtocolError(f"not a telemetry frame of protocol {PROTOCOL_VERSION}: type 0x{frame.type:02x}, "
+                            f"{n} bytes ({TELEMETRY_LEN_BASE} or {TELEMETRY_LEN} expected)")
+    f = _TEL.unpack(frame.payload if n == TELEMETRY_LEN else frame.payload + bytes(TELEMETRY_LEN - n))
     lengths = np.array([np.nan if x == LEG_UNKNOWN else x * 1e-3 for x in f[21:33]])
     return Telemetry(seq=frame.seq, time_ms=f[0], faults=f[1], mode=f[2], last_seq=f[3],
                      attitude=np.array(f[4:8], dtype=np.float64) / 32767.0, heading=f[8] * 1e-4,
@@ -324,13 +351,15 @@ def decode_telemetry(frame: Frame) -> Telemetry:
                      legs_stale=f[38])
 
 
-def encode_telemetry(t: Telemetry) -> bytes:
-    """The payload of ``t`` (the inverse of decode_telemetry up to rounding; used for vectors and tests)."""
+def encode_telemetry(t: Telemetry, legs: bool = True) -> bytes:
+    """The payload of ``t`` (the inverse of decode_telemetry up to rounding; used for vectors and tests):
+    54 bytes, or with ``legs`` False the 50 of protocol 4's layout (no legs_seq, legs_stale)."""
     ext = [LEG_UNKNOWN if math.isnan(x) else int(round(x * 1e3)) for x in t.leg_extension]
     q = [int(round(c * 32767.0)) for c in t.attitude]
     duty = [int(round(d * 100.0)) for d in t.duty]
     return _TEL.pack(t.time_ms, t.faults, t.mode, t.last_seq, *q, int(round(t.heading * 1e4)), *duty, *ext,
-                     t.imu_good, t.imu_bad, t.host_bad, t.dead_legs, t.legs_seq, t.legs_stale)
+                     t.imu_good, t.imu_bad, t.host_bad, t.dead_legs, t.legs_seq, t.legs_stale
+                     )[:TELEMETRY_LEN if legs else TELEMETRY_LEN_BASE]
 
 
 @dataclass(frozen=True)
@@ -367,6 +396,7 @@ __all__ = [
     "Frame",
     "FrameDecoder",
     "ProtocolError",
+    "ProtocolVersionError",
     "Telemetry",
     "crc16",
     "decode",
@@ -382,4 +412,5 @@ __all__ = [
     "ping_frame",
     "pong_version",
     "stop_frame",
+    "version_mismatch",
 ]
