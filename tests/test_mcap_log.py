@@ -149,3 +149,38 @@ def test_export_refuses_what_is_not_a_run_folder(tmp_path: pathlib.Path, capsys:
     assert "not a run folder" in capsys.readouterr().err
     assert main(["export", str(tmp_path)]) == 2
     assert "--mcap" in capsys.readouterr().err
+
+
+def test_sweep_trials_as_mcap_on_request(tmp_path: pathlib.Path) -> None:
+    """`echinus sweep --mcap` ([sweep] mcap = true does the same): every computed trial as
+    OUT/mcap/<trial_id>.mcap, read back with mcap's reader: its summary is the trial's row (seed, completion,
+    outcome), one message per row on every channel, the centre ends where the row's completion puts it."""
+    pq = pytest.importorskip("pyarrow.parquet", reason="the sweep writes parquet: pip install 'echinus[sweep]'")
+    from echinus.tuning.sweep_spec import SweepSpec
+    from echinus.util.validation import ConfigError
+
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text('[base.run]\nplant = "nominal"\ntimeout = 8.0\n[base.path]\npoints = [[0.0, 0.0], [0.2, 0.0]]\n'
+                     '[sweep]\nmode = "grid"\nseeds = 2\nstuck_time = 5.0\n[sweep.grid]\n"gait.alpha_deg" = [25.0]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(sweep), "--out", str(out), "--jobs", "1", "--quiet", "--mcap"]) == 0
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert len(rows) == 2
+    assert sorted(p.stem for p in (out / "mcap").glob("*.mcap")) == sorted(r["trial_id"] for r in rows)
+    for r in rows:
+        topics, msgs = _read(out / "mcap" / f"{r['trial_id']}.mcap")
+        s = msgs["/echinus/summary"][0][1]
+        assert (s["sweep_trial_id"], s["seed"], s["completion"]) == (r["trial_id"], r["seed"], r["completion"])
+        assert msgs["/echinus/events"][-1][1] == {"t": msgs["/echinus/legs"][-1][1]["t"], "kind": "end",
+                                                  "detail": r["outcome"]}
+        n = len(msgs["/echinus/legs"])
+        assert n > 100 and all(len(msgs[k]) == n for k in ("/echinus/centre", "/echinus/contacts", "/echinus/imu"))
+        end = msgs["/echinus/centre"][-1][1]
+        assert abs(end["x"] - r["completion"] * 0.2) < 0.05  # the line's projection of the last centre
+    before = {p: p.stat().st_mtime_ns for p in (out / "mcap").iterdir()}
+    assert main(["sweep", str(sweep), "--out", str(out), "--jobs", "1", "--quiet", "--mcap"]) == 0  # all done
+    assert {p: p.stat().st_mtime_ns for p in (out / "mcap").iterdir()} == before
+    assert SweepSpec.from_toml(sweep).mcap is False
+    assert SweepSpec.from_dict({"sweep": {"mcap": True, "grid": {"gait.alpha_deg": [25.0]}}}).mcap is True
+    with pytest.raises(ConfigError, match="sweep.mcap = 'yes' must be true or false"):
+        SweepSpec.from_dict({"sweep": {"mcap": "yes", "grid": {"gait.alpha_deg": [25.0]}}})

@@ -10,7 +10,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from echinus.tuning.sweep import SweepSpec, run_sweep
 
     st = run_sweep(SweepSpec.from_toml(args.sweep), args.out, args.executor, args.jobs, args.address, args.limit,
-                   progress=not args.quiet)
+                   progress=not args.quiet, mcap=True if args.mcap else None)
     print(f"{st.computed} trials computed ({st.already_done} already done, {st.total} in the sweep) in "
           f"{st.wall_s:.1f} s: {st.trials_per_s:.2f} trials/s on {args.executor}")
     print(f"results: {st.results}" + (f"\nfigure: {st.figure}" if st.figure else " (incomplete: run again)"))
@@ -32,4 +32,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--jobs", type=int, help="local workers / local Ray CPUs (default: all cores)")
     p.add_argument("--limit", type=int, help="compute at most this many trials now (the rest on a later run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write each computed trial as OUT/mcap/<trial_id>.mcap (Foxglove; needs echinus[logs]; "
+                        "the sweep file's [sweep] mcap = true does the same)")
     p.set_defaults(func=cmd_sweep)

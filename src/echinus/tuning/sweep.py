@@ -8,6 +8,7 @@ A sweep file (docs/experiments.md, "Sweeps"; examples/sweep-quick.toml)::
     mode = "grid"                      # grid (every combination) | random (draws from [sweep.random])
     seeds = 3                          # 0, 1, 2 | [4, 7] | {split = "validation", n = 5, purpose = "tune"}
     stuck_time = 30.0                  # [s] no 5 cm of progress for this long ends a trial as "stuck"
+    mcap = false                       # true: each computed trial also as DIR/mcap/<trial_id>.mcap (Foxglove)
     [sweep.grid]                       # dotted keys into the run config
     "gait.alpha_deg" = [20.0, 30.0]
     "terrain.kind" = ["slope", "steps"]  # a benchmark family (echinus.model.terrain_gen), seeded by run.seed
@@ -16,6 +17,12 @@ Resumable: a trial's identity is a hash of its resolved run config (base + param
 Finished trials are committed in small parquet parts (``DIR/parts/``, each written atomically) at
 least every 2 s and on Ctrl-C / SIGTERM; run the same command again and only the trials without a
 row are computed. At the end every part is merged into ``results.parquet``.
+
+MCAP on request (``[sweep] mcap = true`` or ``echinus sweep --mcap``): every trial computed by that
+invocation also writes its run (the folder ``echinus run`` would write) as ``DIR/mcap/<trial_id>.mcap``
+(echinus.hw.mcap_log, needs ``echinus[logs]``), by the worker that ran it, atomically; its row's
+``trial_id`` names the file. Trials already done are not re-run for it. On Ray with a cluster, each
+file lands on the machine that ran the trial (give DIR on a shared file system).
 """
 
 from __future__ import annotations
@@ -112,14 +119,17 @@ def _build(data: dict[str, Any]) -> Any:
     return cfg
 
 
-def run_trial(job: tuple[dict[str, Any], float | None, str, str]) -> dict[str, Any]:
+def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     """One trial (in a worker): the closed loop (control.loop.run_closed_loop) on the configured plant,
-    ended early as "stuck" like experiment 5. Returns its result row."""
+    ended early as "stuck" like experiment 5. Returns its result row. ``job``: (resolved config,
+    stuck_time, trial id, run id[, MCAP folder or None]); with an MCAP folder the run is also written
+    there as ``<trial id>.mcap``."""
     from echinus.control.loop import run_closed_loop
     from echinus.eval.scoring import score_run
     from echinus.sim.world import SimulationError
 
-    data, stuck_time, tid, run_id = job
+    data, stuck_time, tid, run_id, *rest = job
+    mcap_dir = rest[0] if rest else None
     t0 = time.perf_counter()
     row: dict[str, Any] = {"trial_id": tid, "seed": int(data["run"]["seed"]), "run_id": run_id, "error": None,
                            "completion": 0.0, "duration_s": math.nan, "mean_cross_track_m": math.nan,
@@ -145,9 +155,24 @@ def run_trial(job: tuple[dict[str, Any], float | None, str, str]) -> dict[str, A
     except SimulationError as e:
         return {**row, "outcome": "diverged", "error": str(e), "wall_s": time.perf_counter() - t0}
     sc = score_run(run, cfg.path, cfg.robot)
+    if mcap_dir is not None:
+        trial_mcap(FsPath(mcap_dir) / f"{tid}.mcap", cfg, run, sc, {"sweep_trial_id": tid, "sweep_run_id": run_id})
     speed = sc.completion * cfg.path.length / sc.duration if sc.duration > 0 else math.nan
     return {**row, "outcome": sc.outcome, "completion": sc.completion, "duration_s": sc.duration,
             "mean_cross_track_m": sc.mean_cross_track, "speed_m_s": speed, "wall_s": time.perf_counter() - t0}
+
+
+def trial_mcap(dest: FsPath, cfg: Any, run: Any, score: Any, extra: dict[str, Any]) -> FsPath:
+    """A trial's run as MCAP: the run folder ``echinus run`` writes (eval.runs.write_run, no figures),
+    made in a temporary folder and converted by hw.mcap_log.write_mcap (atomic) to ``dest``."""
+    import tempfile
+
+    from echinus.eval.runs import write_run
+    from echinus.hw.mcap_log import write_mcap
+
+    with tempfile.TemporaryDirectory(prefix=".echinus-trial-") as tmp:
+        write_run(FsPath(tmp) / "run", cfg, run, score, extra, html=False, plot=False)
+        return write_mcap(FsPath(tmp) / "run", dest)
 
 
 # ============================================================================ storage
@@ -215,9 +240,11 @@ class SweepStats:
 
 
 def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs: int | None = None,
-              address: str | None = None, limit: int | None = None, progress: bool = False) -> SweepStats:
+              address: str | None = None, limit: int | None = None, progress: bool = False,
+              mcap: bool | None = None) -> SweepStats:
     """Run every trial of ``spec`` not yet in ``out`` (at most ``limit`` of them), commit as they finish,
-    then merge and plot when all are done."""
+    then merge and plot when all are done. ``mcap`` (default: the sweep file's ``[sweep] mcap``): each
+    computed trial also as ``out/mcap/<trial_id>.mcap``."""
     import pyarrow.parquet as pq
 
     from echinus.tuning.executors import check_jobs, make_executor
@@ -235,7 +262,16 @@ def run_sweep(spec: SweepSpec, out: str | FsPath, executor: str = "local", jobs:
     missing = [t for t in trials if t["id"] not in have]
     todo = missing[:limit] if limit is not None else missing
     run_id = uuid.uuid4().hex[:12]
-    jobs_ = [(resolve(spec.base, t["params"], t["seed"]), spec.stuck_time, t["id"], run_id) for t in todo]
+    mcap_dir: str | None = None
+    if (spec.mcap if mcap is None else mcap):
+        try:
+            import mcap as _mcap  # noqa: F401 - refused now, not in every worker
+        except ImportError:
+            raise v.ConfigError("sweep MCAP logs ([sweep] mcap, --mcap) need the mcap package: "
+                                "pip install 'echinus[logs]'") from None
+        (out / "mcap").mkdir(exist_ok=True)
+        mcap_dir = str((out / "mcap").resolve())
+    jobs_ = [(resolve(spec.base, t["params"], t["seed"]), spec.stuck_time, t["id"], run_id, mcap_dir) for t in todo]
     buf: list[dict[str, Any]] = []
     last = time.monotonic()
     t0 = time.perf_counter()
@@ -316,4 +352,4 @@ def _figure(spec: SweepSpec, rows: list[dict[str, Any]], path: FsPath) -> FsPath
     return path
 
 
-__all__ = ["SweepSpec", "SweepStats", "expand", "resolve", "run_sweep", "run_trial"]
+__all__ = ["SweepSpec", "SweepStats", "expand", "resolve", "run_sweep", "run_trial", "trial_mcap"]

@@ -26,6 +26,7 @@ class SweepSpec:
     stuck_time: float | None = 30.0
     plot: dict[str, str] = field(default_factory=dict)
     source: str | None = None
+    mcap: bool = False  # [sweep] mcap: every computed trial also as DIR/mcap/<trial_id>.mcap (hw.mcap_log)
 
     @classmethod
     def from_toml(cls, file: str | FsPath) -> SweepSpec:
@@ -41,7 +42,8 @@ class SweepSpec:
             raise v.ConfigError(f"{v.where(source, 'base')} = {v.show(base)[:60]} must be a run file's name or a "
                                 "[base] table")
         sw = v.table(data, "sweep", source)
-        v.known_keys(sw, {"mode", "seeds", "draws", "random_seed", "stuck_time", "grid", "random"}, "sweep", source)
+        v.known_keys(sw, {"mode", "seeds", "draws", "random_seed", "stuck_time", "grid", "random", "mcap"}, "sweep",
+                     source)
         mode = sw.get("mode", "grid")
         if mode not in ("grid", "random"):
             raise v.ConfigError(f"{v.where(source, 'sweep.mode')} = {mode!r} is unknown; allowed: grid, random")
@@ -72,7 +74,8 @@ class SweepSpec:
         spec = cls(dict(base), mode, axes, _seeds(sw.get("seeds", 1), source), draws,
                    v.seed(sw.get("random_seed", 0), "sweep.random_seed", source),
                    None if st in (0, False) else v.positive(st, "sweep.stuck_time", source=source, unit="s"),
-                   {k: str(x) for k, x in plot.items()}, source)
+                   {k: str(x) for k, x in plot.items()}, source,
+                   v.boolean(sw.get("mcap", False), "sweep.mcap", source))
         n = (math.prod(len(x) for x in axes.values()) if mode == "grid" else draws) * len(spec.seeds)
         if n > MAX_TRIALS:
             raise v.ConfigError(f"{v.where(source, 'sweep')}: {n} trials; the limit is {MAX_TRIALS} (split the sweep)")
