@@ -87,6 +87,8 @@ def _config(args: argparse.Namespace) -> Any:
             Route.from_csv(args.path) if args.path.endswith(".csv") else Route.from_toml(args.path))
     if args.timeout is not None:
         cfg.timeout = args.timeout
+    if args.gait and args.policy:
+        raise ConfigError("--gait (an open-loop gait file) and --policy (a learned closed loop) exclude each other")
     if args.gait:
         cfg.controller = "open"
     elif cfg.controller == "open":
@@ -111,6 +113,12 @@ def cmd_robot(args: argparse.Namespace) -> int:
     files.check_out_dir(args.out, outputs=("trajectory.csv", "summary.json", "telemetry.csv", "positions.csv"))
     spec, path = cfg.robot, cfg.path
     gait_file = GaitFile.read(args.gait, robot=spec) if args.gait else None
+    policy = None
+    if args.policy:  # the policy's [gait] is the law under it, as for `echinus run --policy`
+        from echinus.control.law_files import load_policy
+
+        policy = load_policy(args.policy)
+        cfg.gait = policy.gait
     if gait_file is None and not args.position_source:
         raise ConfigError("--position-source is needed to track a path (or give --gait FILE: open loop)")
     source = _position_source(args) if args.position_source else None
@@ -125,6 +133,21 @@ def cmd_robot(args: argparse.Namespace) -> int:
         extra["gait_file"] = str(args.gait)
         print(f"outcome {res.outcome}, {len(res.commands if res.commands is not None else [])} of "
               f"{gait_file.ticks} gait ticks sent, {res.frames_sent} frames sent")
+    elif policy is not None:  # the tracker and the learned policy on the host, LEGS frames at 100 Hz
+        from echinus.hw.host_controller import HostController
+
+        assert source is not None  # checked above
+        host = HostController(spec, path, policy=policy, yaw_align=cfg.yaw_align, camera_latency=latency)
+        res = leg_stream.run_legs(args.port, host, spec, rate=host.rate,
+                                  timeout=cfg.timeout if cfg.timeout is not None else 600.0,
+                                  position_source=source, baud=args.baud)
+        res.progress = float(host.ctl.tracker.progress)
+        cost = host.cost()
+        extra.update({"policy_file": str(args.policy), "host_law": "policy", "host_cpu_us_per_tick": cost,
+                      "host_yaw_align": host.align.sent})
+        print(f"outcome {res.outcome}, progress {res.progress:.2f} of {path.length:.2f} m, {len(res.time)} position "
+              f"samples, {res.frames_sent} frames sent; the policy on the host: {cost['mean_us']:.0f} us CPU a "
+              f"tick (median {cost['median_us']:.0f}, max {cost['max_us']:.0f})")
     else:
         assert source is not None  # checked above
         res = bridge.run_robot(args.port, path, source, gait=cfg.gait, spec=spec,
@@ -154,6 +177,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                     "[terrain], [contact]); what a robot cannot honour is refused, naming the key")
     p.add_argument("--gait", help="open loop: stream this gait file (`echinus gait`'s gait.csv) as LEGS frames "
                                   "(protocol 5), the paper's Fig. 10 on the robot; no position source needed")
+    p.add_argument("--policy", help="a learned policy.toml (echinus train): it runs on the host with the tracker "
+                                    "and streams the leg speeds as LEGS frames (protocol 5) at 100 Hz; needs "
+                                    "--position-source")
     p.add_argument("--path", help="line | s | o | l | eight, or a waypoint file (default: the config's, else s)")
     p.add_argument("--position-source",
                    help="csv:FILE (t, x, y rows), udp:[HOST:]PORT (datagrams 't,x,y'), aruco:DEVICE; needed to "
