@@ -146,13 +146,13 @@ def _messages(folder: Path) -> tuple[list[tuple[str, float, dict[str, Any]]], di
                                                  "capture_t": None if cam_t is None else _fin(cam_t[k])}))
         if head is not None and math.isfinite(head[k]):
             out.append(("/echinus/heading", tk, {"t": tk, "heading": float(head[k])}))
-    out += _robot_events(folder / "telemetry.csv", summary)
+    out += robot_events(folder / "telemetry.csv", summary)
     t_end = float(t[-1]) if len(t) else 0.0
     out.append(("/echinus/events", t_end, {"t": t_end, "kind": "end", "detail": str(summary.get("outcome", "?"))}))
     return out, summary
 
 
-def _robot_events(tel_csv: Path, summary: dict[str, Any]) -> list[tuple[str, float, dict[str, Any]]]:
+def robot_events(tel_csv: Path, summary: dict[str, Any]) -> list[tuple[str, float, dict[str, Any]]]:
     """A robot run's mode and IMU changes (telemetry.csv), on the log's clock (robot_log's start)."""
     if not tel_csv.is_file():
         return []
@@ -250,4 +250,4 @@ def read_mcap(path: str | Path, out: str | Path) -> Path:
     return d
 
 
-__all__ = ["CONTACT_EPS", "SCHEMAS", "TOPICS", "contacts", "read_mcap", "write_mcap"]
+__all__ = ["CONTACT_EPS", "SCHEMAS", "TOPICS", "contacts", "read_mcap", "robot_events", "write_mcap"]
