@@ -11,7 +11,7 @@ CXXFLAGS  = -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=$(STD) -Wall -Wextra -Werror 
             -fno-rtti -ffunction-sections -fdata-sections -I../include
 LDFLAGS   = -mmcu=$(MCU) -Wl,--gc-sections -lm
 
-.PHONY: all check clean
+.PHONY: all check cycles clean
 all: check
 
 check: $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf
@@ -28,5 +28,15 @@ $(BUILD)/policy_avr_check.elf: policy_avr_check.cpp ../include/echinus/policy.hp
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) policy_avr_check.cpp -o $@ $(LDFLAGS)
 
+# the policy's cycles in simavr (tests/test_policy_avr.py): PARAMS = the folder of a generated policy_avr_params.h;
+# the firmware's -O2, as for the law's 13,132 cycles (docs/firmware.md)
+PARAMS ?= $(BUILD)
+cycles: $(BUILD)/policy_avr_cycles.elf
+$(BUILD)/policy_avr_cycles.elf: policy_avr_cycles.cpp $(PARAMS)/policy_avr_params.h ../include/echinus/policy.hpp \
+		../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
+	@mkdir -p $(BUILD)
+	$(AVR_CXX) $(subst -Os,-O2,$(CXXFLAGS)) -I$(PARAMS) policy_avr_cycles.cpp -o $@ $(LDFLAGS)
+	$(AVR_SIZE) $@
+
 clean:
-	rm -f $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf
+	rm -f $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf $(BUILD)/policy_avr_cycles.elf
