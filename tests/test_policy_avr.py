@@ -37,7 +37,7 @@ def params_header(p: PolicyParams, spec: RobotSpec) -> str:
         f"const float kLegMin = {spec.leg_length_min!r}f;",
         f"const float kStroke = {spec.leg_length_max - spec.leg_length_min!r}f;",
         f"const int kNSignals = {n};",
-        "const unsigned char kSignals[4] = {" + ", ".join(str(SIGNALS.index(s)) for s in p.signals) + "};",
+        f"const unsigned char kSignals[{n}] = {{" + ", ".join(str(SIGNALS.index(s)) for s in p.signals) + "};",
         f"const float kA[{NB * n}] = {arr(list(p.a))};", f"const float kB[{NB * n}] = {arr(list(p.b))};",
         f"const float kGait[13] = {arr(gait)};", f"const int kGaitLaw = {1 if g.law == 'omni' else 0};",
         f"const unsigned char kGaitDeadStalls = {g.dead_stalls};",
