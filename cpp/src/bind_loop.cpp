@@ -14,6 +14,7 @@
 
 #include "echinus/loop.hpp"
 #include "echinus/policy_drive.hpp"
+#include "echinus/thread_pool.hpp"
 
 namespace nb = nanobind;
 using namespace echinus;

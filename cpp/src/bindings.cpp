@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "echinus/loop.hpp"
+#include "echinus/thread_pool.hpp"
 #include "echinus/world.hpp"
 
 namespace nb = nanobind;
