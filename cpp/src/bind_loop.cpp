@@ -257,7 +257,7 @@ void bind_loop(nb::module_& m) {
         .def("set_yaw_align",
              [](Loop& l, bool enabled, double window, double noise, double process, double ratio_min,
                 double ratio_max, double height) {
-                 l.eng.configure_yaw_align(loop::YawAlignConfig{enabled, window, noise, process, ratio_min, ratio_max,
+                 l.eng.configure_yaw_align(loop::YawAlignParams{enabled, window, noise, process, ratio_min, ratio_max,
                                                                 height});
              },
              nb::arg("enabled"), nb::arg("window"), nb::arg("noise"), nb::arg("process"), nb::arg("ratio_min"),

@@ -196,7 +196,7 @@ TEST(Loop, YawAlignRecoversTheOffsetOfPureRolling) {
     for (const double A : {0.5, -1.6, 3.0}) {
         for (const bool frozen : {false, true}) {
             loop::YawAlign ya;
-            loop::YawAlignConfig c;
+            loop::YawAlignParams c;
             c.enabled = true;
             c.height = h;
             ya.configure(c, 4);

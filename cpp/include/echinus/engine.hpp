@@ -176,7 +176,7 @@ class Engine {
     }
 
     // The yaw alignment's ring holds the odometry of the last ceil(latency / tick) + 4 ticks (after set_camera).
-    void configure_yaw_align(const YawAlignConfig& c) {
+    void configure_yaw_align(const YawAlignParams& c) {
         yaw_align.configure(c, static_cast<long>(std::ceil(camera.latency / tick_)) + 4);
     }
     long tick_index() const { return k_; }

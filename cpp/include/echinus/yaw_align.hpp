@@ -1,4 +1,4 @@
-// Python twin: echinus.control.yaw_align (YawAlign; YawAlignParams is its configuration).
+// Python twin: echinus.control.yaw_align (YawAlign, and YawAlignParams as its core_args(height) gives it).
 // echinus/yaw_align.hpp -- the IMU-to-camera yaw estimator of the compiled loop (docs/control.md).
 #pragma once
 
@@ -18,7 +18,8 @@ namespace loop {
 // Kalman filter on the angle (random walk of `process` [rad / sqrt(s)], the IMU's drift; measurement std
 // noise * window / |d| [rad]) gives the estimate; the first accepted window sets it. The odometry of the
 // capture tick is looked up in a ring of the last ticks (the camera's latency).
-struct YawAlignConfig {
+// YawAlignParams in SI units (the Python one's noise_deg, process_deg in rad) with the centre height.
+struct YawAlignParams {
     bool enabled = false;
     double window = 0.15;       // [m] camera travel per measurement
     double noise = 0.0873;      // [rad] std of one measurement at `window` of travel
@@ -30,9 +31,9 @@ struct YawAlignConfig {
 
 class YawAlign {
   public:
-    YawAlignConfig cfg;
+    YawAlignParams cfg;
 
-    void configure(const YawAlignConfig& c, long ring) {
+    void configure(const YawAlignParams& c, long ring) {
         cfg = c;
         m_ = ring < 1 ? 1 : ring;
         ring_.assign(static_cast<size_t>(2 * m_), 0.0);
