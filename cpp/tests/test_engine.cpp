@@ -1,12 +1,12 @@
-// The compiled closed loop (loop.hpp): tracker geometry against closed forms, the camera's latency and
-// dropout against their definitions, events and the fell rule. Bit-equality with the Python reference
-// is tested in tests/test_control.py.
+// The compiled closed loop (engine.hpp): the camera's latency and dropout against their definitions,
+// events, IMU faults, the fell rule and GaitDrive's yaw alignment. Bit-equality with the Python
+// reference is tested in tests/test_control.py.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <vector>
 
-#include "echinus/loop.hpp"
+#include "echinus/engine.hpp"
 #include "fixtures.hpp"
 
 using namespace echinus;
@@ -42,52 +42,7 @@ static World tripod_dropped_on_flat() {
     return w;
 }
 
-TEST(Loop, ClosestPointOnALineIsTheFootOfThePerpendicular) {
-    const loop::Polyline r = line(2.0, 4);
-    double s = 0, foot[2], d = 0;
-    const double q[2] = {0.7, 0.3};
-    r.closest(q, 0.0, 2.0, s, foot, d);
-    EXPECT_DOUBLE_EQ(s, 0.7);
-    EXPECT_DOUBLE_EQ(foot[0], 0.7);
-    EXPECT_DOUBLE_EQ(d, 0.3);
-    r.closest(q, 1.0, 2.0, s, foot, d);  // the window starts ahead: the nearest point is its start
-    EXPECT_DOUBLE_EQ(s, 1.0);
-    EXPECT_NEAR(d, std::hypot(0.3, 0.3), 1e-15);
-}
-
-TEST(Loop, CircleRuleHeadsToTheLookaheadCircle) {
-    loop::Tracker t;
-    t.path = line(2.0, 20);
-    t.lookahead = 0.2;
-    double h = 0;
-    int mode = 0;
-    const double p[2] = {0.5, 0.1};  // 0.1 off the line, inside L: the target is where |x - p| = L on the line
-    EXPECT_FALSE(t.update(p, h, mode));
-    EXPECT_EQ(mode, loop::Mode::follow);
-    EXPECT_NEAR(h, std::atan2(-0.1, std::sqrt(0.04 - 0.01)), 1e-12);
-    const double far[2] = {1.0, 0.5};  // beyond L: straight to the closest point
-    t.update(far, h, mode);
-    EXPECT_EQ(mode, loop::Mode::approach);
-    EXPECT_NEAR(h, -M_PI / 2, 1e-12);
-    const double end[2] = {1.99, 0.0};
-    EXPECT_TRUE(t.update(end, h, mode));
-}
-
-TEST(Loop, ProgressNeverDecreases) {
-    loop::Tracker t;
-    t.path = line(2.0, 20);
-    double h = 0;
-    int mode = 0;
-    const double a[2] = {1.0, 0.0}, b[2] = {0.5, 0.0};
-    t.update(a, h, mode);
-    const double s = t.progress;
-    t.update(b, h, mode);
-    EXPECT_EQ(t.progress, s);
-    EXPECT_EQ(mode, loop::Mode::approach);  // behind its progress: straight to the path ahead of it
-    EXPECT_NEAR(h, 0.0, 1e-12);
-}
-
-TEST(Loop, CameraLatencyDropoutAndTheFellRule) {
+TEST(Engine, CameraLatencyDropoutAndTheFellRule) {
     World w = tripod_dropped_on_flat();
     const long n_max = 100;  // 1 s of 10 ms ticks
     loop::Engine e(4, 0.01, 10, 0.01, n_max, 0.0);
@@ -132,7 +87,7 @@ struct Extend final : loop::Drive {
     void kick(double) override {}
 };
 
-TEST(Loop, ImuFaultWindowsAndLegFaultEvents) {
+TEST(Engine, ImuFaultWindowsAndLegFaultEvents) {
     World w = tripod_dropped_on_flat();
     const Robot& r = w.robot();
     const long n_max = 100;
@@ -189,48 +144,8 @@ Quat axis_angle(double x, double y, double z, double a) {
 }
 }  // namespace
 
-// A ball of height h rolling without slip along a heading that turns (the odometry's model exactly), its
-// IMU reading q_z(A) q_true: every window's angle is A, the estimate too; a frozen IMU gives none.
-TEST(Loop, YawAlignRecoversTheOffsetOfPureRolling) {
-    const double h = 0.17, tick = 0.01, step = 0.04 * tick;
-    for (const double A : {0.5, -1.6, 3.0}) {
-        for (const bool frozen : {false, true}) {
-            loop::YawAlign ya;
-            loop::YawAlignParams c;
-            c.enabled = true;
-            c.height = h;
-            ya.configure(c, 4);
-            Quat q{1, 0, 0, 0};
-            const Quat qa = axis_angle(0, 0, 1, A);
-            const Quat q0 = qa * q;
-            double p[2] = {0.0, 0.0}, th = 0.3;
-            int changes = 0;
-            for (long k = 0; k < 3000; ++k) {
-                const double t = static_cast<double>(k) * tick;
-                const Quat m = frozen ? q0 : qa * q;
-                const double r[4] = {m.w, m.x, m.y, m.z};
-                ya.imu(r);
-                if (k % 3 == 0) changes += ya.frame(t, p, t, tick);
-                q = axis_angle(-std::sin(th), std::cos(th), 0.0, step / h) * q;
-                p[0] += step * std::cos(th);
-                p[1] += step * std::sin(th);
-                th += 0.2 * tick;
-            }
-            EXPECT_GE(ya.windows(), 6);
-            if (frozen) {
-                EXPECT_EQ(ya.used(), 0);
-                EXPECT_FALSE(ya.ready());
-            } else {
-                EXPECT_EQ(ya.used(), ya.windows());
-                EXPECT_EQ(changes, ya.used());
-                EXPECT_NEAR(std::remainder(ya.estimate() - A, 2.0 * 3.141592653589793), 0.0, 1e-9) << A;
-            }
-        }
-    }
-}
-
 // GaitDrive::align: the law at heading psi + yaw on q_z(yaw) q gives the legs of heading psi on q.
-TEST(Loop, GaitDriveAlignIsTheFirmwaresYawAlign) {
+TEST(Engine, GaitDriveAlignIsTheFirmwaresYawAlign) {
     const Robot r = tripod();
     Terrain flat;
     flat.add_plane({0, 0, 1}, 0.0);
