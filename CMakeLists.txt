@@ -16,7 +16,9 @@ find_package(nanobind CONFIG REQUIRED)
 
 # -O3 without -ffast-math: IEEE results, bit-identical run to run. -fno-math-errno only lets sqrt
 # inline (errno is never read).
-nanobind_add_module(_core NB_STATIC cpp/src/bindings.cpp cpp/src/bind_loop.cpp cpp/src/bind_policy.cpp)
+nanobind_add_module(_core NB_STATIC cpp/src/bindings.cpp cpp/src/bind_actuator.cpp cpp/src/bind_engine.cpp
+                    cpp/src/bind_gait.cpp cpp/src/bind_policy.cpp cpp/src/bind_route.cpp cpp/src/bind_terrain.cpp
+                    cpp/src/bind_world.cpp)
 target_include_directories(_core PRIVATE cpp/include)
 target_compile_options(_core PRIVATE -O3 -fno-math-errno -Wall -Wextra)
 target_link_libraries(_core PRIVATE Threads::Threads)

@@ -7,14 +7,14 @@
 #include <string>
 #include <vector>
 
+#include "convert.hpp"
 #include "echinus/policy.hpp"
 
 namespace nb = nanobind;
 using namespace echinus;
+using namespace echinus::py;
 
 namespace {
-using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using NpArr = nb::ndarray<nb::numpy, double>;
 using PParams = policy::Params<double>;
 }  // namespace
 

@@ -1,5 +1,5 @@
-# Type stub for the compiled module (cpp/src/bindings.cpp); the wrappers in echinus.world,
-# echinus.terrain and echinus.control give the typed API.
+# Type stub for the compiled module (cpp/src/bindings.cpp and one cpp/src/bind_<header>.cpp per header); the
+# wrappers in echinus.sim.world, echinus.model.terrain and echinus.control give the typed API.
 from typing import Any
 
 Robot: Any
@@ -14,7 +14,7 @@ SimulationError: type[RuntimeError]
 
 def terrain_query(terrain: Any, points: Any) -> tuple[Any, Any]: ...
 def gait_step(state: Any, params: Any, dirs: Any, q: Any, psi: float, dt: float) -> Any: ...
-# the closed loop (cpp/include/echinus/loop.hpp, cpp/src/bind_loop.cpp)
+# the closed loop (cpp/include/echinus/engine.hpp, cpp/src/bind_engine.cpp)
 Loop: Any
 def run_loops(loops: Any, worlds: Any, threads: int) -> Any: ...
 def run_gait_plant(adapter: Any, state: Any, params: Any, dirs: Any, heading: float, tick_dt: float, steps: int,
@@ -22,7 +22,8 @@ def run_gait_plant(adapter: Any, state: Any, params: Any, dirs: Any, heading: fl
 # the learned policy (cpp/include/echinus/policy.hpp, cpp/src/bind_policy.cpp)
 PolicyParams: Any
 def policy_rollout(params: Any, dirs: Any, q: Any, heading: Any, dt: float) -> tuple[Any, Any]: ...
-# scoring (cpp/include/echinus/route.hpp) and the actuator's kinematic helpers (actuator.hpp)
+# scoring (cpp/include/echinus/route.hpp, bind_route.cpp) and the actuator's kinematic helpers (actuator.hpp,
+# bind_actuator.cpp)
 def route_cross_track(points: Any, dirs: Any, s: Any, seg_len: Any, xy: Any) -> Any: ...
 def route_progress(points: Any, dirs: Any, s: Any, seg_len: Any, xy: Any, window: float) -> Any: ...
 def integrate_legs(start: Any, gains: Any, commands: Any, tick: float, lo: float, hi: float,

@@ -16,7 +16,7 @@ struct PlantView {
     const double* leg_lengths;
 };
 
-// A plant: the echinus World, MuJoCo (a Python object behind a trampoline in bindings.cpp), ...
+// A plant: the echinus World, MuJoCo (a Python object behind a trampoline in bind_engine.cpp), ...
 class Plant {
   public:
     virtual ~Plant() = default;

@@ -1,6 +1,7 @@
-// nanobind part of echinus._core for the closed loop (echinus/loop.hpp): conversions, the trampolines
-// that let a Python plant (MuJoCo) or a Python drive (the SIL firmware) sit behind the C++
-// interfaces, and the GIL released while only C++ runs.
+// nanobind part of echinus._core for the compiled closed loop (engine.hpp, through loop.hpp): the Loop
+// (an Engine and the arrays it reads and writes), the trampolines that let a Python plant (MuJoCo; the
+// plant.hpp interface) or a Python drive (the SIL firmware) sit behind the C++ interfaces, the law at a
+// fixed heading on any plant (gait_ticks), and the GIL released while only C++ runs.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
@@ -9,35 +10,20 @@
 #include <algorithm>
 #include <atomic>
 #include <memory>
+#include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "convert.hpp"
 #include "echinus/loop.hpp"
 #include "echinus/policy_drive.hpp"
 #include "echinus/thread_pool.hpp"
 
-namespace nb = nanobind;
 using namespace echinus;
+using namespace echinus::py;
 
 namespace {
-
-using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using WArr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
-using U8Arr = nb::ndarray<const std::uint8_t, nb::c_contig, nb::device::cpu>;
-using NpArr = nb::ndarray<nb::numpy, double>;
-
-NpArr copy_out(const double* p, size_t n, size_t cols = 0) {
-    auto* v = new std::vector<double>(p, p + n);
-    nb::capsule owner(v, [](void* q) noexcept { delete static_cast<std::vector<double>*>(q); });
-    size_t shape[2] = {cols ? n / cols : n, cols};
-    return NpArr(v->data(), cols ? 2 : 1, shape, owner);
-}
-
-void need(const CArr& a, size_t n, const char* name) {
-    if (a.size() != n)
-        throw nb::value_error((std::string(name) + ": expected " + std::to_string(n) + " values, got " +
-                               std::to_string(a.size())).c_str());
-}
 
 // A Python plant behind loop::Plant: `adapter` has step(u, n), view() -> [t, x, y, z, qw, qx, qy, qz,
 // legs...], apply_impulse(j, h), set_external_wrench(f, t) (echinus.control.engine.PlantAdapter).
@@ -47,7 +33,7 @@ class PyPlant final : public loop::Plant {
     void step(const double* u, long n) override { obj_.attr("step")(copy_out(u, n_), n); }
     loop::PlantView view() override {
         CArr a = nb::cast<CArr>(obj_.attr("view")());
-        need(a, buf_.size(), "plant view");
+        check_len(a, buf_.size(), "plant view");
         std::copy(a.data(), a.data() + buf_.size(), buf_.begin());
         const double* b = buf_.data();
         return {{b[1], b[2], b[3]}, {b[4], b[5], b[6], b[7]}, b[0], b + 8};
@@ -78,7 +64,7 @@ class PyDrive final : public loop::Drive {
     PyDrive(nb::object drive, int n) : obj_(std::move(drive)), n_(n) {}
     void tick(loop::Plant&, const double q[4], double heading, double tick_dt, long steps, double* u) override {
         CArr a = nb::cast<CArr>(obj_.attr("tick")(copy_out(q, 4), heading, tick_dt, steps));
-        need(a, static_cast<size_t>(n_), "drive.tick() leg speeds");
+        check_len(a, static_cast<size_t>(n_), "drive.tick() leg speeds");
         std::copy(a.data(), a.data() + n_, u);
     }
     void kick(double duration) override { obj_.attr("kick")(duration); }
@@ -122,86 +108,50 @@ double* rows(nb::handle h, size_t n_max, size_t width, const char* name) {
 
 }  // namespace
 
-void bind_loop(nb::module_& m) {
-    // The scoring's per-sample measures (route.hpp); the route as Route's arrays, xy (K, 2).
-    auto polyline = [](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len) {
-        const size_t np = s.size();
-        if (np < 2) throw nb::value_error("route: at least 2 points");
-        need(pts, 2 * np, "route points"); need(dir, 2 * (np - 1), "route dir"); need(seg_len, np - 1, "route seg_len");
-        loop::Polyline pl;
-        pl.assign(pts.data(), dir.data(), s.data(), seg_len.data(), static_cast<int>(np));
-        return pl;
-    };
-    m.def("integrate_legs", [](const CArr& start, const CArr& gains, const CArr& commands, double tick, double lo,
-                               double hi, std::vector<long> at) {
-        if (start.ndim() != 2 || gains.ndim() != 2 || start.shape(0) != gains.shape(0) ||
-            start.shape(1) != gains.shape(1))
-            throw nb::value_error("integrate_legs: start and gains must both be (C, N)");
-        const long C = static_cast<long>(gains.shape(0)), N = static_cast<long>(gains.shape(1));
-        if (commands.ndim() != 2 || static_cast<long>(commands.shape(1)) != N)
-            throw nb::value_error("integrate_legs: commands must be (K, N)");
-        for (long k : at)
-            if (k < 0 || k >= static_cast<long>(commands.shape(0)))
-                throw nb::value_error(("integrate_legs: tick " + std::to_string(k) + " is outside the " +
-                                       std::to_string(commands.shape(0)) + " commanded ticks").c_str());
-        std::vector<double> L(start.data(), start.data() + C * N);
-        std::vector<double> out(static_cast<size_t>(C) * at.size() * N);
-        {
-            nb::gil_scoped_release nogil;
-            integrate_commanded(L.data(), gains.data(), C, N, commands.data(), tick, lo, hi, at.data(),
-                                static_cast<long>(at.size()), out.data());
-        }
-        auto* v = new std::vector<double>(std::move(out));
-        nb::capsule owner(v, [](void* q) noexcept { delete static_cast<std::vector<double>*>(q); });
-        size_t shape[3] = {static_cast<size_t>(C), at.size(), static_cast<size_t>(N)};
-        return NpArr(v->data(), 3, shape, owner);
-    });
-    m.def("rate_limit", [](const CArr& want, const CArr& start, double tick, double vmax, double lo, double hi) {
-        if (want.ndim() != 2 || start.size() != want.shape(1))
-            throw nb::value_error("rate_limit: want must be (K, N) and start (N,)");
-        if (!(tick > 0.0)) throw nb::value_error("rate_limit: tick must be > 0");
-        const long K = static_cast<long>(want.shape(0)), N = static_cast<long>(want.shape(1));
-        std::vector<double> prev(start.data(), start.data() + N), cmds(K * N), out(K * N);
-        long clipped;
-        {
-            nb::gil_scoped_release nogil;
-            clipped = rate_limit(want.data(), prev.data(), K, N, tick, vmax, lo, hi, cmds.data(), out.data());
-        }
-        return nb::make_tuple(copy_out(cmds.data(), cmds.size(), static_cast<size_t>(N)),
-                              copy_out(out.data(), out.size(), static_cast<size_t>(N)), clipped);
-    });
-    m.def("route_cross_track", [polyline](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len,
-                                          const CArr& xy) {
-        if (xy.size() % 2) throw nb::value_error("route_cross_track: xy must be (K, 2)");
-        const loop::Polyline pl = polyline(pts, dir, s, seg_len);
-        const long K = static_cast<long>(xy.size() / 2);
-        std::vector<double> out(static_cast<size_t>(K));
-        {
-            nb::gil_scoped_release nogil;
-            loop::cross_track(pl, xy.data(), K, out.data());
-        }
-        return copy_out(out.data(), out.size());
-    });
-    m.def("route_progress", [polyline](const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len,
-                                       const CArr& xy, double window) {
-        if (xy.size() % 2) throw nb::value_error("route_progress: xy must be (K, 2)");
-        const loop::Polyline pl = polyline(pts, dir, s, seg_len);
-        const long K = static_cast<long>(xy.size() / 2);
-        std::vector<double> out(static_cast<size_t>(K));
-        {
-            nb::gil_scoped_release nogil;
-            loop::progress(pl, xy.data(), K, window, out.data());
-        }
-        return copy_out(out.data(), out.size());
-    });
+// The gait law at a fixed heading for `ticks` ticks (loop::gait_ticks) on `plant`, from the state st and
+// back into it: World.run_gait (a C++ plant: the GIL released) and run_gait_plant (a Python plant: held).
+nb::dict run_gait_ticks(loop::Plant& plant, bool release_gil, gait::State<double>& st, const gait::Params<double>& p,
+                        const CArr& dirs, int n, double heading, double tick_dt, long steps, long ticks,
+                        nb::object att_err) {
+    const double* err = nullptr;
+    CArr e;
+    if (!att_err.is_none()) {
+        e = nb::cast<CArr>(att_err);
+        check_len(e, 8 * static_cast<size_t>(ticks), "attitude_error (ticks x 8)");
+        err = e.data();
+    }
+    if (ticks < 0 || steps < 1) throw nb::value_error("run_gait: ticks >= 0, steps_per_tick >= 1");
+    const size_t T = static_cast<size_t>(ticks), nl = static_cast<size_t>(n);
+    std::vector<double> t(T), pos(3 * T), quat(4 * T), legs(nl * T), cmd(nl * T), u(nl);
+    loop::Records rec;
+    rec.time = t.data(); rec.position = pos.data(); rec.orientation = quat.data();
+    rec.leg_lengths = legs.data(); rec.commands = cmd.data();
+    {
+        std::optional<nb::gil_scoped_release> nogil;
+        if (release_gil) nogil.emplace();
+        loop::GaitDrive drive(p, dirs.data(), n);
+        drive.state() = st;
+        loop::gait_ticks(plant, drive, n, heading, tick_dt, steps, ticks, err, u.data(), rec);
+        st = drive.state();
+    }
+    nb::dict d;
+    d["time"] = make_array(std::move(t), {T});
+    d["position"] = make_array(std::move(pos), {T, 3});
+    d["orientation"] = make_array(std::move(quat), {T, 4});
+    d["leg_lengths"] = make_array(std::move(legs), {T, nl});
+    d["commands"] = make_array(std::move(cmd), {T, nl});
+    return d;
+}
+
+void bind_engine(nb::module_& m) {
     nb::class_<Loop>(m, "Loop")
         .def(nb::init<int, double, long, double, long, double>(), nb::arg("n_legs"), nb::arg("tick"),
              nb::arg("steps"), nb::arg("tick_dt"), nb::arg("n_max"), nb::arg("heading"))
         .def("set_route",
              [](Loop& l, const CArr& pts, const CArr& dir, const CArr& s, const CArr& seg_len, double progress) {
                  const size_t np = s.size();
-                 need(pts, 2 * np, "route points"); need(dir, 2 * (np - 1), "route dir");
-                 need(seg_len, np - 1, "route seg_len");
+                 check_len(pts, 2 * np, "route points"); check_len(dir, 2 * (np - 1), "route dir");
+                 check_len(seg_len, np - 1, "route seg_len");
                  l.eng.tracker.path.assign(pts.data(), dir.data(), s.data(), seg_len.data(), static_cast<int>(np));
                  l.eng.tracker.progress = progress;
              })
@@ -221,7 +171,7 @@ void bind_loop(nb::module_& m) {
              [](Loop& l, double rate, double latency, nb::object lost, nb::object noise) {
                  U8Arr lo = nb::cast<U8Arr>(lost);
                  CArr no = nb::cast<CArr>(noise);
-                 need(no, 2 * lo.size(), "camera noise (K, 2)");
+                 check_len(no, 2 * lo.size(), "camera noise (K, 2)");
                  l.keep.push_back(lost);
                  l.keep.push_back(noise);
                  l.eng.camera = loop::CameraModel{rate, latency, lo.data(), no.data(), static_cast<long>(lo.size())};
@@ -237,7 +187,7 @@ void bind_loop(nb::module_& m) {
              [](Loop& l, const CArr& times, const std::vector<int>& kinds, const CArr& a, const CArr& b) {
                  const size_t e = times.size();
                  if (kinds.size() != e) throw nb::value_error("events: one kind per time");
-                 need(a, 3 * e, "events a (E, 3)"); need(b, 3 * e, "events b (E, 3)");
+                 check_len(a, 3 * e, "events a (E, 3)"); check_len(b, 3 * e, "events b (E, 3)");
                  l.eng.events.clear();
                  for (size_t i = 0; i < e; ++i) {
                      const double* x = a.data() + 3 * i;
@@ -264,12 +214,12 @@ void bind_loop(nb::module_& m) {
              nb::arg("ratio_max"), nb::arg("height"))
         .def("set_gait",
              [](Loop& l, const gait::Params<double>& p, const CArr& dirs) {
-                 need(dirs, 3 * static_cast<size_t>(l.n), "dirs");
+                 check_len(dirs, 3 * static_cast<size_t>(l.n), "dirs");
                  l.gait = std::make_unique<loop::GaitDrive>(p, dirs.data(), l.n);
              })
         .def("set_policy",  // after set_gait (which it needs): the policy drives from now on
              [](Loop& l, const policy::Params<double>& p, const CArr& dirs) {
-                 need(dirs, 3 * static_cast<size_t>(l.n), "dirs");
+                 check_len(dirs, 3 * static_cast<size_t>(l.n), "dirs");
                  if (l.n > policy::kMaxLegs) throw nb::value_error("Loop.set_policy: at most 64 legs");
                  l.policy = std::make_unique<loop::PolicyDrive>(p, dirs.data(), l.n);
              })
@@ -340,42 +290,17 @@ void bind_loop(nb::module_& m) {
         });
 
     // The gait law at a fixed heading on a Python plant (MuJoCo) through the Plant interface: the same
-    // loop::gait_ticks as World.run_gait. GIL held (the plant is Python).
+    // run_gait_ticks as World.run_gait. GIL held (the plant is Python).
     m.def("run_gait_plant",
           [](nb::object adapter, gait::State<double>& st, const gait::Params<double>& p, const CArr& dirs,
              double heading, double tick_dt, long steps, long ticks, nb::object att_err) {
               const int nl = static_cast<int>(dirs.size() / 3);
-              const double* err = nullptr;
-              CArr e;
-              if (!att_err.is_none()) {
-                  e = nb::cast<CArr>(att_err);
-                  need(e, 8 * static_cast<size_t>(ticks), "attitude_error (ticks x 8)");
-                  err = e.data();
-              }
-              if (ticks < 0 || steps < 1) throw nb::value_error("run_gait: ticks >= 0, steps_per_tick >= 1");
-              const size_t T = static_cast<size_t>(ticks), n = static_cast<size_t>(nl);
-              std::vector<double> t(T), pos(3 * T), quat(4 * T), legs(n * T), cmd(n * T), u(n);
-              loop::Records rec;
-              rec.time = t.data(); rec.position = pos.data(); rec.orientation = quat.data();
-              rec.leg_lengths = legs.data(); rec.commands = cmd.data();
               PyPlant plant(adapter, nl);
-              loop::GaitDrive drive(p, dirs.data(), nl);
-              drive.state() = st;
-              loop::gait_ticks(plant, drive, nl, heading, tick_dt, steps, ticks, err, u.data(), rec);
-              st = drive.state();
-              nb::dict d;
-              d["time"] = copy_out(t.data(), T);
-              d["position"] = copy_out(pos.data(), 3 * T, 3);
-              d["orientation"] = copy_out(quat.data(), 4 * T, 4);
-              d["leg_lengths"] = copy_out(legs.data(), n * T, n);
-              d["commands"] = copy_out(cmd.data(), n * T, n);
-              return d;
+              return run_gait_ticks(plant, false, st, p, dirs, nl, heading, tick_dt, steps, ticks, att_err);
           },
           nb::arg("adapter"), nb::arg("state"), nb::arg("params"), nb::arg("dirs"), nb::arg("heading"),
           nb::arg("tick_dt"), nb::arg("steps"), nb::arg("ticks"), nb::arg("attitude_error").none());
 
-    // Many loops on their own worlds at once on `threads` threads, each loop until its next stop.
-    // Returns (stops, errors): a loop whose simulation failed has stop -1 and its message.
     m.def("run_loops", [](std::vector<Loop*> loops, std::vector<World*> worlds, int threads) {
         if (loops.size() != worlds.size()) throw nb::value_error("run_loops: one world per loop");
         for (size_t i = 0; i < loops.size(); ++i)
