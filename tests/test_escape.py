@@ -79,7 +79,7 @@ def test_numpy_law_equals_the_compiled_law_with_escapes_in_the_physics() -> None
 
 def _attitudes():
     """The scripted attitude sequence (call k: attitude, heading, camera kick?): rolls about drifting axes,
-    freezes (stalls, the law's own kicks), heading steps, and camera kicks (loop.hpp GaitDrive::kick).
+    freezes (stalls, the law's own kicks), heading steps, and camera kicks (engine.hpp GaitDrive::kick).
     Python float arithmetic and math.sqrt only (no BLAS norm): the same bits on every machine."""
     rng = np.random.default_rng(11)
     q = (1.0, 0.0, 0.0, 0.0)
@@ -143,7 +143,7 @@ def test_escape_off_is_the_law_before_it() -> None:
 @pytest.mark.fp_sensitive
 def test_compiled_closed_loop_equals_the_reference_with_escapes_and_camera_kicks() -> None:
     # The closed loop of Fig. 7 (tracker, IMU and camera noise, the camera's stall watchdog, whose kicks
-    # go through the same escape rule: loop.hpp GaitDrive::kick / reference.kick) started at the
+    # go through the same escape rule: engine.hpp GaitDrive::kick / reference.kick) started at the
     # dead point, on the prototype plant: the compiled loop and the Python reference agree bit for bit
     # over 25 s in which escapes fire.
     from echinus.control.controller import ClosedLoopController

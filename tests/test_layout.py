@@ -137,3 +137,34 @@ def test_every_file_that_cites_the_papers_equations_names_the_paper() -> None:
         if "Yang et al." not in flat or title not in flat:
             missing.append(str(f.relative_to(root)))
     assert found >= 10 and not missing, missing
+
+
+def test_each_header_names_its_python_twin_and_the_twin_names_it_back() -> None:
+    # A C++ part and its Python twin say so in one line each (docs/architecture.md, "The C++ core"): the
+    # header's first line "// Python twin: echinus.x.y (...)" (or "none"), the module's docstring
+    # "C++ twin: cpp/include/echinus/h.hpp". policy.hpp and policy_drive.hpp are the learned policy's
+    # (its twin is echinus.control.policy); defaults.hpp is generated from defaults.toml (its first line says so).
+    import re
+
+    root = SRC.parents[1]
+    exempt = {"policy.hpp", "policy_drive.hpp", "defaults.hpp"}
+    twins: dict[str, str] = {}
+    for h in sorted((root / "cpp" / "include" / "echinus").glob("*.hpp")):
+        if h.name in exempt:
+            continue
+        first = h.read_text().split("\n", 1)[0]
+        m = re.fullmatch(r"// Python twin: (none|echinus(?:\.[a-z_]+)+)\b.*", first)
+        assert m, f"{h.name}: its first line names no Python twin: {first!r}"
+        if m.group(1) != "none":
+            twins[h.name] = m.group(1)
+    for name, mod in twins.items():
+        path = SRC.joinpath(*mod.split(".")[1:]).with_suffix(".py")
+        assert path.is_file(), f"{name}: no module {mod}"
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        assert f"C++ twin: cpp/include/echinus/{name}" in doc, f"{mod}'s docstring does not name {name} back"
+    for p in MODULES:
+        doc = ast.get_docstring(ast.parse(p.read_text())) or ""
+        for m in re.finditer(r"C\+\+ twin: cpp/include/echinus/([a-z_]+\.hpp)", doc):
+            assert twins.get(m.group(1)) == ".".join(["echinus", *p.relative_to(SRC).with_suffix("").parts]), (
+                f"{_rel(p)} names {m.group(1)} as its twin, which does not name it back")
+    assert len(twins) >= 11

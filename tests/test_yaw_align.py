@@ -1,4 +1,4 @@
-"""The IMU-to-camera yaw alignment (echinus.control.yaw_align, loop.hpp's YawAlign; docs/control.md)."""
+"""The IMU-to-camera yaw alignment (echinus.control.yaw_align, yaw_align.hpp's YawAlign; docs/control.md)."""
 
 from __future__ import annotations
 

@@ -1,3 +1,4 @@
+// Python twin: none (the World's legs; integrate_legs and rate_limit serve echinus.calibration and echinus.planners).
 // Telescopic leg actuator: commanded speed -> leg length, clamped at both stroke ends, stalled by
 // an axial load above the force limit and pushed back in above the back-drive force.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -1,3 +1,4 @@
+// Python twin: echinus.model.contact (ContactParams; the force law itself is only here, tested on closed forms).
 // Soft-sphere DEM contact between a leg-end shell and a terrain primitive (paper Eq. 6-16).
 // One function per equation group; world.hpp composes them per (leg, primitive) pair.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -1,3 +1,4 @@
+// Python twin: echinus.control.gait (the NumPy reference, bit-equal, with the same names).
 // echinus/gait.hpp -- the gait law of the radial-skeleton robot (paper Sec. 3.2, Eq. 17-19) and its
 // omnidirectional remedy (rolling-odometry drift steering + a stall watchdog whose heading kick picks
 // its side from the drift; docs/gait.md).
@@ -42,7 +43,7 @@
 //      and escape = fails >= escape_kicks: the kick is then an escape, escape_duration long at
 //      sign * escape_angle (in step 2 in place of kick_angle), its first escape_retract seconds with
 //      every leg retracting (the row e of Eq. 17 set to 0 makes i = 0 for every leg: no extend test
-//      passes). A camera kick (loop.hpp GaitDrive::kick) goes through kick_length too.
+//      passes). A camera kick (engine.hpp GaitDrive::kick) goes through kick_length too.
 //   Law::paper never touches the state (Eq. 19 exactly at psi).
 // API (namespace echinus::gait)
 //   enum class Law : unsigned char { paper = 0, omni = 1 };

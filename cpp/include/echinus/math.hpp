@@ -1,3 +1,4 @@
+// Python twin: echinus.util.quat (the quaternion operations).
 // Small fixed-size linear algebra: 3-vectors, quaternions (w, x, y, z), 3x3 matrices.
 // Header-only, no allocation; everything is inline so the step loop compiles to straight code.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -1,3 +1,4 @@
+// Python twin: echinus.model.robot (RobotSpec, validated there, gives this Robot).
 // Robot description for the core: leg directions (body frame), stroke, actuator limits, mass and
 // principal inertia. Validation and presets live in Python (echinus.model.robot.RobotSpec).
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

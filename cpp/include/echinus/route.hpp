@@ -1,3 +1,4 @@
+// Python twin: echinus.control.routes (Route; Polyline holds its arrays).
 // echinus/route.hpp -- the desired path as the tracker and the scoring see it (docs/experiments.md, scoring).
 //
 // Polyline holds the arrays of echinus.control.routes.Route and repeats its floating-point operations, so

@@ -1,3 +1,4 @@
+// Python twin: echinus.model.terrain (Terrain and its primitives, validated and built there).
 // Terrain primitives: each answers the signed distance from a point to its surface (positive outside
 // the solid) and the outward unit normal there. Contact (Eq. 6) takes overlap and normal from these.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -1,3 +1,4 @@
+// Python twin: echinus.sim.world (World, BatchWorld: the validated, typed API over this core).
 // The simulated robot: single rigid body (Eq. 1-5), soft-sphere contact at each leg end (Eq. 6-16),
 // telescopic actuators, terrain. Semi-implicit (symplectic) Euler: velocities are updated from the
 // forces at the start of the step, positions and attitude from the new velocities.

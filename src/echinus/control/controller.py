@@ -1,6 +1,6 @@
 """The controller of Fig. 7 on sensor readings only: the tracker (Fig. 6), a heading deadband, a camera
 progress watchdog and the gait law. This Python class is the readable reference; the compiled loop
-(cpp/include/echinus/loop.hpp) does the same operations in the same order and is tested bit-equal
+(cpp/include/echinus/engine.hpp) does the same operations in the same order and is tested bit-equal
 against it (``run_closed_loop(..., fast=False)``).
 """
 

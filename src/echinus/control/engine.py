@@ -1,4 +1,4 @@
-"""Drives the compiled closed loop (cpp/include/echinus/loop.hpp) from Python: builds one ``_core.Loop``
+"""Drives the compiled closed loop (cpp/include/echinus/engine.hpp) from Python: builds one ``_core.Loop``
 per run, feeds it the random draws (IMU errors in chunks, camera dropout and noise for the whole run),
 services its stops (more IMU draws, an obstacle appearing, a Python ``disturbance`` callback) and runs
 many loops at once on threads (``run_many``).

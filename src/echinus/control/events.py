@@ -23,8 +23,8 @@ import numpy as np
 from echinus.control.tracker import BoxObstacle, CircleObstacle
 from echinus.util import validation as v
 
-IMPULSE, WRENCH, PAUSE, LEG_FAULT = 0, 1, 2, 3  # loop.hpp EventKind
-OUTCOMES = ("running", "reached", "stuck", "fell", "timeout")  # loop.hpp Outcome
+IMPULSE, WRENCH, PAUSE, LEG_FAULT = 0, 1, 2, 3  # engine.hpp EventKind
+OUTCOMES = ("running", "reached", "stuck", "fell", "timeout")  # engine.hpp Outcome
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,8 @@ stall watchdog, both driven by a rolling odometry from the attitude alone (no po
 
 State: the extend bits (diagnostic), two timers and a sign (as before), the previous attitude (4
 numbers), drift (2), moved (2) and progress (1): 49 bytes on the MCU in float.
+
+C++ twin: cpp/include/echinus/gait.hpp (the compiled law, bit-equal).
 """
 
 # Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -6,11 +6,13 @@ camera frame that arrives (default 30 Hz, with latency and dropouts). The contro
 sensor readings.
 
 One loop, two implementations tested bit-equal against each other:
-- ``fast=True``: the compiled loop (cpp/include/echinus/loop.hpp, driven by echinus.control.engine):
+- ``fast=True``: the compiled loop (cpp/include/echinus/engine.hpp, driven by echinus.control.engine):
   sensors, tracker, watchdogs, events, gait law and plant steps all in C++; one run or a batch on threads
   (``run_closed_loop_batch``); MuJoCo and the SIL firmware plug in through its Plant / Drive interfaces;
 - ``fast=False``: the Python reference (echinus.control.reference): ``ClosedLoopController`` called at
   every IMU sample (the place to plug in a controller of your own).
+
+C++ twin: cpp/include/echinus/loop.hpp (the compiled loop in one include: plant, tracker, yaw_align, engine).
 """
 
 from __future__ import annotations
@@ -121,7 +123,7 @@ def run_closed_loop(
     """Drive ``plant`` along the controller's path until an outcome (docs/control.md): ``reached``,
     ``stuck`` (events.stuck_time), ``fell`` (the centre inside the terrain) or ``timeout`` [s].
 
-    ``fast=True``: the compiled loop (loop.hpp); ``fast=False``: the Python reference (the controller
+    ``fast=True``: the compiled loop (engine.hpp); ``fast=False``: the Python reference (the controller
     called at every IMU tick), bit-equal to it. ``initial`` = kwargs of plant.reset (default: resting at
     the path's start). ``events``: pushes, obstacles appearing, the stuck watchdog (echinus.control.events).
     ``disturbance(plant, t)``, if given, is called at the start of every tick with camera work; a string

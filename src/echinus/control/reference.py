@@ -1,9 +1,11 @@
-"""The closed loop of Fig. 7 in Python: the readable reference of the compiled loop (loop.hpp).
+"""The closed loop of Fig. 7 in Python: the readable reference of the compiled loop.
 
 ``run_reference`` calls ``ClosedLoopController`` at every IMU tick on any plant, in exactly the order of
 ``loop::Engine::run`` (events, camera -> tracker / watchdogs, IMU -> yaw alignment -> law -> plant steps,
 record, fell rule), with the same random draws; tests/test_control.py checks that both give bit-equal
 records.
+
+C++ twin: cpp/include/echinus/engine.hpp (the compiled loop, Engine::run, bit-equal).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from echinus.sim.plant import Plant
 
 
 def kick(state: Any, params: GaitParams) -> None:
-    """Start a heading kick in the NumPy law state, as loop.hpp's GaitDrive::kick: the sign alternates,
+    """Start a heading kick in the NumPy law state, as engine.hpp's GaitDrive::kick: the sign alternates,
     the kick lasts params.kick_duration [s] (or is an escape: GaitState.kick_length), the legs that were
     pushing are blamed (dead_stalls > 0); nothing while a kick runs."""
     idle = state.kick_time <= 0.0
@@ -99,7 +101,7 @@ def run_reference(plant: Plant, controller: ClosedLoopController, sensors: Senso
         if reading is None:  # pragma: no cover - the clock always has a sample at a tick
             raise RuntimeError("IMU produced no sample at a control tick")
         value, stop = reading.value, False
-        for start, end, kind in windows:  # loop.hpp's IMU fault windows, in the same order
+        for start, end, kind in windows:  # engine.hpp's IMU fault windows, in the same order
             if start <= t < end:
                 value = last if last is not None else value
                 stop = kind == IMU_OUTAGE and t - start >= IMU_FAILSAFE

@@ -13,6 +13,8 @@ path takes 1-3 min), all starting at the origin heading +x:
   l       2 m along +x, then 2 m along +y (a right-angle turn)             length 4.000 m
   eight   a figure eight of two circles of radius 0.6 m touching at the origin, left loop
           counter-clockwise then right loop clockwise (self-crossing)     length 7.540 m
+
+C++ twin: cpp/include/echinus/route.hpp (Polyline, the route as the tracker and scoring see it).
 """
 
 from __future__ import annotations

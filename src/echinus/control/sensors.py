@@ -83,7 +83,7 @@ class Imu:
             return None
         q = np.asarray(true_orientation, dtype=np.float64)
         m = quat_mul(quat_mul(e[0], q), e[1])
-        m = m / math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2] + m[3] * m[3])  # loop.hpp's norm, term for term
+        m = m / math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2] + m[3] * m[3])  # engine.hpp's norm, term for term
         return Reading(self._last, m, self._last)
 
     def errors(self, times: Any) -> NDArray[np.float64]:

@@ -14,6 +14,8 @@ Each update takes the robot centre p (x, y) [m] and returns the heading [rad] fo
      shorter arc of that circle (``detour``), and rules 1-3 track the replanned path. A robot that
      still ends up inside an obstacle's bare radius + half the clearance heads straight out.
   5. done: within ``goal_tolerance`` of the end with the progress within L of the path's end.
+
+C++ twin: cpp/include/echinus/tracker.hpp (the compiled Tracker, operation for operation).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def circle_segment_intersection(p1: Any, p2: Any, r: float) -> NDArray[np.float6
     (|p1| <= r) and p2 outside (|p2| >= r): the point p1 + t (p2 - p1), t in [0, 1], with |.| = r.
 
     Closed form (Nav2 RPP): t = (-b + sqrt(b^2 - a c)) / a with a = |d|^2, b = p1.d, c = |p1|^2 - r^2."""
-    # Scalar sums, in the order of loop.hpp (bit-equal to the compiled tracker).
+    # Scalar sums, in the order of tracker.hpp (bit-equal to the compiled tracker).
     a1 = np.asarray(p1, dtype=np.float64)
     d = np.asarray(p2, dtype=np.float64) - a1
     a = float(d[0] * d[0] + d[1] * d[1])

@@ -17,8 +17,10 @@ reads q_z(A) q_true makes the law roll the robot A off the heading the tracker a
 
 The estimate is applied as the firmware applies a YAW_ALIGN frame (docs/protocol.md): the law gets the
 heading psi + A with the raw attitude, H(psi + A)^T R(q_z(A) q) = H(psi)^T R(q), i.e. it sees the attitude
-rotated back by the estimate. ``YawAlign`` is the readable reference of loop.hpp's ``YawAlign``, operation
+rotated back by the estimate. ``YawAlign`` is the readable reference of yaw_align.hpp's ``YawAlign``, operation
 for operation (tests/test_yaw_align.py checks the two loops bit-equal).
+
+C++ twin: cpp/include/echinus/yaw_align.hpp (the compiled YawAlign, operation for operation).
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ class YawAlignParams:
 
 
 class YawAlign:
-    """The estimator (loop.hpp's ``YawAlign``): ``imu(q)`` at every control tick, then ``frame(tc, p, t,
+    """The estimator (yaw_align.hpp's ``YawAlign``): ``imu(q)`` at every control tick, then ``frame(tc, p, t,
     tick)`` for a camera frame captured at tc [s] at p that arrived at that tick (t [s]); ``frame``
     returns True when the estimate changed. ``estimate`` [rad] (None before the first window)."""
 

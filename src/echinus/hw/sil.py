@@ -9,7 +9,7 @@ The chain is the prototype's (paper Sec. 2.2, Fig. 3) with the hardware replaced
     harness (firmware/sil/harness.c) reads the pins back --> leg speeds = duty * leg_speed --> simulator
 
 The harness is a C shared library over libsimavr (the instruction loop stays in C) loaded with ctypes.
-``run_sil`` is the one closed loop (``echinus.control.loop.run_closed_loop``, loop.hpp) with the gait law
+``run_sil`` is the one closed loop (``echinus.control.loop.run_closed_loop``, engine.hpp) with the gait law
 replaced by the firmware behind the loop's Drive interface (``SilDrive``): the same sensors, tracker,
 events, plant options (dt, terrain) and outcomes (the same fell rule) as every other plant; it returns
 the same ``Run`` record. ``PtyRobot`` serves the firmware's host UART on a
@@ -139,7 +139,7 @@ class SilRobot:
 
 
 class SilDrive:
-    """The firmware as the law of the one loop (loop.hpp's Drive interface): at every control tick a
+    """The firmware as the law of the one loop (engine.hpp's Drive interface): at every control tick a
     HEADING frame when the tracker's heading changed, the GAIT frame once the chip has booted (after
     the first tick), the IMU sample the loop formed, then ``steps`` plant steps with the chip's pins as
     the leg speeds. The yaw alignment's estimates (``align``) go as YAW_ALIGN frames at the next tick

@@ -7,6 +7,8 @@ contact's natural period 2 pi sqrt(m_eff / k_n) = 35 ms spans 70 steps at the de
 Damping comes from a restitution of 0.3 (a rubber foot on a hard floor), with m_eff one third of the
 robot's mass (one of three stance feet). k_s = 2/7 k_n and c_s = c_n / 2 are the usual DEM ratios;
 mu_s = 0.6 is a rubber foot on a wooden or concrete floor.
+
+C++ twin: cpp/include/echinus/contact.hpp (the soft-sphere force law, Eq. 6-16).
 """
 
 # Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -5,6 +5,8 @@ Conventions (see docs/model.md):
 - ``leg_length`` is the distance from the centre to the outermost point of a foot [m], so a robot with
   every leg in has diameter ``2 * leg_length_min`` (the paper's 411.84 mm); the foot sphere's centre
   sits at ``leg_length - foot_radius`` along the leg direction.
+
+C++ twin: cpp/include/echinus/robot.hpp (the core's Robot).
 """
 
 # Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

@@ -3,6 +3,8 @@
 A terrain is plain data (a list of primitives) so that the same description feeds the echinus core,
 MuJoCo (``echinus.sim.mujoco_world``), plots and TOML files. The C++ core evaluates the geometry
 (``cpp/include/echinus/terrain.hpp``); ``Terrain.signed_distance`` calls it for inspection.
+
+C++ twin: cpp/include/echinus/terrain.hpp (the compiled primitives and nearest-surface query).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Leg faults act on the plant (``plant.set_leg_fault(leg, factor, force_limit)``: the leg moves at
 factor x its command and stalls above force_limit [N]); sensor faults act in the sensor models of the
-closed loop (echinus.control.sensors and loop.hpp), identically in the compiled loop and the Python
+closed loop (echinus.control.sensors and engine.hpp), identically in the compiled loop and the Python
 reference. Times in s, angles in rad (the TOML table takes degrees where the key says so).
 
 - ``LegStuck(leg, at)``: from ``at`` the leg does not move (factor 0): stuck at its length.
@@ -25,7 +25,7 @@ from typing import Any
 
 from echinus.util import validation as v
 
-IMU_FROZEN, IMU_OUTAGE = 0, 1  # loop.hpp ImuFaultKind
+IMU_FROZEN, IMU_OUTAGE = 0, 1  # engine.hpp ImuFaultKind
 IMU_FAILSAFE = 0.1  # [s] the firmware's IMU timeout (docs/firmware.md)
 MAX_TOGGLES = 100_000  # intermittent-leg switchings per run, at most
 

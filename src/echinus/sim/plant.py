@@ -11,6 +11,8 @@ of mass in the world frame, orientation a (w, x, y, z) unit quaternion body -> w
 in the BODY frame; leg lengths are foot-tip distances from the centre, + = extend. ``reset``,
 ``step`` and ``set_leg_fault`` check their arguments with the functions below, so that every plant
 refuses the same bad input with the same ``ConfigError``.
+
+C++ twin: cpp/include/echinus/plant.hpp (the compiled loop's Plant interface).
 """
 
 from __future__ import annotations

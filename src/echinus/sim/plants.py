@@ -150,7 +150,7 @@ def make_plant(
 
 def make_mujoco_plant(robot: RobotSpec, terrain: Terrain | None, contact: ContactParams, dt: float, seed: int) -> Any:
     """MuJoCo as a plant (``echinus.sim.mujoco_world.MujocoWorld``); its ``run_gait`` is the compiled
-    gait ticks of loop.hpp with MuJoCo behind the C++ Plant interface (``_core.run_gait_plant``)."""
+    gait ticks of engine.hpp with MuJoCo behind the C++ Plant interface (``_core.run_gait_plant``)."""
     from echinus import _core
     from echinus.sim.mujoco_world import MujocoWorld
 
@@ -170,7 +170,7 @@ def make_mujoco_plant(robot: RobotSpec, terrain: Terrain | None, contact: Contac
 
 
 class _Adapter:
-    """A Python plant as loop.hpp's Plant interface sees it (view = [t, x, y, z, q, legs])."""
+    """A Python plant as plant.hpp's Plant interface sees it (view = [t, x, y, z, q, legs])."""
 
     def __init__(self, plant: Any) -> None:
         self.plant = plant

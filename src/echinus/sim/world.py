@@ -2,6 +2,8 @@
 
 The step loop runs in C++ (``echinus._core``); call ``step(leg_speeds, n)`` with many steps at a
 time, or ``rollout`` for a recorded sequence of commands, so that Python is not paid per step.
+
+C++ twin: cpp/include/echinus/world.hpp (the compiled World and Batch).
 """
 
 # Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for

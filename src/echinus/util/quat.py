@@ -1,5 +1,7 @@
 """Quaternions (w, x, y, z) and rotations, NumPy side, with the same arithmetic as cpp/include/echinus/
 math.hpp term for term (so compiled and Python paths agree bit for bit).
+
+C++ twin: cpp/include/echinus/math.hpp (Vec3, Quat, Mat3).
 """
 
 from __future__ import annotations
