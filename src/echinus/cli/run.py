@@ -29,7 +29,8 @@ def cmd_gait(args: argparse.Namespace) -> int:
 
     cfg = run_config(args)
     files.check_out_dir(args.out, outputs=GAIT_OUTPUTS)
-    for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet):
+    for p in gait_job(cfg, FsPath(args.out), progress=not args.quiet, ensemble=args.ensemble,
+                      posterior=args.posterior, alphas=args.alphas, betas=args.betas):
         print(p)
     return 0
 
@@ -45,6 +46,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     for p in paths:
         print(f"  {p}")
     return 0
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers, e.g. 15,20") from None
 
 
 def _mcap(args: argparse.Namespace) -> list[FsPath]:
@@ -70,6 +78,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("gait", help="generate an open-loop gait on the nominal model (gait.csv + gait.json)")
     common_run_args(p, "out/gait")
+    p.add_argument("--ensemble", metavar="KIND:N",
+                   help="prior:N | posterior:N: pick the law (Eq. 19's alpha, beta on a grid) whose gait has the "
+                        "lowest mean centroid error deployed on N plants of the prototype prior (tuning seeds) or "
+                        "of --posterior; writes ensemble.json beside the gait (docs/gait.md)")
+    p.add_argument("--posterior", metavar="FIT_JSON",
+                   help="the fit.json of `echinus calibrate`: generate on its point, draw the ensemble from its "
+                        "intervals")
+    p.add_argument("--alphas", type=_floats, help="candidate alpha_deg values, comma-separated (default 12.5,...,22.5)")
+    p.add_argument("--betas", type=_floats, help="candidate beta_deg values, comma-separated (default 65,70,75)")
     p.set_defaults(func=cmd_gait)
     p = sub.add_parser("replay", help="deploy a gait file on a plant with no feedback")
     p.add_argument("gait", help="gait CSV written by `echinus gait` (its .json sidecar beside it)")

@@ -45,7 +45,7 @@ PLANTS = ("nominal", "prototype", "mujoco")
 MAX_TIMEOUT = 1e5  # [s] longest run, whether given or the path's default
 
 
-GAIT_OUTPUTS = ("gait.csv", "gait.json")
+GAIT_OUTPUTS = ("gait.csv", "gait.json", "ensemble.json")  # ensemble.json: `gait --ensemble` only
 
 
 RUN_OUTPUTS = ("trajectory.csv", "summary.json", "trajectory.png", "replay.html")  # every file a run may write
@@ -325,14 +325,78 @@ def _write_run_files(out: FsPath, cfg: RunConfig, run: Run, score: Score, extra:
     return paths
 
 
-def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True) -> list[FsPath]:
-    """Generate an open-loop gait on the nominal model and write gait.csv + gait.json."""
-    with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
-        gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
-                                progress=bar)
+def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True, ensemble: str | None = None,
+             posterior: str | os.PathLike[str] | None = None, alphas: Any = None, betas: Any = None) -> list[FsPath]:
+    """Generate an open-loop gait on the nominal model and write gait.csv + gait.json. With ``ensemble``
+    (``prior:N`` | ``posterior:N``, the latter with ``posterior`` = a fit.json): the candidate laws of the
+    (alphas x betas) grid around cfg.gait, each generated on the model (the fit's point for a posterior)
+    and deployed on the ensemble's N plants; the one with the lowest mean centroid error is written,
+    with every candidate's record in ensemble.json (echinus.eval.robust_gait, docs/gait.md)."""
+    if ensemble is None:
+        if posterior is not None:
+            raise v.ConfigError("--posterior needs --ensemble posterior:N (the number of plants to draw from it)")
+        with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
+            gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
+                                    progress=bar)
+        record = None
+    else:
+        gait, record = _ensemble_gait(cfg, ensemble, posterior, alphas, betas, progress)
     with files.staged_dir(out, owned=GAIT_OUTPUTS) as tmp:
-        made = gait.write(tmp / "gait.csv")
+        made = list(gait.write(tmp / "gait.csv"))
+        if record is not None:
+            files.write_json(tmp / "ensemble.json", record)
+            made.append(tmp / "ensemble.json")
     return [out / p.name for p in made]
+
+
+def _ensemble_gait(cfg: RunConfig, ensemble: str, posterior: str | os.PathLike[str] | None, alphas: Any, betas: Any,
+                   progress: bool) -> tuple[GaitFile, dict[str, Any]]:
+    import dataclasses
+    import json
+
+    from tqdm import tqdm
+
+    from echinus.eval import robust_gait as rg
+
+    es = rg.EnsembleSpec.parse(ensemble)
+    if es.kind == "posterior" and posterior is None:
+        raise v.ConfigError(f"--ensemble {ensemble}: a posterior ensemble needs --posterior FIT_JSON (calibrate's)")
+    if es.kind == "prior" and posterior is not None:
+        raise v.ConfigError(f"--ensemble {ensemble} with --posterior {posterior}: use --ensemble posterior:N to draw "
+                            "the plants from the fit")
+    if cfg.policy is not None:
+        raise v.ConfigError("--ensemble searches the gait law's parameters; it cannot be combined with --policy")
+    if es.kind == "prior":
+        def model() -> Any:
+            return cfg.make_plant("nominal")
+
+        plants = rg.prior_plants(cfg.robot, cfg.contact, es.size, terrain=cfg.terrain, dt=cfg.dt)
+        source: dict[str, Any] = {"kind": "prior", "seeds": [int(p.draw.seed) for p in plants]}
+    else:
+        fpath = FsPath(str(posterior))
+        try:
+            fit = json.loads(fpath.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            raise v.ConfigError(f"--posterior {fpath}: cannot read it as JSON ({e})") from None
+        point, draws = rg.posterior_draws(fit, cfg.robot.n_legs, es.size, str(fpath))
+
+        def model() -> Any:  # the gait is generated on the fit's point
+            return rg.model_plant(cfg.robot, cfg.contact, point["mu_s"], point["k_n"], point["leg_gains"],
+                                  cfg.terrain, cfg.dt)
+
+        plants = [rg.model_plant(cfg.robot, cfg.contact, d["mu_s"], d["k_n"], d["leg_gains"], cfg.terrain, cfg.dt,
+                                 d["yaw_offset_rad"]) for d in draws]
+        source = {"kind": "posterior", "fit": str(fpath), "point": point, "draws": draws}
+    grid = rg.candidate_grid(cfg.gait, alphas or rg.ALPHAS_DEG, betas or rg.BETAS_DEG)
+    base = cfg.make_controller()
+
+    def controller(gp: GaitParams) -> ClosedLoopController:
+        return dataclasses.replace(base, gait=gp)
+
+    with tqdm(total=len(grid), unit="candidate", desc=f"gait {cfg.path.name} over {ensemble}",
+              disable=not (progress and sys.stderr.isatty())) as bar:
+        res = rg.robust_gait(model, controller, grid, plants, cfg.timeout_s, cfg.seed, progress=bar)
+    return res.gait, {**res.to_dict(), "ensemble": source, "path": cfg.path.name}
 
 
 def replay_job(gait_path: FsPath, cfg: RunConfig, out: FsPath, html: bool = True) -> tuple[list[FsPath], Score]:

@@ -6,7 +6,10 @@ Per prototype robot K (a range used nowhere else): two closed-loop runs (``echin
 --prototype K --seed S`` for S in record_seeds) are written as run folders, ``echinus calibrate`` fits the
 model to them (it reads only what a robot records), the proposed gait is generated on the fitted
 model.toml, and every method's gait is deployed on K with the deploy_seeds (placements the fit never
-saw). Columns: proposed (nominal model, as Fig. 10), calibrated, true model (generated on K's drawn
+saw). Columns: proposed (the default law generated on the nominal model alone, as Fig. 10 before issue
+26), prior ensemble (the law picked over the prototype prior, experiment 3's proposed gait), calibrated
+(generated on the fitted point), calibrated ensemble (the law picked over plants drawn from the robot's
+fit.json posterior, generated on its point: echinus.eval.robust_gait), true model (generated on K's drawn
 parameters: what a perfect calibration gives), discrete, IK; and the no-mismatch figure (the nominal
 gait on the nominal plant). The unit of the statistics is the robot: a robot's deployments differ only
 in placement, so each robot's mean over its deployments is one sample.
@@ -15,6 +18,7 @@ in placement, so each robot's mean over its deployments is one sample.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import tempfile
 import time
@@ -30,15 +34,19 @@ from echinus.eval.experiments.common import (
     TrialResult,
     _cm,
     _diverged,
+    ensemble_method,
     make_path,
     trial_generate_model,
+    trial_generate_posterior,
     trial_generate_true,
     trial_replay,
     trial_replay_robot,
 )
 from echinus.util import validation as v
 
-METHODS = ("proposed", "calibrated", "true model", "discrete", "ik")  # the order of the table and figure
+METHODS = ("proposed", "prior ensemble", "calibrated", "calibrated ensemble", "true model", "discrete",
+           "ik")  # the order of the table and figure
+SHARED = ("proposed", "prior ensemble", "discrete", "ik")  # one gait for every robot (the others per robot)
 
 
 def _record(path_name: str, prototype: int, seed: int, folder: str) -> dict[str, Any]:
@@ -56,13 +64,16 @@ def _record(path_name: str, prototype: int, seed: int, folder: str) -> dict[str,
 def _deploy(method: str, path_name: str, robot: int, deploys: list[int], payload: Any,
             gait_params: Any = None) -> list[TrialResult]:
     """One method's gait for one robot, deployed on each of ``deploys``: ``payload`` is the calibrated
-    [model] table (method "calibrated"), the shared gait (proposed, discrete, ik) or None (true model)."""
+    [model] table (method "calibrated"), (fit.json, ensemble name) ("calibrated ensemble"), the shared
+    gait (SHARED) or None (true model)."""
     from echinus.sim.world import SimulationError
 
     path = make_path(path_name)
     try:
         if method == "calibrated":
             gait = trial_generate_model(path, payload, gait_params)
+        elif method == "calibrated ensemble":
+            gait = trial_generate_posterior(path, payload[0], payload[1], gait_params)
         elif method == "true model":
             gait = trial_generate_true(path, robot, gait_params)
         else:
@@ -91,9 +102,9 @@ def mean_ci(x: Any, confidence: float = 0.95) -> tuple[float, float, float]:
 
 
 def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
-                   logs: Path) -> tuple[dict[int, Any], dict[str, Any]]:
-    """Record each robot's runs (in ``logs``), calibrate, and return its [model] table and fit summary
-    (keyed by robot as a string, as results.json has it)."""
+                   logs: Path) -> tuple[dict[int, Any], dict[int, Any], dict[str, Any]]:
+    """Record each robot's runs (in ``logs``), calibrate, and return its [model] table, its fit.json and
+    the fit summary (keyed by robot as a string, as results.json has it)."""
     from echinus.calibration.report import calibrate
 
     jobs: list[Any] = [(_record, (str(p["record_path"]), k, int(s), str(logs / "recorded" / f"p{k}_s{s}")), {})
@@ -101,6 +112,7 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
     rec = ctx.run(jobs, "calibrated: record")
     truth = {k: rec[i * len(p["record_seeds"])]["truth"] for i, k in enumerate(robots)}
     models: dict[int, Any] = {}
+    posteriors: dict[int, Any] = {}
     fits: dict[str, Any] = {}
     out = ctx.out.resolve()
     for k in robots:
@@ -110,6 +122,7 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
             res, made = calibrate(dirs, out / "calibrated" / f"p{k}", per_run=int(p["windows"]),
                                   max_iter=int(p["iterations"]), threads=ctx.workers, progress=False)
         models[k] = tomllib.loads(made[0].read_text(encoding="utf-8"))["model"]
+        posteriors[k] = json.loads(made[1].read_text(encoding="utf-8"))  # fit.json: the posterior's intervals
         g_true = np.asarray(truth[k]["leg_gains"])
         fits[str(k)] = {
             "mu_s": [truth[k]["mu_s"], res.params.mu_s], "k_n": [truth[k]["k_n"], res.params.k_n],
@@ -118,13 +131,27 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
             "cost_nominal": res.cost0, "cost": res.cost,
             "recorded": [{"outcome": r["outcome"], "duration_s": r["duration_s"]}
                          for r, j in zip(rec, jobs, strict=True) if j[1][1] == k]}
-    return models, fits
+    return models, posteriors, fits
+
+
+def gait_key(p: dict[str, Any], method: str) -> str:
+    """The gait cache's name of a shared method."""
+    return ensemble_method(p["prior_ensemble"]) if method == "prior ensemble" else method
 
 
 def gaits(p: dict[str, Any]) -> list[tuple[str, str]]:
     """The (method, path) gaits shared by every robot (the others are generated per robot)."""
-    return [(m, str(q)) for q in p["paths"] for m in METHODS if m in ("proposed", "discrete", "ik")
+    return [(gait_key(p, m), str(q)) for q in p["paths"] for m in METHODS if m in SHARED
             and m in p.get("methods", METHODS)]
+
+
+def _payload(ctx: Context, p: dict[str, Any], method: str, robot: int, path: str, models: dict[int, Any],
+             posteriors: dict[int, Any]) -> Any:
+    if method == "calibrated":
+        return models[robot]
+    if method == "calibrated ensemble":
+        return posteriors[robot], ensemble_method(p["ensemble"], p.get("ensemble_alphas"), p.get("ensemble_betas"))
+    return ctx.gaits.get((gait_key(p, method), path))
 
 
 def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
@@ -143,13 +170,13 @@ def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
                             "deployed on deployments the calibration never saw")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="echinus-calibrated-") as tmp:
-        models, fits = _calibrate_all(ctx, p, robots, Path(tmp))
+        models, posteriors, fits = _calibrate_all(ctx, p, robots, Path(tmp))
     t1 = time.perf_counter()
     ctx.gaits_for(gaits(p), "calibrated: gaits")
     t2 = time.perf_counter()
     keys = [(m, k, q) for q in paths for m in methods for k in robots]
-    jobs: list[Any] = [(_deploy, (m, q, k, deps, models[k] if m == "calibrated" else ctx.gaits.get((m, q)),
-                                  ctx.gait), {}) for m, k, q in keys]
+    jobs: list[Any] = [(_deploy, (m, q, k, deps, _payload(ctx, p, m, k, q, models, posteriors), ctx.gait), {})
+                       for m, k, q in keys]
     jobs += [(trial_replay, (ctx.gaits[("proposed", q)], make_path(q), "nominal", 0), {}) for q in paths]
     res = ctx.run(jobs, "calibrated: generate, deploy")
     walls = {"record_and_calibrate": t1 - t0, "baseline_gaits": t2 - t1,
@@ -179,14 +206,21 @@ def _section(ctx: Context, p: dict[str, Any], paths: list[str], methods: list[st
                                 "ratio_to_no_mismatch": ratio, "completion": comp,
                                 "trials": [r.score for k in robots for r in runs[(m, k, q)]]}
         nums[f"{q}/no mismatch"] = {"mean_error_m": ideal[q]}
-        diff = [a - b for a, b in zip(nums[f"{q}/calibrated"]["per_robot_m"], nums[f"{q}/proposed"]["per_robot_m"],
-                                      strict=True)]
-        d, dlo, dhi = mean_ci(diff)
-        nums[f"{q}/calibrated - proposed"] = {"mean_m": d, "ci95_m": [dlo, dhi]}
+        for m in (x for x in ("calibrated", "calibrated ensemble", "prior ensemble") if x in methods):
+            diff = [a - b for a, b in zip(nums[f"{q}/{m}"]["per_robot_m"], nums[f"{q}/proposed"]["per_robot_m"],
+                                          strict=True)]
+            d, dlo, dhi = mean_ci(diff)
+            nums[f"{q}/{m} - proposed"] = {"mean_m": d, "ci95_m": [dlo, dhi]}
     order = {q: sorted(methods, key=lambda m: nums[f"{q}/{m}"]["mean_error_m"]) for q in paths}
     fig10 = [m for m in ("calibrated", "discrete", "ik") if m in methods]  # Fig. 10's, the proposed one calibrated
     goal = {q: {"lowest_of_fig10": min(fig10, key=lambda m: nums[f"{q}/{m}"]["mean_error_m"]) == "calibrated",
                 "within_1.5x_no_mismatch": nums[f"{q}/calibrated"]["ratio_to_no_mismatch"] <= 1.5} for q in paths}
+    if "calibrated ensemble" in methods:  # issue 26: the ensemble gait lowest of its Fig. 10 three, below nominal
+        three = ["calibrated ensemble"] + [m for m in ("discrete", "ik") if m in methods]
+        for q in paths:
+            e = {m: nums[f"{q}/{m}"]["mean_error_m"] for m in [*three, "proposed"]}
+            goal[q]["ensemble_lowest_of_fig10"] = min(three, key=lambda m: e[m]) == "calibrated ensemble"
+            goal[q]["ensemble_below_nominal"] = e["calibrated ensemble"] < e["proposed"]
     nums.update({"order": order, "goal": goal, "robots": robots, "deploy_seeds": deps, "calibration": fits})
     fig = ctx.figure("fig10_calibrated.png", lambda f: _draw(f, paths, methods, robots, runs, nums, ideal),
                      (4 * (len(paths) + 1), 4.2))
@@ -196,17 +230,28 @@ def _section(ctx: Context, p: dict[str, Any], paths: list[str], methods: list[st
                  f"(nominal 1.0: {100 * f['gain_rms_error_nominal']:.2f} %)" for k, f in fits.items()]
     notes = ("Ordering (lowest mean first): " + "; ".join(f"{q}: {' < '.join(o)}" for q, o in order.items()) + ". "
              "Goal (the calibrated gait lowest of Fig. 10's three methods and within 1.5x of no mismatch): "
-             + "; ".join(f"{q}: {'met' if all(g.values()) else 'not met'}" for q, g in goal.items()) + ". "
-             "Calibrated minus proposed (paired by robot) [cm]: "
-             + "; ".join(f"{q}: {100 * nums[f'{q}/calibrated - proposed']['mean_m']:+.2f}" for q in paths)
+             + "; ".join(f"{q}: {'met' if g['lowest_of_fig10'] and g['within_1.5x_no_mismatch'] else 'not met'}"
+                         for q, g in goal.items()) + ". "
+             + ("Issue 26's goal (the calibrated ensemble gait lowest of it, discrete and IK, and below the nominal "
+                "gait): " + "; ".join(
+                    f"{q}: {'met' if g['ensemble_lowest_of_fig10'] and g['ensemble_below_nominal'] else 'not met'}"
+                    for q, g in goal.items()) + ". " if "calibrated ensemble" in methods else "")
+             + "Minus proposed (paired by robot) [cm]: "
+             + "; ".join(f"{q}: " + ", ".join(f"{m} {100 * nums[f'{q}/{m} - proposed']['mean_m']:+.2f}"
+                                              for m in ("calibrated", "calibrated ensemble", "prior ensemble")
+                                              if f"{q}/{m} - proposed" in nums) for q in paths)
              + ".\n\nCalibration (true -> fitted): " + "; ".join(fit_lines) + ".")
     return Section(
         "calibrated",
         f"Prototype robots {robots[0]}-{robots[-1]} (used nowhere else). For each: closed-loop runs on the "
         f"{p['record_path']} path with deployments {', '.join(str(s) for s in p['record_seeds'])} recorded as run "
         f"folders, `echinus calibrate` ({p['windows']} windows per run, {p['iterations']} Gauss-Newton evaluations), "
-        "the proposed gait generated on the fitted model.toml ('calibrated') and on the robot's drawn parameters "
-        "('true model'); every gait deployed open loop on the same robot with the new deployments "
+        "the proposed gait generated on the fitted model.toml ('calibrated'), picked over "
+        f"{p.get('ensemble', '-')} plants drawn from the fit.json posterior and generated on its point ('calibrated "
+        f"ensemble'), and generated on the robot's drawn parameters ('true model'); 'proposed' is the default law "
+        "generated on the nominal model, 'prior ensemble' experiment 3's gait picked over "
+        f"{p.get('prior_ensemble', '-')} prototypes of the tuning seeds; every gait deployed open loop on the same "
+        "robot with the new deployments "
         f"{', '.join(str(s) for s in deps)}. Centroid error as in experiment 3; mean over robots (each robot's mean "
         "over its deployments is one sample) with its 95 % t interval (its low end clipped at 0); ratio = mean / "
         "the no-mismatch figure (the nominal gait on the nominal plant: "
@@ -221,7 +266,8 @@ def _draw(fig: Any, paths: list[str], methods: list[str], robots: list[int],
           runs: dict[tuple[str, int, str], list[TrialResult]], nums: dict[str, Any], ideal: dict[str, float]) -> None:
     axs = fig.subplots(1, len(paths) + 1)
     w = 0.8 / len(methods)
-    colors = {"proposed": "b", "calibrated": "c", "true model": "k", "discrete": "g", "ik": "m"}
+    colors = {"proposed": "b", "prior ensemble": "tab:blue", "calibrated": "c", "calibrated ensemble": "tab:orange",
+              "true model": "k", "discrete": "g", "ik": "m"}
     for j, m in enumerate(methods):
         st = [nums[f"{q}/{m}"] for q in paths]
         means = np.array([100 * s["mean_error_m"] for s in st])

@@ -166,6 +166,62 @@ def trial_generate_true(path: Route, prototype: int, gait_params: GaitParams | N
     return gait
 
 
+def ensemble_method(n: Any, alphas: Any = None, betas: Any = None) -> str:
+    """The gait-cache name of the proposed gait picked over ``n`` plants on the (alphas x betas) grid
+    (None: echinus.eval.robust_gait's default grid): "ensemble:N:ALPHAS:BETAS"."""
+    from echinus.eval import robust_gait as rg
+
+    k = v.integer(n, "ensemble", 1, 1000)
+    a = [float(x) for x in (rg.ALPHAS_DEG if alphas is None else alphas)]
+    b = [float(x) for x in (rg.BETAS_DEG if betas is None else betas)]
+    return f"ensemble:{k}:{','.join(f'{x:g}' for x in a)}:{','.join(f'{x:g}' for x in b)}"
+
+
+def _grid(method: str) -> tuple[int, list[float], list[float]]:
+    _, n, a, b = method.split(":")
+    return int(n), [float(x) for x in a.split(",")], [float(x) for x in b.split(",")]
+
+
+def trial_ensemble_candidate(path: Route, method: str, index: int,
+                             gait_params: GaitParams | None = None) -> tuple[GaitFile | None, dict[str, Any]]:
+    """Candidate ``index`` of the prior search ``method`` (ensemble_method's name): its law's gait
+    generated on the nominal model and deployed on the N prototypes of the tuning seeds
+    (echinus.eval.robust_gait.evaluate_candidate). Context.gaits_for runs every candidate as one job
+    and picks the lowest mean (robust_gait.pick)."""
+    from echinus.eval import robust_gait as rg
+    from echinus.model.contact import ContactParams
+
+    n, a, b = _grid(method)
+    gp = rg.candidate_grid(gait_params or GaitParams(), a, b)[index]
+    return rg.evaluate_candidate(make_plant("nominal", SPEC), ClosedLoopController(SPEC, path, gp),
+                                 rg.prior_plants(SPEC, ContactParams(), n), default_timeout(path))
+
+
+def ensemble_candidates(method: str, gait_params: GaitParams | None = None) -> list[GaitParams]:
+    from echinus.eval import robust_gait as rg
+
+    _, a, b = _grid(method)
+    return rg.candidate_grid(gait_params or GaitParams(), a, b)
+
+
+def trial_generate_posterior(path: Route, fit: dict[str, Any], method: str,
+                             gait_params: GaitParams | None = None) -> GaitFile:
+    """The proposed gait picked over N plants drawn from a calibration's fit.json posterior, generated on
+    its point (``method``: ensemble_method's name, N and the grid)."""
+    from echinus.eval import robust_gait as rg
+    from echinus.model.contact import ContactParams
+
+    n, a, b = _grid(method)
+    point, draws = rg.posterior_draws(fit, SPEC.n_legs, n)
+    c = ContactParams()
+    plants = [rg.model_plant(SPEC, c, d["mu_s"], d["k_n"], d["leg_gains"], yaw_offset_rad=d["yaw_offset_rad"])
+              for d in draws]
+    res = rg.robust_gait(lambda: rg.model_plant(SPEC, c, point["mu_s"], point["k_n"], point["leg_gains"]),
+                         lambda gp: ClosedLoopController(SPEC, path, gp),
+                         rg.candidate_grid(gait_params or GaitParams(), a, b), plants, default_timeout(path))
+    return res.gait
+
+
 def trial_replay_robot(gait: GaitFile, path: Route, prototype: int, seed: int) -> TrialResult:
     """Deploy a gait on prototype robot ``prototype``, deployment ``seed`` (its placement)."""
     return _result(replay_gait(make_plant("prototype", SPEC, seed=seed, prototype=prototype), gait), path)
@@ -298,7 +354,8 @@ def run_jobs(jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...], dict[str,
 
 
 # ============================================================================ experiments
-GAIT_TRIALS = (trial_closed, trial_generate, trial_generate_model, trial_generate_true)  # take gait_params
+GAIT_TRIALS = (trial_closed, trial_generate, trial_generate_model, trial_generate_true, trial_ensemble_candidate,
+               trial_generate_posterior)  # take gait_params
 
 
 @dataclass
@@ -336,13 +393,31 @@ class Context:
             return run_jobs(jobs, self.workers, b)
 
     def gaits_for(self, items: list[tuple[str, str]], desc: str) -> None:
-        """Generate (method, path name) gaits not yet cached."""
+        """Generate (method, path name) gaits not yet cached; an "ensemble:..." gait's candidates run as
+        jobs of their own (one per law of the grid) and the lowest mean error is kept."""
+        from echinus.eval.robust_gait import pick
+
         todo = [it for it in dict.fromkeys(items) if it not in self.gaits]
-        jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = [
-            (trial_generate, (make_path(p),), {}) if m == "proposed" else (trial_baseline, (m, make_path(p)), {})
-            for m, p in todo]
-        for it, g in zip(todo, self.run(jobs, desc), strict=True):
-            self.gaits[it] = g
+        jobs: list[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = []
+        spans = []
+        for m, p in todo:
+            k = len(jobs)
+            if m.startswith("ensemble:"):
+                jobs += [(trial_ensemble_candidate, (make_path(p), m, i), {})
+                         for i in range(len(ensemble_candidates(m, self.gait)))]
+            else:
+                jobs.append((trial_generate, (make_path(p),), {}) if m == "proposed"
+                            else (trial_baseline, (m, make_path(p)), {}))
+            spans.append((k, len(jobs)))
+        res = self.run(jobs, desc)
+        for (m, p), (a, b) in zip(todo, spans, strict=True):
+            if m.startswith("ensemble:"):
+                n = _grid(m)[0]
+                found = res[a:b]
+                self.gaits[(m, p)] = pick([g for g, _ in found], [r for _, r in found],
+                                          ensemble_candidates(m, self.gait), n, default_timeout(make_path(p))).gait
+            else:
+                self.gaits[(m, p)] = res[a]
 
     def figure(self, name: str, draw: Callable[[Any], None], size: tuple[float, float] = (10, 5)) -> str:
         import matplotlib
