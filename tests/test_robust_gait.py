@@ -156,10 +156,11 @@ def test_cli_gait_over_a_posterior(tmp_path: Path) -> None:
     assert rec["ensemble"]["point"]["mu_s"] == 0.55
 
 
-@pytest.mark.parametrize("args, msg", [(["--posterior", "fit.json"], "needs --ensemble posterior"),
-                                       (["--ensemble", "posterior:2"], "needs --posterior"),
-                                       (["--ensemble", "prior:2", "--posterior", "fit.json"], "use --ensemble posterior"),
-                                       (["--ensemble", "posterior:2", "--posterior", "missing.json"], "cannot read")])
+@pytest.mark.parametrize("args, msg", [
+    (["--posterior", "fit.json"], "needs --ensemble posterior"),
+    (["--ensemble", "posterior:2"], "needs --posterior"),
+    (["--ensemble", "prior:2", "--posterior", "fit.json"], "use --ensemble posterior"),
+    (["--ensemble", "posterior:2", "--posterior", "missing.json"], "cannot read")])
 def test_cli_gait_ensemble_refuses_mismatched_flags(tmp_path: Path, args: list[str], msg: str,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["gait", "--path", "line", "--out", str(tmp_path / "g"), "--quiet", *args])
