@@ -151,14 +151,38 @@ def test_proposed_open_loop_gait_is_best_on_the_line(quick: tuple[Path, dict]) -
     assert e["proposed"] < e["discrete"] and e["proposed"] < e["ik"]
 
 
-@pytest.mark.xfail(strict=True, reason="disagrees with the paper's Fig. 10: on the curved paths the discrete gait, "
-                   "which comes to rest after every step, is more accurate open loop than the proposed continuous roll "
-                   "on the prototype plant (docs/results/report.md, docs/baselines.md)")
 def test_proposed_open_loop_gait_is_best_on_s_and_o(quick: tuple[Path, dict]) -> None:
+    # Fig. 10's ordering, since the proposed gait's law is picked over the prototype prior (issue 26;
+    # the default law generated on one model loses the S and the O to the discrete gait: "one model")
     _, r = quick
     for path in ("s@0.5", "o@0.5"):
         e = _open_loop_means(r, path)
         assert e["proposed"] < e["discrete"] and e["proposed"] < e["ik"], (path, e)
+
+
+def test_open_loop_proposed_gait_is_picked_over_the_tuning_prior(quick: tuple[Path, dict]) -> None:
+    """Experiment 3's proposed gait: the law of the protocol's grid with the lowest mean error over N
+    prototypes of the tuning seeds (never a robot it is scored on), recorded per path."""
+    p = load_protocol(quick=True)["open_loop"]
+    n = quick[1]["open_loop"]["numbers"]
+    grid = {(a, b) for a in p["ensemble_alphas"] for b in p["ensemble_betas"]} | {(GaitParams().alpha_deg,
+                                                                                   GaitParams().beta_deg)}
+    for q in p["paths"]:
+        e = n["ensemble"][q]
+        assert e["plants"] == p["ensemble"] and (e["alpha_deg"], e["beta_deg"]) in grid, e
+        assert f"{q}/one model" in n  # the one-model gait beside it
+
+
+def test_calibrated_ensemble_column(quick: tuple[Path, dict]) -> None:
+    """Experiment 9 (issue 26, item 4): the gait picked over the robot's fit.json posterior beside the
+    nominal and calibrated-point gaits, on the same robot and deployments, with its paired difference."""
+    n = quick[1]["calibrated"]["numbers"]
+    for q in ("line@1.0", "s@0.5", "o@0.5"):
+        row = n[f"{q}/calibrated ensemble"]
+        assert len(row["per_robot_m"]) == len(n["robots"]) and np.isfinite(row["mean_error_m"])
+        d = n[f"{q}/calibrated ensemble - proposed"]["mean_m"]
+        assert d == pytest.approx(row["mean_error_m"] - n[f"{q}/proposed"]["mean_error_m"])
+        assert {"ensemble_lowest_of_fig10", "ensemble_below_nominal"} <= set(n["goal"][q])
 
 
 def test_open_loop_accuracy_degrades_with_model_mismatch(quick: tuple[Path, dict]) -> None:
