@@ -1,6 +1,9 @@
 """``echinus run``, ``gait`` and ``replay``: one run configuration, tracked closed loop, generated
 open loop or deployed from a gait file."""
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import argparse

@@ -14,6 +14,9 @@ of the TUNING seeds (echinus.util.seeds, purpose "tune"): a gait picked here is 
 validation or test robot.
 """
 
+# Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
+# Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
+
 from __future__ import annotations
 
 import math
