@@ -160,7 +160,8 @@ def test_cli_gait_over_a_posterior(tmp_path: Path) -> None:
     (["--posterior", "fit.json"], "needs --ensemble posterior"),
     (["--ensemble", "posterior:2"], "needs --posterior"),
     (["--ensemble", "prior:2", "--posterior", "fit.json"], "use --ensemble posterior"),
-    (["--ensemble", "posterior:2", "--posterior", "missing.json"], "cannot read")])
+    (["--ensemble", "posterior:2", "--posterior", "missing.json"], "cannot read"),
+    (["--alphas", "15,20"], "grid of --ensemble")])
 def test_cli_gait_ensemble_refuses_mismatched_flags(tmp_path: Path, args: list[str], msg: str,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["gait", "--path", "line", "--out", str(tmp_path / "g"), "--quiet", *args])

@@ -335,6 +335,8 @@ def gait_job(cfg: RunConfig, out: FsPath, progress: bool = True, ensemble: str |
     if ensemble is None:
         if posterior is not None:
             raise v.ConfigError("--posterior needs --ensemble posterior:N (the number of plants to draw from it)")
+        if alphas or betas:
+            raise v.ConfigError("--alphas / --betas are the candidate grid of --ensemble; give --ensemble KIND:N")
         with _progress(cfg.timeout_s, f"gait {cfg.path.name}", progress) as bar:
             gait, _ = generate_gait(cfg.make_plant("nominal"), cfg.make_controller(), cfg.timeout_s, cfg.seed,
                                     progress=bar)
