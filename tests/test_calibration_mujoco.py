@@ -1,11 +1,13 @@
-"""echinus.eval.calibration_mujoco: the out-of-class study's pieces (fit specs, placements, the held-out
+"""studies/calibration_mujoco.py: the out-of-class study's pieces (fit specs, placements, the held-out
 metric on a MuJoCo run). The study itself is measured in docs/calibration.md, not here."""
 
 from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -13,8 +15,21 @@ import pytest
 import echinus as ec
 from echinus.calibration.problem import Params
 from echinus.control.sensors import SensorConfig
-from echinus.eval import calibration_mujoco as cm
 from echinus.sim.plants import draw_prototype
+
+
+def _load_study() -> ModuleType:
+    # a study is a script, not a module of the package (studies/README.md): loaded from its file
+    path = Path(__file__).resolve().parents[1] / "studies" / "calibration_mujoco.py"
+    spec = importlib.util.spec_from_file_location("_study_calibration_mujoco", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+cm = _load_study()
 
 
 def test_fit_specs_and_holds() -> None:

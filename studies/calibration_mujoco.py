@@ -1,5 +1,5 @@
-"""Out of the model's class: calibrate echinus against recorded runs of the MuJoCo plant and measure what
-it buys (docs/calibration.md, "Out of the model's class: MuJoCo").
+"""Out of the model's class: what does calibrating echinus against recorded runs of the MuJoCo plant buy?
+(docs/calibration.md, "Out of the model's class: MuJoCo").
 
 MuJoCo is a different physics for the same robot (elliptic friction cone solved with the normal force,
 soft constraints with an added mass, no tangential spring, a velocity servo per leg that runs slow under
@@ -16,9 +16,11 @@ load; docs/cross-check.md), so no echinus parameter set reproduces it exactly. T
    floor a perfect model would reach, on MuJoCo itself; plus the discrete baseline; each replayed on the
    MuJoCo plant (deterministic: one deployment per gait) and scored as Fig. 10 (centroid error).
 
-    PYTHONPATH=src python -m echinus.eval.calibration_mujoco --out out/calib_mujoco
+    python studies/calibration_mujoco.py [--out DIR]
 
-writes ``study.json`` (every number), ``study.md`` (the tables) and ``deploy.png`` into ``--out``.
+writes ``study.json`` (every number), ``study.md`` (the tables) and ``deploy.png`` (and the runs and fits
+it made) into ``--out`` (default ``docs/results/calibration_mujoco/``). Its seeds are the MuJoCo runs'
+own (1-6, the split ``other`` of the seed rule: nothing is tuned on them).
 """
 
 from __future__ import annotations
@@ -48,6 +50,9 @@ from echinus.sim.plants import make_plant
 from echinus.util import files
 
 SPEC = RobotSpec.paper12()
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "calibration_mujoco"  # the default --out
 
 
 def record(out: Path, path: str, seed: int, plant: str = "mujoco") -> Path:
@@ -286,7 +291,7 @@ def _figure(tracks: dict[str, Any], paths: list[str], file: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default="out/calib_mujoco")
+    ap.add_argument("--out", default=str(RESULTS))
     ap.add_argument("--fits", default="1-2,3-4,1-2-3-4,1-2:yaw,1-2:yaw+gains",
                     help="calibrations: seeds of their runs A-B[-C..], optionally :yaw, :gains, :yaw+gains (held at "
                          "the MuJoCo truth)")
