@@ -27,10 +27,12 @@ SPEC = ec.RobotSpec.paper12()
 
 
 def _random_policy(rng: np.random.Generator, signals: tuple[str, ...] = ("one", "uphill", "lateral", "stall"),
-                   scale: float = 0.6, gait: GaitParams | None = None) -> PolicyParams:
+                   scale: float = 0.6, gait: GaitParams | None = None, mix: tuple[float, ...] = (),
+                   kick_hold: float = 0.0) -> PolicyParams:
     n = NB * len(signals)
     return PolicyParams(signals, float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, 3.0)),
-                        tuple(rng.normal(0, scale, n)), tuple(rng.normal(0, scale, n)), gait or GaitParams())
+                        tuple(rng.normal(0, scale, n)), tuple(rng.normal(0, scale, n)), gait or GaitParams(), mix,
+                        kick_hold)
 
 
 def _walk(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -53,10 +55,12 @@ def _python_rollout(spec: ec.RobotSpec, pol: PolicyParams, q: np.ndarray, h: np.
     return np.array(u), np.array(g)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_compiled_policy_equals_the_python_reference_bit_for_bit(seed: int) -> None:
     rng = np.random.default_rng(seed)
-    pol = _random_policy(rng)
+    # seed 3: the law's share by signal (mix, the kick signal with its fall) in the game too
+    pol = (_random_policy(rng) if seed < 3 else
+           _random_policy(rng, ("one", "uphill", "stall", "kick"), mix=(0.1, 2.0, 0.3, 0.6), kick_hold=1.5))
     q, h = _walk(rng, 800)
     uc, gc = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
     up, gp = _python_rollout(SPEC, pol, q, h, 0.01)
@@ -74,6 +78,24 @@ def test_law_imitating_policy_commands_exactly_the_law() -> None:
     law = Gait(SPEC, GaitParams())
     ul = np.array([law(qi, hi, 0.01) for qi, hi in zip(q, h, strict=True)])
     np.testing.assert_array_equal(uc, ul)
+
+
+def test_mix_hands_the_legs_to_the_law_while_it_kicks() -> None:
+    """The kick row's share 1: while the law's kick runs (and its kick_hold fall keeps M at 1), every command
+    is the law's whatever the fields; afterwards the field drives again."""
+    rng = np.random.default_rng(11)
+    q, h = _walk(rng, 800)
+    pol = _random_policy(rng, ("one", "kick"), mix=(0.0, 4.0), kick_hold=2.0)  # M = 1 until 1.5 s after a kick
+    uc, _ = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
+    law = Gait(SPEC, GaitParams())
+    ul, kicking = [], []
+    for qi, hi in zip(q, h, strict=True):
+        ul.append(law(qi, hi, 0.01))
+        kicking.append(float(law.state.kick_time[0]) > 0.0)
+    k = np.array(kicking)
+    assert k.any() and not k.all()
+    np.testing.assert_array_equal(uc[k], np.array(ul)[k])
+    assert np.any(uc[~k] != np.array(ul)[~k])
 
 
 def test_zero_policy_stops_every_leg() -> None:

@@ -28,9 +28,11 @@ int main() {
   p.gain = 8.0f;
   p.leg_min = 0.20592f;
   p.stroke = 0.2f;
+  p.kick_hold = 5.0f;
   p.n_signals = 3;
   for (int g = 0; g < 3; ++g) p.signals[g] = static_cast<unsigned char>(g == 2 ? 3 : g);
   for (int i = 0; i < echinus::policy::kMaxSignals * echinus::policy::kBasis; ++i) p.a[i] = p.b[i] = g_psi;
+  for (int g = 0; g < echinus::policy::kMaxSignals; ++g) p.mix[g] = g_psi;
   echinus::policy::reset_state(g_state, p);
   float v[12];
   for (;;) {

@@ -32,6 +32,7 @@ ep::Params<double> params(double w_law, double gain, double scale, unsigned seed
   p.gain = gain;
   p.leg_min = 0.206;
   p.stroke = 0.2;
+  p.kick_hold = 0.0;
   p.n_signals = 3;
   p.signals[0] = ep::sig_one;
   p.signals[1] = ep::sig_uphill;
@@ -42,6 +43,7 @@ ep::Params<double> params(double w_law, double gain, double scale, unsigned seed
     p.a[i] = scale * nd(g);
     p.b[i] = scale * nd(g);
   }
+  for (int i = 0; i < ep::kMaxSignals; ++i) p.mix[i] = 0.0;
   return p;
 }
 
@@ -126,4 +128,40 @@ TEST(Policy, LegOrderIsNoInput) {
     }
   }
   EXPECT_TRUE(graded);
+}
+
+// The law's share M: 1 on the constant row hands every leg to the law whatever the fields; on the kick
+// row, exactly while the law's kick or escape runs (the walk's still spell makes it kick).
+TEST(Policy, MixHandsTheLegsToTheLaw) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(6, 800, q, h);
+  for (int row = 0; row < 2; ++row) {
+    ep::Params<double> p = params(0.3, 4.0, 0.7, 7);
+    p.signals[2] = ep::sig_kick;
+    p.mix[row == 0 ? 0 : 2] = row == 0 ? 1.0 : 2.0;  // M = clamp(2 x kick) = 1 in a kick
+    ep::State<double> st;
+    ep::reset_state(st, p);
+    eg::State<double> gs;
+    eg::reset_state(gs);
+    double u[n], v[n];
+    int kicked = 0, differs = 0;
+    for (int k = 0; k < 800; ++k) {
+      ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+      eg::step(gs, p.law, d.data(), n, &q[4 * k], h[k], 0.01, v);
+      const bool law = row == 0 || st.law.kick_time > 0.0;
+      kicked += st.law.kick_time > 0.0;
+      for (int a = 0; a < n; ++a) {
+        if (law) {
+          ASSERT_EQ(u[a], v[a]) << "row " << row << " tick " << k << " leg " << a;
+        }
+        differs += u[a] != v[a];
+      }
+    }
+    EXPECT_GT(kicked, 0);
+    if (row == 1) {
+      EXPECT_GT(differs, 0);  // outside the kicks the field drives
+    }
+  }
 }

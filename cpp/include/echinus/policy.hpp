@@ -4,7 +4,8 @@
 // function shared by every leg, fed that leg's direction r = (i, j, k) in the law's steered heading frame
 // (Eq. 17), so the same parameters run on any leg count (the learned form of Sec. 3.2's symmetry argument):
 //
-//   u_n = v * clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+//   p_n = clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+//   u_n = v * (M > 0 ? (1 - M) p_n + M law_n / v : p_n),   M = clamp(sum_g sigma_g mix_g, 0, 1)
 //   L*_n = clamp(0.5 + A_n, 0, 1)            target length, as a fraction of the stroke
 //   A_n = sum_g sigma_g (a_g . phi(r_n)),   B_n = sum_g sigma_g (b_g . phi(r_n))
 //
@@ -12,7 +13,10 @@
 // run unchanged underneath), l_n = the leg's length estimate (its own commands integrated, clipped to the
 // stroke: the prototype cannot sense leg length), phi = the 16 real polynomials of degree <= 3 on the
 // sphere, sigma_g the global signals: 1, the estimated ground slope along / across the heading (the plane
-// through the three lowest estimated feet), the stall signal (still_time / stall_time, <= 1).
+// through the three lowest estimated feet), the stall signal (still_time / stall_time, <= 1), the kick
+// signal (1 while the law's stall kick or escape runs, then falling linearly to 0 over kick_hold seconds,
+// else 0). M hands the legs back to the law (its
+// recovery) by signal: mix = 0 is the field alone; M = 1 is the law exactly.
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
 // Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
@@ -30,7 +34,7 @@ const int kBasis = 16;
 const int kMaxSignals = 4;
 const int kMaxLegs = 64;  // length-estimate slots (nozaki32, fibonacci(n <= 64))
 
-enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3 };
+enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3, sig_kick = 4 };
 
 template <class T>
 struct Params {
@@ -42,6 +46,8 @@ struct Params {
   unsigned char signals[kMaxSignals];  // Signal per field row
   T a[kMaxSignals * kBasis];          // target field, row g = signal signals[g]
   T b[kMaxSignals * kBasis];          // speed-bias field
+  T mix[kMaxSignals];                 // the law's share M by signal row (0: the field alone)
+  T kick_hold;                        // [s] the kick signal's fall after a kick (0: none)
 };
 
 template <class T>
@@ -49,6 +55,7 @@ struct State {
   gait::State<T> law;
   T length[kMaxLegs];  // [m] leg length estimate
   T slope[2];          // diagnostic: the last ground estimate (uphill along, across the heading) [sin]
+  T since_kick;        // [s] since the law's last kick ended; < 0 before any
 };
 
 template <class T>
@@ -56,6 +63,7 @@ inline void reset_state(State<T>& st, const Params<T>& p) {
   gait::reset_state(st.law);
   for (int a = 0; a < kMaxLegs; ++a) st.length[a] = p.leg_min;
   st.slope[0] = st.slope[1] = T(0);
+  st.since_kick = T(-1);
 }
 
 // The 16 basis polynomials (spherical harmonics l <= 3, unnormalised), the order of benchmarks/climb_limit.py.
@@ -139,11 +147,23 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   st.slope[0] = up;
   st.slope[1] = side;
   const T stall = st.law.still_time < p.law.stall_time ? st.law.still_time / p.law.stall_time : T(1);
+  T kick = T(0);
+  if (st.law.kick_time > T(0)) {
+    kick = T(1);
+    st.since_kick = T(0);
+  } else if (st.since_kick >= T(0)) {
+    st.since_kick = st.since_kick + dt;
+    if (st.since_kick < p.kick_hold) kick = T(1) - st.since_kick / p.kick_hold;
+  }
   T sig[kMaxSignals];
+  T M = T(0);
   for (int g = 0; g < p.n_signals; ++g) {
     const unsigned char k = p.signals[g];
-    sig[g] = k == sig_uphill ? up : (k == sig_lateral ? side : (k == sig_stall ? stall : T(1)));
+    sig[g] = k == sig_uphill ? up
+                             : (k == sig_lateral ? side : (k == sig_stall ? stall : (k == sig_kick ? kick : T(1))));
+    M = M + sig[g] * p.mix[g];
   }
+  M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);
   const T v = p.law.speed, hi = p.leg_min + p.stroke;
   for (int a = 0; a < n; ++a) {
     const T* d = dirs + 3 * a;
@@ -165,8 +185,10 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     T target = T(0.5) + A;
     target = target < T(0) ? T(0) : (target > T(1) ? T(1) : target);
     const T ell = (st.length[a] - p.leg_min) / p.stroke;
-    T u = p.w_law * (v_out[a] / v) + p.gain * (target - ell) + B;
+    const T law = v_out[a] / v;
+    T u = p.w_law * law + p.gain * (target - ell) + B;
     u = u < T(-1) ? T(-1) : (u > T(1) ? T(1) : u);
+    if (M > T(0)) u = (T(1) - M) * u + M * law;  // the law's share (its command is within +-1 already)
     v_out[a] = v * u;
     const T L = st.length[a] + v_out[a] * dt;
     st.length[a] = L < p.leg_min ? p.leg_min : (L > hi ? hi : L);

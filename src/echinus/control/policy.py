@@ -1,15 +1,18 @@
 """The learned policy (docs/learning.md): a leg-speed field on the sphere on top of the gait law, shared by
 every leg, and its Python reference (``PolicyLaw``), bit-equal to ``cpp/include/echinus/policy.hpp``.
 
-    u_n = v * clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+    p_n = clamp(w_law * law_n / v + gain * (L*_n - l_n) + B_n, -1, 1)
+    u_n = v * (M > 0 ? (1 - M) p_n + M law_n / v : p_n),  M = clamp(sum_g sigma_g mix_g, 0, 1)
     L*_n = clamp(0.5 + A_n, 0, 1),  A_n = sum_g sigma_g (a_g . phi(r_n)),  B_n = sum_g sigma_g (b_g . phi(r_n))
 
 r_n: leg n's unit direction in the law's steered heading frame (Eq. 17); law_n: the omnidirectional law's
 command (its odometry, drift steering, kicks and escapes run unchanged underneath); l_n: the leg's length
 estimate [fraction of the stroke] (its own commands integrated, clipped to the stroke); phi: the 16 real
 polynomials of degree <= 3 on the sphere; sigma_g: global signals, "one", "uphill" / "lateral" (the
-ground plane through the three lowest estimated feet: sine of its rise along / to the left of the heading)
-and "stall" (the law's still_time / stall_time, <= 1).
+ground plane through the three lowest estimated feet: sine of its rise along / to the left of the heading),
+"stall" (the law's still_time / stall_time, <= 1) and "kick" (1 while the law's stall kick or escape runs,
+then falling linearly to 0 over ``kick_hold`` seconds).
+M, the law's share by signal, hands the legs back to the law (its recovery): mix = 0 is the field alone.
 
 The reference keeps the parts whose bits matter NumPy-free (``math``, sequential sums in the header's
 order); the law underneath is echinus.control.gait's reference, itself bit-equal to gait.hpp.
@@ -33,7 +36,7 @@ from echinus.model.robot import RobotSpec
 from echinus.util import files
 from echinus.util import validation as v
 
-SIGNALS = ("one", "uphill", "lateral", "stall")
+SIGNALS = ("one", "uphill", "lateral", "stall", "kick")
 NB = 16  # basis polynomials per field
 MAX_LEGS = 64  # policy.hpp kMaxLegs
 
@@ -41,7 +44,9 @@ MAX_LEGS = 64  # policy.hpp kMaxLegs
 @dataclass(frozen=True)
 class PolicyParams:
     """The policy's numbers: ``signals`` (names from SIGNALS, 1-4), ``w_law``, ``gain`` and the fields
-    ``a``, ``b`` (len(signals) x 16 each, row g for signal g). The law underneath: ``gait``."""
+    ``a``, ``b`` (len(signals) x 16 each, row g for signal g), ``mix`` (the law's share, one per signal;
+    default 0), ``kick_hold`` [s] (the kick signal's fall after a kick; a setting, not trained). The law
+    underneath: ``gait``."""
 
     signals: tuple[str, ...] = ("one", "uphill", "stall")
     w_law: float = 1.0
@@ -49,6 +54,8 @@ class PolicyParams:
     a: tuple[float, ...] = ()
     b: tuple[float, ...] = ()
     gait: GaitParams = field(default_factory=GaitParams)
+    mix: tuple[float, ...] = ()
+    kick_hold: float = 0.0
 
     def __post_init__(self) -> None:
         sig = tuple(self.signals)
@@ -62,27 +69,40 @@ class PolicyParams:
                 raise v.ConfigError(f"policy.{key} has {len(val)} values; it needs {n} finite ones "
                                     f"(16 per signal, {len(sig)} signals)")
             object.__setattr__(self, key, val)
+        mix = tuple(float(x) for x in self.mix) or (0.0,) * len(sig)
+        if len(mix) != len(sig) or not all(math.isfinite(x) for x in mix):
+            raise v.ConfigError(f"policy.mix has {len(mix)} values; it needs {len(sig)} finite ones (one per signal)")
+        object.__setattr__(self, "mix", mix)
         object.__setattr__(self, "w_law", v.finite(self.w_law, "policy.w_law"))
         object.__setattr__(self, "gain", v.finite(self.gain, "policy.gain"))
+        object.__setattr__(self, "kick_hold", v.in_range(self.kick_hold, "policy.kick_hold", 0.0, 3600.0, unit="s"))
 
     @property
     def size(self) -> int:
-        """Number of trainable numbers: w_law, gain, a, b."""
-        return 2 + 2 * NB * len(self.signals)
+        """Number of trainable numbers: w_law, gain, a, b, mix."""
+        return 2 + (2 * NB + 1) * len(self.signals)
+
+    def blocks(self) -> dict[str, slice]:
+        """Where each key's numbers sit in ``vector()``."""
+        n, g = NB * len(self.signals), len(self.signals)
+        return {"w_law": slice(0, 1), "gain": slice(1, 2), "a": slice(2, 2 + n), "b": slice(2 + n, 2 + 2 * n),
+                "mix": slice(2 + 2 * n, 2 + 2 * n + g)}
 
     def vector(self) -> NDArray[np.float64]:
-        return np.array([self.w_law, self.gain, *self.a, *self.b], dtype=np.float64)
+        return np.array([self.w_law, self.gain, *self.a, *self.b, *self.mix], dtype=np.float64)
 
     def with_vector(self, x: Any) -> PolicyParams:
         x = [float(t) for t in np.asarray(x, dtype=np.float64).reshape(-1)]
         if len(x) != self.size:
             raise v.ConfigError(f"policy vector has {len(x)} values; this policy has {self.size}")
         n = NB * len(self.signals)
-        return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:]), self.gait)
+        return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:2 + 2 * n]), self.gait,
+                            tuple(x[2 + 2 * n:]), self.kick_hold)
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": {"signals": list(self.signals), "w_law": self.w_law, "gain": self.gain,
-                           "a": list(self.a), "b": list(self.b)}, "gait": self.gait.to_dict()}
+                           "a": list(self.a), "b": list(self.b), "mix": list(self.mix),
+                           "kick_hold": self.kick_hold}, "gait": self.gait.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None) -> PolicyParams:
@@ -90,11 +110,12 @@ class PolicyParams:
         p = data.get("policy")
         if not isinstance(p, dict):
             raise v.ConfigError(f"{source or '<policy>'}: no [policy] table")
-        v.known_keys(p, {"signals", "w_law", "gain", "a", "b"}, "policy", source)
+        v.known_keys(p, {"signals", "w_law", "gain", "a", "b", "mix", "kick_hold"}, "policy", source)
         gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
         try:
             return cls(tuple(p.get("signals", ("one", "uphill", "stall"))), p.get("w_law", 1.0), p.get("gain", 0.0),
-                       tuple(p.get("a", ())), tuple(p.get("b", ())), gait)
+                       tuple(p.get("a", ())), tuple(p.get("b", ())), gait, tuple(p.get("mix", ())),
+                       p.get("kick_hold", 0.0))
         except v.ConfigError as e:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
@@ -129,7 +150,8 @@ def core_policy_params(params: PolicyParams, spec: RobotSpec) -> Any:
     idx = [SIGNALS.index(s) for s in params.signals]
     return _core.PolicyParams(core_gait_params(params.gait, spec), params.w_law, params.gain, spec.leg_length_min,
                               spec.leg_length_max - spec.leg_length_min, idx,
-                              np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64))
+                              np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64),
+                              list(params.mix), params.kick_hold)
 
 
 def basis(r: tuple[float, float, float]) -> list[float]:
@@ -174,6 +196,7 @@ class PolicyLaw:
         self.gait.reset()
         self.length = [self.lo] * self.spec.n_legs
         self.slope = (0.0, 0.0)
+        self.since_kick = -1.0
 
     def steered(self, psi: float) -> float:
         g, st = self.params, self.gait.state
@@ -229,7 +252,18 @@ class PolicyLaw:
         st = self.gait.state
         still, stall_t = float(st.still_time[0]), self.params.stall_time
         stall = still / stall_t if still < stall_t else 1.0
-        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall}[k] for k in p.signals]
+        kick = 0.0
+        if float(st.kick_time[0]) > 0.0:
+            kick, self.since_kick = 1.0, 0.0
+        elif self.since_kick >= 0.0:
+            self.since_kick = self.since_kick + dt
+            if self.since_kick < p.kick_hold:
+                kick = 1.0 - self.since_kick / p.kick_hold
+        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick}[k] for k in p.signals]
+        M = 0.0
+        for g in range(len(sig)):
+            M = M + sig[g] * p.mix[g]
+        M = 0.0 if M < 0.0 else (1.0 if M > 1.0 else M)
         vv = self.params.speed(self.spec)
         hi = self.lo + self.stroke
         out = np.empty(n)
@@ -249,8 +283,11 @@ class PolicyLaw:
             target = 0.5 + A
             target = 0.0 if target < 0.0 else (1.0 if target > 1.0 else target)
             ell = (L[a] - self.lo) / self.stroke
-            u = p.w_law * (law[a] / vv) + p.gain * (target - ell) + B
+            lw = law[a] / vv
+            u = p.w_law * lw + p.gain * (target - ell) + B
             u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+            if M > 0.0:
+                u = (1.0 - M) * u + M * lw
             out[a] = vv * u
             La = L[a] + out[a] * dt
             L[a] = self.lo if La < self.lo else (hi if La > hi else La)
