@@ -89,14 +89,18 @@ def test_held_out_evaluation_pairs_the_law_with_the_policy_on_test_seeds() -> No
     from echinus.control.policy import PolicyParams
     from echinus.tuning.evaluate import evaluate_policy, markdown
 
-    res = evaluate_policy(PolicyParams(("one",), 1.0), boards=1, slopes=1, flat=1, jobs=2, log=lambda s: None,
-                          dead_legs=1)
+    law = PolicyParams(("one",), 1.0)
+    res = evaluate_policy(law, boards=1, slopes=1, flat=1, jobs=2, log=lambda s: None, dead_legs=1,
+                          other=PolicyParams(("one", "kick"), 1.0, mix=(1.0, 0.0)))  # the law too (M = 1)
     for name in ("boards", "uphill", "slope", "flat"):
         assert res[name]["seeds"][0] >= 30000
-        assert res[name]["mcnemar"]["gained"] == res[name]["mcnemar"]["lost"] == 0
-        assert res[name]["law"] == res[name]["policy"]
-    assert res["dead_leg"]["law"] == res["dead_leg"]["policy"]
-    assert "McNemar" in markdown(res)
+        for m in ("mcnemar", "mcnemar_other"):
+            assert res[name][m]["gained"] == res[name][m]["lost"] == 0
+        assert res[name]["law"] == res[name]["policy"] == res[name]["other"]
+    assert res["dead_leg"]["law"] == res["dead_leg"]["policy"] == res["dead_leg"]["other"]
+    md = markdown(res)
+    assert "McNemar policy vs law" in md and "McNemar policy vs other" in md
+    assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())  # a table
 
 
 def test_bad_files_and_outputs_are_clear_errors(tmp_path: FsPath) -> None:
@@ -116,3 +120,51 @@ def test_bad_files_and_outputs_are_clear_errors(tmp_path: FsPath) -> None:
     assert (tmp_path / "d" / "policy.toml").is_dir()
     with pytest.raises(ConfigError, match="--jobs"):
         train(cfg, tmp_path / "e", jobs=100_000, progress=False)
+
+
+def _rows(fam: str, ok: list[bool], t: float = 50.0) -> list[dict[str, object]]:
+    return [{"family": fam, "seed": 20000 + i, "outcome": "reached" if o else "stuck", "duration_s": t,
+             "completion": 1.0 if o else 0.5} for i, o in enumerate(ok)]
+
+
+def test_pick_refuses_a_candidate_worse_than_the_law_on_any_family() -> None:
+    """The guard: a faster candidate that loses 8 of 10 boards to the law (McNemar p = 0.008) is out however
+    good its mean objective; one that is only faster wins; the law on a tie and when none is left."""
+    from echinus.tuning.train import pick
+
+    law = _rows("boards", [True] * 8 + [False] * 2) + _rows("flat", [True] * 10, t=80.0)
+    fast_bad = _rows("boards", [False] * 10) + _rows("flat", [True] * 10, t=1.0)
+    fast_ok = _rows("boards", [True] * 8 + [False] * 2) + _rows("flat", [True] * 10, t=70.0)
+    lv = [1.0, 0.0]
+    res = pick(law, [("bad", [0.0, 1.0], fast_bad), ("ok", [0.5, 1.0], fast_ok)], lv, 100.0, 10.0, 0.2)
+    bad, ok = res["candidates"]
+    assert bad["families"]["boards"]["lost"] == 8 and bad["families"]["boards"]["worse"] and not bad["passed"]
+    assert bad["objective"] > ok["objective"] > res["law"]["objective"]  # bad is the best on the mean ...
+    assert res["chosen"] == "ok" and res["vector"] == [0.5, 1.0]  # ... and still refused
+    res = pick(law, [("bad", [0.0, 1.0], fast_bad), ("same", [0.2, 0.0], law)], lv, 100.0, 10.0, 0.2)
+    assert res["chosen"] == "law" and res["vector"] == lv  # a tie goes to the law
+
+
+def test_free_numbers_only_and_a_validation_table(tmp_path: FsPath) -> None:
+    """train.free: CMA-ES moves only w_law and the shares, every other number stays the start's; the pick
+    runs the validation table's families and counts, paired with the law."""
+    text = (TINY.replace("generations = 2", "generations = 1").replace("validation = 1\n", "")
+            .replace("candidates = 1", 'candidates = 1\nfree = ["w_law", "mix"]\nbaseline = true\n'
+                     "validation = {flat = 2, dead_leg = 1}")
+            + '[policy]\nsignals = ["one", "kick"]\nw_law = 0.5\ngain = 2.0\nkick_hold = 1.0\nmix = [0.0, 1.0]\n')
+    cfg = _cfg(tmp_path, text.replace('[[stage]]\nfamilies = ["flat"]\n', "").replace("from = 1\n", "from = 0\n"))
+    assert list(cfg.free_index()) == [0, 2 + 64, 2 + 64 + 1]
+    res = train(cfg, tmp_path / "o", jobs=2, progress=False)
+    start = cfg.start.vector()
+    for h in res["history"]:
+        for key in ("vector_best", "vector_mean"):
+            x = h[key]
+            assert [x[i] for i in range(len(x)) if i not in (0, 66, 67)] == [start[i] for i in range(len(x))
+                                                                          if i not in (0, 66, 67)]
+        assert "law_objective" in h
+    val = res["validation"]
+    assert val["families"] == {"flat": 2, "dead_leg": 1} and val["trials"] == 3
+    assert all(set(c["families"]) == {"flat", "dead_leg"} for c in val["candidates"])
+    assert val["chosen"] in ["law"] + [c["name"] for c in val["candidates"]]
+    with pytest.raises(ConfigError, match="train.free"):
+        _cfg(tmp_path, text.replace('free = ["w_law", "mix"]', 'free = ["legs"]'), "bad.toml")

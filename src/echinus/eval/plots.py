@@ -109,6 +109,8 @@ def plot_search(path: Any, hist: list[dict[str, Any]], fin: dict[str, Any], stag
         ax.plot([h["generation"]] * len(h["objectives"]), h["objectives"], ".", color="0.7", ms=3)
     ax.plot(g, [h["objective_best"] for h in hist], "b-o", ms=3, label="best of the generation")
     ax.plot(g, [h["objective_mean"] for h in hist], "g-", label="mean of the generation")
+    if hist and "law_objective" in hist[0]:
+        ax.plot(g, [h["law_objective"] for h in hist], "k-", lw=0.8, label="the law on the same trials")
     if stage_key is not None:
         for i, h in enumerate(hist):
             if i and h[stage_key] != hist[i - 1][stage_key]:

@@ -31,7 +31,7 @@ from echinus.model.terrain_gen import within_healthy_time
 from echinus.tuning import policy_trials as P
 
 TIMEOUT, STUCK = 300.0, 30.0
-NAMES = ("law", "policy")
+NAMES = ("law", "policy", "other")
 
 
 def _rate(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -41,9 +41,9 @@ def _rate(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "text": format_rate(k, n)}
 
 
-def _paired(rows: list[list[dict[str, Any]]]) -> dict[str, Any]:
+def _paired(rows: list[list[dict[str, Any]]], base: int = 0, new: int = 1) -> dict[str, Any]:
     ok = [[r["outcome"] == "reached" for r in rs] for rs in rows]
-    gained, lost, p = mcnemar(ok[0], ok[1])
+    gained, lost, p = mcnemar(ok[base], ok[new])
     return {"gained": gained, "lost": lost, "p": p}
 
 
@@ -63,10 +63,12 @@ def _run(pols: list[PolicyParams | None], families: tuple[str, ...], n: int, dif
 
 
 def evaluate_policy(policy: PolicyParams, boards: int = 100, slopes: int = 40, flat: int = 20, dead: bool = True,
-                    mujoco: int = 0, jobs: int = 2, log: Any = print, dead_legs: int | None = None) -> dict[str, Any]:
-    """Every set above for the packaged law and ``policy``; one JSON-able dict. ``dead_legs``: only legs
-    0..dead_legs-1 (default all)."""
-    pols: list[PolicyParams | None] = [None, policy]
+                    mujoco: int = 0, jobs: int = 2, log: Any = print, dead_legs: int | None = None,
+                    other: PolicyParams | None = None) -> dict[str, Any]:
+    """Every set above for the packaged law and ``policy`` (and ``other``, a second policy: McNemar of
+    ``policy`` against it too); one JSON-able dict. ``dead_legs``: only legs 0..dead_legs-1 (default all)."""
+    pols: list[PolicyParams | None] = [None, policy] + ([other] if other is not None else [])
+    names = NAMES[:len(pols)]
     out: dict[str, Any] = {"timeout_s": TIMEOUT, "stuck_s": STUCK}
     base = P.Difficulty(families=("flat",), boards_max_height=0.2, slope_deg=(0.0, 10.0), dead_at=(15.0, 15.0))
     sets = [("boards", boards, "prototype"), ("uphill", slopes, "prototype"), ("slope", slopes, "prototype"),
@@ -78,14 +80,16 @@ def evaluate_policy(policy: PolicyParams, boards: int = 100, slopes: int = 40, f
         fam = "boards" if name == "mujoco boards" else name
         rows = _run(pols, (fam,), n, base, plant, jobs)
         res: dict[str, Any] = {"seeds": [rows[0][0]["seed"], rows[0][-1]["seed"]], "plant": plant,
-                               **{k: _rate(r) for k, r in zip(NAMES, rows, strict=True)}, "mcnemar": _paired(rows)}
+                               **{k: _rate(r) for k, r in zip(names, rows, strict=True)}, "mcnemar": _paired(rows)}
+        if other is not None:
+            res["mcnemar_other"] = _paired(rows, 2, 1)
         if name == "flat":
-            res.update({f"{k}_speed": _speed(r, 3.0) for k, r in zip(NAMES, rows, strict=True)})
+            res.update({f"{k}_speed": _speed(r, 3.0) for k, r in zip(names, rows, strict=True)})
         if name in ("uphill", "slope"):
             res["by_angle"] = _by_angle(rows)
-        res["rows"] = {k: r for k, r in zip(NAMES, rows, strict=True)}
+        res["rows"] = {k: r for k, r in zip(names, rows, strict=True)}
         out[name] = res
-        log(f"{name}: law {res['law']['text']}, policy {res['policy']['text']} ({time.time() - t0:.0f} s)")
+        log(f"{name}: " + ", ".join(f"{k} {res[k]['text']}" for k in names) + f" ({time.time() - t0:.0f} s)")
     if dead:
         t0 = time.time()
         from echinus.eval.experiments.common import SPEC
@@ -96,7 +100,7 @@ def evaluate_policy(policy: PolicyParams, boards: int = 100, slopes: int = 40, f
         hurt = _run(pols, ("dead_leg",), nl, P.Difficulty(families=("dead_leg",), dead_at=(15.0, 15.0)),
                     "prototype", jobs)
         res = {}
-        for k, hr, dr in zip(NAMES, healthy, hurt, strict=True):
+        for k, hr, dr in zip(names, healthy, hurt, strict=True):
             ok = [within_healthy_time(d, h) for h, d in zip(hr, dr, strict=True)]
             res[k] = {"within_3x": sum(ok), "legs": nl, "reached": sum(d["outcome"] == "reached" for d in dr),
                       "healthy_reached": sum(h["outcome"] == "reached" for h in hr),
@@ -105,8 +109,8 @@ def evaluate_policy(policy: PolicyParams, boards: int = 100, slopes: int = 40, f
                                    "completion": d["completion"]} for h, d in zip(hr, dr, strict=True)]}
         res["seeds"] = [hurt[0][0]["seed"], hurt[0][-1]["seed"]]
         out["dead_leg"] = res
-        log(f"dead leg at 15 s: law {res['law']['within_3x']}/{nl}, policy {res['policy']['within_3x']}/{nl} "
-            f"within 3x the healthy time ({time.time() - t0:.0f} s)")
+        log("dead leg at 15 s: " + ", ".join(f"{k} {res[k]['within_3x']}/{nl}" for k in names)
+            + f" within 3x the healthy time ({time.time() - t0:.0f} s)")
     return out
 
 
@@ -115,7 +119,7 @@ def _by_angle(rows: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
     out = []
     for lo, hi in bins:
         cell: dict[str, Any] = {"deg": [lo, hi]}
-        for k, rs in zip(NAMES, rows, strict=True):
+        for k, rs in zip(NAMES, rows, strict=False):
             sel = [r for r in rs if lo <= r["terrain_angle_deg"] < hi]
             cell[k] = f"{sum(r['outcome'] == 'reached' for r in sel)}/{len(sel)}"
             won = [r["terrain_angle_deg"] for r in sel if r["outcome"] == "reached"
@@ -126,23 +130,32 @@ def _by_angle(rows: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 
 
 def markdown(res: dict[str, Any]) -> str:
-    lines = ["| set | seeds | law | policy | McNemar (gained / lost, p) |", "|---|---|---|---|---|"]
+    names = [k for k in NAMES if any(k in r for r in res.values() if isinstance(r, dict))]
+    vs = " | McNemar policy vs other (gained / lost, p)" if "other" in names else ""
+    lines = [f"| set | seeds | {' | '.join(names)} | McNemar policy vs law (gained / lost, p){vs} |",
+             "|---|---|" + "---|" * len(names) + "---|" + ("---|" if vs else "")]
     for name in ("boards", "uphill", "slope", "flat", "mujoco boards"):
         if name in res:
             r = res[name]
             m = r["mcnemar"]
-            lines.append(f"| {name} ({r['plant']}) | {r['seeds'][0]}-{r['seeds'][1]} | {r['law']['text']} | "
-                         f"{r['policy']['text']} | {m['gained']} / {m['lost']}, p = {m['p']:.3g} |")
+            cells = " | ".join(r[k]["text"] for k in names)
+            row = f"| {name} ({r['plant']}) | {r['seeds'][0]}-{r['seeds'][1]} | {cells} | " \
+                  f"{m['gained']} / {m['lost']}, p = {m['p']:.3g} |"
+            if vs:
+                o = r["mcnemar_other"]
+                row += f" {o['gained']} / {o['lost']}, p = {o['p']:.3g} |"
+            lines.append(row)
+    blank = " |" * (len(names) + (2 if vs else 1))
     if "flat" in res:
-        for k in NAMES:
+        for k in names:
             s = res["flat"][f"{k}_speed"]
             lines.append(f"| flat mean speed, {k} | | {s['mean_mm_s']:.1f} mm/s (95 % CI {s['ci95_mm_s'][0]:.1f}-"
-                         f"{s['ci95_mm_s'][1]:.1f}, n = {s['n']}) | | |")
+                         f"{s['ci95_mm_s'][1]:.1f}, n = {s['n']}) |" + blank[2:])
     if "dead_leg" in res:
         d = res["dead_leg"]
-        lines.append(f"| dead leg at 15 s, 2 m line, within 3x healthy | {d['seeds'][0]}-{d['seeds'][1]} | "
-                     f"{d['law']['within_3x']}/{d['law']['legs']} (reached {d['law']['reached']}) | "
-                     f"{d['policy']['within_3x']}/{d['policy']['legs']} (reached {d['policy']['reached']}) | |")
+        cells = " | ".join(f"{d[k]['within_3x']}/{d[k]['legs']} (reached {d[k]['reached']})" for k in names)
+        lines.append(f"| dead leg at 15 s, 2 m line, within 3x healthy | {d['seeds'][0]}-{d['seeds'][1]} | {cells} |"
+                     + (" |" * (2 if vs else 1)))
     return "\n".join(lines) + "\n"
 
 
@@ -155,6 +168,7 @@ def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - run b
 
     ap = argparse.ArgumentParser(description="A learned policy vs the packaged law on held-out test seeds")
     ap.add_argument("--policy", required=True)
+    ap.add_argument("--against", help="a second policy.toml, also paired against --policy (McNemar)")
     ap.add_argument("--out", default="out/eval")
     ap.add_argument("--boards", type=int, default=100)
     ap.add_argument("--slopes", type=int, default=40)
@@ -163,10 +177,12 @@ def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - run b
     ap.add_argument("--no-dead", action="store_true")
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args(argv)
-    res = evaluate_policy(load_policy(a.policy), a.boards, a.slopes, a.flat, not a.no_dead, a.mujoco, a.jobs)
+    other = load_policy(a.against) if a.against else None
+    res = evaluate_policy(load_policy(a.policy), a.boards, a.slopes, a.flat, not a.no_dead, a.mujoco, a.jobs,
+                          other=other)
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    files.write_json(out / "eval.json", {"policy": a.policy, **res})
+    files.write_json(out / "eval.json", {"policy": a.policy, "against": a.against, **res})
     files.write_text(out / "eval.md", markdown(res))
     print(markdown(res))
     return 0

@@ -36,11 +36,13 @@ from echinus.util import validation as v
 from echinus.util.seeds import SPLIT_SIZE
 
 TRAIN_KEYS = {"seed": 0, "generations": 20, "population": 12, "sigma0": 0.2, "trials": 4, "validation": 8,
-              "candidates": 3, "time_weight": 0.5}
+              "candidates": 3, "time_weight": 0.5, "free": ["w_law", "gain", "a", "b", "mix"], "guard_p": 0.2,
+              "baseline": False}
+BLOCKS = ("w_law", "gain", "a", "b", "mix")  # PolicyParams.blocks()
 TRIAL_KEYS = {"plant": "prototype", "timeout": 300.0, "stuck_time": 30.0}
 STAGE_KEYS = {"from", "families", "boards_max_height", "slope_deg", "dead_at"}
 # The final pick only, or more generations of the same run: changing them keeps the generations done.
-PICK_KEYS = ("validation", "candidates", "generations")
+PICK_KEYS = ("validation", "candidates", "generations", "guard_p")
 
 
 class _Randn:
@@ -68,7 +70,17 @@ class TrainConfig:
         self.population = v.integer(g["population"], "train.population", 2, 1000, source)
         self.sigma0 = v.in_range(g["sigma0"], "train.sigma0", 0.0, 10.0, lo_open=True, source=source)
         self.trials = v.integer(g["trials"], "train.trials", 1, 1000, source)
-        self.validation = v.integer(g["validation"], "train.validation", 1, SPLIT_SIZE, source)
+        self.validation = self._validation(g["validation"], source)
+        self.guard_p = v.in_range(g["guard_p"], "train.guard_p", 0.0, 1.0, source=source)
+        if not isinstance(g["baseline"], bool):
+            raise v.ConfigError(f"{source}: train.baseline = {g['baseline']!r} must be true or false")
+        self.baseline = g["baseline"]
+        free = g["free"]
+        if (not isinstance(free, list) or not free or len(set(free)) != len(free)
+                or any(k not in BLOCKS for k in free)):
+            raise v.ConfigError(f"{source}: train.free = {free!r} must be a non-empty list of distinct names of "
+                                f"{', '.join(BLOCKS)}")
+        self.free = tuple(free)
         self.candidates = v.integer(g["candidates"], "train.candidates", 1, 1000, source)
         self.time_weight = v.in_range(g["time_weight"], "train.time_weight", 0.0, 10.0, source=source)
         if self.generations * self.trials > SPLIT_SIZE:
@@ -106,6 +118,36 @@ class TrainConfig:
         except v.ConfigError as e:
             raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
 
+    @staticmethod
+    def _validation(x: Any, source: str) -> dict[str, int] | int:
+        """``train.validation``: seeds per family of the last stage, or a table family -> seeds."""
+        if not isinstance(x, dict):
+            return v.integer(x, "train.validation", 1, SPLIT_SIZE, source)
+        if not x:
+            raise v.ConfigError(f"{source}: train.validation must name at least one family")
+        for f in x:
+            if f not in P.FAMILIES:
+                raise v.ConfigError(f"{source}: train.validation.{f}: unknown family; allowed: {', '.join(P.FAMILIES)}")
+        return {f: v.integer(n, f"train.validation.{f}", 1, SPLIT_SIZE, source) for f, n in x.items()}
+
+    def free_index(self) -> np.ndarray:
+        """The positions in the policy vector that CMA-ES moves (``train.free``); the others stay the start's."""
+        bl = self.start.blocks()
+        return np.concatenate([np.arange(self.start.size)[bl[k]] for k in BLOCKS if k in self.free])
+
+    def full_vector(self, x: Any) -> np.ndarray:
+        out = self.start.vector()
+        out[self.free_index()] = np.asarray(x, dtype=np.float64)
+        return out
+
+    def validation_trials(self) -> list[tuple[str, int]]:
+        """(family, seed) of the final pick: validation seeds (20000-29999), interleaved by seed."""
+        val = self.validation
+        if isinstance(val, int):
+            return P.trial_list(self.stages[-1][1].families, "validation", val, 0, purpose="tune")
+        per = {f: P.trial_list((f,), "validation", n, 0, purpose="tune") for f, n in val.items()}
+        return [t for i in range(max(val.values())) for f in val for t in per[f][i:i + 1]]
+
     @classmethod
     def from_toml(cls, file: str | os.PathLike[str]) -> TrainConfig:
         return cls(v.load_toml(file, "training file"), str(file))
@@ -119,7 +161,8 @@ class TrainConfig:
         return hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def pick(self) -> dict[str, Any]:
-        return {"validation": self.validation, "candidates": self.candidates, "generations": self.generations}
+        return {"validation": self.validation, "candidates": self.candidates, "generations": self.generations,
+                "guard_p": self.guard_p}
 
 
 OUTPUTS = ("policy.toml", "train.json", "learning_curve.png")  # what a finished training writes
@@ -161,7 +204,7 @@ def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int | None = N
             raise v.ConfigError(f"--out {outp}: its checkpoint has {len(state['history'])} generations, more than "
                                 f"train.generations = {config.generations}; a training can be extended, not cut")
     else:
-        es = cma.CMAEvolutionStrategy(config.start.vector(), config.sigma0, {
+        es = cma.CMAEvolutionStrategy(config.start.vector()[config.free_index()], config.sigma0, {
             "popsize": config.population, "randn": _Randn(config.seed), "verbose": -9})
         state = {"digest": config.digest(), "es": es, "history": [], "final": None}
     files.write_text(outp / "train.toml", _toml_text(config.raw))
@@ -175,19 +218,24 @@ def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int | None = N
                 g = len(state["history"])
                 es = state["es"]
                 xs = es.ask()
-                pols = [start.with_vector(x) for x in xs]
+                pols: list[PolicyParams | None] = [start.with_vector(config.full_vector(x)) for x in xs]
+                if config.baseline:
+                    pols.append(None)  # the law underneath on the same trials: the learning curve's reference
                 diff = config.stage(g)
                 trials = P.trial_list(diff.families, "tuning", config.trials, g * config.trials, purpose="tune")
                 rows = P.evaluate(pols, trials, diff, config.plant, config.timeout, config.stuck_time, jobs, executor,
-                                  address)
+                                  address, gait=start.gait)
                 f = objectives(rows, config.timeout, config.time_weight)
+                ref = {"law_objective": f.pop(), "law_reached": _rate(rows.pop())} if config.baseline else {}
                 es.tell(xs, [-fi for fi in f])  # cma minimises
                 b = int(np.argmax(f))
                 state["history"].append({
                     "generation": g, "families": list(diff.families), "seeds": [trials[0][1], trials[-1][1]],
                     "objective_best": f[b], "objective_mean": float(np.mean(f)), "reached_best": _rate(rows[b]),
-                    "reached_mean": float(np.mean([_rate(r) for r in rows])), "vector_best": [float(t) for t in xs[b]],
-                    "vector_mean": [float(t) for t in es.mean], "sigma": float(es.sigma), "objectives": f})
+                    "reached_mean": float(np.mean([_rate(r) for r in rows])),
+                    "vector_best": [float(t) for t in config.full_vector(xs[b])],
+                    "vector_mean": [float(t) for t in config.full_vector(es.mean)], "sigma": float(es.sigma),
+                    "objectives": f, **ref})
                 _checkpoint(ck, state)
                 bar.update(1)
                 bar.set_postfix(best=f"{f[b]:.3f}", mean=f"{np.mean(f):.3f}", reached=f"{_rate(rows[b]):.2f}")
@@ -199,21 +247,60 @@ def train(config: TrainConfig, out: str | os.PathLike[str], jobs: int | None = N
 
 def _validate(state: dict[str, Any], cfg: TrainConfig, jobs: int, executor: Any,
               address: str | None) -> dict[str, Any]:
-    """The start, the CMA mean and the best of each of the last ``candidates`` generations on validation
-    seeds of the last stage; the best mean objective wins (the start on a tie)."""
+    """The pick, paired against the law underneath on validation seeds: the start, the CMA mean and the best
+    and mean of each of the last ``candidates`` generations (``pick``)."""
     hist = state["history"]
-    cands = [("start", cfg.start.vector()), ("cma mean", np.asarray(state["es"].mean))]
-    cands += [(f"best of generation {h['generation']}", np.asarray(h["vector_best"])) for h in hist[-cfg.candidates:]]
-    diff = cfg.stages[-1][1]
-    trials = P.trial_list(diff.families, "validation", cfg.validation, 0, purpose="tune")
-    rows = P.evaluate([cfg.start.with_vector(x) for _, x in cands], trials, diff, cfg.plant, cfg.timeout,
-                      cfg.stuck_time, jobs, executor, address)
-    f = objectives(rows, cfg.timeout, cfg.time_weight)
-    best = max(range(len(cands)), key=lambda i: (f[i], -i))
-    return {"seeds": [trials[0][1], trials[-1][1]], "trials": len(trials), "pick": cfg.pick(),
-            "candidates": [{"name": n, "vector": [float(t) for t in x], "objective": fi, "reached": _rate(rs)}
-                           for (n, x), fi, rs in zip(cands, f, rows, strict=True)],
-            "chosen": cands[best][0], "vector": [float(t) for t in cands[best][1]], "objective": f[best]}
+    cands = [("start", cfg.start.vector()), ("cma mean", cfg.full_vector(state["es"].mean))]
+    for h in hist[-cfg.candidates:]:
+        cands += [(f"best of generation {h['generation']}", np.asarray(h["vector_best"])),
+                  (f"mean of generation {h['generation']}", np.asarray(h["vector_mean"]))]
+    trials = cfg.validation_trials()
+    pols: list[PolicyParams | None] = [None, *(cfg.start.with_vector(x) for _, x in cands)]
+    rows = P.evaluate(pols, trials, cfg.stages[-1][1], cfg.plant, cfg.timeout, cfg.stuck_time, jobs, executor,
+                      address, gait=cfg.start.gait)
+    law = PolicyParams(cfg.start.signals, 1.0, gait=cfg.start.gait)
+    out = pick(rows[0], [(n, [float(t) for t in x], rs) for (n, x), rs in zip(cands, rows[1:], strict=True)],
+               [float(t) for t in law.vector()], cfg.timeout, cfg.time_weight, cfg.guard_p)
+    return {"seeds": [min(s for _, s in trials), max(s for _, s in trials)], "trials": len(trials),
+            "pick": cfg.pick(), **out}
+
+
+def pick(law_rows: list[dict[str, Any]], cands: list[tuple[str, list[float], list[dict[str, Any]]]],
+         law_vector: list[float], timeout: float, time_weight: float, guard_p: float) -> dict[str, Any]:
+    """The final pick from paired validation rows (the same trials in the same order for the law and every
+    candidate): a candidate is out if on any family it loses more trials to the law than it gains with
+    exact McNemar p < ``guard_p``; of the rest the best mean objective wins, the law itself (``law_vector``)
+    on a tie and when none is left."""
+    from echinus.eval.stats import mcnemar
+
+    fams = list(dict.fromkeys(r["family"] for r in law_rows))
+
+    def per_family(rs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        out = {}
+        for fam in fams:
+            mine = [r for r in rs if r["family"] == fam]
+            base = [r for r in law_rows if r["family"] == fam]
+            gained, lost, p = mcnemar([r["outcome"] == "reached" for r in base],
+                                      [r["outcome"] == "reached" for r in mine])
+            out[fam] = {"trials": len(mine), "reached": _rate(mine), "law_reached": _rate(base),
+                        "objective": objectives([mine], timeout, time_weight)[0],
+                        "law_objective": objectives([base], timeout, time_weight)[0],
+                        "gained": gained, "lost": lost, "p": p, "worse": lost > gained and p < guard_p}
+        return out
+
+    f0 = objectives([law_rows], timeout, time_weight)[0]
+    table: list[dict[str, Any]] = []
+    for name, x, rs in cands:
+        fam = per_family(rs)
+        table.append({"name": name, "vector": x, "objective": objectives([rs], timeout, time_weight)[0],
+                      "reached": _rate(rs), "families": fam, "passed": not any(d["worse"] for d in fam.values())})
+    best: dict[str, Any] = {"name": "law", "vector": law_vector, "objective": f0}
+    for c in table:
+        if c["passed"] and c["objective"] > best["objective"]:
+            best = c
+    return {"families": {fam: sum(r["family"] == fam for r in law_rows) for fam in fams},
+            "law": {"objective": f0, "reached": _rate(law_rows)}, "candidates": table,
+            "chosen": best["name"], "vector": best["vector"], "objective": best["objective"]}
 
 
 def _toml_text(data: dict[str, Any]) -> str:
@@ -225,9 +312,10 @@ def _toml_text(data: dict[str, Any]) -> str:
 def _write(outp: FsPath, cfg: TrainConfig, state: dict[str, Any]) -> dict[str, Any]:
     fin, hist = state["final"], state["history"]
     pol = cfg.start.with_vector(fin["vector"])
-    won = next(c for c in fin["candidates"] if c["name"] == fin["chosen"])
+    won = next((c for c in fin["candidates"] if c["name"] == fin["chosen"]), fin.get("law"))
     meta = {
         "source": f"echinus train {cfg.source}", "generations": len(hist), "population": cfg.population,
+        "validation_trials": fin["trials"],
         "plant": cfg.plant, "chosen": fin["chosen"], "validation_objective": fin["objective"],
         "validation_reached": won["reached"], "validation_seeds": fin["seeds"]}
     result = {"config": cfg.raw, "source": cfg.source, "history": hist, "validation": fin,
@@ -239,4 +327,4 @@ def _write(outp: FsPath, cfg: TrainConfig, state: dict[str, Any]) -> dict[str, A
     return result
 
 
-__all__ = ["TrainConfig", "objectives", "train"]
+__all__ = ["TrainConfig", "objectives", "pick", "train"]
