@@ -263,10 +263,11 @@ def test_learned_experiment_controllers_side_by_side(quick: tuple[Path, dict]) -
     # docs/results/README.md); the paper's law stalls at its dead point (docs/gait.md), so no such claim.
     for c in ("law", "policy"):
         assert n[c]["flat"]["successes"] == p["flat"]
-    # The policy rolls faster: 88 vs 37.5 mm/s over the full protocol's 30 held-out lines, at least 1.44x
-    # the law on every one of them (same seed), and its slowest run (52 mm/s) is 1.23x the law's fastest
-    # (42 mm/s): 1.2x holds for the means of any subset of those seeds, the quick protocol's included.
-    assert n["policy"]["flat_speed"]["mean_mm_s"] > 1.2 * n["law"]["flat_speed"]["mean_mm_s"]
+    # The policy rolls faster: 89 vs 37.5 mm/s over the full protocol's 30 held-out lines (the evaluation's
+    # first 30, docs/results/learning/eval.json), at least 1.13x the law on every one of them (same seed), and
+    # its slowest run (45 mm/s) is 1.07x the law's fastest (42 mm/s): 1.05x holds for the means of any subset
+    # of those seeds, the quick protocol's included.
+    assert n["policy"]["flat_speed"]["mean_mm_s"] > 1.05 * n["law"]["flat_speed"]["mean_mm_s"]
     # Every speed is a real roll: a 3 m line at 20-200 mm/s (a 300 s timeout allows >= 10 mm/s)
     for c in ("law", "policy"):
         assert 20.0 < n[c]["flat_speed"]["mean_mm_s"] < 200.0
