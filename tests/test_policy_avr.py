@@ -38,6 +38,7 @@ def params_header(p: PolicyParams, spec: RobotSpec) -> str:
         f"const float kStroke = {spec.leg_length_max - spec.leg_length_min!r}f;",
         f"const int kNSignals = {n};",
         f"const unsigned char kSignals[{n}] = {{" + ", ".join(str(SIGNALS.index(s)) for s in p.signals) + "};",
+        f"const float kMix[{n}] = {arr(list(p.mix))};", f"const float kKickHold = {p.kick_hold!r}f;",
         f"const float kA[{NB * n}] = {arr(list(p.a))};", f"const float kB[{NB * n}] = {arr(list(p.b))};",
         f"const float kGait[13] = {arr(gait)};", f"const int kGaitLaw = {1 if g.law == 'omni' else 0};",
         f"const unsigned char kGaitDeadStalls = {g.dead_stalls};",
@@ -46,7 +47,7 @@ def params_header(p: PolicyParams, spec: RobotSpec) -> str:
 
 def test_policy_step_cycles_on_the_avr(firmware_build: tuple[pathlib.Path, pathlib.Path],
                                        tmp_path: pathlib.Path) -> None:
-    """Measured (packaged policy, 3 signals, avr-gcc 5.4 -O2, simavr): printed below and in docs/learning.md.
+    """Measured (packaged policy, 4 signals, avr-gcc 5.4 -O2, simavr): printed below and in docs/learning.md.
     The counts are the chip's cycles (deterministic, no interrupts in this harness), not host time."""
     _, lib = firmware_build
     spec = RobotSpec.paper12()

@@ -9,7 +9,7 @@
 #include <math.h>
 
 #include "echinus/policy.hpp"
-#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kA, kB, kGait (alpha .. escape_retract, law)
+#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kA, kB, kGait (alpha .. escape_retract, law)
 
 namespace {
 
@@ -48,7 +48,11 @@ int main() {
   g_p.leg_min = kLegMin;
   g_p.stroke = kStroke;
   g_p.n_signals = kNSignals;
-  for (int g = 0; g < kNSignals; ++g) g_p.signals[g] = kSignals[g];
+  for (int g = 0; g < kNSignals; ++g) {
+    g_p.signals[g] = kSignals[g];
+    g_p.mix[g] = kMix[g];
+  }
+  g_p.kick_hold = kKickHold;
   for (int i = 0; i < kNSignals * echinus::policy::kBasis; ++i) {
     g_p.a[i] = kA[i];
     g_p.b[i] = kB[i];
