@@ -184,3 +184,28 @@ TEST(Overlap, ConcaveCornerKeepsBothContacts) {
     EXPECT_NEAR(f.z, c.k_n * 0.002, 0.05 * c.k_n * 0.002);   // floor, at rest velocity ~0
     EXPECT_NEAR(f.x, -c.k_n * 0.003, 0.05 * c.k_n * 0.003);  // wall pushes back along -x
 }
+
+// The per-foot sublists of the neighbour list: a 12-leg robot rolled over a dense pile (more boards
+// within a few cm of a foot than a sublist holds, so the fallback to the robot's list runs too) and
+// over sparse boards (sublists rebuilt as the feet move): bit-identical to testing every primitive.
+TEST(BroadPhase, FootSublistsBitIdentical) {
+    const Robot r = fibonacci(12);
+    Terrain t = piles(40, 1.0, 11);
+    Lcg g{5};
+    for (int k = 0; k < 60; ++k)  // a dense pile at the start: thin boards every 3 mm, all overlapping
+        t.add_box({0.02 * (g() - 0.5), 0.02 * (g() - 0.5), 0.0015 + 0.003 * k}, {0.1, 0.06, 0.0015}, yaw(3.0 * g()));
+    World on(r, t, ContactParams{}, 5e-4, {0, 0, -9.81}, true);
+    World off(r, t, ContactParams{}, 5e-4, {0, 0, -9.81}, false);
+    for (World* w : {&on, &off}) {
+        w->reset({0, 0, 0.45}, {1, 0, 0, 0}, nullptr, {0.5, -0.1, 0}, {0, 0, 0});
+        w->set_external_wrench({3.0, -0.5, 0}, {0, 0, 0});
+    }
+    Lcg u{9};
+    std::vector<double> speeds(r.n_legs());
+    for (int block = 0; block < 100; ++block) {  // 2 s
+        for (double& s : speeds) s = (u() < 0.5 ? -1 : 1) * r.leg_speed;
+        for (World* w : {&on, &off}) w->step(speeds.data(), 40);
+        ASSERT_TRUE(same(on, off)) << "block " << block;
+    }
+    EXPECT_GT(std::fabs(on.state().position.x), 0.3);  // it left the pile
+}

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 #include "echinus/terrain.hpp"
 
@@ -95,4 +97,34 @@ TEST(Terrain, PlaneOffsetScalesWithTheNormal) {
     Terrain t;
     t.add_plane({0, 0, 2}, 1.0);  // 2 z = 1: the ground is at z = 0.5
     EXPECT_NEAR(t.query(0, {0, 0, 0.5}, 0.0).distance, 0.0, 1e-15);
+}
+
+// A box query with a finite reach answers +inf only where the exact distance exceeds the reach, and
+// otherwise the same bits as the query without one (the early out changes no result it keeps).
+TEST(Terrain, BoxReachEarlyOutIsExact) {
+    Mat3 R;  // yaw 0.7, pitch-free: an oriented board
+    const double a = 0.7;
+    R.m[0][0] = std::cos(a); R.m[0][1] = -std::sin(a);
+    R.m[1][0] = std::sin(a); R.m[1][1] = std::cos(a);
+    Terrain t;
+    t.add_box({0.3, -0.2, 0.05}, {0.25, 0.08, 0.05}, R);
+    const Box& b = t.boxes[0];
+    uint64_t s = 42;
+    auto u = [&] { s = s * 6364136223846793005ULL + 1442695040888963407ULL; return static_cast<double>(s >> 11) * (1.0 / 9007199254740992.0); };
+    int far = 0, kept = 0;
+    for (int k = 0; k < 20000; ++k) {
+        const Vec3 p{0.3 + 0.8 * (u() - 0.5), -0.2 + 0.8 * (u() - 0.5), 0.05 + 0.4 * (u() - 0.5)};
+        const Vec3 hint = (k % 3 == 0) ? Vec3{0, 0, 1} : Vec3{};
+        const double reach = 0.02 + 0.03 * u();
+        const SurfacePoint full = b.query(p, hint), cut = b.query(p, hint, reach);
+        if (std::isinf(cut.distance)) {
+            ++far;
+            EXPECT_GT(full.distance, reach);
+        } else {
+            ++kept;
+            EXPECT_EQ(std::memcmp(&full, &cut, sizeof full), 0);
+        }
+    }
+    EXPECT_GT(far, 1000);
+    EXPECT_GT(kept, 1000);
 }

@@ -37,10 +37,14 @@ struct Box {
     // pushed out through the face most aligned with the hint, not the nearest one, so a foot pressed
     // deep into a thin board keeps being pushed back the way it came instead of flipping to the far
     // face and being launched.
-    SurfacePoint query(Vec3 p, Vec3 hint) const {
+    // `reach`: a point whose distance exceeds it may answer +inf instead. Exact: when some q_i > reach
+    // the point is outside and its distance, sqrt(o_x^2 + o_y^2 + o_z^2), is at least o_i (sqrt(x * x)
+    // == x in IEEE arithmetic, and adding squares only rounds up from there), so it exceeds reach too.
+    SurfacePoint query(Vec3 p, Vec3 hint, double reach = std::numeric_limits<double>::infinity()) const {
         const Vec3 l = mul_t(R, p - center);
         const Vec3 a{std::fabs(l.x), std::fabs(l.y), std::fabs(l.z)};
         const Vec3 q = a - half;
+        if (std::max(q.x, std::max(q.y, q.z)) > reach) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
         const Vec3 o{std::max(q.x, 0.0), std::max(q.y, 0.0), std::max(q.z, 0.0)};
         const double outside = norm(o);
         Vec3 nl;
@@ -146,7 +150,7 @@ struct Terrain {
             const Vec3 d = p - b.center;
             const double r = b.bound + reach;
             if (norm2(d) > r * r) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
-            return b.query(p, hint);
+            return b.query(p, hint, reach);
         }
         const Heightfield& f = fields[k - nb];
         if ((p.z - f.hmax) * f.s_min > reach) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};

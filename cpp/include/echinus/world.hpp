@@ -112,6 +112,8 @@ class alignas(64) World {
         skin2_ = 0.25 * skin_ * skin_;
         cand_.assign(nb, 0);
         mark_.assign(nb, 0u);
+        foot_.assign(n, FootList{});
+        foot_cand_.assign(static_cast<size_t>(n) * kFootCand, 0);
         if (!broad_) {
             for (int k = 0; k < nb; ++k) cand_[k] = static_cast<int>(terrain_.planes.size()) + k;
             set_candidates(nb);
@@ -367,8 +369,48 @@ class alignas(64) World {
 
     void set_candidates(int nc) {
         n_cand_ = nc;
+        ++cand_gen_;  // every foot's sublist is of the old list: rebuilt on its next use
         cand_top_ = -std::numeric_limits<double>::infinity();
         for (int q = 0; q < nc; ++q) cand_top_ = std::max(cand_top_, grid_->bounds(cand_[q]).hi.z);
+    }
+
+    // Per-foot sublist of the robot's candidates (temporal coherence): the candidates whose padded AABB
+    // is within kFootSkin of where the foot centre was when it was built, in the list's (index) order.
+    // While the foot centre stays within kFootSkin of there, every candidate whose padded AABB holds it
+    // (the only ones touches() queries) is in the sublist, so touches() sees the same primitives in the
+    // same order: bit-identical. A NaN centre fails the distance test and gets an empty sublist (the
+    // full list's queries would all miss too). Over kFootCand candidates: the robot's whole list.
+    static constexpr int kFootCand = 16;
+    static constexpr double kFootSkin = 0.02;  // [m]: a foot moves < 1 mm a step
+    struct FootList {
+        double x = 0.0, y = 0.0, z = 0.0;  // foot centre at the build
+        std::uint64_t gen = 0;  // cand_gen_ at the build (0: never built; 64 bits never wrap)
+        int n = 0;  // entries in foot_cand_, or -1: too many, use the robot's list
+    };
+    void foot_candidates(int i, Vec3 c, const int*& cand, int& nc) {
+        FootList& fl = foot_[i];
+        const double ex = c.x - fl.x, ey = c.y - fl.y, ez = c.z - fl.z;
+        if (!(fl.gen == cand_gen_ && ex * ex + ey * ey + ez * ez <= kFootSkin * kFootSkin)) {
+            // Conservative by far more than the rounding of either distance (relative 1e-15 of the
+            // coordinates): a margin of 1e-6 of the skin plus 1e-12 of the largest coordinate.
+            const double big = std::max(std::max(std::fabs(c.x), std::fabs(c.y)), std::max(std::fabs(c.z), 1.0));
+            const double r = kFootSkin * (1.0 + 1e-6) + 1e-12 * big;
+            const double r2 = r * r;
+            int* out = &foot_cand_[static_cast<size_t>(i) * kFootCand];
+            int m = 0;
+            for (int q = 0; q < n_cand_; ++q) {
+                const int k = cand_[q];
+                if (!(distance2(c, grid_->bounds(k)) <= r2)) continue;
+                if (m == kFootCand) { m = -1; break; }
+                out[m++] = k;
+            }
+            fl.x = c.x; fl.y = c.y; fl.z = c.z;
+            fl.gen = cand_gen_;
+            fl.n = m;
+        }
+        if (fl.n < 0) return;
+        cand = &foot_cand_[static_cast<size_t>(i) * kFootCand];
+        nc = fl.n;
     }
 
     // GCC's straight-line (SLP) vectoriser packs Vec3 components into vector registers and back
@@ -589,8 +631,11 @@ class alignas(64) World {
                 }
                 continue;
             }
+            const int* fc = cand_.data();
+            int fnc = (flag & 2) ? nc : 0;
+            if (fnc > 0 && broad_) foot_candidates(i, c, fc, fnc);
             Touch t[kSlots];
-            const int nt = touches(i, c, flag & 1, cand_.data(), (flag & 2) ? nc : 0, t);
+            const int nt = touches(i, c, flag & 1, fc, fnc, t);
             if (nt == 0) {
                 nslot_[i] = 0;
                 force_[i] = Vec3{};
@@ -697,6 +742,9 @@ class alignas(64) World {
     bool list_ok_ = false;
     LineVec<unsigned> mark_;
     unsigned stamp_ = 0;
+    std::uint64_t cand_gen_ = 0;  // bumped by set_candidates
+    LineVec<FootList> foot_;
+    LineVec<int> foot_cand_;  // n_legs x kFootCand
     Vec3 ext_f_{}, ext_t_{};
 };
 
