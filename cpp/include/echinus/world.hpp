@@ -379,8 +379,10 @@ class alignas(64) World {
     // While the foot centre stays within kFootSkin of there, every candidate whose padded AABB holds it
     // (the only ones touches() queries) is in the sublist, so touches() sees the same primitives in the
     // same order: bit-identical. A NaN centre fails the distance test and gets an empty sublist (the
-    // full list's queries would all miss too). Over kFootCand candidates: the robot's whole list.
+    // full list's queries would all miss too). Over kFootCand candidates: the robot's whole list; a robot
+    // list under kFootListFrom (the slope's landing and slab, a flight of steps) is scanned as it is.
     static constexpr int kFootCand = 16;
+    static constexpr int kFootListFrom = 8;
     static constexpr double kFootSkin = 0.02;  // [m]: a foot moves < 1 mm a step
     struct FootList {
         double x = 0.0, y = 0.0, z = 0.0;  // foot centre at the build
@@ -633,7 +635,7 @@ class alignas(64) World {
             }
             const int* fc = cand_.data();
             int fnc = (flag & 2) ? nc : 0;
-            if (fnc > 0 && broad_) foot_candidates(i, c, fc, fnc);
+            if (fnc >= kFootListFrom && broad_) foot_candidates(i, c, fc, fnc);
             Touch t[kSlots];
             const int nt = touches(i, c, flag & 1, fc, fnc, t);
             if (nt == 0) {
