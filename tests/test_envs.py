@@ -139,3 +139,70 @@ def test_vector_env_renders_robot_zero() -> None:
     ve.step(np.ones((2, 12)))
     after = ve.render()
     assert after is not None and not np.array_equal(after, img)
+
+
+def _still() -> object:
+    """A scenario: the robot resting upright at the route's start on flat ground (no settling added)."""
+    from echinus.model.robot import RobotSpec
+    from echinus.model.terrain import Terrain
+    from echinus.sim.world import World
+
+    def make(rng: np.random.Generator) -> tuple[World, Terrain]:
+        spec, terrain = RobotSpec.paper12(), Terrain.flat()
+        w = World(spec, terrain)
+        w.reset(position=(0.0, 0.0, spec.rest_height()))
+        return w, terrain
+
+    return make
+
+
+def test_stuck_rule_ends_a_still_robot_after_stuck_time() -> None:
+    # Zero leg speeds on flat ground: no progress, so the episode ends "stuck" on the first step past
+    # stuck_time = 1 s (period 0.05 s: step 21, t = 1.05 s), terminated (not truncated), in both envs.
+    task = RouteTask(length=1.0, stuck_time=1.0, imu_noise=0.0, camera_noise=0.0)
+    env = EchinusEnv(task=task, scenario=_still())
+    check_env(env, skip_render_check=True)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(12, dtype=np.float32)) for _ in range(21)]
+    assert [e[2] for e in ends] == [False] * 20 + [True] and not any(e[3] for e in ends)
+    assert ends[-1][4]["stuck"] and not ends[-1][4]["fell"] and ends[-1][4]["time"] == pytest.approx(1.05)
+    ve = EchinusVectorEnv(2, task=task, scenario=_still(), settle=0.0)
+    ve.reset(seed=0)
+    steps = [ve.step(np.zeros((2, 12))) for _ in range(21)]
+    assert [bool(s[2].all()) for s in steps] == [False] * 20 + [True] and steps[-1][4]["stuck"].all()
+    with pytest.raises(ValueError, match="stuck_time"):
+        RouteTask(stuck_time=0.0)
+
+
+def test_same_step_autoreset_returns_the_new_start_and_the_final_observation() -> None:
+    # A 6 cm route on a scenario start (reached at 1 cm of progress): episodes end often. Same-step
+    # autoreset: the ending step returns the new episode's first observation (the robot back at the start),
+    # the ended one's in final_obs, and pays its reward (no zero-reward placing step); the new robot then
+    # runs as one World would.
+    task = RouteTask(length=0.06, imu_noise=0.0, camera_noise=0.0)
+    ve = EchinusVectorEnv(2, task=task, scenario=_still(), settle=0.0, autoreset_mode="same_step")
+    assert ve.metadata["autoreset_mode"] is gym.vector.AutoresetMode.SAME_STEP
+    ve.reset(seed=0)
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(200):
+        act = rng.uniform(-1, 1, size=(2, 12))
+        obs, r, term, trunc, info = ve.step(act)
+        done = term | trunc
+        if done.any():
+            ends += int(done.sum())
+            assert np.array_equal(info["_final_obs"], done) and info["final_obs"].shape == (2, 9)
+            assert np.all(obs[done, 4] == 0.0) and np.all(info["final_obs"][done & term, 4] >= 0.01 - 1e-6)
+            assert np.all(info["progress"][done & term] >= 0.01)
+            assert np.all(r[done & term] > 5.0)  # the reach bonus (10) is paid on the ending step
+            i = int(np.flatnonzero(done)[0])
+            w = ve._batch.world(i)
+            a2 = rng.uniform(-1, 1, size=(2, 12))
+            ve.step(a2)
+            w.step(np.clip(a2[i], -1, 1) * w.robot.leg_speed, ve.steps)
+            assert np.array_equal(w.state.position, ve._batch.positions()[i])  # the new robot as one World
+        else:
+            assert "final_obs" not in info
+    assert ends > 0
+    with pytest.raises(Exception, match="autoreset_mode"):
+        EchinusVectorEnv(1, autoreset_mode="sometimes")

@@ -17,12 +17,15 @@ position in the route frame, desired heading, heading error). Actions, held for 
 ``terrain``: a ``Terrain``, None (flat), or a benchmark family name (``echinus.model.terrain_gen``):
 then every reset draws a new terrain of that family from the episode's random stream.
 ``engine="mujoco"`` runs the same robot, terrain and contact in MuJoCo (``MujocoWorld``).
+``scenario``: a function ``scenario(rng) -> (world, terrain)`` making each episode's robot instead (a World
+or a plant of echinus.sim.plants on ``terrain``, in its start state: no start pose or settling is added).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -86,7 +89,11 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def __init__(self, terrain: Terrain | str | None = None, action_mode: str = "legs", engine: str = "echinus",
                  task: RouteTask | None = None, robot: RobotSpec | None = None, action_period: float = 0.05,
                  dt: float = DEFAULT_DT, random_attitude: bool = True, random_heading: bool = False,
-                 settle: float = 0.5, render_mode: str | None = None) -> None:
+                 settle: float = 0.5, render_mode: str | None = None,
+                 scenario: Callable[[np.random.Generator], tuple[Any, Terrain]] | None = None) -> None:
+        if scenario is not None and not callable(scenario):
+            raise TypeError(f"scenario = {scenario!r} must be a function rng -> (World, Terrain)")
+        self.scenario = scenario
         if action_mode not in ("legs", "law"):
             raise v.ConfigError(f"action_mode = {action_mode!r} is unknown; allowed: legs, law")
         if engine not in ("echinus", "mujoco"):
@@ -115,6 +122,7 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._obs = np.zeros(OBS_SIZE, dtype=np.float32)
         self._gstate: Any = None
         self._t0 = 0.0
+        self._mark, self._mark_t = 0.0, 0.0
 
     # ------------------------------------------------------------------ helpers
     def _make_world(self, terrain: Terrain) -> Any:
@@ -143,14 +151,20 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.random_heading:
             h = float(self.np_random.uniform(-math.pi, math.pi))
             self.task = dataclasses.replace(self.task, heading=h)
-        if self._world is None:
-            self._world = self._make_world(self._terrain)
+        if self.scenario is not None:
+            self._world, self._terrain = self.scenario(self.np_random)
             self._fell = FallCheck(self._terrain)
-        pos, q = start_pose(self.np_random, self.spec_robot, self._terrain, self.task.start, self.random_attitude)
-        self._world.reset(position=pos, orientation=q)
-        if self.settle_steps:
-            self._world.step(np.zeros(self.spec_robot.n_legs), self.settle_steps)
+        else:
+            if self._world is None:
+                self._world = self._make_world(self._terrain)
+                self._fell = FallCheck(self._terrain)
+            pos, q = start_pose(self.np_random, self.spec_robot, self._terrain, self.task.start,
+                                self.random_attitude)
+            self._world.reset(position=pos, orientation=q)
+            if self.settle_steps:
+                self._world.step(np.zeros(self.spec_robot.n_legs), self.settle_steps)
         self._best = float(np.clip(self.task.route_frame(pose(self._world)[0][None, :2])[0][0], 0.0, None))
+        self._mark, self._mark_t = self._best, 0.0  # the stuck rule's (RouteTask.stuck)
         self._gstate = _core.GaitState()
         self._t0 = float(self._world.time)  # episode time counts from here (after the settling)
         return self._observe(), info
@@ -174,9 +188,12 @@ class EchinusEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._best = float(best[0])
         obs = self._obs if diverged else self._observe()
         t = float(self._world.time) - self._t0
-        truncated = bool(t >= self.task.max_time - 1e-9) and not (reached[0] or fell)
-        info.update(progress=self._best, fell=fell, reached=bool(reached[0]), time=t)
-        return obs, float(r[0]), bool(reached[0] or fell), truncated, info
+        st, mark, mark_t = self.task.stuck(best, np.array([self._mark]), np.array([self._mark_t]), np.array([t]))
+        self._mark, self._mark_t = float(mark[0]), float(mark_t[0])
+        stuck = bool(st[0]) and not (reached[0] or fell)
+        truncated = bool(t >= self.task.max_time - 1e-9) and not (reached[0] or fell or stuck)
+        info.update(progress=self._best, fell=fell, reached=bool(reached[0]), stuck=stuck, time=t)
+        return obs, float(r[0]), bool(reached[0] or fell or stuck), truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         """``render_mode="rgb_array"``: an (H, W, 3) uint8 image of the robot (echinus.envs.render); None: None."""

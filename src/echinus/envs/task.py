@@ -15,8 +15,10 @@ of the robot's projection (clipped to the route's end), as the tracker's circle 
 Reward per step: ``progress_weight`` x the gain in progress along the route [m] (forward only:
 going back is paid back first) - ``cross_weight`` x the cross-track distance [m] x the step's
 duration [s]; + ``reach_bonus`` when reached; - ``fall_penalty`` when fallen.
-Termination: reached (progress within ``reach_tolerance`` [m] of the end) or fell (the centre went
-into the terrain). Truncation: ``max_time`` [s] of simulated time.
+Termination: reached (progress within ``reach_tolerance`` [m] of the end), fell (the centre went
+into the terrain) or, with ``stuck_time`` set, stuck (the progress gained less than ``stuck_progress``
+[m] in the last ``stuck_time`` [s]: the closed loop's stuck watchdog, echinus.control.events, on the
+true progress). Truncation: ``max_time`` [s] of simulated time.
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ class RouteTask:
     fall_penalty: float = 10.0
     imu_noise: float = 0.005  # [rad] std of the attitude error about each axis
     camera_noise: float = 0.002  # [m] std of each coordinate
+    stuck_time: float | None = None  # [s] None: no stuck rule
+    stuck_progress: float = 0.05  # [m]
 
     def __post_init__(self) -> None:
         v.positive(self.length, "length", unit="m")
@@ -58,6 +62,9 @@ class RouteTask:
         v.positive(self.max_time, "max_time", unit="s")
         v.nonneg(self.imu_noise, "imu_noise")
         v.nonneg(self.camera_noise, "camera_noise")
+        if self.stuck_time is not None:
+            v.positive(self.stuck_time, "stuck_time", unit="s")
+        v.positive(self.stuck_progress, "stuck_progress", unit="m")
 
     @property
     def direction(self) -> NDArray[np.float64]:
@@ -106,6 +113,17 @@ class RouteTask:
         r = (self.progress_weight * (new_best - best) - self.cross_weight * np.abs(left) * period
              + self.reach_bonus * reached - self.fall_penalty * fell)
         return r, new_best, reached & ~fell
+
+    def stuck(self, best: NDArray[np.float64], mark: NDArray[np.float64], mark_t: NDArray[np.float64],
+              t: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+        """(stuck, new mark, new mark time) of robots whose progress is ``best`` [m] at episode time ``t``
+        [s]: the mark moves to ``best`` (at ``t``) whenever it gained ``stuck_progress``; stuck = the mark
+        is older than ``stuck_time``. Never stuck without a ``stuck_time``."""
+        gained = best >= mark + self.stuck_progress
+        mark, mark_t = np.where(gained, best, mark), np.where(gained, t, mark_t)
+        if self.stuck_time is None:
+            return np.zeros(best.shape, dtype=bool), mark, mark_t
+        return t - mark_t > self.stuck_time + 1e-9, mark, mark_t
 
 
 class FallCheck:

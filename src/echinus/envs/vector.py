@@ -3,11 +3,19 @@
 The same task as ``EchinusEnv`` (``echinus.envs.task``) with leg-speed actions, batched: actions
 (B, N) in [-1, 1] x leg_speed, observations (B, 9). Episodes that end are reset at the next
 ``step`` (Gymnasium's next-step autoreset: that step returns the reset observation, reward 0),
-each from the vector environment's own seeded random stream.
+each from the vector environment's own seeded random stream; with ``autoreset_mode="same_step"``
+(what stable-baselines3's VecEnv does) in the same step: the step returns the new episode's first
+observation and, in ``info["final_obs"]`` (rows ``info["_final_obs"]``), the ended one's last.
+
+``scenario``: a function ``scenario(rng) -> (world, terrain)`` that makes each new episode's robot
+instead of the env's own draw: a World (or a plant of echinus.sim.plants, e.g. a prototype) on
+``terrain``, already in its start state (no settling is added to it). A study's trials (terrain
+family, plant and seed of echinus.util.seeds) become episodes this way (studies/ppo_vs_es.py).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -46,8 +54,15 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
     def __init__(self, num_envs: int, terrain: Terrain | str | None = None, task: RouteTask | None = None,
                  robot: RobotSpec | None = None, action_period: float = 0.05, dt: float = DEFAULT_DT,
                  random_attitude: bool = True, settle: float = 0.5, threads: int = 0,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None,
+                 scenario: Callable[[np.random.Generator], tuple[World, Terrain]] | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP) -> None:
         v.integer(num_envs, "num_envs", 1, MAX_NUM_ENVS)
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        mode = autoreset_mode.name.lower() if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        if mode not in modes:
+            raise v.ConfigError(f"autoreset_mode = {autoreset_mode!r} is unknown; allowed: {', '.join(modes)}")
+        self.autoreset_mode = modes[mode]
         if isinstance(terrain, str) and terrain not in FAMILIES:
             raise v.ConfigError(f"terrain = {terrain!r} is unknown; allowed: a Terrain or {', '.join(FAMILIES)}")
         self.num_envs = int(num_envs)
@@ -57,7 +72,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         self.dt, self.steps, self.settle_steps = check_timing(dt, action_period, settle)
         self.terrain_spec = terrain
         self.period = self.steps * self.dt
-        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.period}
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.period, "autoreset_mode": self.autoreset_mode}
         self.random_attitude = bool(random_attitude)
         n = self.robot.n_legs
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -70,14 +85,25 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         self._falls = [FallCheck(fixed)] * self.num_envs
         self._batch = BatchWorld([World(self.robot, fixed, dt=self.dt)], threads)  # replaced at reset
         self._threads = threads
+        if scenario is not None and not callable(scenario):
+            raise TypeError(f"scenario = {scenario!r} must be a function rng -> (World, Terrain)")
+        self.scenario = scenario
         self._best = np.zeros(self.num_envs)
+        self._mark, self._mark_t = np.zeros(self.num_envs), np.zeros(self.num_envs)  # the stuck rule's
         self._done = np.zeros(self.num_envs, dtype=bool)
         self._t = np.zeros(self.num_envs)  # [s] episode time (after the settling)
         self._np_random: np.random.Generator = np.random.default_rng()
         self._reset_done = False
 
     def _place(self, i: int) -> World:
-        """A fresh world for robot i: the terrain (a new draw for a family), the start pose, settled."""
+        """A fresh world for robot i: the terrain (a new draw for a family), the start pose, settled; or
+        the scenario's."""
+        if self.scenario is not None:
+            w, terrain = self.scenario(self._np_random)
+            if w.robot.n_legs != self.robot.n_legs:
+                raise ValueError(f"scenario made a robot of {w.robot.n_legs} legs; this env's has {self.robot.n_legs}")
+            self._terrains[i], self._falls[i] = terrain, FallCheck(terrain)
+            return w
         if isinstance(self.terrain_spec, str):
             self._terrains[i] = generate(self.terrain_spec, int(self._np_random.integers(0, 2**31 - 1))).terrain
             self._falls[i] = FallCheck(self._terrains[i])
@@ -99,6 +125,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         worlds = [self._place(i) for i in range(self.num_envs)]
         self._batch = BatchWorld(worlds, self._threads)
         self._best = np.clip(self.task.route_frame(self._batch.positions()[:, :2])[0], 0.0, None)
+        self._mark, self._mark_t = self._best.copy(), np.zeros(self.num_envs)
         self._done[:] = False
         self._t = np.zeros(self.num_envs)
         self._reset_done = True
@@ -115,7 +142,7 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         a[self._done] = 0.0
         self._batch.step(np.clip(a, -1.0, 1.0) * self.robot.leg_speed, self.steps)  # one compiled call, B robots
         pos = self._batch.positions()
-        if isinstance(self.terrain_spec, str):
+        if isinstance(self.terrain_spec, str) or self.scenario is not None:
             fell = np.array([f(p)[0] for f, p in zip(self._falls, pos, strict=True)])
         else:  # one terrain: one query for the whole batch
             fell = self._falls[0](pos)
@@ -125,10 +152,24 @@ class EchinusVectorEnv(gym.vector.VectorEnv[NDArray[np.float32], NDArray[Any], N
         r[reset_now] = 0.0
         self._best = best
         self._t = np.where(reset_now, 0.0, self._t) + self.period
-        term = (reached | fell) & ~reset_now
+        self._mark[reset_now], self._mark_t[reset_now] = best[reset_now], 0.0
+        stuck, self._mark, self._mark_t = self.task.stuck(best, self._mark, self._mark_t, self._t)
+        stuck &= ~(reached | fell) & ~reset_now
+        term = (reached | fell | stuck) & ~reset_now
         trunc = (self._t >= self.task.max_time - 1e-9) & ~term & ~reset_now
-        self._done = term | trunc
-        return self._observe(), r, term, trunc, {"progress": best.copy(), "fell": fell & ~reset_now}
+        info: dict[str, Any] = {"progress": best.copy(), "fell": fell & ~reset_now, "stuck": stuck}
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            self._done = term | trunc
+            return self._observe(), r, term, trunc, info
+        obs, done = self._observe(), term | trunc  # same step: the ended robots start again now
+        if done.any():
+            info["final_obs"], info["_final_obs"] = obs.copy(), done.copy()
+            for i in np.flatnonzero(done):
+                self._batch._b.set_world(int(i), self._place(int(i))._w)
+            self._best[done] = np.clip(self.task.route_frame(self._batch.positions()[done, :2])[0], 0.0, None)
+            self._mark[done], self._mark_t[done], self._t[done] = self._best[done], 0.0, 0.0
+            obs = self._observe()
+        return obs, r, term, trunc, info
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         """``render_mode="rgb_array"``: robot 0's image (echinus.envs.render), as ``EchinusEnv.render``; None: None."""
