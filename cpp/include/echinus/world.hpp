@@ -576,7 +576,9 @@ class alignas(64) World {
                     load_[i] = 0.0;
                     continue;
                 }
-                Vec3 xi = (nslot_[i] > 0 && ps[0].active) ? ps[0].xi : Vec3{};
+                // The general path's history: the plane's own slot (slot 0 when it was touched: slots
+                // are in index order and the plane is primitive 0), never a box's the foot just left.
+                Vec3 xi = (nslot_[i] > 0 && ps[0].prim == 0 && ps[0].active) ? ps[0].xi : Vec3{};
                 Vec3 fc, tq;  // the contact's force and torque
                 if (up) {
                     add_contact_up(fc, tq, xi, c, pl.n, delta, x, v, w_world, rate_[i] * d);
