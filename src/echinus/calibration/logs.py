@@ -193,19 +193,22 @@ def _angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return 2.0 * math.acos(min(1.0, c)) if math.isfinite(c) else math.inf
 
 
-def _static(log: RunLog, a: int, lag: int) -> bool:
+def _static(log: RunLog, a: int, lag: int, tilt: float = STATIC_TILT) -> bool:
     qa, qb = _mean_quat(log.imu[a - 2 * lag:a - lag]), _mean_quat(log.imu[a - lag:a])
-    return _angle(qa, qb) < STATIC_TILT
+    return _angle(qa, qb) < tilt
 
 
 def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: float = 0.5,
-                   margin_s: float = 0.5) -> list[Window]:
+                   margin_s: float = 0.5, roll_tilt: float = STATIC_TILT) -> list[Window]:
     """Up to ``per_run`` windows of at most ``length_s`` [s] per run, spread evenly. Each starts where the
     IMU shows the robot at rest (two 50 ms averages within STATIC_TILT), since it is re-initialised with
     zero velocity, and ends before the next roll: where the robot tips over, the outcome hangs on a
     fraction of a degree of the measured start (chaos), while the slow phase before it carries the
     sliding and the legs' speeds. A window stops ``margin_s`` [s] before the roll, where the robot is
-    not yet balanced on an edge; windows shorter than ``min_s`` are dropped."""
+    not yet balanced on an edge; windows shorter than ``min_s`` are dropped. ``roll_tilt`` [rad]: the
+    change between two 50 ms averages that counts as a roll once a window runs (a designed run's probes
+    tilt the robot slowly for seconds, and at the prototype's IMU noise two averages differ by more than
+    2 deg every ~50th time: ``echinus calibrate --roll-tilt``)."""
     out: list[Window] = []
     for r, log in enumerate(logs):
         n, lag = int(round(length_s / log.tick)), max(1, int(round(0.05 / log.tick)))
@@ -217,7 +220,7 @@ def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: flo
                 a += lag
                 continue
             e = a + lag
-            while e < min(a + n, log.ticks - 1) and _static(log, e + lag, lag):
+            while e < min(a + n, log.ticks - 1) and _static(log, e + lag, lag, roll_tilt):
                 e += lag
             roll = e < a + n and e < log.ticks - 1
             end = min(e - (int(round(margin_s / log.tick)) if roll else 0), a + n, log.ticks - 1)

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus.calibration.fit import FitResult, fit, robust_cost
-from echinus.calibration.logs import RunLog, choose_windows, load_run
+from echinus.calibration.logs import STATIC_TILT, RunLog, choose_windows, load_run
 from echinus.calibration.problem import Params, Problem, conj, rotvec_between, value_of
 from echinus.model.contact import ContactParams
 from echinus.util import files
@@ -49,9 +49,11 @@ def prediction_error(pb: Problem, params: list[Params]) -> list[dict[str, float]
 
 def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | None = None, window_s: float = 2.0,
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
-              progress: bool = True, hold: dict[str, float] | None = None) -> tuple[FitResult, list[Path]]:
+              progress: bool = True, hold: dict[str, float] | None = None,
+              roll_tilt_deg: float = math.degrees(STATIC_TILT)) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
-    kept at given values (calibration.fit.hold_theta)."""
+    kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
+    50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json)."""
     import sys
 
     from tqdm import tqdm
@@ -62,13 +64,14 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     per_run = v.integer(per_run, "--windows", 1, 10_000)
     cma_generations = v.integer(cma_generations, "--cma", 0, 10_000)
     max_iter = v.integer(max_iter, "--iterations", 1, 10_000)
+    roll_tilt = math.radians(v.in_range(roll_tilt_deg, "--roll-tilt", 0.5, 30.0, unit="deg"))
     _distinct_runs(runs, holdout)
     outp = files.check_out_dir(out, outputs=CALIBRATE_OUTPUTS)  # before the fit: a bad folder fails now
     logs: list[RunLog] = []
     for r in runs:
         logs.append(load_run(r, logs[0].robot if logs else None))
     contact0 = _contact0(logs[0])
-    pb = Problem(logs, choose_windows(logs, window_s, per_run), contact0, threads)
+    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt), contact0, threads)
     # Windows whose nominal outcome flips with the start's measurement error are dropped (kept if
     # fewer than 3 would remain): they pull the fit towards parameters that damp tipping.
     flip = pb.start_sensitive(_nominal(pb))
@@ -85,7 +88,7 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     held: dict[str, Any] = {}
     if holdout is not None:
         hl = load_run(holdout, logs[0].robot)
-        hp = Problem([hl], choose_windows([hl], window_s, per_run), contact0, threads)
+        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt), contact0, threads)
         before, after = prediction_error(hp, [nominal, res.params])
         held = {"run": str(holdout), "windows": len(hp.windows), "nominal": before, "calibrated": after}
     # staged: model.toml, fit.json, report.md and residuals.png are replaced together or not at all

@@ -1,0 +1,172 @@
+"""Does a designed calibration run identify the robot? (docs/calibration.md, "Designed runs".) For each
+prototype robot K the plan of ``echinus calibrate --plan`` (designed once, on the nominal model) is
+recorded on K open loop with the prototype's sensors (deployment 1) and fitted by ``echinus calibrate``;
+beside it today's calibration: two closed-loop S runs of K (deployments 1 and 2), fitted the same way.
+Errors against K's drawn parameters and the coverage of the fits' 95 % intervals.
+
+    python studies/calibration_design.py --first 30000 --count 10 [--out DIR] [--budget 120]
+
+Prototypes: the test range of the one seed rule (echinus.util.seeds, 30000-); the design was developed
+on 10000-10001 (tuning range). The plan (``WORK/plan/``), the runs and the fits (``WORK/p<K>_*``) go under
+``--work`` (default ``out/calibration_design``); the rows (``OUT/rows.json``) and the plan's plan.json and
+plan.md under ``--out`` (default ``docs/results/calibration_design/``). Rows already in rows.json are kept
+(the study resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from echinus.calibration import design
+from echinus.calibration.report import calibrate
+from echinus.control.gaitfile import GaitFile
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.eval.runs import RunConfig, execute, write_run
+from echinus.eval.scoring import score_run
+from echinus.sim.plants import make_plant
+from echinus.util.files import write_json, write_text
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "calibration_design"  # the default --out
+
+
+def record_plan(gait: GaitFile, prototype: int, seed: int, folder: Path) -> dict[str, Any]:
+    """The plan deployed open loop on prototype K with the prototype's sensors, written as a run folder
+    that ``echinus calibrate`` reads; returns K's drawn parameters (not written: a robot's log does not
+    know them)."""
+    cfg = RunConfig(controller="open", plant="prototype", prototype=prototype, seed=seed, path=Route.preset("line"),
+                    timeout=gait.duration + 1.0)
+    plant = make_plant("prototype", cfg.robot, seed=seed, prototype=prototype)
+    run = design.record(plant, gait, cfg.sensors.scaled(plant.noise_scale), seed)
+    write_run(folder, cfg, run, score_run(run, cfg.path, cfg.robot), {"plan": True}, html=False, plot=False)
+    return plant.draw.to_dict()
+
+
+def record_s(prototype: int, seed: int, folder: Path) -> dict[str, Any]:
+    cfg = RunConfig(controller="closed", plant="prototype", prototype=prototype, seed=seed, path=Route.preset("s"))
+    run, score, extra = execute(cfg, progress=False)
+    truth = extra.pop("prototype")
+    write_run(folder, cfg, run, score, extra, html=False, plot=False)
+    return dict(truth)
+
+
+def scored(fit_dir: Path, truth: dict[str, Any], drift: float) -> dict[str, Any]:
+    """Errors of a fit (its fit.json) against the drawn parameters, and which 95 % intervals hold the truth."""
+    fj = json.loads((fit_dir / "fit.json").read_text())
+    P = fj["parameters"]
+    g = np.array(truth["leg_gains"])
+    n = len(g)
+    fit_g = np.array([P[f"leg_gain_{i}"]["value"] for i in range(n)])
+    true = {"mu_s": truth["mu_s"], "k_n": truth["k_n"], "imu_yaw_offset": 0.0, "imu_yaw_rate": drift,
+            **{f"leg_gain_{i}": g[i] for i in range(n)}}
+    ci = {k: (-math.inf if P[k]["ci95"][0] is None else P[k]["ci95"][0],
+              math.inf if P[k]["ci95"][1] is None else P[k]["ci95"][1]) for k in true}  # null: unbounded
+    cover = {k: bool(ci[k][0] <= x <= ci[k][1]) for k, x in true.items()}
+    half = {k: 0.5 * (ci[k][1] - ci[k][0]) for k in true}
+    return {
+        "gain_rms_err": float(np.sqrt(np.mean((fit_g - g) ** 2))),
+        "gain_rms_nominal": float(np.sqrt(np.mean((1.0 - g) ** 2))),
+        "gain_max_err": float(np.max(np.abs(fit_g - g))),
+        "mu_err": P["mu_s"]["value"] / truth["mu_s"] - 1.0, "k_n_err": P["k_n"]["value"] / truth["k_n"] - 1.0,
+        "yaw_offset_err_deg": math.degrees(P["imu_yaw_offset"]["value"]),
+        "yaw_rate_err": P["imu_yaw_rate"]["value"] - drift,
+        "gain_half_width_median": float(np.median([half[f"leg_gain_{i}"] for i in range(n)])),
+        "mu_half_width_rel": half["mu_s"] / P["mu_s"]["value"],
+        "gains_unseen": int(sum(not math.isfinite(half[f"leg_gain_{i}"]) for i in range(n))),
+        "covered": cover, "windows": fj["windows"], "dropped": fj["windows_dropped_start_sensitive"],
+        "cost0": fj["cost_nominal"], "cost": fj["cost"],
+    }
+
+
+def summary(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    rs = [r[key] for r in rows if key in r]
+    if not rs:
+        return {}
+    cov = [c for r in rs for c in r["covered"].values()]
+    gcov = [c for r in rs for k, c in r["covered"].items() if k.startswith("leg_gain")]
+    return {
+        "robots": len(rs),
+        "gain_rms_err_mean": float(np.mean([r["gain_rms_err"] for r in rs])),
+        "gain_rms_err_max": float(np.max([r["gain_rms_err"] for r in rs])),
+        "gain_rms_nominal_mean": float(np.mean([r["gain_rms_nominal"] for r in rs])),
+        "gain_within_0.5pct_rms": int(sum(r["gain_rms_err"] <= 0.005 for r in rs)),
+        "mu_err_rms": float(np.sqrt(np.mean([r["mu_err"] ** 2 for r in rs]))),
+        "mu_within_2pct": int(sum(abs(r["mu_err"]) <= 0.02 for r in rs)),
+        "k_n_err_rms": float(np.sqrt(np.mean([r["k_n_err"] ** 2 for r in rs]))),
+        "yaw_offset_err_rms_deg": float(np.sqrt(np.mean([r["yaw_offset_err_deg"] ** 2 for r in rs]))),
+        "yaw_rate_err_rms": float(np.sqrt(np.mean([r["yaw_rate_err"] ** 2 for r in rs]))),
+        "coverage_all": float(np.mean(cov)), "coverage_gains": float(np.mean(gcov)),
+        "coverage_mu_s": float(np.mean([r["covered"]["mu_s"] for r in rs])),
+        "coverage_k_n": float(np.mean([r["covered"]["k_n"] for r in rs])),
+        "coverage_yaw": float(np.mean([r["covered"][k] for r in rs for k in ("imu_yaw_offset", "imu_yaw_rate")])),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--first", type=int, default=30000)
+    ap.add_argument("--count", type=int, default=10)
+    ap.add_argument("--budget", type=float, default=120.0, help="[s] plan length (default: %(default)s)")
+    ap.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations of both fits")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the two-S-run fits")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
+                    "(default: %(default)s)")
+    ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
+                    "the fits (default: %(default)s)")
+    a = ap.parse_args()
+    out, res_dir = Path(a.work), Path(a.out)
+    t0 = time.process_time()
+    plan_dir = out / "plan"
+    if not (plan_dir / "gait.csv").is_file():
+        plan = design.design(budget_s=a.budget)
+        design.write_plan(plan, plan_dir)
+        print(f"plan: {plan.duration:.1f} s, {plan.windows} windows, design {time.process_time() - t0:.0f} s CPU",
+              flush=True)
+    gait = GaitFile.read(plan_dir / "gait.csv")
+    pj = json.loads((plan_dir / "plan.json").read_text())
+    window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
+    roll_tilt = float(pj["calibrate"]["roll_tilt_deg"])
+    drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype's IMU drift: fit.json's imu_yaw_rate truth
+    for name in ("plan.json", "plan.md"):
+        write_text(res_dir / name, (plan_dir / name).read_text())
+    rows_p = res_dir / "rows.json"
+    rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
+    done = {r["prototype"] for r in rows}
+    for k in range(a.first, a.first + a.count):
+        if k in done:
+            continue
+        c0 = time.process_time()
+        truth = record_plan(gait, k, 1, out / f"p{k}_plan")
+        calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit", window_s=window_s, per_run=per_run,
+                  max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt)
+        row: dict[str, Any] = {"prototype": k, "truth": truth, "plan": scored(out / f"p{k}_plan_fit", truth, drift)}
+        row["plan"]["cpu_s"] = time.process_time() - c0
+        if not a.no_baseline:
+            c0 = time.process_time()
+            dirs: list[str | Path] = []
+            for s in (1, 2):
+                record_s(k, s, out / f"p{k}_s{s}")
+                dirs.append(out / f"p{k}_s{s}")
+            calibrate(dirs, out / f"p{k}_s_fit", max_iter=a.iterations, progress=False)
+            row["s_runs"] = scored(out / f"p{k}_s_fit", truth, drift)
+            row["s_runs"]["cpu_s"] = time.process_time() - c0
+        rows.append(row)
+        print(json.dumps({key: (val if not isinstance(val, dict) else {x: y for x, y in val.items() if x != "covered"})
+                          for key, val in row.items() if key != "truth"}), flush=True)
+        write_json(rows_p, {"rows": rows, "plan": summary(rows, "plan"), "s_runs": summary(rows, "s_runs")})
+    res = {"rows": rows, "plan": summary(rows, "plan"), "s_runs": summary(rows, "s_runs"),
+           "plan_cramer_rao_sd": pj["cramer_rao_sd"]}
+    write_json(rows_p, res)
+    for key in ("plan", "s_runs"):
+        print(key, json.dumps(res[key], indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""Designed calibration runs (echinus.calibration.design, `echinus calibrate --plan`)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from echinus.calibration import design
+from echinus.calibration.logs import load_run
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import replay_gait
+from echinus.control.sensors import SensorConfig
+from echinus.model.contact import ContactParams
+from echinus.model.robot import RobotSpec
+from echinus.sim.plants import make_plant
+
+SPEC = RobotSpec.paper12()
+
+
+@pytest.fixture(scope="module")
+def plan() -> design.Plan:
+    return design.design(threads=1)  # the default 120 s plan
+
+
+def _s_run_information(duration: float) -> np.ndarray:
+    """J^T J of a closed-loop S run of ``duration`` on the nominal model (perfect sensors), windowed as
+    `echinus calibrate` windows an S run (2 s windows)."""
+    from echinus.control.controller import ClosedLoopController
+    from echinus.control.gait import GaitParams
+    from echinus.control.loop import generate_gait
+    from echinus.control.routes import Route
+
+    _, run = generate_gait(make_plant("nominal", SPEC), ClosedLoopController(SPEC, Route.preset("s"), GaitParams()),
+                           duration, 0)
+    ori = np.vstack([run.initial["orientation"], run.orientation[:-1]])  # at each tick's start
+    pos = np.vstack([run.initial["position"], run.position[:-1]])
+    log = design.synthetic_log(SPEC, make_plant("nominal", SPEC).terrain, 5e-4, run.tick_period, run.commands, ori,
+                               pos, np.full(SPEC.n_legs, SPEC.leg_length_min), 30.0)
+    return design.run_information(log, ContactParams(), 2.0, threads=1)[0]
+
+
+def test_plan_has_more_gain_information_than_an_s_run_of_the_same_length(plan: design.Plan) -> None:
+    n = SPEC.n_legs
+    gains = list(range(2, 2 + n))
+    mine = design.block_min_eig(plan.info, gains)
+    s_run = design.block_min_eig(_s_run_information(plan.duration), gains)
+    assert mine > 0.0  # every leg's gain is seen (each leg was under the robot in some probe)
+    assert mine > 10.0 * max(s_run, 0.0)
+    sd = design.crb(plan.info)[gains]
+    assert np.all(np.isfinite(sd)) and np.max(sd) < 0.01  # the Cramer-Rao bound (sensor noise, start error)
+
+
+def test_plan_is_a_deployable_gait_and_ends_retracted(plan: design.Plan, tmp_path) -> None:
+    made = design.write_plan(plan, tmp_path / "plan")
+    assert [p.name for p in made] == list(design.PLAN_OUTPUTS)
+    g = GaitFile.read(tmp_path / "plan" / "gait.csv", robot=SPEC)
+    assert g.ticks == len(plan.commands) and g.tick_period == pytest.approx(0.01)
+    assert np.all(np.abs(g.commands) <= SPEC.leg_speed)
+    # every leg back at its stop at the end (so the lengths integrated from the commands are exact)
+    assert np.allclose(g.leg_lengths[-1], SPEC.leg_length_min, atol=1e-9)
+    js = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert js["calibrate"]["windows"] == plan.windows and js["duration_s"] == pytest.approx(g.duration)
+    kinds = [s["kind"] for s in js["segments"]]
+    assert "probe" in kinds and "roll" in kinds
+
+
+def test_record_is_the_open_loop_replay_with_sensors(tmp_path) -> None:
+    p = design.design(budget_s=10.0, threads=1)
+    g = p.gait()
+    ref = replay_gait(make_plant("prototype", SPEC, seed=1, prototype=10000), g)
+    plant = make_plant("prototype", SPEC, seed=1, prototype=10000)
+    run = design.record(plant, g, SensorConfig().scaled(2.0), 1)
+    np.testing.assert_array_equal(run.position, ref.position)  # reading the sensors does not touch the physics
+    assert np.all(np.isfinite(run.imu)) and np.count_nonzero(np.isfinite(run.camera[:, 0])) > 200
+    # the IMU reads the true attitude at the tick's start within its noise (2 x 0.5 deg on the prototype)
+    err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(run.imu[1:] * ref.orientation[:-1], axis=1)), 0, 1)))
+    assert np.median(err) < 3.0
+
+
+def test_fit_on_a_short_plan_recovers_a_perturbed_gain(tmp_path) -> None:
+    """A dev robot: the nominal one with the gain of the first probed leg 3 % fast, recorded with the
+    prototype's sensor noise; the fit (other parameters held at the truth) finds it within its interval."""
+    from echinus.calibration.report import calibrate
+    from echinus.control.routes import Route
+    from echinus.eval.runs import RunConfig, write_run
+    from echinus.eval.scoring import score_run
+
+    p = design.design(budget_s=12.0, threads=1)
+    probe = next(s for s in p.segments if s.kind == "probe")
+    leg = probe.legs[0]
+    gains = np.ones(SPEC.n_legs)
+    gains[leg] = 1.03
+    fast = make_plant("nominal", RobotSpec(**{**SPEC.__dict__, "leg_speed": SPEC.leg_speed * 1.03}))
+    fast.set_leg_gains(gains)
+    run = design.record(fast, p.gait(), SensorConfig().scaled(2.0), 7)
+    cfg = RunConfig(controller="open", plant="nominal", seed=7, path=Route.preset("line"), timeout=p.duration + 1)
+    write_run(tmp_path / "run", cfg, run, score_run(run, cfg.path, SPEC), {}, html=False, plot=False)
+    assert load_run(tmp_path / "run").ticks == len(p.commands)
+    others = ",".join(f"leg_gain_{i}=1" for i in range(SPEC.n_legs) if i != leg)
+    hold = {"mu_s": 0.6, "k_n": ContactParams().k_n, "imu_yaw_offset": 0.0,
+            "imu_yaw_rate": SensorConfig().scaled(2.0).imu_yaw_drift}
+    from echinus.calibration.fit import parse_hold
+
+    hold.update(parse_hold(others))
+    res, _ = calibrate([tmp_path / "run"], tmp_path / "fit", window_s=p.window_s, per_run=p.windows + 10,
+                       max_iter=4, threads=1, progress=False, hold=hold, roll_tilt_deg=math.degrees(design.ROLL_TILT))
+    lo, hi = res.ci[f"leg_gain_{leg}"]
+    g = res.params.gains[leg]
+    assert lo <= 1.03 <= hi
+    assert abs(g - 1.03) < 0.01 and lo > 1.0  # found, and the interval tells it from the nominal 1
+
+
+def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> None:
+    from echinus.cli import main
+
+    assert main(["calibrate", "--plan", "--budget", "10", "--out", str(tmp_path / "p"), "--quiet"]) == 0
+    for name in design.PLAN_OUTPUTS:
+        assert (tmp_path / "p" / name).is_file()
+    assert "echinus calibrate RUN --window 6" in capsys.readouterr().out
+    bad = [(["--plan", "--budget", "5"], "--budget"),
+           (["--plan", str(tmp_path / "p")], "takes no run folders"),
+           (["--plan", "--window", "1"], "--window"),
+           ([], "at least one run folder"),
+           ([str(tmp_path / "p"), "--budget", "20"], "--plan only"),
+           (["--plan", "--hold", "mu_s=0.6"], "--hold is for fitting")]
+    for extra, msg in bad:
+        capsys.readouterr()
+        assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "q").exists()
