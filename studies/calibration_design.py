@@ -115,7 +115,9 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=10)
     ap.add_argument("--budget", type=float, default=120.0, help="[s] plan length (default: %(default)s)")
     ap.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations of both fits")
-    ap.add_argument("--no-baseline", action="store_true", help="skip the two-S-run fits")
+    ap.add_argument("--what", choices=("plan", "s_runs", "both"), default="both", help="the plan's fits, today's "
+                    "two-S-run fits or both (one rows file each: rows_plan.json, rows_s_runs.json, rows.json)")
+    ap.add_argument("--windows", type=int, default=40, help="two-S-run fits: windows per run (default: %(default)s)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -124,45 +126,49 @@ def main() -> None:
     out, res_dir = Path(a.work), Path(a.out)
     t0 = time.process_time()
     plan_dir = out / "plan"
-    if not (plan_dir / "gait.csv").is_file():
-        plan = design.design(budget_s=a.budget)
-        design.write_plan(plan, plan_dir)
-        print(f"plan: {plan.duration:.1f} s, {plan.windows} windows, design {time.process_time() - t0:.0f} s CPU",
-              flush=True)
-    gait = GaitFile.read(plan_dir / "gait.csv")
-    pj = json.loads((plan_dir / "plan.json").read_text())
-    window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
-    roll_tilt = float(pj["calibrate"]["roll_tilt_deg"])
+    pj: dict[str, Any] = {}
+    if a.what != "s_runs":
+        if not (plan_dir / "gait.csv").is_file():
+            plan = design.design(budget_s=a.budget)
+            design.write_plan(plan, plan_dir)
+            print(f"plan: {plan.duration:.1f} s, {plan.windows} windows, design {time.process_time() - t0:.0f} s CPU",
+                  flush=True)
+        gait = GaitFile.read(plan_dir / "gait.csv")
+        pj = json.loads((plan_dir / "plan.json").read_text())
+        window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
+        roll_tilt = float(pj["calibrate"]["roll_tilt_deg"])
+        for name in ("plan.json", "plan.md"):
+            write_text(res_dir / name, (plan_dir / name).read_text())
     drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype's IMU drift: fit.json's imu_yaw_rate truth
-    for name in ("plan.json", "plan.md"):
-        write_text(res_dir / name, (plan_dir / name).read_text())
-    rows_p = res_dir / "rows.json"
+    rows_p = res_dir / ("rows.json" if a.what == "both" else f"rows_{a.what}.json")
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}
     for k in range(a.first, a.first + a.count):
         if k in done:
             continue
-        c0 = time.process_time()
-        truth = record_plan(gait, k, 1, out / f"p{k}_plan")
-        calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit", window_s=window_s, per_run=per_run,
-                  max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt)
-        row: dict[str, Any] = {"prototype": k, "truth": truth, "plan": scored(out / f"p{k}_plan_fit", truth, drift)}
-        row["plan"]["cpu_s"] = time.process_time() - c0
-        if not a.no_baseline:
+        row: dict[str, Any] = {"prototype": k}
+        if a.what in ("plan", "both"):
+            c0 = time.process_time()
+            truth = record_plan(gait, k, 1, out / f"p{k}_plan")
+            calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit", window_s=window_s, per_run=per_run,
+                      max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True)
+            row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit", truth, drift)
+            row["plan"]["cpu_s"] = time.process_time() - c0
+        if a.what in ("s_runs", "both"):
             c0 = time.process_time()
             dirs: list[str | Path] = []
             for s in (1, 2):
-                record_s(k, s, out / f"p{k}_s{s}")
+                truth = record_s(k, s, out / f"p{k}_s{s}")
                 dirs.append(out / f"p{k}_s{s}")
-            calibrate(dirs, out / f"p{k}_s_fit", max_iter=a.iterations, progress=False)
-            row["s_runs"] = scored(out / f"p{k}_s_fit", truth, drift)
+            calibrate(dirs, out / f"p{k}_s_fit", per_run=a.windows, max_iter=a.iterations, progress=False)
+            row["truth"], row["s_runs"] = truth, scored(out / f"p{k}_s_fit", truth, drift)
             row["s_runs"]["cpu_s"] = time.process_time() - c0
         rows.append(row)
         print(json.dumps({key: (val if not isinstance(val, dict) else {x: y for x, y in val.items() if x != "covered"})
                           for key, val in row.items() if key != "truth"}), flush=True)
         write_json(rows_p, {"rows": rows, "plan": summary(rows, "plan"), "s_runs": summary(rows, "s_runs")})
     res = {"rows": rows, "plan": summary(rows, "plan"), "s_runs": summary(rows, "s_runs"),
-           "plan_cramer_rao_sd": pj["cramer_rao_sd"]}
+           "plan_cramer_rao_sd": pj.get("cramer_rao_sd")}
     write_json(rows_p, res)
     for key in ("plan", "s_runs"):
         print(key, json.dumps(res[key], indent=1))

@@ -45,7 +45,7 @@ from echinus.sim.world import DEFAULT_DT, World
 from echinus.util import files
 from echinus.util import validation as v
 from echinus.util.meta import __version__
-from echinus.util.quat import quat_to_matrix
+from echinus.util.quat import quat_exp, quat_mul, quat_to_matrix
 
 PLAN_OUTPUTS = ("gait.csv", "gait.json", "plan.json", "plan.md")
 
@@ -150,24 +150,46 @@ def jacobian(pb: Problem) -> NDArray[np.float64]:
 
 
 def information_per_run(logs: list[RunLog], windows: list[Window], contact: ContactParams,
-                        threads: int = 0) -> list[NDArray[np.float64]]:
-    """J^T J of each run's windows (summed over its windows), all simulated in one batch."""
+                        threads: int = 0, start_physics: bool = False) -> list[NDArray[np.float64]]:
+    """J^T J of each run's windows (summed over its windows), all simulated in one batch, with each
+    window's start attitude error (prior sd START_SD per axis) eliminated as a nuisance (Schur
+    complement), so that a parameter is not credited with what a start error explains. By default the
+    error only shifts the window's measured attitudes (a constant offset); ``start_physics`` also
+    simulates its effect on the motion (3 more simulations per window): near a tipping edge a start
+    error of a fraction of a degree changes the outcome, and the information there is not usable."""
     n = logs[0].robot.n_legs
     out = [np.zeros((n + 4, n + 4)) for _ in logs]
     if not windows:
         return out
     pb = Problem(logs, windows, contact, threads)
     J = jacobian(pb)
+    rows = window_rows(pb)
+    cols: list[NDArray[np.float64]] = []
+    if start_physics:
+        nominal = Params(contact.mu_s, contact.k_n, np.ones(n), 0.0, 0.0)
+        eps = math.radians(0.1)
+        base = pb.starts
+        r0 = pb.residuals([nominal])[0]
+        try:
+            for axis in np.eye(3):
+                tilt = quat_exp(eps * axis)
+                pb.starts = [(quat_mul(tilt, q), xy) for q, xy in base]
+                cols.append((pb.residuals([nominal])[0] - r0) / eps)
+        finally:
+            pb.starts = base
     r0 = 0
-    prior = (SIGMA_ATT / START_SD) ** 2  # the start error's prior precision, in residual units
-    for j, (w, m) in enumerate(zip(pb.windows, window_rows(pb), strict=True)):
+    for j, (w, m) in enumerate(zip(pb.windows, rows, strict=True)):
         Jw = J[r0:r0 + m]
-        # the window's start attitude error (the rest-phase estimate) shifts every attitude sample alike:
-        # a nuisance offset per axis, eliminated (Schur complement) so that a gain is not credited with
-        # what an offset explains
-        k = 3 * int(np.count_nonzero(w.start + pb.att_k[j] + 1 < pb.logs[w.run].ticks))
-        A = Jw[:k].reshape(-1, 3, Jw.shape[1]).sum(axis=0)  # (3, P): the attitude columns summed per axis
-        out[w.run] += Jw.T @ Jw - (A.T @ A) / (k // 3 + prior)
+        if start_physics:
+            Js = np.stack([c[r0:r0 + m] for c in cols], axis=1)  # (m, 3) per rad of start tilt
+            B = Js.T @ Jw
+            C = Js.T @ Js + np.eye(3) / START_SD**2
+            out[w.run] += Jw.T @ Jw - B.T @ np.linalg.solve(C, B)
+        else:
+            # the offset shifts every attitude sample alike: the attitude rows summed per axis
+            k = 3 * int(np.count_nonzero(w.start + pb.att_k[j] + 1 < pb.logs[w.run].ticks))
+            A = Jw[:k].reshape(-1, 3, Jw.shape[1]).sum(axis=0)  # (3, P)
+            out[w.run] += Jw.T @ Jw - (A.T @ A) / (k // 3 + (SIGMA_ATT / START_SD) ** 2)
         r0 += m
     return out
 
@@ -461,17 +483,18 @@ def finish(plan: Plan, sensors: SensorConfig, threads: int = 0) -> None:
 
 
 def run_information(log: RunLog, contact: ContactParams, window_s: float, threads: int = 0,
-                    per_run: int = 10_000) -> tuple[NDArray[np.float64], int, int]:
+                    per_run: int = 10_000, start_physics: bool = False,
+                    roll_tilt: float = ROLL_TILT) -> tuple[NDArray[np.float64], int, int]:
     """The Fisher information of one run (perfect sensors) as ``echinus calibrate`` windows and screens
     it; returns (F, windows kept, windows dropped by the start screen)."""
-    wins = choose_windows([log], window_s, per_run, roll_tilt=ROLL_TILT)
+    wins = choose_windows([log], window_s, per_run, roll_tilt=roll_tilt)
     pb = Problem([log], wins, contact, threads)
     nominal = Params(contact.mu_s, contact.k_n, np.ones(pb.n), 0.0, 0.0)
     flip = pb.start_sensitive(nominal)
     kept = [w for w, f in zip(wins, flip, strict=True) if not f]
     if len(kept) < 3:
         kept = wins
-    F = information_per_run([log], kept, contact, threads)[0]
+    F = information_per_run([log], kept, contact, threads, start_physics)[0]
     return F, len(kept), len(wins) - len(kept)
 
 
@@ -488,13 +511,15 @@ def plan_json(plan: Plan) -> dict[str, Any]:
         "duration_s": plan.duration, "tick_s": plan.tick, "rows": len(plan.commands),
         "calibrate": {"window_s": plan.window_s, "windows": plan.windows, "dropped_by_start_screen": plan.dropped,
                       "roll_tilt_deg": math.degrees(ROLL_TILT),
+                      "still_xy": True,
                       "command": f"echinus calibrate RUN --window {plan.window_s:g} --windows {plan.windows + 10} "
-                                 f"--roll-tilt {math.degrees(ROLL_TILT):g}"},
+                                 f"--roll-tilt {math.degrees(ROLL_TILT):g} --still-xy"},
         "identifies": names,
         "cramer_rao_sd": {k: (float(s) if math.isfinite(s) else None) for k, s in zip(names, sd, strict=True)},
         "cramer_rao_note": "theta units (calibration.problem): ln mu_s, ln k_n (relative), gains (absolute), "
                            "imu_yaw_offset [rad], imu_yaw_rate [rad/s]; at the prototype's sensor noise "
-                           "(1 deg IMU, 1 cm camera), perfect start states",
+                           "(1 deg IMU, 1 cm camera), each window's start attitude an unknown offset known "
+                           f"to {math.degrees(START_SD):g} deg per axis",
         "target_sd": dict(zip(names, d.tolist(), strict=True)),
         "criterion": {"log_det_I_plus_DFD": criterion(plan.info, d),
                       "min_eig_DFD": float(np.linalg.eigvalsh(Fd)[0]),
@@ -511,7 +536,8 @@ def plan_md(plan: Plan, js: dict[str, Any]) -> str:
              f"{sum(s.kind == 'roll' for s in plan.segments)} rolls. Deploy `gait.csv` open loop "
              "(`echinus robot --gait`), record the robot's IMU and camera, then:", "",
              f"    {js['calibrate']['command']}", "",
-             "Cramer-Rao standard deviations at the nominal model (the prototype's sensor noise, perfect starts):",
+             "Cramer-Rao standard deviations at the nominal model (the prototype's sensor noise; each window's "
+             f"start attitude known to {math.degrees(START_SD):g} deg, a nuisance per window):",
              "", "| parameter | CRB sd | target sd |", "|---|---|---|"]
     for k, s in js["cramer_rao_sd"].items():
         unit = "" if k.startswith("leg_gain") or k in ("imu_yaw_offset", "imu_yaw_rate") else " (relative)"

@@ -261,13 +261,18 @@ def rest_attitude(log: RunLog, end: int) -> tuple[NDArray[np.float64], int]:
     return np.asarray(q / exact.norm(q)), b - s
 
 
-def measured_start(log: RunLog, w: Window) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def measured_start(log: RunLog, w: Window, still_xy: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(attitude (4,) estimated from the IMU over the rest phase before the window (``rest_attitude``);
     camera x, y (2,) [m] averaged over the frames captured in the 0.3 s before the window) at the
-    window's start."""
-    q = rest_attitude(log, w.start)[0]
+    window's start. ``still_xy``: only the frames captured within that rest phase, else those of the
+    0.1 s after the start (a window that starts just after a roll: the frames of the roll itself put the
+    start 2-3 cm back along it, measured on a designed run; ``echinus calibrate --still-xy``)."""
+    q, used = rest_attitude(log, w.start)
     t0 = w.start * log.tick
-    near = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > t0 - 0.3) & (log.camera_time <= t0))
+    lo = max(t0 - 0.3, t0 - used * log.tick) if still_xy else t0 - 0.3
+    near = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > lo) & (log.camera_time <= t0))
+    if still_xy and near.size == 0:
+        near = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time > t0) & (log.camera_time <= t0 + 0.1))
     if near.size == 0:
         before = np.flatnonzero(np.isfinite(log.camera_time) & (log.camera_time <= t0))
         near = before[-1:] if before.size else np.flatnonzero(np.isfinite(log.camera_time))[:1]

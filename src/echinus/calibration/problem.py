@@ -102,6 +102,7 @@ class Problem:
     contact0: ContactParams
     threads: int = 0
     dropped: int = 0  # windows left out by the start-sensitivity screen (calibration.report.calibrate)
+    still_xy: bool = False  # camera start from the frames of the rest phase only (calibration.logs.measured_start)
 
     def __post_init__(self) -> None:
         self.robot = self.logs[0].robot
@@ -116,7 +117,7 @@ class Problem:
                                   & (log.camera_time <= t0 + w.length * log.tick))
             self.cam_rows.append(rows)
             self.cam_k.append(np.round((log.camera_time[rows] - t0) / log.tick).astype(np.int64) - 1)
-        self.starts = [measured_start(self.logs[w.run], w) for w in self.windows]
+        self.starts = [measured_start(self.logs[w.run], w, self.still_xy) for w in self.windows]
         # the ground under each window's measured start (a bisection on the terrain: once, not per simulation)
         self.ground = [self._ground(self.logs[w.run].terrain, xy) for w, (_, xy) in zip(self.windows, self.starts,
                                                                                        strict=True)]

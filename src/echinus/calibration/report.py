@@ -50,10 +50,11 @@ def prediction_error(pb: Problem, params: list[Params]) -> list[dict[str, float]
 def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | None = None, window_s: float = 2.0,
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None,
-              roll_tilt_deg: float = math.degrees(STATIC_TILT)) -> tuple[FitResult, list[Path]]:
+              roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
     kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
-    50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json)."""
+    50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json);
+    ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start)."""
     import sys
 
     from tqdm import tqdm
@@ -71,13 +72,15 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     for r in runs:
         logs.append(load_run(r, logs[0].robot if logs else None))
     contact0 = _contact0(logs[0])
-    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt), contact0, threads)
+    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt), contact0, threads,
+                 still_xy=still_xy)
     # Windows whose nominal outcome flips with the start's measurement error are dropped (kept if
     # fewer than 3 would remain): they pull the fit towards parameters that damp tipping.
     flip = pb.start_sensitive(_nominal(pb))
     dropped = int(np.count_nonzero(flip))
     if dropped and len(pb.windows) - dropped >= 3:
-        pb = Problem(logs, [w for w, f in zip(pb.windows, flip, strict=True) if not f], contact0, threads)
+        pb = Problem(logs, [w for w, f in zip(pb.windows, flip, strict=True) if not f], contact0, threads,
+                     still_xy=still_xy)
     else:
         dropped = 0
     pb.dropped = dropped
@@ -88,7 +91,8 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     held: dict[str, Any] = {}
     if holdout is not None:
         hl = load_run(holdout, logs[0].robot)
-        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt), contact0, threads)
+        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt), contact0, threads,
+                     still_xy=still_xy)
         before, after = prediction_error(hp, [nominal, res.params])
         held = {"run": str(holdout), "windows": len(hp.windows), "nominal": before, "calibrated": after}
     # staged: model.toml, fit.json, report.md and residuals.png are replaced together or not at all
