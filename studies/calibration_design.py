@@ -57,6 +57,47 @@ def record_s(prototype: int, seed: int, folder: Path) -> dict[str, Any]:
     return dict(truth)
 
 
+def crb_compare(gait: GaitFile, out: Path) -> dict[str, Any]:
+    """Cramer-Rao bounds of the plan and of a closed-loop S run of the same length, both on the nominal
+    model with perfect sensors, each window's start error eliminated as a nuisance (as an offset, and
+    simulated: design.information_per_run); written to ``out``."""
+    from echinus.calibration.logs import STATIC_TILT
+    from echinus.calibration.problem import param_names
+    from echinus.control.controller import ClosedLoopController
+    from echinus.control.gait import GaitParams
+    from echinus.control.loop import generate_gait
+    from echinus.model.contact import ContactParams
+    from echinus.model.terrain import Terrain
+    from echinus.sim.model_table import gained_world
+
+    spec, c0, flat = gait.robot, ContactParams(), Terrain.flat()
+    n = spec.n_legs
+    w = gained_world(spec, flat, c0, np.ones(n), 5e-4)
+    w.reset(tuple(gait.initial["position"]), np.array(gait.initial["orientation"]),
+            np.array(gait.initial["leg_lengths"]))
+    o, p, _ = design._simulate(w, gait.commands, int(round(gait.tick_period / 5e-4)))
+    legs0 = np.array(gait.initial["leg_lengths"])
+    logp = design.synthetic_log(spec, flat, 5e-4, gait.tick_period, gait.commands, o, p, legs0, 30.0)
+    _, run = generate_gait(make_plant("nominal", spec), ClosedLoopController(spec, Route.preset("s"), GaitParams()),
+                           gait.duration, 0)
+    ori = np.vstack([run.initial.get("orientation", (1.0, 0.0, 0.0, 0.0)), run.orientation[:-1]])  # tick starts
+    pos = np.vstack([run.initial["position"], run.position[:-1]])
+    logs = design.synthetic_log(spec, flat, 5e-4, run.tick_period, run.commands, ori, pos,
+                                np.full(n, spec.leg_length_min), 30.0)
+    res: dict[str, Any] = {}
+    for name, log, win, tilt in (("plan", logp, 6.0, design.ROLL_TILT), ("s_run", logs, 2.0, STATIC_TILT)):
+        for phys in (False, True):
+            F, kept, dropped = design.run_information(log, c0, win, start_physics=phys, roll_tilt=tilt)
+            sd = design.crb(F)
+            res[name + ("_physics" if phys else "")] = {
+                "windows": kept, "dropped": dropped,
+                "min_eig_gains": design.block_min_eig(F, list(range(2, 2 + n))),
+                "crb_sd": {k: (float(x) if math.isfinite(x) else None)
+                           for k, x in zip(param_names(n), sd, strict=True)}}
+    write_json(out, res)
+    return res
+
+
 def scored(fit_dir: Path, truth: dict[str, Any], drift: float) -> dict[str, Any]:
     """Errors of a fit (its fit.json) against the drawn parameters, and which 95 % intervals hold the truth."""
     fj = json.loads((fit_dir / "fit.json").read_text())
@@ -115,8 +156,9 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=10)
     ap.add_argument("--budget", type=float, default=120.0, help="[s] plan length (default: %(default)s)")
     ap.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations of both fits")
-    ap.add_argument("--what", choices=("plan", "s_runs", "both"), default="both", help="the plan's fits, today's "
-                    "two-S-run fits or both (one rows file each: rows_plan.json, rows_s_runs.json, rows.json)")
+    ap.add_argument("--what", choices=("plan", "s_runs", "both", "crb"), default="both", help="the plan's fits, "
+                    "today's two-S-run fits or both (one rows file each: rows_plan.json, rows_s_runs.json, rows.json); "
+                    "crb: the Cramer-Rao bounds of the plan and an S run of its length (crb_physics.json)")
     ap.add_argument("--windows", type=int, default=40, help="two-S-run fits: windows per run (default: %(default)s)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
@@ -140,6 +182,9 @@ def main() -> None:
         for name in ("plan.json", "plan.md"):
             write_text(res_dir / name, (plan_dir / name).read_text())
     drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype's IMU drift: fit.json's imu_yaw_rate truth
+    if a.what == "crb":
+        print(json.dumps(crb_compare(gait, res_dir / "crb_physics.json"), indent=1))
+        return
     rows_p = res_dir / ("rows.json" if a.what == "both" else f"rows_{a.what}.json")
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}

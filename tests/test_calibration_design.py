@@ -42,15 +42,19 @@ def _s_run_information(duration: float) -> np.ndarray:
     return design.run_information(log, ContactParams(), 2.0, threads=1, roll_tilt=math.radians(2.0))[0]
 
 
-def test_plan_has_more_gain_information_than_an_s_run_of_the_same_length(plan: design.Plan) -> None:
-    n = SPEC.n_legs
-    gains = list(range(2, 2 + n))
-    mine = design.block_min_eig(plan.info, gains)
-    s_run = design.block_min_eig(_s_run_information(plan.duration), gains)
-    assert mine > 0.0  # every leg's gain is seen (each leg was under the robot in some probe)
-    assert mine > s_run  # its weakest-known gain better known than the S run's weakest
+def test_plan_sees_every_gain(plan: design.Plan) -> None:
+    gains = list(range(2, 2 + SPEC.n_legs))
+    assert design.block_min_eig(plan.info, gains) > 0.0  # every leg was under the robot in some probe
     sd = design.crb(plan.info)[gains]
     assert np.all(np.isfinite(sd)) and np.max(sd) < 0.01  # the Cramer-Rao bound (sensor noise, start error)
+
+
+@pytest.mark.xfail(strict=True, reason="measured (docs/calibration.md, 'Designed runs'): an S run of the same "
+                   "125 s has the larger smallest eigenvalue over the gains (11760 vs 8481 with the start offset as "
+                   "nuisance): its windows near tipping edges carry more information per second than the probes")
+def test_plan_has_more_gain_information_than_an_s_run_of_the_same_length(plan: design.Plan) -> None:
+    gains = list(range(2, 2 + SPEC.n_legs))
+    assert design.block_min_eig(plan.info, gains) > design.block_min_eig(_s_run_information(plan.duration), gains)
 
 
 def test_plan_is_a_deployable_gait_and_ends_retracted(plan: design.Plan, tmp_path) -> None:
