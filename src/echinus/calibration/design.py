@@ -14,7 +14,8 @@ in every window has no say in the residual. The plan is a manoeuvre chosen for i
 
 The information of a candidate is that of the calibration's own residual (calibration.problem): the
 multiple-shooting Jacobian at the nominal model by the fit's finite differences, J^T J (the residual is
-in units of the prototype's sensor noise, 1 deg and 1 cm, so J^T J is the Fisher information). The
+in units of the prototype's sensor noise, 1 deg and 1 cm, so J^T J is the Fisher information), less
+what each window's start attitude error (a nuisance per window, prior START_SD) can explain. The
 plan is built greedily on the nominal model: at each face the probe that adds most to
 log det(I + D F D) per second (D: the target standard deviations, so D F D >= I means every parameter
 within its target at the Cramer-Rao bound), up to ``PER_FACE`` probes, then the roll onto the face whose
@@ -114,7 +115,8 @@ class Plan:
     info: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))  # Fisher information (n+4)^2
     windows: int = 0
     dropped: int = 0
-    predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))  # sum of the probes' own
+    # the sum of the chosen probes' information, each computed alone (``info``: the whole run as windowed)
+    predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def duration(self) -> float:
