@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.calibration.fit import STEP, _Counter, _jac, _kind
+from echinus.calibration import fit as fitting
+from echinus.calibration.fit import STEP, CountingResidual, param_kind
 from echinus.calibration.logs import RunLog, Window, choose_windows
 from echinus.calibration.problem import SIGMA_ATT, Params, Problem, param_names
 from echinus.control.gaitfile import GaitFile
@@ -130,7 +131,7 @@ class Plan:
 
 # -------------------------------------------------------------------------- information
 def targets(n: int) -> NDArray[np.float64]:
-    return np.array([TARGET_SD[_kind(k)] for k in param_names(n)])
+    return np.array([TARGET_SD[param_kind(k)] for k in param_names(n)])
 
 
 def window_rows(pb: Problem) -> list[int]:
@@ -147,8 +148,8 @@ def jacobian(pb: Problem) -> NDArray[np.float64]:
     the fit's own forward differences (calibration.fit.STEP)."""
     n = pb.n
     names = param_names(n, extra=True)
-    steps = np.array([STEP[_kind(k)] for k in names])
-    return _jac(_Counter(pb, None), np.zeros(len(names)), list(range(n + 4)), steps)
+    steps = np.array([STEP[param_kind(k)] for k in names])
+    return fitting.jacobian(CountingResidual(pb, None), np.zeros(len(names)), list(range(n + 4)), steps)
 
 
 def information_per_run(logs: list[RunLog], windows: list[Window], contact: ContactParams,

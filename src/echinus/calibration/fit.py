@@ -38,7 +38,8 @@ IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.
                 "imu_yaw_rate": math.radians(1.0) / 60.0, "restitution": 0.25, "k_s_ratio": 0.25}
 
 
-def _kind(name: str) -> str:
+def param_kind(name: str) -> str:
+    """The parameter class of a theta name (every leg gain is "gain"): the key of STEP, BOUND, IDENTIFIABLE."""
     return "gain" if name.startswith("leg_gain") else name
 
 
@@ -55,7 +56,9 @@ class FitResult:
     history: list[float] = field(default_factory=list)
 
 
-class _Counter:
+class CountingResidual:
+    """The fit's residual of theta vectors (rows), counting evaluations and updating a progress bar."""
+
     def __init__(self, problem: Problem, progress: Any) -> None:
         self.pb, self.bar, self.n = problem, progress, 0
 
@@ -148,7 +151,9 @@ def _trust_step(A: NDArray[np.float64], g: NDArray[np.float64], delta: float) ->
     return y_hi
 
 
-def _jac(ev: _Counter, th: NDArray[np.float64], free: list[int], steps: NDArray[np.float64]) -> NDArray[np.float64]:
+def jacobian(ev: CountingResidual, th: NDArray[np.float64], free: list[int],
+             steps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Forward-difference Jacobian of the residual at theta ``th`` over the ``free`` indices (steps by index)."""
     pts = np.repeat(th[None], len(free) + 1, axis=0)
     for c, i in enumerate(free):
         pts[c + 1, i] += steps[i]
@@ -176,7 +181,7 @@ def hold_theta(hold: dict[str, float], c0: Any, n: int) -> dict[int, float]:
                 th = math.log(val / ref)
             else:
                 th = val - 1.0 if key.startswith("leg_gain") else val
-            if abs(th) > BOUND[_kind(key)]:
+            if abs(th) > BOUND[param_kind(key)]:
                 raise v.ConfigError(f"--hold {key}={val:g} is outside the search range of the fit")
             out[i] = th
     return out
@@ -205,9 +210,9 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
     parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise."""
     n = problem.n
     names = param_names(n, extra=True)
-    steps = np.array([STEP[_kind(k)] for k in names])
-    bound = np.array([BOUND[_kind(k)] for k in names])
-    ev = _Counter(problem, progress)
+    steps = np.array([STEP[param_kind(k)] for k in names])
+    bound = np.array([BOUND[param_kind(k)] for k in names])
+    ev = CountingResidual(problem, progress)
     th = np.zeros(len(names))
     cost0 = float(robust_cost(ev.residuals(th[None]))[0])
     held = hold_theta(hold or {}, problem.contact0, n)
@@ -229,7 +234,7 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
         def jac(x: NDArray[np.float64]) -> NDArray[np.float64]:
             t = th.copy()
             t[free] = x
-            return _jac(ev, t, free, steps)
+            return jacobian(ev, t, free, steps)
 
         out = th.copy()
         out[free] = robust_lm(fun, jac, th[free], -bound[free], bound[free], steps[free] * 5, max_iter)
@@ -247,12 +252,12 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
     return FitResult(th, decode(th, problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history)
 
 
-def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],
+def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],
               free: list[int]) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[bool, str]]]:
     """95 % intervals (Gauss-Newton, robust weights) for every parameter; parameters outside ``free``
     are assessed with the others held (their own column only)."""
     allidx = list(range(len(names)))
-    J = _jac(ev, th, allidx, steps)
+    J = jacobian(ev, th, allidx, steps)
     r = ev.residuals(th[None])[0]
     w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)  # soft-L1 IRLS weights
     Jw = J * np.sqrt(w)[:, None]
@@ -285,7 +290,7 @@ def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: ND
             ci[k] = (val - h, val + h)
             width = h
             what = f"95 % half-width {width:.3g}"
-        lim = IDENTIFIABLE[_kind(k)]
+        lim = IDENTIFIABLE[param_kind(k)]
         ok = bool(width < lim)
         reason = (f"{what} < {lim:.3g}" if ok else
                   "the residual does not change with it at all (e.g. a leg that never moved in the windows)"
@@ -295,7 +300,7 @@ def intervals(ev: _Counter, th: NDArray[np.float64], names: list[str], steps: ND
     return ci, ident
 
 
-def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[np.float64], generations: int,
+def _cma(ev: CountingResidual, th: NDArray[np.float64], free: list[int], bound: NDArray[np.float64], generations: int,
          seed: int, history: list[float]) -> NDArray[np.float64]:
     try:
         import cma
@@ -316,4 +321,5 @@ def _cma(ev: _Counter, th: NDArray[np.float64], free: list[int], bound: NDArray[
     return out
 
 
-__all__ = ["FitResult", "fit", "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm"]
+__all__ = ["CountingResidual", "FitResult", "fit", "jacobian", "param_kind",
+           "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm"]
