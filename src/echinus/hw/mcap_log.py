@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -74,11 +75,48 @@ TOPICS = {"/echinus/pose": "foxglove.PoseInFrame", "/echinus/attitude": "echinus
           "/echinus/summary": "echinus.Summary"}
 
 
-def _cols(names: list[str], data: NDArray[np.float64], prefix: str, n: int) -> NDArray[np.float64] | None:
+def columns(names: list[str], data: NDArray[np.float64], prefix: str, n: int) -> NDArray[np.float64] | None:
+    """Columns prefix_0 .. prefix_{n-1} of a trajectory.csv as a (T, n) array, or None if any is missing."""
     keys = [f"{prefix}_{i}" for i in range(n)]
     if not all(k in names for k in keys):
         return None
     return np.asarray(data[:, [names.index(k) for k in keys]], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """A run folder as `echinus run`, `replay` and `robot` write it: its summary, robot, terrain and the
+    trajectory.csv columns (names, data; ``t`` checked)."""
+
+    summary: dict[str, Any]
+    spec: RobotSpec
+    terrain: Terrain
+    names: list[str]
+    data: NDArray[np.float64]
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        return np.asarray(self.data[:, self.names.index("t")], dtype=np.float64)
+
+    def columns(self, prefix: str, n: int) -> NDArray[np.float64] | None:
+        return columns(self.names, self.data, prefix, n)
+
+
+def read_run_folder(folder: str | Path) -> RunFolder:
+    """Read a run folder (trajectory.csv + summary.json), with a clear error if it is not one."""
+    d = Path(folder)
+    csv, js = d / "trajectory.csv", d / "summary.json"
+    if not csv.is_file() or not js.is_file():
+        raise v.ConfigError(f"{d}: not a run folder (trajectory.csv and summary.json are written by "
+                            "`echinus run`, `replay` and `robot`)")
+    summary = json.loads(js.read_text(encoding="utf-8"))
+    cfg = summary.get("config", {})
+    spec = RobotSpec.from_dict(cfg["robot"], str(js)) if "robot" in cfg else RobotSpec.paper12()
+    terrain = Terrain.from_dict(cfg["terrain"], str(js)) if "terrain" in cfg else Terrain.flat()
+    names, data = files.read_csv(csv)
+    if "t" not in names:
+        raise v.ConfigError(f"{csv}: column 't' is missing")
+    return RunFolder(summary, spec, terrain, names, data)
 
 
 def _fin(x: Any) -> float | None:
@@ -98,30 +136,21 @@ def contacts(spec: RobotSpec, terrain: Terrain, pos: NDArray[np.float64], quat: 
 
 def _messages(folder: Path) -> tuple[list[tuple[str, float, dict[str, Any]]], dict[str, Any]]:
     """(topic, t [s], message) of a run folder, and its summary."""
-    csv, js = folder / "trajectory.csv", folder / "summary.json"
-    if not csv.is_file() or not js.is_file():
-        raise v.ConfigError(f"{folder}: not a run folder (trajectory.csv and summary.json are written by "
-                            "`echinus run`, `replay` and `robot`)")
-    summary = json.loads(js.read_text(encoding="utf-8"))
-    cfg = summary.get("config", {})
-    spec = RobotSpec.from_dict(cfg["robot"], str(js)) if "robot" in cfg else RobotSpec.paper12()
-    terrain = Terrain.from_dict(cfg["terrain"], str(js)) if "terrain" in cfg else Terrain.flat()
-    names, data = files.read_csv(csv)
-    if "t" not in names:
-        raise v.ConfigError(f"{csv}: column 't' is missing")
+    run = read_run_folder(folder)
+    summary, spec, terrain, names, data = run.summary, run.spec, run.terrain, run.names, run.data
     n = spec.n_legs
-    t = data[:, names.index("t")]
-    pos, quat, imu = _cols(names, data, "pos", 3), _cols(names, data, "quat", 4), _cols(names, data, "imu_quat", 4)
-    legs = _cols(names, data, "leg", n)
-    legs = legs if legs is not None else _cols(names, data, "leg_est", n)
-    cmd, cam = _cols(names, data, "cmd", n), _cols(names, data, "camera", 2)
+    t = run.t
+    pos, quat, imu = run.columns("pos", 3), run.columns("quat", 4), run.columns("imu_quat", 4)
+    legs = columns(names, data, "leg", n)
+    legs = legs if legs is not None else columns(names, data, "leg_est", n)
+    cmd, cam = columns(names, data, "cmd", n), columns(names, data, "camera", 2)
     cam_t = data[:, names.index("camera_t")] if "camera_t" in names else None
     head = data[:, names.index("heading")] if "heading" in names else None
     out: list[tuple[str, float, dict[str, Any]]] = [
         ("/echinus/summary", 0.0, summary),
         ("/echinus/events", 0.0, {"t": 0.0, "kind": "start", "detail": f"{summary.get('controller', '?')} loop on "
                                                                         f"{summary.get('plant', '?')}"})]
-    true_legs = _cols(names, data, "leg", n)  # the simulator's (a robot's leg_est is no contact evidence)
+    true_legs = columns(names, data, "leg", n)  # the simulator's (a robot's leg_est is no contact evidence)
     clear = contacts(spec, terrain, pos, quat, true_legs) if (
         pos is not None and quat is not None and true_legs is not None) else None
     for k, tk in enumerate(t.tolist()):

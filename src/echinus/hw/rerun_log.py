@@ -18,28 +18,18 @@ the folder has the data:
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.hw.mcap_log import CONTACT_EPS, contacts, robot_events
-from echinus.model.robot import RobotSpec
-from echinus.model.terrain import Terrain
+from echinus.hw.mcap_log import CONTACT_EPS, columns, contacts, read_run_folder, robot_events
 from echinus.util import files
 from echinus.util import validation as v
 from echinus.util.quat import quat_to_matrix
 
 ENTITIES = ("world/path", "world/centre_path", "world/robot/centre", "world/robot/legs", "world/robot/contacts",
             "world/camera", "events")
-
-
-def _cols(names: list[str], data: NDArray[np.float64], prefix: str, n: int) -> NDArray[np.float64] | None:
-    keys = [f"{prefix}_{i}" for i in range(n)]
-    if not all(k in names for k in keys):
-        return None
-    return np.asarray(data[:, [names.index(k) for k in keys]], dtype=np.float64)
 
 
 def _held(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -58,25 +48,17 @@ def write_rerun(folder: str | Path, out: str | Path | None = None) -> Path:
     except ImportError as e:  # pragma: no cover - depends on the machine
         raise v.ConfigError("Rerun recordings need rerun-sdk (a ~190 MB wheel): pip install 'echinus[viz]'") from e
     d = Path(folder)
-    csv, js = d / "trajectory.csv", d / "summary.json"
-    if not csv.is_file() or not js.is_file():
-        raise v.ConfigError(f"{d}: not a run folder (trajectory.csv and summary.json are written by "
-                            "`echinus run`, `replay` and `robot`)")
-    summary = json.loads(js.read_text(encoding="utf-8"))
+    run = read_run_folder(d)
+    summary, spec, terrain, names, data = run.summary, run.spec, run.terrain, run.names, run.data
     cfg = summary.get("config", {})
-    spec = RobotSpec.from_dict(cfg["robot"], str(js)) if "robot" in cfg else RobotSpec.paper12()
-    terrain = Terrain.from_dict(cfg["terrain"], str(js)) if "terrain" in cfg else Terrain.flat()
-    names, data = files.read_csv(csv)
-    if "t" not in names:
-        raise v.ConfigError(f"{csv}: column 't' is missing")
     n = spec.n_legs
-    t = data[:, names.index("t")]
-    pos, quat = _cols(names, data, "pos", 3), _cols(names, data, "quat", 4)
-    true_legs = _cols(names, data, "leg", n)
-    legs = true_legs if true_legs is not None else _cols(names, data, "leg_est", n)
-    cam = _cols(names, data, "camera", 2)
+    t = run.t
+    pos, quat = columns(names, data, "pos", 3), columns(names, data, "quat", 4)
+    true_legs = columns(names, data, "leg", n)
+    legs = true_legs if true_legs is not None else columns(names, data, "leg_est", n)
+    cam = columns(names, data, "camera", 2)
     if quat is None:  # a robot: the IMU's attitude
-        imu = _cols(names, data, "imu_quat", 4)
+        imu = columns(names, data, "imu_quat", 4)
         quat = _held(imu) if imu is not None else None
     if pos is None and cam is not None and np.any(np.isfinite(cam)):  # a robot: the camera's x, y, held
         pos = _held(np.column_stack([cam, np.full(len(cam), spec.rest_height())]))
