@@ -18,12 +18,12 @@ check: $(BUILD)/gait_avr_check.elf $(BUILD)/policy_avr_check.elf
 	$(AVR_SIZE) --format=avr --mcu=$(MCU) $(BUILD)/gait_avr_check.elf 2>/dev/null || $(AVR_SIZE) $(BUILD)/gait_avr_check.elf
 	$(AVR_SIZE) --format=avr --mcu=$(MCU) $(BUILD)/policy_avr_check.elf 2>/dev/null || $(AVR_SIZE) $(BUILD)/policy_avr_check.elf
 
-$(BUILD)/gait_avr_check.elf: gait_avr_check.cpp ../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
+$(BUILD)/gait_avr_check.elf: gait_avr_check.cpp paper12_dirs.h ../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) gait_avr_check.cpp -o $@ $(LDFLAGS)
 
 # the learned policy (policy.hpp) on top of the law: freestanding too (docs/learning.md)
-$(BUILD)/policy_avr_check.elf: policy_avr_check.cpp ../include/echinus/policy.hpp ../include/echinus/gait.hpp \
+$(BUILD)/policy_avr_check.elf: policy_avr_check.cpp paper12_dirs.h ../include/echinus/policy.hpp ../include/echinus/gait.hpp \
 		../include/echinus/defaults.hpp Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(CXXFLAGS) policy_avr_check.cpp -o $@ $(LDFLAGS)
@@ -32,7 +32,7 @@ $(BUILD)/policy_avr_check.elf: policy_avr_check.cpp ../include/echinus/policy.hp
 # the firmware's -O2, as for the law's 13,132 cycles (docs/firmware.md)
 PARAMS ?= $(BUILD)
 cycles: $(BUILD)/policy_avr_cycles.elf
-$(BUILD)/policy_avr_cycles.elf: policy_avr_cycles.cpp $(PARAMS)/policy_avr_params.h ../include/echinus/policy.hpp \
+$(BUILD)/policy_avr_cycles.elf: policy_avr_cycles.cpp paper12_dirs.h $(PARAMS)/policy_avr_params.h ../include/echinus/policy.hpp \
 		../include/echinus/gait.hpp ../include/echinus/defaults.hpp Makefile
 	@mkdir -p $(BUILD)
 	$(AVR_CXX) $(subst -Os,-O2,$(CXXFLAGS)) -I$(PARAMS) policy_avr_cycles.cpp -o $@ $(LDFLAGS)

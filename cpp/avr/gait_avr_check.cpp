@@ -2,17 +2,9 @@
 // proves the header stays freestanding (no STL, no heap, C++11) and measures its flash/RAM cost.
 // Built by cpp/avr/Makefile (`make -C cpp/avr`), which prints avr-size; not meant to be flashed.
 #include "echinus/gait.hpp"
+#include "paper12_dirs.h"  // kDirs
 
 namespace {
-
-// paper12 leg directions (RobotSpec.paper12().leg_directions), float.
-const float kDirs[12 * 3] = {
-    0.303531f,  -0.525731f, -0.794654f, -0.491123f, -0.850651f, -0.187592f,
-    -0.607062f, 0.0f,       -0.794654f, -0.303531f, -0.525731f, 0.794654f,
-    -0.491123f, 0.850651f,  -0.187592f, 0.982247f,  0.0f,       -0.187592f,
-    0.303531f,  0.525731f,  -0.794654f, 0.491123f,  -0.850651f, 0.187592f,
-    -0.982247f, 0.0f,       0.187592f,  -0.303531f, 0.525731f,  0.794654f,
-    0.491123f,  0.850651f,  0.187592f,  0.607062f,  0.0f,       0.794654f};
 
 echinus::gait::State<float> g_state;
 volatile float g_q[4] = {1.0f, 0.0f, 0.0f, 0.0f};  // volatile: the compiler cannot fold the law away

@@ -10,16 +10,9 @@
 
 #include "echinus/policy.hpp"
 #include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kA, kB, kGait (alpha .. escape_retract, law)
+#include "paper12_dirs.h"  // kDirs
 
 namespace {
-
-const float kDirs[12 * 3] = {  // RobotSpec.paper12().leg_directions, float
-    0.303531f,  -0.525731f, -0.794654f, -0.491123f, -0.850651f, -0.187592f,
-    -0.607062f, 0.0f,       -0.794654f, -0.303531f, -0.525731f, 0.794654f,
-    -0.491123f, 0.850651f,  -0.187592f, 0.982247f,  0.0f,       -0.187592f,
-    0.303531f,  0.525731f,  -0.794654f, 0.491123f,  -0.850651f, 0.187592f,
-    -0.982247f, 0.0f,       0.187592f,  -0.303531f, 0.525731f,  0.794654f,
-    0.491123f,  0.850651f,  0.187592f,  0.607062f,  0.0f,       0.794654f};
 
 echinus::policy::Params<float> g_p;
 echinus::policy::State<float> g_pol;
