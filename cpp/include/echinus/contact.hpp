@@ -21,12 +21,6 @@ struct ContactParams {
     double mu_s = 0.6;    // Coulomb friction coefficient, Eq. (16)
 };
 
-// Two penetrations of one foot whose outward normals are within 30 deg of each other are one
-// surface seen through overlapping primitives (coplanar board tops, a buried edge): only the deepest
-// acts (docs/model.md, "Overlapping primitives"). At 30 deg, the buried edge of a coplanar neighbour is
-// reached only once the foot is 13 % of r_s deep (1 - cos 30), far past the static overlap.
-constexpr double kMergeCos = 0.86602540378443865;  // cos 30 deg
-
 // Eq. (6): overlap of a shell of radius r_s whose centre is `distance` from the surface.
 inline double overlap(double distance, double r_s) { return r_s - distance; }
 

@@ -18,6 +18,7 @@
 
 #include "echinus/actuator.hpp"
 #include "echinus/contact.hpp"
+#include "echinus/contact_history.hpp"
 #include "echinus/line_alloc.hpp"
 #include "echinus/math.hpp"
 #include "echinus/robot.hpp"
@@ -174,7 +175,7 @@ class alignas(64) World {
             Touch t[kSlots];
             int rep[kSlots];
             const int nt = touches(i, c, true, all.data(), nb, t);
-            cluster(t, nt, rep);
+            contact_history::cluster(t, nt, rep);
             for (int j = 0; j < nt; ++j)
                 if (rep[j] == j) e += 0.5 * cp_.k_n * t[j].delta * t[j].delta;
             for (int j = 0; j < nslot_[i]; ++j) e += 0.5 * cp_.k_s * norm2(slots_[i * kSlots + j].xi);
@@ -247,34 +248,10 @@ class alignas(64) World {
         tq = cross(rp, fc);
     }
 
-    // Contact history per touching (leg, primitive) pair, kSlots per leg: a foot touches a handful.
-    struct Slot {
-        int prim = -1;
-        int active = 0;  // this touch exerted its surface's force (rep of its cluster)
-        Vec3 hint;       // last normal: which face of a box the foot entered by (read for boxes only;
-                         // the one-plane path leaves a plane slot's unset)
-        Vec3 xi;         // tangential history, Eq. (12); zero unless active
-    };
-    static constexpr int kSlots = 8;
-    // One penetration of a foot this step: primitive, its slot last step (or -1), overlap, normal.
-    // Plain doubles, not Vec3: an array of these is left uninitialised (it is on every leg's path).
-    struct Touch {
-        int prim, prev;
-        double delta;
-        double nx, ny, nz;
-        Vec3 n() const { return {nx, ny, nz}; }
-    };
-    static Touch touch(int k, int prev, double delta, Vec3 n) { return {k, prev, delta, n.x, n.y, n.z}; }
-    // Keeps at most kSlots touches, the deepest, in index order.
-    static void push(Touch* t, int& nt, const Touch& e) {
-        if (nt < kSlots) { t[nt++] = e; return; }
-        int s = 0;
-        for (int j = 1; j < nt; ++j)
-            if (t[j].delta < t[s].delta) s = j;
-        if (!(e.delta > t[s].delta)) return;
-        for (int j = s; j + 1 < nt; ++j) t[j] = t[j + 1];
-        t[nt - 1] = e;
-    }
+    // The contact history's slots and touches (contact_history.hpp), by their short names here.
+    using Slot = contact_history::Slot;
+    using Touch = contact_history::Touch;
+    static constexpr int kSlots = contact_history::kSlots;
 
     // Every primitive the foot centred at c penetrates: the planes (when `planes_on`) and the bounded
     // primitives cand[0..nc), in index order. Box queries take the face hint from the leg's slot.
@@ -293,7 +270,7 @@ class alignas(64) World {
             for (int k = 0; k < n_planes; ++k) {
                 const Plane& p = terrain_.planes[k];
                 const double delta = overlap(dot(p.n, c) - p.offset, rs);
-                if (delta > 0.0) push(t, nt, touch(k, prev_of(k), delta, p.n));
+                if (delta > 0.0) contact_history::push(t, nt, contact_history::touch(k, prev_of(k), delta, p.n));
             }
         }
         for (int q = 0; q < nc; ++q) {
@@ -304,34 +281,9 @@ class alignas(64) World {
             const int pj = prev_of(k);
             const SurfacePoint sp = terrain_.query(k, c, rs, pj >= 0 ? ps[pj].hint : Vec3{});
             const double delta = overlap(sp.distance, rs);
-            if (delta > 0.0) push(t, nt, touch(k, pj, delta, sp.normal));
+            if (delta > 0.0) contact_history::push(t, nt, contact_history::touch(k, pj, delta, sp.normal));
         }
         return nt;
-    }
-
-    // Overlapping primitives as one surface: greedily, the deepest unassigned touch acts and absorbs
-    // every other whose normal is within 30 deg of its own (kMergeCos). rep[j] == j: touch j acts.
-    static void cluster(const Touch* t, int nt, int* rep) {
-        if (nt == 1) { rep[0] = 0; return; }
-        for (int j = 0; j < nt; ++j) rep[j] = -1;
-        for (;;) {
-            int b = -1;
-            for (int j = 0; j < nt; ++j)
-                if (rep[j] < 0 && (b < 0 || t[j].delta > t[b].delta)) b = j;
-            if (b < 0) return;
-            rep[b] = b;
-            for (int j = 0; j < nt; ++j)
-                if (rep[j] < 0 && dot(t[j].n(), t[b].n()) >= kMergeCos) rep[j] = b;
-        }
-    }
-
-    // Tangential history of acting touch j: its own if it acted last step, else that of a touch of
-    // its surface that did (the foot slid from one board onto the overlapping next), else none.
-    static Vec3 history(const Slot* ps, const Touch* t, int nt, const int* rep, int j) {
-        if (t[j].prev >= 0 && ps[t[j].prev].active) return ps[t[j].prev].xi;
-        for (int m = 0; m < nt; ++m)
-            if (m != j && rep[m] == j && t[m].prev >= 0 && ps[t[m].prev].active) return ps[t[m].prev].xi;
-        return Vec3{};
     }
 
     // The step's force sum starts at f0_ = ext_f + m g; true when it and the torque sum (ext_t)
@@ -623,11 +575,11 @@ class alignas(64) World {
                 continue;
             }
             int rep[kSlots];
-            cluster(t, nt, rep);
+            contact_history::cluster(t, nt, rep);
             double xs[kSlots][3];  // every history is read before any slot is overwritten
             for (int j = 0; j < nt; ++j)
                 if (rep[j] == j) {
-                    const Vec3 h = history(ps, t, nt, rep, j);
+                    const Vec3 h = contact_history::history(ps, t, nt, rep, j);
                     xs[j][0] = h.x; xs[j][1] = h.y; xs[j][2] = h.z;
                 }
             const Vec3 v_expand = rate_[i] * d;
