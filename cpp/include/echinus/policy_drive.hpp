@@ -5,7 +5,7 @@
 
 #include <vector>
 
-#include "echinus/loop.hpp"
+#include "echinus/engine.hpp"
 #include "echinus/policy.hpp"
 
 namespace echinus {
