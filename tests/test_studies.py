@@ -102,3 +102,20 @@ def test_slope_probe_on_one_seed_counts_every_setting(tmp_path: Path, monkeypatc
     assert list(res) == list(mod.SETTINGS)
     for kinds in res.values():
         assert sum(len(x) for x in kinds.values()) == 6 and {f"up {a}" for a in (5, 6, 7, 8, 10)} <= set(kinds)
+
+
+def test_policy_heldout_omni_on_two_test_starts_pairs_law_and_policy(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two omnidirectional starts (test seeds 30000, 30001; headings 0 and 45 deg) for the law and the packaged
+    # policy on the compiled loop (~1 s), then the md table from the JSON.
+    path = ROOT / "studies" / "policy_heldout.py"
+    _run(path, ["omni", "--n", "2", "--jobs", "1", "--out", str(tmp_path)], monkeypatch)
+    res = json.loads((tmp_path / "omni_prototype.json").read_text())
+    for name in ("law", "policy"):
+        rows = res["rows"][name]
+        assert [(r["seed"], r["heading_deg"]) for r in rows] == [(30000, 0.0), (30001, 45.0)]
+        for r in rows:  # the omni test's rule: 1 m along the heading, the drift under 15 % of it
+            assert r["success"] == (r["one_metre"] and r["lateral_ratio"] < 0.15)
+        assert res[name]["successes"] == sum(r["success"] for r in rows)
+    _run(path, ["report", "--out", str(tmp_path)], monkeypatch)
+    assert "2 omnidirectional starts" in (tmp_path / "policy_heldout.md").read_text()

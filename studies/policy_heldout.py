@@ -1,0 +1,387 @@
+"""How does the packaged learned policy do against the packaged law on the held-out goals of issue 23 not
+measured yet: 400 omnidirectional starts, the S path's cross-track error, the MuJoCo plant on 100 test
+boards, a leg dead from the start? Test seeds only (echinus.util.seeds, purpose "evaluate"); written up in
+docs/learning.md, "More held-out measurements".
+
+    nice python studies/policy_heldout.py mujoco --n 100 --chunk 25 --jobs 2   # ~11 min at load 5; resumes
+    python studies/policy_heldout.py omni --n 400 --jobs 2                      # flat, omnidirectional starts
+    python studies/policy_heldout.py spath --n 20 --jobs 2                      # the paper's S path
+    python studies/policy_heldout.py deadleg --jobs 2 [--search 10]             # a leg dead from t = 0
+    python studies/policy_heldout.py report                                      # the md table
+
+"law" is what ``echinus.tuning.evaluate`` compares against: the packaged omnidirectional law with its escape
+(echinus/data/defaults.toml); "policy" is the packaged policy (echinus/data/policy.toml). Both run on the
+same trials (paired), on the compiled loop, with the evaluation's rules (300 s timeout, stuck = < 5 cm of
+tracker progress in 30 s). Each part writes its JSON under docs/results/policy_heldout/ (``--out``);
+``report`` writes ``policy_heldout.md`` from them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from echinus.control.law_files import load_policy
+from echinus.control.policy import PolicyParams
+from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.tuning import policy_trials as P
+from echinus.util import files
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "policy_heldout"  # the default --out
+TIMEOUT, STUCK = 300.0, 30.0
+NAMES = ("law", "policy")
+
+
+def packaged_policy() -> PolicyParams:
+    with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as p:
+        return load_policy(str(p))
+
+
+def _rate(ok: list[bool]) -> dict[str, Any]:
+    k, n = sum(ok), len(ok)
+    return {"successes": k, "trials": n, "rate": k / n if n else math.nan,
+            "wilson95": list(wilson_interval(k, n)) if n else [math.nan, math.nan], "text": format_rate(k, n)}
+
+
+def _paired(base: list[bool], new: list[bool]) -> dict[str, Any]:
+    gained, lost, p = mcnemar(base, new)
+    return {"gained": gained, "lost": lost, "p": p}
+
+
+def _slim(r: dict[str, Any]) -> dict[str, Any]:
+    return {k: x for k, x in r.items() if isinstance(x, (int, float, str, bool)) or x is None}
+
+
+# ---- MuJoCo boards ----------------------------------------------------------------------------------------
+
+
+def mujoco_boards(out: Path, n: int, chunk: int, jobs: int) -> dict[str, Any]:
+    """Boards (piles <= 0.2 m, 3 m line) on the MuJoCo plant, test seeds 30000.., in chunks of ``chunk``:
+    the JSON is rewritten after each chunk (partial results; a rerun continues where it stopped)."""
+    path = out / "mujoco.json"
+    done: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {"rows": {"law": [], "policy": []}}
+    pol = packaged_policy()
+    diff = P.Difficulty(families=("boards",), boards_max_height=0.2)
+    while len(done["rows"]["law"]) < n:
+        start = len(done["rows"]["law"])
+        k = min(chunk, n - start)
+        t0, c0 = time.time(), time.process_time()
+        rows = P.evaluate([None, pol], P.trial_list(("boards",), "test", k, start), diff, "mujoco",
+                          TIMEOUT, STUCK, jobs)
+        for name, rs in zip(NAMES, rows, strict=True):
+            done["rows"][name].extend(_slim(r) for r in rs)
+        done.setdefault("chunks", []).append({"start": start, "n": k, "wall_s": time.time() - t0,
+                                              "cpu_s": time.process_time() - c0, "uptime": _uptime()})
+        _summarise_mujoco(done)
+        files.write_json(path, done)
+        print(f"mujoco boards {start}..{start + k - 1}: law {done['law']['text']}, policy "
+              f"{done['policy']['text']}, McNemar {done['mcnemar']} ({time.time() - t0:.0f} s)", flush=True)
+    return done
+
+
+def _summarise_mujoco(done: dict[str, Any]) -> None:
+    ok = {k: [r["outcome"] == "reached" for r in done["rows"][k]] for k in NAMES}
+    seeds = [r["seed"] for r in done["rows"]["law"]]
+    assert seeds == [r["seed"] for r in done["rows"]["policy"]]
+    done.update({"seeds": [seeds[0], seeds[-1]], "boards": len(seeds), "plant": "mujoco",
+                 **{k: _rate(ok[k]) for k in NAMES}, "mcnemar": _paired(ok["law"], ok["policy"]),
+                 "outcomes": {k: {o: sum(r["outcome"] == o for r in done["rows"][k])
+                                  for o in sorted({r["outcome"] for r in done["rows"][k]})} for k in NAMES}})
+
+
+# ---- flat ground: omnidirectional starts ------------------------------------------------------------------
+
+
+def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, duration: float) -> list[Any]:
+    """The omni test (echinus.eval.omni, docs/gait.md) in the closed loop: start i (test seed 30000 + i) drops
+    the robot ``drop`` [m] above the floor in a uniform random attitude (drawn from the seed) onto flat ground,
+    its route a 1.5 m line (the criterion is at 1 m) along heading 2 pi (i mod 8) / 8; the plant is drawn from
+    the same seed."""
+    from echinus.control.gait import random_quaternions
+    from echinus.control.routes import Route
+    from echinus.eval.experiments.common import SPEC, closed_spec
+    from echinus.util.quat import quat_to_matrix
+    from echinus.util.seeds import seeds
+
+    specs = []
+    for i, s in enumerate(seeds("test", n, 0, "evaluate")):
+        q = random_quaternions(np.random.default_rng(s), 1)[0]
+        psi = 2.0 * math.pi * (i % 8) / 8
+        z = SPEC.rest_height(quat_to_matrix(q)) + drop
+        specs.append(closed_spec(Route.line(1.5, psi), plant, s, duration, gait_params=pol.gait if pol else None,
+                                 policy=pol, initial={"position": (0.0, 0.0, z), "orientation": tuple(q)}))
+    return specs
+
+
+def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration: float = 60.0) -> dict[str, Any]:
+    """Success as in echinus.eval.omni: the centre first gets 1 m along the heading within ``duration`` with
+    |lateral| < 15 % of the distance at that moment (from the plant's true positions); also the closed loop's
+    own outcome (reached the route's end)."""
+    from echinus.control.loop import run_closed_loop_batch
+
+    pol = packaged_policy()
+    res: dict[str, Any] = {"starts": n, "plant": plant, "drop_m": drop, "duration_s": duration,
+                           "seeds": [30000, 30000 + n - 1], "rows": {}}
+    ok: dict[str, list[bool]] = {}
+    t0, c0 = time.time(), time.process_time()
+    for name, p in zip(NAMES, (None, pol), strict=True):
+        specs = omni_specs(p, n, plant, drop, duration)
+        runs = run_closed_loop_batch(specs, threads=jobs)
+        rows = []
+        for i, (sp, r) in enumerate(zip(specs, runs, strict=True)):
+            psi = 2.0 * math.pi * (i % 8) / 8
+            xy = np.asarray(r.position)[:, :2] - np.asarray(r.initial["position"][:2])[None, :]
+            along = xy @ np.array([math.cos(psi), math.sin(psi)])
+            lat = xy @ np.array([-math.sin(psi), math.cos(psi)])
+            hit = np.nonzero(along >= 1.0)[0]
+            k = int(hit[0]) if hit.size else len(along) - 1
+            t = float(np.asarray(r.time)[k]) if hit.size else math.nan
+            rows.append({"seed": sp.seed, "heading_deg": math.degrees(psi), "outcome": r.outcome,
+                         "one_metre": bool(hit.size), "t_1m_s": t, "lateral_ratio": abs(float(lat[k])) /
+                         max(float(along[k]), 1e-12), "success": bool(hit.size) and abs(float(lat[k])) <
+                         0.15 * max(float(along[k]), 1e-12)})
+        ok[name] = [r["success"] for r in rows]
+        res["rows"][name] = rows
+        t1m = [r["t_1m_s"] for r in rows if r["one_metre"]]
+        res[name] = {**_rate(ok[name]), "closed_loop_reached": sum(r["outcome"] == "reached" for r in rows),
+                     "median_t_1m_s": float(np.median(t1m)) if t1m else math.nan,
+                     "worst_lateral_ratio": max((r["lateral_ratio"] for r in rows if r["one_metre"]), default=math.nan)}
+        print(f"omni ({plant}) {name}: {res[name]['text']}, median time to 1 m {res[name]['median_t_1m_s']:.1f} s",
+              flush=True)
+    res["mcnemar"] = _paired(ok["law"], ok["policy"])
+    res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
+    files.write_json(out / f"omni_{plant}.json", res)
+    return res
+
+
+# ---- the paper's S path -----------------------------------------------------------------------------------
+
+
+def spath(out: Path, n: int, jobs: int) -> dict[str, Any]:
+    """The paper's S path (Route.preset("s")), closed loop, prototype plant, test seeds 30000..: the mean
+    cross-track error [m] of each run (echinus.eval.scoring), paired law vs policy."""
+    from echinus.control.loop import run_closed_loop_batch
+    from echinus.eval.experiments.common import closed_result, closed_spec, make_path
+    from echinus.util.seeds import seeds
+
+    pol = packaged_policy()
+    t0, c0 = time.time(), time.process_time()
+    res: dict[str, Any] = {"robots": n, "plant": "prototype", "seeds": [30000, 30000 + n - 1], "rows": {}}
+    ct: dict[str, Any] = {}
+    for name, p in zip(NAMES, (None, pol), strict=True):
+        specs = [closed_spec(make_path("s"), "prototype", s, TIMEOUT, stuck_time=STUCK,
+                             gait_params=p.gait if p else None, policy=p) for s in seeds("test", n, 0, "evaluate")]
+        runs = run_closed_loop_batch(specs, threads=jobs)
+        rows = [{"seed": sp.seed, **_slim(closed_result(sp, r).score)} for sp, r in zip(specs, runs, strict=True)]
+        res["rows"][name] = rows
+        ct[name] = np.array([r["mean_cross_track_m"] for r in rows])
+        res[name] = {**_rate([r["outcome"] == "reached" for r in rows]),
+                     "mean_cross_track_cm": 100 * float(np.mean(ct[name])),
+                     "max_cross_track_cm": 100 * float(np.max([r["max_cross_track_m"] for r in rows])),
+                     "mean_duration_s": float(np.mean([r["duration_s"] for r in rows]))}
+    d = 100 * (ct["policy"] - ct["law"])
+    h = 1.96 * float(np.std(d, ddof=1)) / math.sqrt(len(d)) if len(d) > 1 else math.nan
+    res["policy_minus_law_cm"] = {"mean": float(np.mean(d)), "ci95": [float(np.mean(d)) - h, float(np.mean(d)) + h],
+                                  "policy_lower": int(np.sum(d < 0)), "n": len(d)}
+    try:
+        from scipy.stats import wilcoxon
+
+        res["policy_minus_law_cm"]["wilcoxon_p"] = float(wilcoxon(d).pvalue)
+    except ImportError:  # pragma: no cover - scipy is optional here
+        pass
+    res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
+    files.write_json(out / "spath.json", res)
+    print(f"S path: law {res['law']['mean_cross_track_cm']:.2f} cm, policy {res['policy']['mean_cross_track_cm']:.2f}"
+          f" cm, policy - law {res['policy_minus_law_cm']}", flush=True)
+    return res
+
+
+# ---- a leg dead from the start ----------------------------------------------------------------------------
+
+
+def deadleg(out: Path, jobs: int, search: int = 0, search_leg: int | None = None) -> dict[str, Any]:
+    """Leg l stuck from t = 0 on the 2 m line, test seed 30000 + l (l = 0..11; the evaluation's dead-leg
+    family), reached within 3 x the same seed's healthy time. ``search`` > 0: a CMA-ES search over the policy
+    class on each failing leg (``_search``)."""
+    from echinus.eval.experiments.common import SPEC
+    from echinus.model.terrain_gen import within_healthy_time
+
+    pol = packaged_policy()
+    t0, c0 = time.time(), time.process_time()
+    nl = SPEC.n_legs
+    healthy = P.evaluate([None, pol], P.trial_list(("dead_leg",), "test", nl), P.Difficulty(
+        families=("dead_leg",), dead_at=(1000.0, 1000.0)), "prototype", TIMEOUT, STUCK, jobs)
+    hurt = P.evaluate([None, pol], P.trial_list(("dead_leg",), "test", nl), P.Difficulty(
+        families=("dead_leg",), dead_at=(0.0, 0.0)), "prototype", TIMEOUT, STUCK, jobs)
+    res: dict[str, Any] = {"seeds": [30000, 30000 + nl - 1], "at_s": 0.0, "plant": "prototype"}
+    for k, hr, dr in zip(NAMES, healthy, hurt, strict=True):
+        ok = [within_healthy_time(d, h) for h, d in zip(hr, dr, strict=True)]
+        res[k] = {"within_3x": sum(ok), "legs": nl, "reached": sum(d["outcome"] == "reached" for d in dr),
+                  "per_leg": [{"leg": int(d["terrain_leg"]), "outcome": d["outcome"], "time_s": d["duration_s"],
+                               "healthy_s": h["duration_s"], "completion": d["completion"], "within_3x": o}
+                              for h, d, o in zip(hr, dr, ok, strict=True)]}
+        print(f"dead leg from t = 0: {k} {sum(ok)}/{nl} within 3x healthy; completion "
+              + " ".join(f"{d['completion']:.2f}" for d in dr), flush=True)
+    if search > 0:
+        res["search"] = _search(pol, res, search, search_leg, jobs)
+    res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
+    files.write_json(out / "deadleg.json", res)
+    return res
+
+
+def _search(pol: PolicyParams, res: dict[str, Any], gens: int, leg: int | None, jobs: int) -> dict[str, Any]:
+    """CMA-ES (population 10, ``gens`` generations, sigma0 0.5) over 38 of the policy's numbers (w_law, gain,
+    the "one" rows of the target and bias fields a, b, the four shares mix; the other rows stay the packaged
+    policy's) on each failing leg's own trial (or only ``leg``), run as the evaluation runs it (stuck rule
+    included); objective: the completion, + 1 when reached. Searched on the test trial itself on purpose: the
+    question is whether ANY policy of the class gets that robot out, not a held-out score."""
+    import cma
+
+    from echinus.util.seeds import seeds
+
+    fails = [r["leg"] for r in res["policy"]["per_leg"] if not r["within_3x"]]
+    legs = fails if leg is None else [leg]
+    healthy = {r["leg"]: r["healthy_s"] for r in res["policy"]["per_leg"]}
+    ns = len(pol.signals) * 16
+    free = np.r_[0, 1, 2:18, 2 + ns:18 + ns, 2 + 2 * ns:2 + 2 * ns + len(pol.mix)]
+    x0 = pol.vector()
+    diff = P.Difficulty(families=("dead_leg",), dead_at=(0.0, 0.0))
+    out = []
+    for lg in legs:
+        seed = seeds("test", 1, lg, "evaluate")[0]
+        es = cma.CMAEvolutionStrategy(x0[free], 0.5, {"popsize": 10, "seed": 1 + lg, "verbose": -9})
+        best: dict[str, Any] = {"objective": -1.0}
+        hist = []
+        for _ in range(gens):
+            xs = es.ask()
+            cands = []
+            for x in xs:
+                v = x0.copy()
+                v[free] = x
+                cands.append(pol.with_vector(v))
+            rows = [r[0] for r in P.evaluate(cands, [("dead_leg", seed)], diff, "prototype", TIMEOUT, STUCK, jobs)]
+            f = [r["completion"] + (r["outcome"] == "reached") for r in rows]
+            es.tell(xs, [-y for y in f])
+            k = int(np.argmax(f))
+            hist.append(float(f[k]))
+            if f[k] > best["objective"]:
+                best = {"objective": float(f[k]), "outcome": rows[k]["outcome"], "completion": rows[k]["completion"],
+                        "time_s": rows[k]["duration_s"]}
+        within = best["outcome"] == "reached" and best["time_s"] <= 3.0 * healthy[lg]
+        out.append({"leg": lg, "seed": seed, "trials": 10 * gens, "best": best, "best_per_generation": hist,
+                    "escaped_within_3x": bool(within)})
+        print(f"search, leg {lg}: best completion {best['completion']:.2f} ({best['outcome']}, "
+              f"{best['time_s']:.0f} s; healthy {healthy[lg]:.0f} s)", flush=True)
+    return {"method": "CMA-ES over 38 policy numbers, population 10", "generations": gens, "legs": out}
+
+
+# ---- the table ----------------------------------------------------------------------------------------------
+
+
+def _pct(r: dict[str, Any]) -> str:
+    lo, hi = r["wilson95"]
+    return f"{r['successes']}/{r['trials']} = {100 * r['rate']:.2f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+
+
+def report(out: Path) -> str:
+    """policy_heldout.md from whichever JSON files the parts wrote."""
+    def load(name: str) -> dict[str, Any] | None:
+        f = out / name
+        return json.loads(f.read_text()) if f.exists() else None
+
+    lines = ["# The packaged policy vs the packaged law: more held-out measurements", "",
+             "Test seeds only; `python studies/policy_heldout.py PART` (docs/learning.md, "
+             "\"More held-out measurements\").", "",
+             "| set | seeds | law | policy | paired |", "|---|---|---|---|---|"]
+    for plant in ("prototype", "nominal"):
+        o = load(f"omni_{plant}.json")
+        if o:
+            m = o["mcnemar"]
+            lines.append(f"| {o['starts']} omnidirectional starts, 1 m within {o['duration_s']:.0f} s, lateral "
+                         f"< 15 % of it ({plant}) | {o['seeds'][0]}-{o['seeds'][1]} | {_pct(o['law'])}, median "
+                         f"{o['law']['median_t_1m_s']:.1f} s | {_pct(o['policy'])}, median "
+                         f"{o['policy']['median_t_1m_s']:.1f} s | McNemar {m['gained']} / {m['lost']}, "
+                         f"p = {m['p']:.3g} |")
+    sp = load("spath.json")
+    if sp:
+        d = sp["policy_minus_law_cm"]
+        lines.append(f"| S path, mean cross-track ({sp['plant']}) | {sp['seeds'][0]}-{sp['seeds'][1]} | "
+                     f"{sp['law']['mean_cross_track_cm']:.2f} cm (reached {sp['law']['successes']}/{sp['robots']}) | "
+                     f"{sp['policy']['mean_cross_track_cm']:.2f} cm (reached {sp['policy']['successes']}/"
+                     f"{sp['robots']}) | policy - law {d['mean']:+.2f} cm (95 % CI {d['ci95'][0]:+.2f} to "
+                     f"{d['ci95'][1]:+.2f}), policy lower on {d['policy_lower']}/{d['n']}"
+                     + (f", Wilcoxon p = {d['wilcoxon_p']:.2g}" if "wilcoxon_p" in d else "") + " |")
+    mj = load("mujoco.json")
+    if mj:
+        m = mj["mcnemar"]
+        lines.append(f"| boards <= 0.2 m, 3 m line (MuJoCo) | {mj['seeds'][0]}-{mj['seeds'][1]} | {_pct(mj['law'])} | "
+                     f"{_pct(mj['policy'])} | McNemar {m['gained']} / {m['lost']}, p = {m['p']:.3g} |")
+    dl = load("deadleg.json")
+    if dl:
+        lines.append(f"| a leg dead from t = 0, 2 m line, within 3x healthy | {dl['seeds'][0]}-{dl['seeds'][1]} | "
+                     f"{dl['law']['within_3x']}/{dl['law']['legs']} (reached {dl['law']['reached']}) | "
+                     f"{dl['policy']['within_3x']}/{dl['policy']['legs']} (reached {dl['policy']['reached']}) | |")
+        lines += ["", "Dead leg from t = 0, per leg (completion of the 2 m line; healthy time):", "",
+                  "| leg | law | policy | healthy (policy) | search: best completion (outcome, time) |",
+                  "|---|---|---|---|---|"]
+        srch = {r["leg"]: r for r in dl.get("search", {}).get("legs", [])}
+        for a, b in zip(dl["law"]["per_leg"], dl["policy"]["per_leg"], strict=True):
+            s = srch.get(b["leg"])
+            cell = f"{s['best']['completion']:.2f} ({s['best']['outcome']}, {s['best']['time_s']:.0f} s)" if s else ""
+            lines.append(f"| {b['leg']} | {a['completion']:.2f} ({a['outcome']}) | {b['completion']:.2f} "
+                         f"({b['outcome']}) | {b['healthy_s']:.0f} s | {cell} |")
+    text = "\n".join(lines) + "\n"
+    files.write_text(out / "policy_heldout.md", text)
+    return text
+
+
+def _uptime() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:  # pragma: no cover - not Linux
+        return ""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    m = sub.add_parser("mujoco", help="boards on the MuJoCo plant")
+    m.add_argument("--n", type=int, default=100)
+    m.add_argument("--chunk", type=int, default=25)
+    o = sub.add_parser("omni", help="omnidirectional starts on flat ground")
+    o.add_argument("--n", type=int, default=400)
+    o.add_argument("--plant", default="prototype", choices=["nominal", "prototype"])
+    s = sub.add_parser("spath", help="the paper's S path: cross-track error")
+    s.add_argument("--n", type=int, default=20)
+    d = sub.add_parser("deadleg", help="a leg dead from the start")
+    d.add_argument("--search", type=int, default=0, help="CMA-ES generations of a search on each failing leg")
+    d.add_argument("--leg", type=int, help="only this leg in --search (default: every failing leg)")
+    r = sub.add_parser("report", help="the md table from the JSON files")
+    for p in (m, o, s, d, r):
+        if p is not r:
+            p.add_argument("--jobs", type=int, default=2)
+        p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/policy_heldout)")
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if a.cmd == "mujoco":
+        mujoco_boards(out, a.n, a.chunk, a.jobs)
+    elif a.cmd == "omni":
+        omni(out, a.n, a.plant, a.jobs)
+    elif a.cmd == "spath":
+        spath(out, a.n, a.jobs)
+    elif a.cmd == "deadleg":
+        deadleg(out, a.jobs, a.search, a.leg)
+    else:
+        print(report(out), end="")
+
+
+if __name__ == "__main__":
+    main()
