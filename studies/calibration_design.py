@@ -160,6 +160,8 @@ def main() -> None:
                     "today's two-S-run fits or both (one rows file each: rows_plan.json, rows_s_runs.json, rows.json); "
                     "crb: the Cramer-Rao bounds of the plan and an S run of its length (crb_physics.json)")
     ap.add_argument("--windows", type=int, default=40, help="two-S-run fits: windows per run (default: %(default)s)")
+    ap.add_argument("--fit-starts", action="store_true", help="both fits with each window's start tilt fitted as a "
+                    "nuisance (calibrate --fit-starts); rows in rows_<what>_fit_starts.json, fits in WORK/p<K>_*_fs")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -185,7 +187,9 @@ def main() -> None:
     if a.what == "crb":
         print(json.dumps(crb_compare(gait, res_dir / "crb_physics.json"), indent=1))
         return
-    rows_p = res_dir / ("rows.json" if a.what == "both" else f"rows_{a.what}.json")
+    fs = "_fit_starts" if a.fit_starts else ""
+    rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
+    sfx = "_fs" if a.fit_starts else ""
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}
     for k in range(a.first, a.first + a.count):
@@ -195,9 +199,10 @@ def main() -> None:
         if a.what in ("plan", "both"):
             c0 = time.process_time()
             truth = record_plan(gait, k, 1, out / f"p{k}_plan")
-            calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit", window_s=window_s, per_run=per_run,
-                      max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True)
-            row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit", truth, drift)
+            calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit{sfx}", window_s=window_s, per_run=per_run,
+                      max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True,
+                      fit_starts=a.fit_starts)
+            row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit{sfx}", truth, drift)
             row["plan"]["cpu_s"] = time.process_time() - c0
         if a.what in ("s_runs", "both"):
             c0 = time.process_time()
@@ -205,8 +210,9 @@ def main() -> None:
             for s in (1, 2):
                 truth = record_s(k, s, out / f"p{k}_s{s}")
                 dirs.append(out / f"p{k}_s{s}")
-            calibrate(dirs, out / f"p{k}_s_fit", per_run=a.windows, max_iter=a.iterations, progress=False)
-            row["truth"], row["s_runs"] = truth, scored(out / f"p{k}_s_fit", truth, drift)
+            calibrate(dirs, out / f"p{k}_s_fit{sfx}", per_run=a.windows, max_iter=a.iterations, progress=False,
+                      fit_starts=a.fit_starts)
+            row["truth"], row["s_runs"] = truth, scored(out / f"p{k}_s_fit{sfx}", truth, drift)
             row["s_runs"]["cpu_s"] = time.process_time() - c0
         rows.append(row)
         print(json.dumps({key: (val if not isinstance(val, dict) else {x: y for x, y in val.items() if x != "covered"})

@@ -136,3 +136,75 @@ def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> No
         assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2
         assert msg in capsys.readouterr().err
     assert not (tmp_path / "q").exists()
+
+
+@pytest.fixture(scope="module")
+def tilted_short_plan(tmp_path_factory):
+    """A dev robot (the nominal one with the first probed leg's gain 3 % fast, the prototype's sensor noise,
+    seed 7: no prototype of any seed range) on a 12 s plan, and its fit problem with every window's
+    measured start attitude tilted by 1 deg about each world axis (signs drawn with seed 3): a start
+    error 2 x the fit's prior, as the rest-phase IMU makes now and then."""
+    from echinus.calibration.logs import choose_windows
+    from echinus.calibration.problem import Problem
+    from echinus.calibration.report import _contact0
+    from echinus.control.routes import Route
+    from echinus.eval.runs import RunConfig, write_run
+    from echinus.eval.scoring import score_run
+    from echinus.util.quat import quat_exp, quat_mul
+
+    tmp = tmp_path_factory.mktemp("tilted")
+    p = design.design(budget_s=12.0, threads=1)
+    leg = next(s for s in p.segments if s.kind == "probe").legs[0]
+    gains = np.ones(SPEC.n_legs)
+    gains[leg] = 1.03
+    fast = make_plant("nominal", RobotSpec(**{**SPEC.__dict__, "leg_speed": SPEC.leg_speed * 1.03}))
+    fast.set_leg_gains(gains)  # as in test_fit_on_a_short_plan_recovers_a_perturbed_gain
+    run = design.record(fast, p.gait(), SensorConfig().scaled(2.0), 7)
+    cfg = RunConfig(controller="open", plant="nominal", seed=7, path=Route.preset("line"), timeout=p.duration + 1)
+    write_run(tmp / "run", cfg, run, score_run(run, cfg.path, SPEC), {}, html=False, plot=False)
+    log = load_run(tmp / "run")
+    pb = Problem([log], choose_windows([log], p.window_s, p.windows + 10, roll_tilt=design.ROLL_TILT), _contact0(log),
+                 1, still_xy=True)
+    rng = np.random.default_rng(3)
+    pb.starts = [(quat_mul(quat_exp(np.r_[math.radians(1.0) * rng.choice([-1.0, 1.0], 2), 0.0]), q), xy)
+                 for q, xy in pb.starts]
+    return pb, leg
+
+
+def test_start_tilt_jacobian_is_the_dense_one(tilted_short_plan) -> None:
+    """The block-sparse columns of the start tilts (one simulation per axis for all windows) equal the
+    forward differences of one tilt at a time: the windows are independent simulations."""
+    from echinus.calibration.fit import STEP, CountingResidual, jacobian
+
+    pb, _ = tilted_short_plan
+    ev = CountingResidual(pb, None, fit_starts=True)
+    th = np.zeros(ev.k + ev.starts)
+    th[ev.k:] = 0.003  # away from zero, so the prior rows' columns are not the only thing that is right
+    steps = np.full(len(th), STEP["start_tilt"])
+    free = list(range(ev.k, len(th)))
+    J = jacobian(ev, th, free, steps)
+    pts = np.repeat(th[None], len(free) + 1, axis=0)
+    for c, i in enumerate(free):
+        pts[c + 1, i] += steps[i]
+    r = ev.residuals(pts)
+    dense = ((r[1:] - r[0]) / steps[free][:, None]).T
+    assert len(pb.windows) >= 2 and J.shape == dense.shape
+    np.testing.assert_array_equal(J, dense)  # the same simulations row for row: equal to the bit
+
+
+def test_fitted_starts_recover_a_gain_a_tilted_start_hides(tilted_short_plan) -> None:
+    """With the start attitudes 1 deg off, the fit of the fast leg's gain and k_n (the rest held at the
+    truth) trades the gain for the start error; with the starts fitted as nuisances (prior 0.5 deg) the
+    gain is found, closer to the truth and inside its interval."""
+    from echinus.calibration.fit import fit, parse_hold
+
+    pb, leg = tilted_short_plan
+    hold = {"mu_s": 0.6, "imu_yaw_offset": 0.0, "imu_yaw_rate": SensorConfig().scaled(2.0).imu_yaw_drift,
+            **parse_hold(",".join(f"leg_gain_{i}=1" for i in range(SPEC.n_legs) if i != leg))}
+    plain = fit(pb, max_iter=6, hold=hold)
+    fs = fit(pb, max_iter=6, hold=hold, fit_starts=True)
+    e_plain, e_fs = abs(plain.params.gains[leg] - 1.03), abs(fs.params.gains[leg] - 1.03)
+    assert fs.start_tilts.shape == (len(pb.windows), 2) and len(plain.start_tilts) == 0
+    assert e_fs < 0.5 * e_plain and e_fs < 0.01
+    lo, hi = fs.ci[f"leg_gain_{leg}"]
+    assert lo <= 1.03 <= hi

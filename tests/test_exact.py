@@ -47,3 +47,19 @@ def test_solves_and_eigen_decomposition_agree_with_lapack() -> None:
     np.testing.assert_allclose(exact.lstsq(A, Y), np.linalg.lstsq(A, Y, rcond=None)[0], rtol=1e-10, atol=1e-14)
     with pytest.raises(np.linalg.LinAlgError):
         exact.lstsq(np.ones((5, 2)), np.ones(5))
+
+
+def test_gram_over_the_common_support_is_the_full_fsum_to_the_bit() -> None:
+    """gram sums each entry over the rows where both columns are nonzero (block-sparse Jacobians): the
+    same bits as the fsum over every row, signed zeros and underflowing products included."""
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(3000, 24))
+    A[rng.random(A.shape) < 0.3] = 0.0
+    A[:, 3] = 0.0
+    A[:, 4] = -0.0
+    A[:1500, 7] = 0.0
+    A[:, 9] *= 1e-200  # products with column 9 underflow to (signed) zero
+    A[:, 12] = rng.normal(size=3000)  # dense columns take the plain path
+    n = A.shape[1]
+    ref = np.array([[math.fsum((A[:, i] * A[:, j]).tolist()) for j in range(n)] for i in range(n)])
+    np.testing.assert_array_equal(exact.gram(A).view(np.int64), ref.view(np.int64))

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from echinus.calibration.problem import RESTITUTION0, Params, Problem, decode, param_names, value_of
+from echinus.calibration.problem import RESTITUTION0, START_SIGMA, Params, Problem, decode, param_names, value_of
 from echinus.util import exact
 
 F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the other way count ~linearly
@@ -27,11 +27,14 @@ F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the 
 
 # theta steps for the finite differences and the bounds of the search (see calibration.problem for theta)
 STEP = {"mu_s": 0.01, "k_n": 0.05, "gain": 0.002, "imu_yaw_offset": 0.002, "imu_yaw_rate": 2e-5,
-        "restitution": 0.05, "k_s_ratio": 0.05}
+        "restitution": 0.05, "k_s_ratio": 0.05, "start_tilt": 0.002}
 
 
 BOUND = {"mu_s": 0.7, "k_n": 2.0, "gain": 0.25, "imu_yaw_offset": 0.3, "imu_yaw_rate": 2e-3,
-         "restitution": 1.2, "k_s_ratio": 1.5}
+         "restitution": 1.2, "k_s_ratio": 1.5, "start_tilt": 0.05}
+
+
+START_PRIOR = START_SIGMA  # [rad] per axis: prior of a window's start tilt (--fit-starts): the rest-phase IMU's error
 
 
 IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.radians(1.0),
@@ -39,8 +42,9 @@ IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.
 
 
 def param_kind(name: str) -> str:
-    """The parameter class of a theta name (every leg gain is "gain"): the key of STEP, BOUND, IDENTIFIABLE."""
-    return "gain" if name.startswith("leg_gain") else name
+    """The parameter class of a theta name (every leg gain is "gain", every start tilt "start_tilt"): the
+    key of STEP, BOUND, IDENTIFIABLE."""
+    return "gain" if name.startswith("leg_gain") else "start_tilt" if name.startswith("start_tilt") else name
 
 
 @dataclass
@@ -54,17 +58,27 @@ class FitResult:
     cost: float
     evaluations: int
     history: list[float] = field(default_factory=list)
+    start_tilts: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # (W, 2) [rad], --fit-starts
 
 
 class CountingResidual:
-    """The fit's residual of theta vectors (rows), counting evaluations and updating a progress bar."""
+    """The fit's residual of theta vectors (rows), counting evaluations and updating a progress bar.
+    ``fit_starts``: theta goes on past the physical block (n + 6) with each window's start tilt (x, y)
+    [rad], and the residual with one prior row per tilt (tilt / START_PRIOR)."""
 
-    def __init__(self, problem: Problem, progress: Any) -> None:
+    def __init__(self, problem: Problem, progress: Any, fit_starts: bool = False) -> None:
         self.pb, self.bar, self.n = problem, progress, 0
+        self.k = problem.n + 6  # the physical block of theta
+        self.starts = 2 * len(problem.windows) if fit_starts else 0
 
     def residuals(self, thetas: NDArray[np.float64]) -> NDArray[np.float64]:
-        ps = [decode(t, self.pb.contact0, self.pb.n) for t in np.atleast_2d(thetas)]
-        r = self.pb.residuals(ps)
+        T = np.atleast_2d(thetas)
+        ps = [decode(t[:self.k], self.pb.contact0, self.pb.n) for t in T]
+        if self.starts:
+            tilt = T[:, self.k:]
+            r = np.hstack([self.pb.residuals(ps, tilt.reshape(len(T), -1, 2)), tilt / START_PRIOR])
+        else:
+            r = self.pb.residuals(ps)
         self.n += len(ps)
         if self.bar is not None:
             self.bar.update(len(ps))
@@ -153,12 +167,36 @@ def _trust_step(A: NDArray[np.float64], g: NDArray[np.float64], delta: float) ->
 
 def jacobian(ev: CountingResidual, th: NDArray[np.float64], free: list[int],
              steps: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Forward-difference Jacobian of the residual at theta ``th`` over the ``free`` indices (steps by index)."""
-    pts = np.repeat(th[None], len(free) + 1, axis=0)
-    for c, i in enumerate(free):
+    """Forward-difference Jacobian of the residual at theta ``th`` over the ``free`` indices (steps by index).
+    Start tilts (--fit-starts) are block-sparse (a window's tilt moves only its rows and its prior row):
+    one simulation tilts every window about x, one about y, and each column keeps its window's rows."""
+    phys = [i for i in free if i < ev.k]
+    pts = np.repeat(th[None], len(phys) + 1, axis=0)
+    for c, i in enumerate(phys):
         pts[c + 1, i] += steps[i]
+    tilt = [i for i in free if i >= ev.k]
+    axes = sorted({(i - ev.k) % 2 for i in tilt})
+    for a in axes:
+        p = th.copy()
+        for i in tilt:
+            if (i - ev.k) % 2 == a:
+                p[i] += steps[i]
+        pts = np.vstack([pts, p[None]])
     r = ev.residuals(pts)
-    return np.asarray(((r[1:] - r[0]) / steps[free][:, None]).T)
+    if not tilt:
+        return np.asarray(((r[1:] - r[0]) / steps[free][:, None]).T)
+    J = np.zeros((r.shape[1], len(free)))
+    J[:, :len(phys)] = ((r[1:len(phys) + 1] - r[0]) / steps[phys][:, None]).T
+    owner = np.concatenate([ev.pb.row_window, np.full(ev.starts, -1)])
+    m = len(ev.pb.row_window)
+    for c, i in enumerate(tilt):
+        j, a = divmod(i - ev.k, 2)
+        d = r[1 + len(phys) + axes.index(a)] - r[0]
+        col = np.where(owner == j, d, 0.0)
+        col[m + i - ev.k] = d[m + i - ev.k]
+        J[:, len(phys) + c] = col / steps[i]
+    cols = phys + tilt  # the order of ``free`` where the tilts come last (as fit passes them)
+    return J if cols == list(free) else J[:, [cols.index(i) for i in free]]
 
 
 def hold_theta(hold: dict[str, float], c0: Any, n: int) -> dict[int, float]:
@@ -205,15 +243,19 @@ def parse_hold(text: str) -> dict[str, float]:
 
 
 def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int = 0, progress: Any = None,
-        free_extra: bool = True, hold: dict[str, float] | None = None) -> FitResult:
+        free_extra: bool = True, hold: dict[str, float] | None = None, fit_starts: bool = False) -> FitResult:
     """Fit theta to ``problem``; ``cma_generations`` > 0 runs CMA-ES first (seeded by ``seed``). ``hold``:
-    parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise."""
+    parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise.
+    ``fit_starts``: each window's start tilt (x, y) fitted with the physical parameters as a nuisance,
+    with a prior of START_PRIOR per axis (docs/calibration.md, "Fitted starts")."""
     n = problem.n
     names = param_names(n, extra=True)
-    steps = np.array([STEP[param_kind(k)] for k in names])
-    bound = np.array([BOUND[param_kind(k)] for k in names])
-    ev = CountingResidual(problem, progress)
-    th = np.zeros(len(names))
+    W = len(problem.windows) if fit_starts else 0
+    names_all = names + [f"start_tilt_{ax}_{j}" for j in range(W) for ax in "xy"]
+    steps = np.array([STEP[param_kind(k)] for k in names_all])
+    bound = np.array([BOUND[param_kind(k)] for k in names_all])
+    ev = CountingResidual(problem, progress, fit_starts)
+    th = np.zeros(len(names_all))
     cost0 = float(robust_cost(ev.residuals(th[None]))[0])
     held = hold_theta(hold or {}, problem.contact0, n)
     for i, val in held.items():
@@ -222,6 +264,7 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
     base = [i for i in range(n + 4) if i not in held]
     if cma_generations > 0:
         th = _cma(ev, th, base, bound, cma_generations, seed, history)
+    tilts = list(range(len(names), len(names_all)))  # last in every free list (jacobian's block-sparse columns)
 
     def run_lsq(th: NDArray[np.float64], free: list[int]) -> NDArray[np.float64]:
         def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -240,22 +283,25 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
         out[free] = robust_lm(fun, jac, th[free], -bound[free], bound[free], steps[free] * 5, max_iter)
         return out
 
-    th = run_lsq(th, base)
-    ci, ident = intervals(ev, th, names, steps, [i for i in range(len(names)) if i not in held])
+    th = run_lsq(th, base + tilts)
+    ci, ident = intervals(ev, th, names_all, steps, [i for i in range(len(names)) if i not in held] + tilts)
     extra = [i for i in (n + 4, n + 5) if ident[names[i]][0] and i not in held]
     if free_extra and extra:  # restitution / k_s seen in the data: fit them too
-        th = run_lsq(th, base + extra)
-        ci, ident = intervals(ev, th, names, steps, base + extra)
+        th = run_lsq(th, base + extra + tilts)
+        ci, ident = intervals(ev, th, names_all, steps, base + extra + tilts)
     for i in held:
         ident[names[i]] = (False, f"held at {value_of(decode(th, problem.contact0, n), names[i]):.6g} (--hold)")
     cost = float(robust_cost(ev.residuals(th[None]))[0])
-    return FitResult(th, decode(th, problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history)
+    k = len(names)
+    return FitResult(th[:k], decode(th[:k], problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history,
+                     th[k:].reshape(-1, 2))
 
 
 def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],
               free: list[int]) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[bool, str]]]:
-    """95 % intervals (Gauss-Newton, robust weights) for every parameter; parameters outside ``free``
-    are assessed with the others held (their own column only)."""
+    """95 % intervals (Gauss-Newton, robust weights) for every physical parameter (the first ev.k of
+    ``names``; start tilts past them are nuisances: in the Hessian, not reported); parameters outside
+    ``free`` are assessed with the others held (their own column only)."""
     allidx = list(range(len(names)))
     J = jacobian(ev, th, allidx, steps)
     r = ev.residuals(th[None])[0]
@@ -279,7 +325,7 @@ def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], s
     p = decode(th, ev.pb.contact0, ev.pb.n)
     ci: dict[str, tuple[float, float]] = {}
     ident: dict[str, tuple[bool, str]] = {}
-    for i, k in enumerate(names):
+    for i, k in enumerate(names[:ev.k]):
         h = 1.96 * sd[i]
         val = value_of(p, k)
         if k in ("mu_s", "k_n", "restitution", "k_s_ratio"):

@@ -127,9 +127,17 @@ class Problem:
     def _ground(terrain: Terrain, xy: NDArray[np.float64]) -> float:
         return terrain.ground_height(float(xy[0]), float(xy[1])) if len(terrain) else 0.0
 
-    def simulate(self, params: list[Params]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def start_attitude(self, j: int, tilt: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """Window j's start attitude (IMU frame): the measured one, tilted by ``tilt`` (x, y) [rad] about
+        the world axes where given (``calibrate --fit-starts``: the start as a nuisance parameter)."""
+        q = self.starts[j][0]
+        return q if tilt is None else quat_mul(quat_exp(np.array([tilt[0], tilt[1], 0.0])), q)
+
+    def simulate(self, params: list[Params], tilts: NDArray[np.float64] | None = None,
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every window for every parameter set at once: (positions (P, W, L + 1, 3), orientations
-        (P, W, L + 1, 4)): index 0 after the settling (SETTLE, legs held), then after each tick."""
+        (P, W, L + 1, 4)): index 0 after the settling (SETTLE, legs held), then after each tick.
+        ``tilts`` (P, W, 2): start tilts per parameter set and window (``start_attitude``)."""
         W, L = len(self.windows), max(w.length for w in self.windows)
         settle = int(round(SETTLE / self.logs[0].tick))
         legs = [integrate_legs(self.logs[r], np.array([p.gains for p in params]),
@@ -145,7 +153,8 @@ class Problem:
             base = gained_world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
             for j, w in enumerate(self.windows):
                 log = self.logs[w.run]
-                q_imu, xy = self.starts[j]
+                q_imu = self.start_attitude(j, None if tilts is None else tilts[i, j])
+                xy = self.starts[j][1]
                 q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)), q_imu)
                 lg = legs[w.run][i, order[j]]
                 z = _rest_height(self.robot, q, lg, self.ground[j], contact.k_n)
@@ -185,27 +194,32 @@ class Problem:
             self.starts = base
         return flip
 
-    def residuals(self, params: list[Params]) -> NDArray[np.float64]:
+    def residuals(self, params: list[Params], tilts: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """(P, M) residuals, in units of SIGMA_ATT and SIGMA_POS: the attitude change since the window's
         start (body frame, so the IMU's start error and yaw reference cancel) and the camera position
-        change, predicted minus recorded."""
-        pos, ori = self.simulate(params)
+        change, predicted minus recorded. ``tilts`` (P, W, 2): corrected starts (``start_attitude``), used
+        for the simulation and as the reference of the recorded attitude change alike. Sets
+        ``row_window``: the window of each residual row."""
+        pos, ori = self.simulate(params, tilts)
         out = []
         for i in range(len(params)):
-            parts = []
+            parts, owner = [], []
             for j, w in enumerate(self.windows):
                 log = self.logs[w.run]
                 k = self.att_k[j]
                 rows = w.start + k + 1  # the reading at the next tick's start sees the state after tick k
                 ok = rows < log.ticks
-                q0m, xy0 = self.starts[j]
+                q0m = self.start_attitude(j, None if tilts is None else tilts[i, j])
+                xy0 = self.starts[j][1]
                 d_meas = quat_mul(conj(q0m), log.imu[rows[ok]])
                 d_pred = quat_mul(conj(ori[i, j, 0]), ori[i, j, k[ok] + 1])
                 parts.append(rotvec_between(d_pred, d_meas).ravel() / SIGMA_ATT)
                 kc, rc = self.cam_k[j], self.cam_rows[j]
                 parts.append(((pos[i, j, kc + 1, :2] - pos[i, j, :1, :2]) - (log.camera[rc] - xy0)).ravel()
                              / SIGMA_POS)
+                owner.append(np.full(len(parts[-1]) + len(parts[-2]), j))
             out.append(np.concatenate(parts))
+            self.row_window = np.concatenate(owner)
         return np.array(out)
 
 

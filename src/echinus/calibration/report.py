@@ -50,11 +50,13 @@ def prediction_error(pb: Problem, params: list[Params]) -> list[dict[str, float]
 def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | None = None, window_s: float = 2.0,
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None,
-              roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False) -> tuple[FitResult, list[Path]]:
+              roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False,
+              fit_starts: bool = False) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
     kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
     50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json);
-    ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start)."""
+    ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start);
+    ``fit_starts``: each window's start tilt fitted as a nuisance (calibration.fit.fit)."""
     import sys
 
     from tqdm import tqdm
@@ -86,7 +88,7 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     pb.dropped = dropped
     with tqdm(unit="sims", desc=f"calibrate ({len(pb.windows)} windows, {pb.sim_seconds:.0f} sim s each)",
               disable=not (progress and sys.stderr.isatty())) as bar:
-        res = fit(pb, cma_generations, max_iter, seed, bar, hold=hold)
+        res = fit(pb, cma_generations, max_iter, seed, bar, hold=hold, fit_starts=fit_starts)
     nominal = _nominal(pb)
     held: dict[str, Any] = {}
     if holdout is not None:
@@ -152,7 +154,8 @@ def fit_json(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any],
             "windows_dropped_start_sensitive": pb.dropped, "simulated_s_per_evaluation":
             pb.sim_seconds, "evaluations": res.evaluations, "cost_nominal": res.cost0, "cost": res.cost,
             "parameters": params, "units": {"k_n": "N/m", "imu_yaw_offset": "rad", "imu_yaw_rate": "rad/s"},
-            "holdout": held}
+            "holdout": held, **({"start_tilts_deg": np.degrees(res.start_tilts).tolist()}  # --fit-starts: (W, 2)
+                                if len(res.start_tilts) else {})}
 
 
 def _figure(pb: Problem, params: list[Params], path: str) -> None:

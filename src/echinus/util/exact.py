@@ -40,14 +40,22 @@ def matvec(A: Any, x: Any) -> Array:
 
 
 def gram(A: Any) -> Array:
-    """A^T A (A (m, n)), each entry an fsum over the m rows (symmetric by construction)."""
+    """A^T A (A (m, n)), each entry an fsum over the m rows (symmetric by construction). An fsum is the
+    exact sum rounded once (and 0.0 for only zeros), so each entry sums over the rows where both
+    columns are nonzero: the same bits, and block-sparse columns (calibrate --fit-starts) cost little."""
     a = np.asarray(A, dtype=np.float64)
-    n = a.shape[1]
+    m, n = a.shape
     cols = [a[:, i] for i in range(n)]
+    nz = [np.flatnonzero(c) for c in cols]
     g = np.empty((n, n))
     for i in range(n):
         for j in range(i, n):
-            g[i, j] = g[j, i] = math.fsum((cols[i] * cols[j]).tolist())
+            if len(nz[i]) == m and len(nz[j]) == m:
+                g[i, j] = g[j, i] = math.fsum((cols[i] * cols[j]).tolist())
+            else:
+                k = nz[i] if len(nz[j]) == m else nz[j] if len(nz[i]) == m else np.intersect1d(nz[i], nz[j],
+                                                                                             assume_unique=True)
+                g[i, j] = g[j, i] = math.fsum((cols[i][k] * cols[j][k]).tolist())
     return g
 
 
