@@ -6,20 +6,10 @@
 #include <vector>
 
 #include "echinus/tracker.hpp"
+#include "fixtures.hpp"
 
 using namespace echinus;
-
-namespace {
-// A straight polyline (0, 0) -> (len, 0) in `n` segments, with Route's arrays.
-loop::Polyline line(double len, int n) {
-    std::vector<double> p, d, s, sl;
-    for (int i = 0; i <= n; ++i) { p.push_back(len * i / n); p.push_back(0.0); s.push_back(len * i / n); }
-    for (int i = 0; i < n; ++i) { d.push_back(1.0); d.push_back(0.0); sl.push_back(len / n); }
-    loop::Polyline r;
-    r.assign(p.data(), d.data(), s.data(), sl.data(), n + 1);
-    return r;
-}
-}  // namespace
+using echinus_test::line;
 
 TEST(Tracker, ClosestPointOnALineIsTheFootOfThePerpendicular) {
     const loop::Polyline r = line(2.0, 4);
