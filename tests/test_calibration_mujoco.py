@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -16,20 +14,9 @@ import echinus as ec
 from echinus.calibration.problem import Params
 from echinus.control.sensors import SensorConfig
 from echinus.sim.plants import draw_prototype
+from study_loader import load_study
 
-
-def _load_study() -> ModuleType:
-    # a study is a script, not a module of the package (studies/README.md): loaded from its file
-    path = Path(__file__).resolve().parents[1] / "studies" / "calibration_mujoco.py"
-    spec = importlib.util.spec_from_file_location("_study_calibration_mujoco", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-cm = _load_study()
+cm = load_study("calibration_mujoco")
 
 
 def test_fit_specs_and_holds() -> None:

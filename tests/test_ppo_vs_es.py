@@ -4,13 +4,13 @@ them: shapes, finite numbers, the same parameters from the same seed."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+
+from study_loader import load_study
 
 pytest.importorskip("gymnasium", reason="the environments need the envs extra: pip install 'echinus[envs]'")
 
@@ -18,12 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _study() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("_study_ppo_vs_es", ROOT / "studies" / "ppo_vs_es.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("ppo_vs_es")
 
 
 def test_an_episode_starts_where_trains_closed_loop_trial_starts() -> None:

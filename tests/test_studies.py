@@ -5,7 +5,6 @@ through package resources, and the cheap modes run."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import sys
@@ -14,17 +13,14 @@ from types import ModuleType
 
 import pytest
 
+from study_loader import load_study
+
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = sorted((ROOT / "studies").glob("*.py"))
 
 
 def _load(path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"_study_{path.stem}", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up while the class is made
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study(path)
 
 
 def _run(path: Path, args: list[str], monkeypatch: pytest.MonkeyPatch) -> None:

@@ -4,15 +4,13 @@ identification on echinus's MJCF: one leg's gain from a short run, recovered by 
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+
+from study_loader import load_study
 
 sysid = pytest.importorskip("mujoco.sysid", reason="MuJoCo's sysid extra is not installed (pip install "
                             "'echinus[sysid]')")
@@ -20,17 +18,7 @@ if not hasattr(sysid, "optimize"):  # mujoco.sysid imports empty when the extra'
     pytest.skip("mujoco.sysid without its dependencies (pip install 'echinus[sysid]')", allow_module_level=True)
 
 
-def _load_study() -> ModuleType:
-    path = Path(__file__).resolve().parents[1] / "studies" / "sysid_compare.py"
-    spec = importlib.util.spec_from_file_location("_study_sysid_compare", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-sc = _load_study()
+sc = load_study("sysid_compare")
 
 
 def test_theta_scaling_round_trips_and_uses_calibrates_steps() -> None:
