@@ -6,6 +6,7 @@ through package resources, and the cheap modes run."""
 from __future__ import annotations
 
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -115,3 +116,46 @@ def test_policy_heldout_omni_on_two_test_starts_pairs_law_and_policy(tmp_path: P
         assert res[name]["successes"] == sum(r["success"] for r in rows)
     _run(path, ["report", "--out", str(tmp_path)], monkeypatch)
     assert "2 omnidirectional starts" in (tmp_path / "policy_heldout.md").read_text()
+
+
+def test_dead_leg_tipping_model_is_the_icosahedron_and_its_plans_never_use_the_dead_leg() -> None:
+    import numpy as np
+
+    import echinus as ec
+
+    mod = _load(ROOT / "studies" / "dead_leg.py")
+    dirs = ec.RobotSpec.paper12().leg_directions
+    tri, closing = mod.faces(dirs)
+    assert len(tri) == 20 and len(closing) == 30 and all(len(c) == 2 for c in closing.values())  # 20 faces, 30 edges
+    # an equilateral start triangle of edge 1 on legs (0, 2, 6) (a face), the goal 3 edges further along its x
+    a, b, c = tri[0]
+    h = math.sqrt(3.0) / 2
+    start = {a: np.array([0.0, 0.0]), b: np.array([1.0, 0.0]), c: np.array([0.5, h])}
+    goal = np.array([3.5, h / 3])  # the centroid of a triangle of the strip along x: 6 tips away, no fewer
+    free = mod.tip_plan(dirs, start, -1, goal, 0.01)
+    assert free is not None and len(free) == 6
+    for dead in range(12):
+        plan = mod.tip_plan(dirs, start, dead, goal, 0.01)
+        if dead in start:
+            assert plan is None  # a dead leg under the robot is a trap in the model
+            continue
+        assert plan is not None and len(plan) >= 6
+        face = {a, b, c}
+        for x, y, pusher in plan:  # replay: each tip leaves the triangle the robot is on, pushed by its third leg
+            assert face == {x, y, pusher} and pusher != dead
+            face = {x, y, next(e for e in closing[tuple(sorted((x, y)))] if e != pusher)}
+            assert dead not in face
+
+
+def test_dead_leg_plan_gets_the_robot_to_the_end_without_the_dead_leg(tmp_path: Path) -> None:
+    # Test seed 30011 (leg 11 stuck from t = 0, where the law, the policy and the beam search stay stuck): the
+    # tipping plan, followed on the plant, ends within the tracker's 5 cm of the line's end (~1 s CPU).
+    import numpy as np
+
+    mod = _load(ROOT / "studies" / "dead_leg.py")
+    r = mod.follow_plan(30011, 240.0)
+    w = r.pop("world")
+    assert r["leg"] == 11 and r["replans"] == 0 and r["tips"] == len(r["plan"] or []) > 16
+    assert r["distance_m"] <= mod.GOAL
+    assert w.state.leg_lengths[11] == w.robot.leg_length_min  # it never moved
+    assert np.all(np.isfinite(r["position"]))
