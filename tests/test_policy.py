@@ -4,6 +4,7 @@ shared per-leg function makes it permutation-equivariant and leg-count free (doc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path as FsPath
 from typing import Any
@@ -28,11 +29,11 @@ SPEC = ec.RobotSpec.paper12()
 
 def _random_policy(rng: np.random.Generator, signals: tuple[str, ...] = ("one", "uphill", "lateral", "stall"),
                    scale: float = 0.6, gait: GaitParams | None = None, mix: tuple[float, ...] = (),
-                   kick_hold: float = 0.0) -> PolicyParams:
+                   kick_hold: float = 0.0, turn_tau: float = 0.0) -> PolicyParams:
     n = NB * len(signals)
     return PolicyParams(signals, float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, 3.0)),
                         tuple(rng.normal(0, scale, n)), tuple(rng.normal(0, scale, n)), gait or GaitParams(), mix,
-                        kick_hold)
+                        kick_hold, turn_tau)
 
 
 def _walk(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -55,13 +56,19 @@ def _python_rollout(spec: ec.RobotSpec, pol: PolicyParams, q: np.ndarray, h: np.
     return np.array(u), np.array(g)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_compiled_policy_equals_the_python_reference_bit_for_bit(seed: int) -> None:
     rng = np.random.default_rng(seed)
-    # seed 3: the law's share by signal (mix, the kick signal with its fall) in the game too
+    # seed 3: the law's share by signal (mix, the kick signal with its fall) in the game too; seed 4: all five
+    # signal slots with the turn signal, on headings that wind through +-pi many times
     pol = (_random_policy(rng) if seed < 3 else
-           _random_policy(rng, ("one", "uphill", "stall", "kick"), mix=(0.1, 2.0, 0.3, 0.6), kick_hold=1.5))
+           _random_policy(rng, ("one", "uphill", "stall", "kick"), mix=(0.1, 2.0, 0.3, 0.6), kick_hold=1.5)
+           if seed == 3 else
+           _random_policy(rng, ("one", "uphill", "stall", "kick", "turn"), mix=(0.1, 2.0, 0.3, 0.6, 1.5),
+                          kick_hold=1.5, turn_tau=0.7))
     q, h = _walk(rng, 800)
+    if seed == 4:
+        h = h + np.cumsum(rng.normal(0.05, 0.1, len(h)))  # turning both ways, ~6 turns in all
     uc, gc = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01)
     up, gp = _python_rollout(SPEC, pol, q, h, 0.01)
     np.testing.assert_array_equal(uc, up)
@@ -98,6 +105,58 @@ def test_mix_hands_the_legs_to_the_law_while_it_kicks() -> None:
     assert np.any(uc[~k] != np.array(ul)[~k])
 
 
+def test_turn_signal_is_the_turn_rate_times_tau_and_wraps() -> None:
+    """A steady turn at w rad/s: the twice low-passed heading lags the once low-passed by w x turn_tau (each
+    first-order lag of a ramp: e' = w - e / tau), the same through the +-pi seam and either way round; a
+    still heading gives 0, a step of the heading at most 1/e of it."""
+    w, tau, dt = 0.2, 1.5, 0.01
+    for sign, psi0 in ((1.0, 0.3), (-1.0, 3.0), (1.0, -3.1)):
+        law = PolicyLaw(SPEC, PolicyParams(("one", "turn"), 1.0, turn_tau=tau))
+        sig = [law.turn_signal(psi0 + sign * w * dt * k, dt) for k in range(4000)]  # 40 s: 27 time constants
+        assert sig[0] == 0.0
+        # each stage read after its update: e* = (1 - dt / tau) w dt / (dt / tau) = w (tau - dt), approached as
+        # ~ k (1 - dt / tau)^k: < 1e-7 of it from tick 3500 on
+        np.testing.assert_allclose(sig[-500:], w * (tau - dt), rtol=1e-6)
+    law = PolicyLaw(SPEC, PolicyParams(("one", "turn"), 1.0, turn_tau=tau))
+    assert max(law.turn_signal(2.0, dt) for _ in range(100)) == 0.0
+    # the dead zone takes turn_dead off the lag, and a wander within it reads 0
+    law = PolicyLaw(SPEC, PolicyParams(("one", "turn"), 1.0, turn_tau=tau, turn_dead=0.1))
+    sig = [law.turn_signal(0.3 + w * dt * k, dt) for k in range(4000)]
+    np.testing.assert_allclose(sig[-500:], w * (tau - dt) - 0.1, rtol=1e-6)
+    law = PolicyLaw(SPEC, PolicyParams(("one", "turn"), 1.0, turn_tau=tau))
+    step = [law.turn_signal(0.0 if k < 10 else 0.5, dt) for k in range(3000)]
+    assert 0.99 * 0.5 / math.e < max(step) <= 0.5 / math.e  # the cascade's step response peaks at t = tau
+    law = PolicyLaw(SPEC, PolicyParams(("one", "turn"), 1.0, turn_tau=tau, turn_dead=0.1))
+    assert max(law.turn_signal(0.09 * math.sin(0.05 * k), dt) for k in range(3000)) == 0.0
+
+
+def test_a_zero_turn_row_changes_nothing_and_its_share_hands_turns_to_the_law() -> None:
+    """Files without the turn signal run as before: a turn row of zeros (fields and share) commands exactly
+    what the policy without it commands. With a share, the law drives while the heading turns fast and the
+    field on a straight heading."""
+    rng = np.random.default_rng(12)
+    base = _random_policy(rng, ("one", "uphill", "stall", "kick"), mix=(0.1, 0.0, 0.3, 0.6), kick_hold=1.5)
+    q, h = _walk(rng, 800)
+    h = 0.4 + np.cumsum(np.where(np.arange(len(h)) % 200 < 100, 0.0, 0.01))  # straight 1 s, then 1 s at 1 rad/s
+    d = np.ascontiguousarray(SPEC.leg_directions)
+    z = (0.0,) * NB
+    turn0 = PolicyParams(base.signals + ("turn",), base.w_law, base.gain, base.a + z, base.b + z, base.gait,
+                         base.mix + (0.0,), base.kick_hold, turn_tau=1.0)
+    u0, _ = _core.policy_rollout(core_policy_params(base, SPEC), d, q, h, 0.01)
+    u1, _ = _core.policy_rollout(core_policy_params(turn0, SPEC), d, q, h, 0.01)
+    np.testing.assert_array_equal(u0, u1)
+    # share 20 per rad of turn signal and turn_tau 0.1 s: 1 rad/s turns give a signal of 0.1, M = 1
+    pol = PolicyParams(("one", "turn"), 0.0, 2.0, tuple(rng.normal(0, 0.5, 2 * NB)), tuple(rng.normal(0, 0.5, 2 * NB)),
+                       mix=(0.0, 20.0), turn_tau=0.1)
+    uc, _ = _core.policy_rollout(core_policy_params(pol, SPEC), d, q, h, 0.01)
+    law = Gait(SPEC, GaitParams())
+    ul = np.array([law(qi, hi, 0.01) for qi, hi in zip(q, h, strict=True)])
+    turning = (np.arange(len(h)) % 200 >= 150)  # settled into the turn: 5 time constants
+    straight = (np.arange(len(h)) % 200 < 100) & (np.arange(len(h)) >= 200)
+    np.testing.assert_array_equal(uc[turning], ul[turning])
+    assert np.any(uc[straight] != ul[straight])
+
+
 def test_zero_policy_stops_every_leg() -> None:
     rng = np.random.default_rng(6)
     q, h = _walk(rng, 50)
@@ -118,11 +177,12 @@ def test_permuting_the_legs_permutes_the_commands() -> None:
     np.testing.assert_array_equal(up, u[:, perm])
 
 
-def _both(spec: ec.RobotSpec, pol: PolicyParams, plant_kind: str, timeout: float, seed: int) -> list[Any]:
+def _both(spec: ec.RobotSpec, pol: PolicyParams, plant_kind: str, timeout: float, seed: int,
+          route: Route | None = None) -> list[Any]:
     runs = []
     for fast in (True, False):
         plant = make_plant(plant_kind, spec, seed=seed)
-        ctl = ClosedLoopController(spec, Route.line(1.0), policy=pol)
+        ctl = ClosedLoopController(spec, route or Route.line(1.0), policy=pol)
         runs.append(run_closed_loop(plant, ctl, SensorConfig().scaled(getattr(plant, "noise_scale", 1.0)), timeout,
                                     seed, fast=fast))
     a, b = runs
@@ -135,6 +195,13 @@ def _both(spec: ec.RobotSpec, pol: PolicyParams, plant_kind: str, timeout: float
 def test_policy_in_the_compiled_loop_equals_the_python_controller() -> None:
     a, _ = _both(SPEC, _random_policy(np.random.default_rng(8), scale=0.3), "prototype", 6.0, 3)
     assert np.ptp(a.commands) > 0
+
+
+def test_turn_policy_on_the_s_path_in_the_compiled_loop_equals_the_python_controller() -> None:
+    pol = dataclasses.replace(_random_policy(np.random.default_rng(13), ("one", "stall", "kick", "turn"), scale=0.3,
+                                             mix=(0.0, 0.0, 1.0, 3.0), kick_hold=2.0, turn_tau=1.0), turn_dead=0.05)
+    a, _ = _both(SPEC, pol, "prototype", 8.0, 3, Route.preset("s"))
+    assert np.ptp(a.heading) > 0.1  # the tracker turned
 
 
 def test_same_policy_runs_on_nozaki32_and_equals_its_reference() -> None:
@@ -164,6 +231,20 @@ def test_policy_file_round_trips_and_bad_files_are_refused(tmp_path: FsPath) -> 
     (tmp_path / "sig.toml").write_text('[policy]\nsignals = ["wind"]\n')
     with pytest.raises(ConfigError, match="policy.signals"):
         load_policy(tmp_path / "sig.toml")
+    (tmp_path / "turn.toml").write_text('[policy]\nsignals = ["one", "turn"]\n')
+    with pytest.raises(ConfigError, match=r"turn\.toml.*policy\.turn_tau = 0\.0.*\(0, 3600\] s"):
+        load_policy(tmp_path / "turn.toml")
+    (tmp_path / "tau.toml").write_text('[policy]\nsignals = ["one", "turn"]\nturn_tau = -1.0\n')
+    with pytest.raises(ConfigError, match=r"tau\.toml.*policy\.turn_tau"):
+        load_policy(tmp_path / "tau.toml")
+    (tmp_path / "dead.toml").write_text('[policy]\nsignals = ["one", "turn"]\nturn_tau = 1.0\nturn_dead = 4.0\n')
+    with pytest.raises(ConfigError, match=r"dead\.toml.*policy\.turn_dead"):
+        load_policy(tmp_path / "dead.toml")
+    turn = dataclasses.replace(_random_policy(np.random.default_rng(14), ("one", "turn"), mix=(0.0, 2.0), turn_tau=0.8),
+                               turn_dead=0.2)
+    save_policy(tmp_path / "t.toml", turn)
+    assert load_policy(tmp_path / "t.toml") == turn
+    assert "turn_tau" not in (tmp_path / "p.toml").read_text()  # files without the signal are written as before
     with pytest.raises(ConfigError, match="no such policy file"):
         load_policy(tmp_path / "none.toml")
 

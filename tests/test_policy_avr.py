@@ -39,6 +39,7 @@ def params_header(p: PolicyParams, spec: RobotSpec) -> str:
         f"const int kNSignals = {n};",
         f"const unsigned char kSignals[{n}] = {{" + ", ".join(str(SIGNALS.index(s)) for s in p.signals) + "};",
         f"const float kMix[{n}] = {arr(list(p.mix))};", f"const float kKickHold = {p.kick_hold!r}f;",
+        f"const float kTurnTau = {p.turn_tau!r}f;", f"const float kTurnDead = {p.turn_dead!r}f;",
         f"const float kA[{NB * n}] = {arr(list(p.a))};", f"const float kB[{NB * n}] = {arr(list(p.b))};",
         f"const float kGait[13] = {arr(gait)};", f"const int kGaitLaw = {1 if g.law == 'omni' else 0};",
         f"const unsigned char kGaitDeadStalls = {g.dead_stalls};",

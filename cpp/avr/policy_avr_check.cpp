@@ -21,8 +21,10 @@ int main() {
   p.leg_min = 0.20592f;
   p.stroke = 0.2f;
   p.kick_hold = 5.0f;
-  p.n_signals = 3;
-  for (int g = 0; g < 3; ++g) p.signals[g] = static_cast<unsigned char>(g == 2 ? 3 : g);
+  p.turn_tau = 1.0f;
+  p.turn_dead = 0.1f;
+  p.n_signals = 5;  // one, uphill, stall, kick, turn: every signal's code is linked
+  for (int g = 0; g < 5; ++g) p.signals[g] = static_cast<unsigned char>(g < 2 ? g : g + 1);
   for (int i = 0; i < echinus::policy::kMaxSignals * echinus::policy::kBasis; ++i) p.a[i] = p.b[i] = g_psi;
   for (int g = 0; g < echinus::policy::kMaxSignals; ++g) p.mix[g] = g_psi;
   echinus::policy::reset_state(g_state, p);

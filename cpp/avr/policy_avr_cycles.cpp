@@ -9,7 +9,7 @@
 #include <math.h>
 
 #include "echinus/policy.hpp"
-#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kA, kB, kGait (alpha .. escape_retract, law)
+#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kTurnTau, kTurnDead, kA, kB, kGait (alpha .. escape_retract, law)
 #include "paper12_dirs.h"  // kDirs
 
 namespace {
@@ -46,6 +46,8 @@ int main() {
     g_p.mix[g] = kMix[g];
   }
   g_p.kick_hold = kKickHold;
+  g_p.turn_tau = kTurnTau;
+  g_p.turn_dead = kTurnDead;
   for (int i = 0; i < kNSignals * echinus::policy::kBasis; ++i) {
     g_p.a[i] = kA[i];
     g_p.b[i] = kB[i];

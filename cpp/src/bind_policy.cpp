@@ -23,15 +23,17 @@ void bind_policy(nb::module_& m) {
         .def("__init__",
              [](PParams* p, const gait::Params<double>& law, double w_law, double gain, double leg_min, double stroke,
                 const std::vector<int>& signals, const CArr& a, const CArr& b, const std::vector<double>& mix,
-                double kick_hold) {
+                double kick_hold, double turn_tau, double turn_dead) {
                  const size_t g = signals.size();
                  if (g < 1 || g > static_cast<size_t>(policy::kMaxSignals))
-                     throw nb::value_error("PolicyParams: 1 to 4 signals");
+                     throw nb::value_error("PolicyParams: 1 to 5 signals");
                  if (a.size() != g * policy::kBasis || b.size() != g * policy::kBasis)
                      throw nb::value_error(("PolicyParams: a and b need 16 x " + std::to_string(g) + " values").c_str());
                  if (!mix.empty() && mix.size() != g) throw nb::value_error("PolicyParams: mix needs one value per signal");
                  if (!(stroke > 0.0)) throw nb::value_error("PolicyParams: stroke must be > 0");
                  if (!(kick_hold >= 0.0)) throw nb::value_error("PolicyParams: kick_hold must be >= 0");
+                 if (!(turn_tau >= 0.0)) throw nb::value_error("PolicyParams: turn_tau must be >= 0");
+                 if (!(turn_dead >= 0.0)) throw nb::value_error("PolicyParams: turn_dead must be >= 0");
                  new (p) PParams();
                  p->law = law;
                  p->w_law = w_law;
@@ -39,11 +41,15 @@ void bind_policy(nb::module_& m) {
                  p->leg_min = leg_min;
                  p->stroke = stroke;
                  p->kick_hold = kick_hold;
+                 p->turn_tau = turn_tau;
+                 p->turn_dead = turn_dead;
                  p->n_signals = static_cast<int>(g);
                  for (size_t i = 0; i < g; ++i) {
-                     if (signals[i] < 0 || signals[i] > policy::sig_kick)
-                         throw nb::value_error(
-                             "PolicyParams: a signal is 0 (one), 1 (uphill), 2 (lateral), 3 (stall) or 4 (kick)");
+                     if (signals[i] < 0 || signals[i] > policy::sig_turn)
+                         throw nb::value_error("PolicyParams: a signal is 0 (one), 1 (uphill), 2 (lateral), 3 (stall), "
+                                               "4 (kick) or 5 (turn)");
+                     if (signals[i] == policy::sig_turn && !(turn_tau > 0.0))
+                         throw nb::value_error("PolicyParams: the turn signal needs turn_tau > 0");
                      p->signals[i] = static_cast<unsigned char>(signals[i]);
                      p->mix[i] = mix.empty() ? 0.0 : mix[i];
                  }
@@ -54,7 +60,7 @@ void bind_policy(nb::module_& m) {
              },
              nb::arg("law"), nb::arg("w_law"), nb::arg("gain"), nb::arg("leg_min"), nb::arg("stroke"),
              nb::arg("signals"), nb::arg("a"), nb::arg("b"), nb::arg("mix") = std::vector<double>(),
-             nb::arg("kick_hold") = 0.0)
+             nb::arg("kick_hold") = 0.0, nb::arg("turn_tau") = 0.0, nb::arg("turn_dead") = 0.0)
         .def_ro("law", &PParams::law)
         .def_ro("w_law", &PParams::w_law)
         .def_ro("gain", &PParams::gain);

@@ -33,6 +33,8 @@ ep::Params<double> params(double w_law, double gain, double scale, unsigned seed
   p.leg_min = 0.206;
   p.stroke = 0.2;
   p.kick_hold = 0.0;
+  p.turn_tau = 0.0;
+  p.turn_dead = 0.0;
   p.n_signals = 3;
   p.signals[0] = ep::sig_one;
   p.signals[1] = ep::sig_uphill;
@@ -164,4 +166,42 @@ TEST(Policy, MixHandsTheLegsToTheLaw) {
       EXPECT_GT(differs, 0);  // outside the kicks the field drives
     }
   }
+}
+
+// The turn signal: in a steady turn at w rad/s the twice low-passed heading lags the once low-passed by
+// w x (turn_tau - dt) (through the +-pi seam too); its share hands the legs to the law while the heading turns and gives them back on a straight.
+TEST(Policy, TurnSignalHandsTurnsToTheLaw) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(8, 800, q, h);
+  ep::Params<double> p = params(0.3, 4.0, 0.7, 9);
+  p.n_signals = 2;
+  p.signals[1] = ep::sig_turn;
+  p.turn_tau = 0.1;
+  p.mix[1] = 20.0;  // 1 rad/s x 0.1 s x 20 = 2: M = 1 in a turn
+  ep::State<double> st;
+  ep::reset_state(st, p);
+  EXPECT_NEAR(ep::turn_signal(st, p, 3.1, 0.01), 0.0, 0.0);
+  double e = 0.0;
+  for (int k = 1; k <= 400; ++k) e = ep::turn_signal(st, p, 3.1 + 0.01 * k, 0.01);  // through +pi
+  EXPECT_NEAR(e, 0.09, 1e-9);  // w (tau - dt): each stage is read after its update
+  ep::reset_state(st, p);
+  eg::State<double> gs;
+  eg::reset_state(gs);
+  double u[n], v[n], psi = 0.4;
+  int differs = 0;
+  for (int k = 0; k < 800; ++k) {
+    const bool turning = k % 200 >= 100;
+    if (turning) psi += 0.01;
+    ep::step(st, p, d.data(), n, &q[4 * k], psi, 0.01, u);
+    eg::step(gs, p.law, d.data(), n, &q[4 * k], psi, 0.01, v);
+    for (int a = 0; a < n; ++a) {
+      if (k % 200 >= 150) {
+        ASSERT_EQ(u[a], v[a]) << "tick " << k << " leg " << a;
+      }
+      if (k >= 200 && !turning) differs += u[a] != v[a];
+    }
+  }
+  EXPECT_GT(differs, 0);
 }

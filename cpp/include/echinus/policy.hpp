@@ -15,8 +15,12 @@
 // sphere, sigma_g the global signals: 1, the estimated ground slope along / across the heading (the plane
 // through the three lowest estimated feet), the stall signal (still_time / stall_time, <= 1), the kick
 // signal (1 while the law's stall kick or escape runs, then falling linearly to 0 over kick_hold seconds,
-// else 0). M hands the legs back to the law (its
-// recovery) by signal: mix = 0 is the field alone; M = 1 is the law exactly.
+// else 0), the turn signal (max(0, |psi_1 - psi_2| - turn_dead) [rad]: the tracker's heading psi low-passed
+// twice in cascade with time constant turn_tau, psi_1 from psi and psi_2 from psi_1; in a steady turn at w
+// rad/s psi_2 lags psi_1 by w x turn_tau, a step of the heading (a detour) shows at most 1/e of itself and
+// its wander less; turn_dead is the dead zone the wander on a straight stays within). M hands the legs back
+// to the law (its recovery, its slower tracking in turns) by signal: mix = 0 is the field alone; M = 1 is the
+// law exactly.
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
 // Paper: Yang et al., "Contact Mechanics-based Gait Generation and Trajectory Tracking Algorithm for
 // Radial-skeleton Robots" (Beihang University, 2022); its Eq., Fig., Table and Sec. numbers are cited here.
@@ -31,10 +35,10 @@ namespace echinus {
 namespace policy {
 
 const int kBasis = 16;
-const int kMaxSignals = 4;
+const int kMaxSignals = 5;
 const int kMaxLegs = 64;  // length-estimate slots (nozaki32, fibonacci(n <= 64))
 
-enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3, sig_kick = 4 };
+enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3, sig_kick = 4, sig_turn = 5 };
 
 template <class T>
 struct Params {
@@ -48,6 +52,8 @@ struct Params {
   T b[kMaxSignals * kBasis];          // speed-bias field
   T mix[kMaxSignals];                 // the law's share M by signal row (0: the field alone)
   T kick_hold;                        // [s] the kick signal's fall after a kick (0: none)
+  T turn_tau;                         // [s] the turn signal's low-pass of the heading (> 0 where it is used)
+  T turn_dead;                        // [rad] the turn signal's dead zone (>= 0)
 };
 
 template <class T>
@@ -56,6 +62,8 @@ struct State {
   T length[kMaxLegs];  // [m] leg length estimate
   T slope[2];          // diagnostic: the last ground estimate (uphill along, across the heading) [sin]
   T since_kick;        // [s] since the law's last kick ended; < 0 before any
+  T psi_f[2];          // [rad] the turn signal's heading low-passed once and twice, in [-pi, pi]
+  bool have_psi;       // psi_f holds headings (false until the first step)
 };
 
 template <class T>
@@ -64,6 +72,35 @@ inline void reset_state(State<T>& st, const Params<T>& p) {
   for (int a = 0; a < kMaxLegs; ++a) st.length[a] = p.leg_min;
   st.slope[0] = st.slope[1] = T(0);
   st.since_kick = T(-1);
+  st.psi_f[0] = st.psi_f[1] = T(0);
+  st.have_psi = false;
+}
+
+// x wrapped into [-pi, pi] (fmod is exact, the same in C's libm and Python's math.fmod).
+template <class T>
+inline T wrap_pi(T x) {
+  const T pi = T(3.141592653589793), two = T(6.283185307179586);
+  x = T(fmod(x, two));
+  if (x > pi) x = x - two;
+  else if (x < -pi) x = x + two;
+  return x;
+}
+
+// The turn signal: psi_1 follows psi and psi_2 follows psi_1 by dt / turn_tau of the gap (at most all of
+// it); then |wrap(psi_1 - psi_2)| less the dead zone (>= 0).
+template <class T>
+inline T turn_signal(State<T>& st, const Params<T>& p, T psi, T dt) {
+  if (!st.have_psi) {
+    st.psi_f[0] = st.psi_f[1] = wrap_pi(psi);
+    st.have_psi = true;
+  }
+  T k = p.turn_tau > T(0) ? dt / p.turn_tau : T(1);
+  k = k > T(1) ? T(1) : k;
+  st.psi_f[0] = wrap_pi(st.psi_f[0] + k * wrap_pi(psi - st.psi_f[0]));
+  st.psi_f[1] = wrap_pi(st.psi_f[1] + k * wrap_pi(st.psi_f[0] - st.psi_f[1]));
+  const T d = wrap_pi(st.psi_f[0] - st.psi_f[1]);
+  const T e = d < T(0) ? -d : d;
+  return e > p.turn_dead ? e - p.turn_dead : T(0);
 }
 
 // The 16 basis polynomials (spherical harmonics l <= 3, unnormalised), the order of benchmarks/climb_limit.py.
@@ -155,12 +192,17 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.since_kick = st.since_kick + dt;
     if (st.since_kick < p.kick_hold) kick = T(1) - st.since_kick / p.kick_hold;
   }
+  T turn = T(0);
+  for (int g = 0; g < p.n_signals; ++g)
+    if (p.signals[g] == sig_turn) turn = turn_signal(st, p, psi, dt);
   T sig[kMaxSignals];
   T M = T(0);
   for (int g = 0; g < p.n_signals; ++g) {
     const unsigned char k = p.signals[g];
     sig[g] = k == sig_uphill ? up
-                             : (k == sig_lateral ? side : (k == sig_stall ? stall : (k == sig_kick ? kick : T(1))));
+                             : (k == sig_lateral ? side
+                                                 : (k == sig_stall ? stall
+                                                                   : (k == sig_kick ? kick : (k == sig_turn ? turn : T(1)))));
     M = M + sig[g] * p.mix[g];
   }
   M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);

@@ -10,8 +10,11 @@ command (its odometry, drift steering, kicks and escapes run unchanged underneat
 estimate [fraction of the stroke] (its own commands integrated, clipped to the stroke); phi: the 16 real
 polynomials of degree <= 3 on the sphere; sigma_g: global signals, "one", "uphill" / "lateral" (the
 ground plane through the three lowest estimated feet: sine of its rise along / to the left of the heading),
-"stall" (the law's still_time / stall_time, <= 1) and "kick" (1 while the law's stall kick or escape runs,
-then falling linearly to 0 over ``kick_hold`` seconds).
+"stall" (the law's still_time / stall_time, <= 1), "kick" (1 while the law's stall kick or escape runs,
+then falling linearly to 0 over ``kick_hold`` seconds) and "turn" (|psi_1 - psi_2| [rad], the tracker's
+heading psi low-passed twice in cascade with time constant ``turn_tau``: w x turn_tau in a steady turn at w
+rad/s, at most 1/e of a step; less a dead zone ``turn_dead`` [rad], the heading's wander on a straight;
+never below 0).
 M, the law's share by signal, hands the legs back to the law (its recovery): mix = 0 is the field alone.
 
 The reference keeps the parts whose bits matter NumPy-free (``math``, sequential sums in the header's
@@ -36,16 +39,18 @@ from echinus.model.robot import RobotSpec
 from echinus.util import files
 from echinus.util import validation as v
 
-SIGNALS = ("one", "uphill", "lateral", "stall", "kick")
+SIGNALS = ("one", "uphill", "lateral", "stall", "kick", "turn")
+MAX_SIGNALS = 5  # policy.hpp kMaxSignals
 NB = 16  # basis polynomials per field
 MAX_LEGS = 64  # policy.hpp kMaxLegs
 
 
 @dataclass(frozen=True)
 class PolicyParams:
-    """The policy's numbers: ``signals`` (names from SIGNALS, 1-4), ``w_law``, ``gain`` and the fields
+    """The policy's numbers: ``signals`` (names from SIGNALS, 1-5), ``w_law``, ``gain`` and the fields
     ``a``, ``b`` (len(signals) x 16 each, row g for signal g), ``mix`` (the law's share, one per signal;
-    default 0), ``kick_hold`` [s] (the kick signal's fall after a kick; a setting, not trained). The law
+    default 0), ``kick_hold`` [s] (the kick signal's fall after a kick), ``turn_tau`` [s] (the turn signal's
+    low-pass; needed > 0 with "turn") and ``turn_dead`` [rad] (its dead zone): settings, not trained. The law
     underneath: ``gait``."""
 
     signals: tuple[str, ...] = ("one", "uphill", "stall")
@@ -56,11 +61,14 @@ class PolicyParams:
     gait: GaitParams = field(default_factory=GaitParams)
     mix: tuple[float, ...] = ()
     kick_hold: float = 0.0
+    turn_tau: float = 0.0
+    turn_dead: float = 0.0
 
     def __post_init__(self) -> None:
         sig = tuple(self.signals)
-        if not 1 <= len(sig) <= 4 or len(set(sig)) != len(sig) or any(s not in SIGNALS for s in sig):
-            raise v.ConfigError(f"policy.signals = {list(sig)!r}: 1 to 4 distinct names of {', '.join(SIGNALS)}")
+        if not 1 <= len(sig) <= MAX_SIGNALS or len(set(sig)) != len(sig) or any(s not in SIGNALS for s in sig):
+            raise v.ConfigError(f"policy.signals = {list(sig)!r}: 1 to {MAX_SIGNALS} distinct names of "
+                                f"{', '.join(SIGNALS)}")
         object.__setattr__(self, "signals", sig)
         n = NB * len(sig)
         for key in ("a", "b"):
@@ -76,6 +84,12 @@ class PolicyParams:
         object.__setattr__(self, "w_law", v.finite(self.w_law, "policy.w_law"))
         object.__setattr__(self, "gain", v.finite(self.gain, "policy.gain"))
         object.__setattr__(self, "kick_hold", v.in_range(self.kick_hold, "policy.kick_hold", 0.0, 3600.0, unit="s"))
+        object.__setattr__(self, "turn_tau", v.in_range(self.turn_tau, "policy.turn_tau", 0.0, 3600.0, unit="s"))
+        object.__setattr__(self, "turn_dead", v.in_range(self.turn_dead, "policy.turn_dead", 0.0, math.pi,
+                                                         unit="rad"))
+        if "turn" in sig and not self.turn_tau > 0.0:
+            raise v.ConfigError(f"policy.turn_tau = {self.turn_tau!r}: the \"turn\" signal needs a low-pass time "
+                                "constant in (0, 3600] s")
 
     @property
     def size(self) -> int:
@@ -97,12 +111,15 @@ class PolicyParams:
             raise v.ConfigError(f"policy vector has {len(x)} values; this policy has {self.size}")
         n = NB * len(self.signals)
         return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:2 + 2 * n]), self.gait,
-                            tuple(x[2 + 2 * n:]), self.kick_hold)
+                            tuple(x[2 + 2 * n:]), self.kick_hold, self.turn_tau, self.turn_dead)
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": {"signals": list(self.signals), "w_law": self.w_law, "gain": self.gain,
                            "a": list(self.a), "b": list(self.b), "mix": list(self.mix),
-                           "kick_hold": self.kick_hold}, "gait": self.gait.to_dict()}
+                           "kick_hold": self.kick_hold,
+                           **({"turn_tau": self.turn_tau, "turn_dead": self.turn_dead} if "turn" in self.signals
+                              else {})},
+                "gait": self.gait.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None) -> PolicyParams:
@@ -110,12 +127,13 @@ class PolicyParams:
         p = data.get("policy")
         if not isinstance(p, dict):
             raise v.ConfigError(f"{source or '<policy>'}: no [policy] table")
-        v.known_keys(p, {"signals", "w_law", "gain", "a", "b", "mix", "kick_hold"}, "policy", source)
+        v.known_keys(p, {"signals", "w_law", "gain", "a", "b", "mix", "kick_hold", "turn_tau",
+                         "turn_dead"}, "policy", source)
         gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
         try:
             return cls(tuple(p.get("signals", ("one", "uphill", "stall"))), p.get("w_law", 1.0), p.get("gain", 0.0),
                        tuple(p.get("a", ())), tuple(p.get("b", ())), gait, tuple(p.get("mix", ())),
-                       p.get("kick_hold", 0.0))
+                       p.get("kick_hold", 0.0), p.get("turn_tau", 0.0), p.get("turn_dead", 0.0))
         except v.ConfigError as e:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
@@ -151,7 +169,17 @@ def core_policy_params(params: PolicyParams, spec: RobotSpec) -> Any:
     return _core.PolicyParams(core_gait_params(params.gait, spec), params.w_law, params.gain, spec.leg_length_min,
                               spec.leg_length_max - spec.leg_length_min, idx,
                               np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64),
-                              list(params.mix), params.kick_hold)
+                              list(params.mix), params.kick_hold, params.turn_tau, params.turn_dead)
+
+
+def _wrap_pi(x: float) -> float:
+    """policy.hpp wrap_pi(): x in [-pi, pi] (math.fmod is C's fmod, exact)."""
+    x = math.fmod(x, 6.283185307179586)
+    if x > 3.141592653589793:
+        x = x - 6.283185307179586
+    elif x < -3.141592653589793:
+        x = x + 6.283185307179586
+    return x
 
 
 def basis(r: tuple[float, float, float]) -> list[float]:
@@ -197,6 +225,22 @@ class PolicyLaw:
         self.length = [self.lo] * self.spec.n_legs
         self.slope = (0.0, 0.0)
         self.since_kick = -1.0
+        self.psi_f: list[float] | None = None  # the turn signal's headings low-passed once, twice (State psi_f)
+
+    def turn_signal(self, psi: float, dt: float) -> float:
+        """policy.hpp turn_signal(): psi_1 follows psi and psi_2 follows psi_1 by dt / turn_tau of the gap; then
+        |wrap(psi_1 - psi_2)| less the dead zone (>= 0)."""
+        if self.psi_f is None:
+            self.psi_f = [_wrap_pi(psi)] * 2
+        f = self.psi_f
+        tau = self.policy.turn_tau
+        k = dt / tau if tau > 0.0 else 1.0
+        k = 1.0 if k > 1.0 else k
+        f[0] = _wrap_pi(f[0] + k * _wrap_pi(psi - f[0]))
+        f[1] = _wrap_pi(f[1] + k * _wrap_pi(f[0] - f[1]))
+        d = _wrap_pi(f[0] - f[1])
+        e = -d if d < 0.0 else d
+        return e - self.policy.turn_dead if e > self.policy.turn_dead else 0.0
 
     def steered(self, psi: float) -> float:
         g, st = self.params, self.gait.state
@@ -259,7 +303,9 @@ class PolicyLaw:
             self.since_kick = self.since_kick + dt
             if self.since_kick < p.kick_hold:
                 kick = 1.0 - self.since_kick / p.kick_hold
-        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick}[k] for k in p.signals]
+        turn = self.turn_signal(psi, dt) if "turn" in p.signals else 0.0
+        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick, "turn": turn}[k]
+               for k in p.signals]
         M = 0.0
         for g in range(len(sig)):
             M = M + sig[g] * p.mix[g]
@@ -294,5 +340,5 @@ class PolicyLaw:
         return out
 
 
-__all__ = ["MAX_LEGS", "NB", "SIGNALS", "PolicyLaw", "PolicyParams", "basis", "core_policy_params",
+__all__ = ["MAX_LEGS", "MAX_SIGNALS", "NB", "SIGNALS", "PolicyLaw", "PolicyParams", "basis", "core_policy_params",
            "save_policy"]
