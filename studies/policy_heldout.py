@@ -8,6 +8,7 @@ docs/learning.md, "More held-out measurements".
     python studies/policy_heldout.py spath --n 20 --jobs 2                      # the paper's S path
     python studies/policy_heldout.py deadleg --jobs 2 [--search 10]             # a leg dead from t = 0
     python studies/policy_heldout.py report                                      # the md table
+    python studies/policy_heldout.py spath --policy FILE --out DIR               # another policy.toml (omni too)
 
 "law" is what ``echinus.tuning.evaluate`` compares against: the packaged omnidirectional law with its escape
 (echinus/data/defaults.toml); "policy" is the packaged policy (echinus/data/policy.toml). Both run on the
@@ -39,7 +40,12 @@ TIMEOUT, STUCK = 300.0, 30.0
 NAMES = ("law", "policy")
 
 
+POLICY: str | None = None  # --policy: a policy.toml in place of the packaged one (omni, spath)
+
+
 def packaged_policy() -> PolicyParams:
+    if POLICY:
+        return load_policy(POLICY)
     with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as p:
         return load_policy(str(p))
 
@@ -360,6 +366,8 @@ def main() -> None:
     o.add_argument("--plant", default="prototype", choices=["nominal", "prototype"])
     s = sub.add_parser("spath", help="the paper's S path: cross-track error")
     s.add_argument("--n", type=int, default=20)
+    for q in (o, s):
+        q.add_argument("--policy", help="a policy.toml in place of the packaged policy")
     d = sub.add_parser("deadleg", help="a leg dead from the start")
     d.add_argument("--search", type=int, default=0, help="CMA-ES generations of a search on each failing leg")
     d.add_argument("--leg", type=int, help="only this leg in --search (default: every failing leg)")
@@ -369,6 +377,8 @@ def main() -> None:
             p.add_argument("--jobs", type=int, default=2)
         p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/policy_heldout)")
     a = ap.parse_args()
+    global POLICY
+    POLICY = getattr(a, "policy", None)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.cmd == "mujoco":
