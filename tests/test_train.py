@@ -168,3 +168,14 @@ def test_free_numbers_only_and_a_validation_table(tmp_path: FsPath) -> None:
     assert val["chosen"] in ["law"] + [c["name"] for c in val["candidates"]]
     with pytest.raises(ConfigError, match="train.free"):
         _cfg(tmp_path, text.replace('free = ["w_law", "mix"]', 'free = ["legs"]'), "bad.toml")
+
+
+def test_a_training_start_with_the_turn_signal_keeps_its_settings(tmp_path: FsPath) -> None:
+    """[policy] may start from the turn signal: turn_tau and turn_dead are settings every candidate keeps;
+    "turn" without a turn_tau is refused naming the training file."""
+    turn = '[policy]\nsignals = ["one", "turn"]\nw_law = 1.0\nmix = [0.0, 5.0]\nturn_tau = 4.0\nturn_dead = 0.1\n'
+    cfg = _cfg(tmp_path, TINY + turn)
+    cand = cfg.start.with_vector(cfg.start.vector() + 0.01)
+    assert (cand.turn_tau, cand.turn_dead, cand.signals) == (4.0, 0.1, ("one", "turn"))
+    with pytest.raises(ConfigError, match=r"bad\.toml.*policy\.turn_tau"):
+        _cfg(tmp_path, TINY + turn.replace("turn_tau = 4.0\n", ""), "bad.toml")
