@@ -21,9 +21,14 @@ gtest_discover_tests(echinus_tests)
 add_executable(clone_trace tests/clone_trace.cpp)
 add_executable(clone_trace_baseline tests/clone_trace.cpp)
 target_compile_definitions(clone_trace_baseline PRIVATE ECHINUS_NO_CLONES)
-foreach(t clone_trace clone_trace_baseline)
+# ... and pass 1 without its load-free shortcut (World::step_once) must give the same bits too.
+add_executable(clone_trace_full_pass1 tests/clone_trace.cpp)
+target_compile_definitions(clone_trace_full_pass1 PRIVATE ECHINUS_FULL_PASS1)
+foreach(t clone_trace clone_trace_baseline clone_trace_full_pass1)
   target_include_directories(${t} PRIVATE include)
   target_compile_options(${t} PRIVATE -O3 -fno-math-errno -Wall -Wextra -Werror)
 endforeach()
 add_test(NAME core.clones_bit_identical
          COMMAND sh -c "$<TARGET_FILE:clone_trace> > clone.txt && $<TARGET_FILE:clone_trace_baseline> > baseline.txt && test -s clone.txt && cmp clone.txt baseline.txt")
+add_test(NAME core.pass1_shortcut_bit_identical
+         COMMAND sh -c "$<TARGET_FILE:clone_trace> > shortcut.txt && $<TARGET_FILE:clone_trace_full_pass1> > full_pass1.txt && test -s shortcut.txt && cmp shortcut.txt full_pass1.txt")

@@ -1,7 +1,9 @@
 // Prints a trace of the core stepping a 12-legged robot (dodecahedron face normals, random legs) on
-// flat ground, boxes, two planes and a heightfield, in hexadecimal floats. CMake builds it twice, with
-// World::step's AVX2/baseline clones and with -DECHINUS_NO_CLONES, and a test requires the same
-// bytes: the clones round every operation alike (on a CPU without AVX2 both run the baseline).
+// flat ground, boxes, two planes, a heightfield and (a heavy robot) flat ground, in hexadecimal floats.
+// CMake builds it three times, with World::step's AVX2/baseline clones, with -DECHINUS_NO_CLONES, and
+// with -DECHINUS_FULL_PASS1 (pass 1 always reads the loads), and two tests require the same bytes: the
+// clones round every operation alike (on a CPU without AVX2 both run the baseline), and pass 1's
+// load-free shortcut changes no bit.
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -41,8 +43,13 @@ int main() {
     unsigned seed = 7;
     auto rnd = [&] { seed = seed * 1103515245u + 12345u; return ((seed >> 8) & 0xffff) / 65535.0; };
     std::vector<double> u(r.n_legs());
+    // 4: flat ground again with a robot 12 times as heavy (stance legs stalled and back-driven)
+    Robot heavy = r;
+    heavy.mass *= 12.0;
+    heavy.backdrive_force = 1.5 * heavy.force_limit;
+    ts.push_back(ts[0]);
     for (size_t k = 0; k < ts.size(); ++k) {
-        World w(r, ts[k], ContactParams{}, 5e-4);
+        World w(k == 4 ? heavy : r, ts[k], ContactParams{}, 5e-4);
         Quat q{rnd() - 0.5, rnd() - 0.5, rnd() - 0.5, rnd() - 0.5};
         w.reset({0.0, 0.0, 0.35}, normalized(q), nullptr, {}, {});
         for (int b = 0; b < 150; ++b) {
@@ -53,6 +60,7 @@ int main() {
                         st.orientation.w, st.orientation.x, st.orientation.y, st.orientation.z);
             for (double L : w.leg_lengths()) std::printf(" %a", L);
             for (const Vec3& f : w.contact_forces()) std::printf(" %a %a %a", f.x, f.y, f.z);
+            for (double ld : w.leg_loads()) std::printf(" %a", ld);
             std::printf("\n");
         }
     }

@@ -99,6 +99,52 @@ TEST(World, NonFiniteStopsWithLeg) {
     }
 }
 
+// Pass 1 leaves out the stall and the back-drive (and the read of the loads) in a step after which
+// no load exceeded its leg's force limit or the back-drive force. set_leg_fault, even with the values
+// a leg already has, makes the next step take the full pass: world b calls it before every step, so
+// it never takes the shortcut, and both must agree bit for bit. A light robot (loads below both
+// limits) and a heavy one (stance legs stalled and back-driven) so that both cases occur.
+TEST(World, PassOneWithoutLoadsMatchesTheFullPass) {
+    for (const double mass_factor : {1.0, 12.0}) {
+        Robot r = tripod();
+        r.mass *= mass_factor;
+        r.backdrive_force = 1.5 * r.force_limit;
+        World a(r, flat(), ContactParams{}, 5e-4), b(r, flat(), ContactParams{}, 5e-4);
+        for (World* w : {&a, &b}) w->reset({0, 0, 0.2}, normalized({1, 0.1, -0.05, 0.02}), nullptr, {}, {0.3, -0.2, 0.1});
+        unsigned seed = 7;
+        int over_limit = 0, over_backdrive = 0, loaded = 0, quiet = 0;  // quiet: the next step takes the shortcut
+        double u[4];
+        for (int k = 0; k < 20000; ++k) {
+            if (k % 40 == 0)
+                for (double& x : u) {
+                    seed = seed * 1103515245u + 12345u;
+                    x = ((seed >> 16) & 1 ? 1.0 : -1.0) * r.leg_speed;
+                }
+            b.set_leg_fault(0, b.leg_fault_gains()[0], b.leg_force_limits()[0]);
+            a.step(u, 1);
+            b.step(u, 1);
+            ASSERT_EQ(std::memcmp(&a.state(), &b.state(), sizeof(State)), 0) << "step " << k;
+            bool any = false;
+            for (int i = 0; i < r.n_legs(); ++i) {
+                any |= a.leg_loads()[i] > r.force_limit || a.leg_loads()[i] > r.backdrive_force;
+                ASSERT_EQ(std::memcmp(&a.leg_lengths()[i], &b.leg_lengths()[i], sizeof(double)), 0);
+                ASSERT_EQ(std::memcmp(&a.leg_rates()[i], &b.leg_rates()[i], sizeof(double)), 0);
+                ASSERT_EQ(std::memcmp(&a.leg_loads()[i], &b.leg_loads()[i], sizeof(double)), 0);
+                over_limit += a.leg_loads()[i] > r.force_limit;
+                over_backdrive += a.leg_loads()[i] > r.backdrive_force;
+                loaded += a.leg_loads()[i] > 0.0;
+            }
+            quiet += !any;
+        }
+        EXPECT_GT(loaded, 1000);  // feet on the ground
+        EXPECT_GT(quiet, 1000);
+        EXPECT_GT(over_limit, mass_factor > 1.0 ? 1000 : 10);  // light: landing impacts
+        if (mass_factor > 1.0) {
+            EXPECT_GT(over_backdrive, 100);
+        }
+    }
+}
+
 // On flat ground a foot touching only the floor takes the one-plane path, whose exact shortcuts
 // (add_contact_up: the overlap and the normal velocity without the zero terms; F and T summed
 // directly) must give the general path's bits. A far wall (never touched) sends the same robot

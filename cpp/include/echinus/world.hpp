@@ -81,6 +81,7 @@ class alignas(64) World {
         list_r_ = robot_.leg_max + skin_;
         grid_ = std::make_shared<const TerrainGrid>(terrain_, list_r_, robot_.foot_radius);
         set_sum_direct();
+        set_zero_load_acts();
         up_ = terrain_.planes.size() == 1 && terrain_.planes[0].n.x == 0.0 && terrain_.planes[0].n.y == 0.0 &&
               terrain_.planes[0].n.z == 1.0;
         const int nb = grid_->bounded();
@@ -108,6 +109,7 @@ class alignas(64) World {
             nslot_[i] = 0;
         }
         n_near_ = 0;
+        loaded_ = false;
         if (broad_) list_ok_ = false;
         ext_f_ = ext_t_ = Vec3{};
         set_sum_direct();
@@ -142,6 +144,9 @@ class alignas(64) World {
     void set_leg_fault(int i, double factor, double force_limit) {
         fault_gain_[i] = factor;
         flim_[i] = force_limit;
+        set_zero_load_acts();
+        loaded_ = true;  // the loads were checked against the old limit: pass 1 reads them all once
+
     }
     const LineVec<double>& leg_fault_gains() const { return fault_gain_; }
     const LineVec<double>& leg_force_limits() const { return flim_; }
@@ -295,6 +300,14 @@ class alignas(64) World {
         sum_direct_ = !any(f0_) && !any(ext_t_);
     }
 
+    // Whether a zero axial load stalls a motor (0 > its force limit) or back-drives a leg (0 >
+    // backdrive_force): never for a valid robot, but then pass 1 must read every leg's load.
+    void set_zero_load_acts() {
+        bool any = 0.0 > robot_.backdrive_force;
+        for (int i = 0; i < robot_.n_legs(); ++i) any |= 0.0 > flim_[i];
+        zero_load_acts_ = any;
+    }
+
     void set_candidates(int nc) {
         n_cand_ = nc;
         ++cand_gen_;  // every foot's sublist is of the old list: rebuilt on its next use
@@ -370,7 +383,10 @@ class alignas(64) World {
     // that it vectorises: actuator.hpp's leg_rate and advance_leg, the same operations in the same
     // order, then flag 1 = the foot may touch the one plane, 2 = it may reach a candidate's top
     // (Tops; without candidates the top is -inf and no foot is at or below it, so the test is left out).
-    template <bool Tops>
+    // !Loaded: no leg's load exceeds its force limit or the back-drive force (step_once checks), so
+    // the stall and the back-drive leave every u as it is and are left out, with their division and
+    // the read of the loads (a wide load of the previous step's scalar stores, which cannot forward).
+    template <bool Tops, bool Loaded>
     static void advance_and_flag(int n, const Pass1& c, const double* __restrict cmd,
                                  const double* __restrict gain, const double* __restrict fgain,
                                  const double* __restrict flim, const double* __restrict dx,
@@ -380,10 +396,12 @@ class alignas(64) World {
         for (int i = 0; i < n; ++i) {
             double u = (gain[i] * fgain[i]) * cmd[i];
             u = std::min(std::max(u, -c.vmax), c.vmax);
-            const double ld = load[i];
-            u = ((u > 0.0) & (ld > flim[i])) ? 0.0 : u;  // the motor stalls
-            const double back = -std::min((ld - c.bdf) / c.bdd, c.vmax);  // back-driven
-            u = ld > c.bdf ? std::min(u, back) : u;
+            if (Loaded) {
+                const double ld = load[i];
+                u = ((u > 0.0) & (ld > flim[i])) ? 0.0 : u;  // the motor stalls
+                const double back = -std::min((ld - c.bdf) / c.bdd, c.vmax);  // back-driven
+                u = ld > c.bdf ? std::min(u, back) : u;
+            }
             const double l0 = L[i];
             const double next = std::min(std::max(l0 + c.dt * u, c.lmin), c.lmax);
             rate[i] = (next - l0) * c.inv_dt;
@@ -439,6 +457,7 @@ class alignas(64) World {
         // axial load of the previous step and flags the feet that can touch a plane (1) or a
         // candidate primitive (2); pass 2 lists the flagged legs; contacts follow for those only.
         int nnear = 0;
+        bool loaded_next = false;  // a load computed this step acts in the next one's pass 1
         {
             const double dt = dt_, inv_dt = inv_dt_;
             const double vmax = r.leg_speed, lmin = r.leg_min, lmax = r.leg_max;
@@ -454,12 +473,23 @@ class alignas(64) World {
             const double h0 = one_plane ? plane_h_[0] : std::numeric_limits<double>::infinity();
             const double top = nc > 0 ? cand_top_ : -std::numeric_limits<double>::infinity();
             Pass1 c{dt, inv_dt, vmax, lmin, lmax, bdf, bdd, rs, h0, m0.x, m0.y, m0.z, x.z, mz.x, mz.y, mz.z, top};
-            if (nc > 0)
-                advance_and_flag<true>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
-                                       rate_.data(), load_.data(), flag);
-            else
-                advance_and_flag<false>(n, c, speeds, gain_.data(), fault_gain_.data(), flim_.data(), dx, dy, dz, L,
-                                        rate_.data(), load_.data(), flag);
+            // Does a load act on an actuator this step? The last step tested each load it computed
+            // (loaded_, with pass 1's comparisons); every other load is +0, which acts only when
+            // zero_load_acts_. So !loaded is exact.
+#ifdef ECHINUS_FULL_PASS1  // the reference build of the ctest core.pass1_shortcut_bit_identical
+            const bool loaded = true;
+#else
+            const bool loaded = zero_load_acts_ || loaded_;
+#endif
+            const double *gain = gain_.data(), *fgain = fault_gain_.data(), *flim = flim_.data();
+            double *rate = rate_.data(), *load = load_.data();
+            if (nc > 0) {
+                if (loaded) advance_and_flag<true, true>(n, c, speeds, gain, fgain, flim, dx, dy, dz, L, rate, load, flag);
+                else advance_and_flag<true, false>(n, c, speeds, gain, fgain, flim, dx, dy, dz, L, rate, load, flag);
+            } else {
+                if (loaded) advance_and_flag<false, true>(n, c, speeds, gain, fgain, flim, dx, dy, dz, L, rate, load, flag);
+                else advance_and_flag<false, false>(n, c, speeds, gain, fgain, flim, dx, dy, dz, L, rate, load, flag);
+            }
             if (n_planes > 1) {  // several planes: each in the body frame, or all legs when too many
                 for (int i = 0; i < n; ++i) {
                     const double reach = L[i] - rs;
@@ -554,6 +584,7 @@ class alignas(64) World {
                 fr.y = f0.y;
                 fr.z = f0.z;
                 load_[i] = -dot(f0, d);
+                loaded_next |= (load_[i] > flim_[i]) | (load_[i] > r.backdrive_force);
                 if (sum_direct_) {
                     F += fc;
                     T += tq;
@@ -599,10 +630,12 @@ class alignas(64) World {
             nslot_[i] = nt;
             force_[i] = acc.force;
             load_[i] = -dot(acc.force, d);  // compression along the leg
+            loaded_next |= (load_[i] > flim_[i]) | (load_[i] > r.backdrive_force);
             F += acc.force;
             T += acc.torque;
         }
 
+        loaded_ = loaded_next;
         // Eq. (2): translational, semi-implicit.
         s_.velocity += dt_m_ * F;  // dt / m
         s_.position += dt_ * s_.velocity;
@@ -648,6 +681,7 @@ class alignas(64) World {
     double dt_m_ = 0.0, skin2_ = 0.0;  // dt / m, (skin / 2)^2 as 0.25 skin skin
     bool has_bounded_ = false;  // the terrain has a box or a heightfield
     bool sum_direct_ = true;  // F and T start without a -0 component (set_sum_direct)
+    bool zero_load_acts_ = false;  // set_zero_load_acts
     bool up_ = false;  // one plane, and it is flat ground: n = (+-0, +-0, 1) (add_contact_up)
     Vec3 plane_m_[kMaxFastPlanes];
     double plane_h_[kMaxFastPlanes] = {};
@@ -661,6 +695,7 @@ class alignas(64) World {
     LineVec<double> dx_, dy_, dz_;  // leg directions, body frame, by component
     LineVec<int> near_, near_flag_;  // the legs in reach this step (and their flags), n_near_ of them
     int n_near_ = 0;
+    bool loaded_ = false;  // a load of the last step exceeds its leg's force limit or the back-drive force
     LineVec<double> leg_flag_;  // pass 1's flags per leg: 0 out of reach, 1 near a plane, 2 near the candidates, 3 both
     LineVec<int> nslot_;
     // Broad phase: static grid (shared by copies), neighbour list of bounded primitives in index order.
