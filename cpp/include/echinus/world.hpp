@@ -146,7 +146,6 @@ class alignas(64) World {
         flim_[i] = force_limit;
         set_zero_load_acts();
         loaded_ = true;  // the loads were checked against the old limit: pass 1 reads them all once
-
     }
     const LineVec<double>& leg_fault_gains() const { return fault_gain_; }
     const LineVec<double>& leg_force_limits() const { return flim_; }
