@@ -110,7 +110,10 @@ def test_gait_frame_carries_every_law_parameter() -> None:
                "kick_duration": 1.0, "kick_angle_deg": 30.0, "drift_gain": 0.5, "steer_max_deg": 10.0,
                "still_distance": 0.5, "dead_stalls": 3, "escape_kicks": 5, "escape_gain": 0.5,
                "escape_angle_deg": 120.0, "escape_duration": 5.0, "escape_retract": 1.5}
-    assert set(changed) == {f.name for f in dataclasses.fields(GaitParams)}
+    host_only = {"traverse_grade_deg", "traverse_rate_deg", "traverse_switch_deg", "traverse_filter"}
+    assert set(changed) | host_only == {f.name for f in dataclasses.fields(GaitParams)}
+    with pytest.raises(P.ProtocolError, match="traverse_grade_deg"):  # refused, not silently dropped
+        P.gait_params_frame(0, dataclasses.replace(base, traverse_grade_deg=4.0), spec)
     ref = P.gait_params_frame(0, base, spec)
     assert len(ref) == P.OVERHEAD + P.GAIT_LEN and P.GAIT_LEN == 61
     for name, value in changed.items():

@@ -23,6 +23,10 @@ constexpr double gait_escape_gain = 1.0;  // [centre heights]
 constexpr double gait_escape_angle = 1.5707963267948966;  // [rad] = 90 deg
 constexpr double gait_escape_duration = 4.0;  // [s]
 constexpr double gait_escape_retract = 0.0;  // [s]
+constexpr double gait_traverse_grade = 0.0;  // [rad] = 0 deg, 0 = off
+constexpr double gait_traverse_rate = 0.5235987755982988;  // [rad/s] = 30 deg/s
+constexpr double gait_traverse_switch = 1.7453292519943295;  // [rad] = 100 deg
+constexpr double gait_traverse_filter = 2.0;  // [s]
 // [sensors] (angles converted to rad)
 constexpr double imu_rate = 100.0;  // [Hz]
 constexpr double imu_noise = 0.008726646259971648;  // [rad] std per axis = 0.5 deg

@@ -23,9 +23,12 @@
 //   region 3  otherwise, i <= 0                                  -> -v   rear legs shrink
 //   region 4  otherwise, i >  0                                  -> +v   front legs extend
 //   (the paper leaves i = 0 and k = 0 open: i = 0 goes to region 3, k = 0 to regions 3/4)
-// Omni remedy (Law::omni), in this order on every call (c0, s0 = cos, sin of the commanded psi;
+// Omni remedy (Law::omni), in this order on every call (c0, s0 = cos, sin of the commanded psi, after step 0;
 // distances in centre heights h: a body rolling on flat ground by the angle a about a horizontal axis
 // moves its centre by h * a, perpendicular to the axis):
+//   0. traverse (traverse_grade > 0, n <= kMaxLegs; off by default): psi = psi + trav, trav turned off the
+//      fall line where the ground estimate (the plane of the three lowest estimated feet, low-passed) says
+//      psi + trav climbs steeper than traverse_grade, back towards 0 where it does not (traverse()).
 //   1. rolling odometry: dq = q (x) conj(q_prev) (w and the world x, y of the vector part);
 //      t = dq_w < 0 ? -2 : 2; ax = t dq_x, ay = t dq_y (rotation angles about world x, y);
 //      lat = (-s0 drift[0] + c0 drift[1]) + -(c0 ax + s0 ay); drift = (-s0 lat, c0 lat);
@@ -50,7 +53,8 @@
 //   template <class T> struct Params { T alpha, beta, speed, stall_time, kick_duration, kick_angle; Law law;
 //                                      T drift_gain, steer_max, still_distance; unsigned char dead_stalls,
 //                                      escape_kicks; T escape_gain, escape_angle, escape_duration,
-//                                      escape_retract; };
+//                                      escape_retract, traverse_grade, traverse_rate, traverse_switch,
+//                                      traverse_filter, leg_min, leg_max; };
 //       angles [rad], speed [m/s], times [s], drift_gain [rad per centre height], still_distance
 //       [centre heights]; make_params<T>(alpha, beta, speed) fills the rest from echinus/defaults.hpp
 //       (generated from src/echinus/data/defaults.toml), default_params<T>(speed) all of them. (An aggregate
@@ -112,6 +116,12 @@ struct Params {
   T escape_angle;     // [rad] heading offset of an escape, in (0, pi]
   T escape_duration;  // [s] length of an escape, > 0
   T escape_retract;   // [s] its first part, in [0, escape_duration]: every leg retracts (the body settles)
+  T traverse_grade;   // [rad] omni: steepest grade the law climbs along its heading; steeper = turn off the
+                      // fall line (step 0, a traverse); 0 = off (the law without it, bit for bit), in [0, pi/4)
+  T traverse_rate;    // [rad/s] how fast the traverse turns the heading, > 0
+  T traverse_switch;  // [rad] a traverse this far off the commanded heading switches sides, in (0, pi)
+  T traverse_filter;  // [s] time constant of the ground estimate's low-pass, > 0
+  T leg_min, leg_max;  // [m] the robot's foot distance at the stroke ends (the traverse's length estimate)
 };
 
 // Legs watched by the dead-leg detection (legs beyond it are never flagged).
@@ -139,6 +149,12 @@ inline Params<T> make_params(T alpha, T beta, T speed, Law law = static_cast<Law
   p.escape_angle = T(defaults::gait_escape_angle);
   p.escape_duration = T(defaults::gait_escape_duration);
   p.escape_retract = T(defaults::gait_escape_retract);
+  p.traverse_grade = T(defaults::gait_traverse_grade);
+  p.traverse_rate = T(defaults::gait_traverse_rate);
+  p.traverse_switch = T(defaults::gait_traverse_switch);
+  p.traverse_filter = T(defaults::gait_traverse_filter);
+  p.leg_min = T(defaults::robot_leg_length_min);
+  p.leg_max = T(defaults::robot_leg_length_max);
   return p;
 }
 
@@ -156,7 +172,11 @@ inline bool params_valid(const Params<T>& p) {
          p.steer_max >= T(0) && p.steer_max < half_pi && p.still_distance > T(0) &&
          (p.escape_kicks == 0 || (p.escape_gain > T(0) && p.escape_angle > T(0) &&
                                   p.escape_angle <= half_pi + half_pi && p.escape_duration > T(0) &&
-                                  p.escape_retract >= T(0) && p.escape_retract <= p.escape_duration));
+                                  p.escape_retract >= T(0) && p.escape_retract <= p.escape_duration)) &&
+         (p.traverse_grade == T(0) || (p.traverse_grade > T(0) && p.traverse_grade < half_pi / T(2) &&
+                                       p.traverse_rate > T(0) && p.traverse_switch > T(0) &&
+                                       p.traverse_switch < half_pi + half_pi && p.traverse_filter > T(0) &&
+                                       p.leg_min > T(0) && p.leg_max > p.leg_min));
 }
 
 template <class T>
@@ -178,6 +198,10 @@ struct State {
   bool turn_ok;                   // ... if only dead legs were pushing at the last call
   unsigned char fails;            // kicks in a row after which the robot rolled < escape_gain
   bool escape;                    // the running kick is an escape
+  T ground[3];                    // traverse: low-passed ground normal, world frame (not normalised)
+  T ext[kMaxLegs];                // [m] traverse: leg n's length estimate above leg_min (its commands integrated)
+  T trav;                         // [rad] traverse: the heading's offset from the commanded psi
+  signed char tside;              // traverse: its side, +1 left of the fall line, -1 right
 };
 
 // A stall seen by any watchdog (the law's or the camera's, GaitDrive::kick): every leg that was
@@ -218,6 +242,10 @@ inline void reset_state(State<T>& st) {
   st.turn_ok = false;
   st.fails = 0;
   st.escape = false;
+  st.ground[0] = st.ground[1] = st.ground[2] = T(0);
+  for (int a = 0; a < kMaxLegs; ++a) st.ext[a] = T(0);
+  st.trav = T(0);
+  st.tside = 1;
 }
 
 // The length of the kick a stall starts now (the law's watchdog or the camera's, GaitDrive::kick), called
@@ -303,6 +331,70 @@ inline unsigned long pattern_hash(const T* v, int n) {
   return h;
 }
 
+// Step 0, the traverse (traverse_grade > 0, n <= kMaxLegs): the heading the law steers from, psi + trav.
+// The ground: the plane through the three lowest estimated feet f_n = (leg_min + ext_n) R(q) d_n (ext_n: the
+// law's own commands integrated, clipped to the stroke, as policy.hpp's estimate; the prototype cannot sense
+// leg length), normal n = (f1 - f0) x (f2 - f0) with n_z > 0, low-passed as g += k (n - g), k = min(dt / traverse_filter, 1). At the heading h = psi + trav
+// (c, s = cos, sin h) the ground rises along h by tan(grade) = -(c g_x + s g_y) / g_z: steeper than
+// traverse_grade, trav turns by traverse_rate dt towards the traverse's side tside (+1 left, -1 right; a new
+// traverse, trav = 0, takes the nearer side: right when uphill is to the left of h, s g_x - c g_y > 0);
+// not steeper, trav returns by as much towards 0 (the route on flatter ground). tside trav > traverse_switch:
+// tside = -tside (switchback: the tracker's heading has swung that far back towards the route, so the robot
+// is well off it; the heading then turns through the fall line, uphill, not downhill, to the other side).
+// Only sin, cos and the four operations: the Q3.12 AVR law builds.
+template <class T>
+inline T traverse(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt) {
+  T m[9];
+  quat_matrix(q, m);
+  int lo[3] = {-1, -1, -1};
+  T zl[3] = {T(0), T(0), T(0)};
+  for (int a = 0; a < n; ++a) {  // the three lowest feet (strictly lower wins: lowest index first)
+    const T* d = dirs + 3 * a;
+    const T z = (p.leg_min + st.ext[a]) * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2]);
+    if (lo[0] < 0 || z < zl[0]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = lo[0]; zl[1] = zl[0]; lo[0] = a; zl[0] = z;
+    } else if (lo[1] < 0 || z < zl[1]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = a; zl[1] = z;
+    } else if (lo[2] < 0 || z < zl[2]) {
+      lo[2] = a; zl[2] = z;
+    }
+  }
+  if (lo[2] >= 0) {
+    T f[3][3];
+    for (int e = 0; e < 3; ++e) {
+      const T* d = dirs + 3 * lo[e];
+      const T L = p.leg_min + st.ext[lo[e]];
+      f[e][0] = L * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]);
+      f[e][1] = L * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]);
+      f[e][2] = zl[e];
+    }
+    const T u0 = f[1][0] - f[0][0], u1 = f[1][1] - f[0][1], u2 = f[1][2] - f[0][2];
+    const T w0 = f[2][0] - f[0][0], w1 = f[2][1] - f[0][1], w2 = f[2][2] - f[0][2];
+    T nv[3] = {u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0};
+    if (nv[2] < T(0)) {
+      nv[0] = -nv[0]; nv[1] = -nv[1]; nv[2] = -nv[2];
+    }
+    T k = dt / p.traverse_filter;
+    k = k > T(1) ? T(1) : k;
+    for (int e = 0; e < 3; ++e) st.ground[e] = st.ground[e] + k * (nv[e] - st.ground[e]);
+  }
+  const T gx = st.ground[0], gy = st.ground[1], gz = st.ground[2];
+  const T h = psi + st.trav;
+  const T c = T(cos(h)), s = T(sin(h));
+  const T lim = T(sin(p.traverse_grade)) / T(cos(p.traverse_grade)) * gz;
+  const T turn = p.traverse_rate * dt;
+  if (-(c * gx + s * gy) > lim) {
+    if (st.trav == T(0)) st.tside = s * gx - c * gy > T(0) ? -1 : 1;  // a new traverse: the nearer side
+    st.trav = st.tside > 0 ? st.trav + turn : st.trav - turn;
+  } else if (st.trav > T(0)) {
+    st.trav = st.trav - turn > T(0) ? st.trav - turn : T(0);
+  } else if (st.trav < T(0)) {
+    st.trav = st.trav + turn < T(0) ? st.trav + turn : T(0);
+  }
+  if (st.tside > 0 ? st.trav > p.traverse_switch : st.trav < -p.traverse_switch) st.tside = -st.tside;
+  return psi + st.trav;
+}
+
 // The law's own watchdog saw a stall (step 3): the kick's side (the other side if the last kick did not
 // get the robot rolling along the heading, else towards the heading line, else alternate), its length
 // (or an escape, kick_length), and what any stall does (on_stall). Out of line and cold: it runs once a
@@ -327,6 +419,8 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   T h = psi;
   T lat = T(0);
   if (omni) {
+    // 0. the traverse: the law steers from psi + trav from here on (odometry, drift, kicks)
+    if (p.traverse_grade > T(0) && n <= kMaxLegs) psi = traverse(st, p, dirs, n, q, psi, dt);
     // 1. rolling odometry (every sum in the order of src/echinus/control/gait.py: bit-identical in double)
     const T c0 = T(cos(psi)), s0 = T(sin(psi));
     const T* o = st.q_prev;
@@ -412,6 +506,13 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     }
   }
   if (!omni) return;
+  if (p.traverse_grade > T(0) && n <= kMaxLegs) {  // the traverse's length estimate: this call's commands
+    const T top = p.leg_max - p.leg_min;
+    for (int a = 0; a < n; ++a) {
+      const T e = st.ext[a] + v_out[a] * dt;
+      st.ext[a] = e < T(0) ? T(0) : (e > top ? top : e);
+    }
+  }
   // 3. stall watchdog on the rolling odometry
   // the extend bits of legs 0-31 (bit a = leg a extends), a diagnostic: the FNV-1a hash of them that this
   // was before cost the AVR ~1 000 cycles an update (the 32-bit multiply by shifts and adds, 12 times)

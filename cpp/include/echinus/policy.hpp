@@ -88,10 +88,17 @@ inline void basis(const T r[3], T phi[kBasis]) {
   phi[15] = z * (T(5) * z * z - T(3));
 }
 
-// The heading the law steered to at this call (after its step): psi + drift correction + running kick.
+// The heading the law steered to at this call (after its step): psi + the traverse's offset (gait.hpp step
+// 0, when on) + drift correction + running kick. With the traverse on, the law's ground estimate is handed
+// the policy's own length estimate here (the legs run the policy's commands, not the law's), for its next
+// call: one control period old when the law uses it.
 template <class T>
-inline T steered(const State<T>& st, const Params<T>& p, T psi) {
+inline T steered(State<T>& st, const Params<T>& p, T psi, int n) {
   if (p.law.law != gait::Law::omni) return psi;
+  if (p.law.traverse_grade > T(0)) {
+    for (int a = 0; a < n && a < gait::kMaxLegs; ++a) st.law.ext[a] = st.length[a] - p.law.leg_min;
+    psi = psi + st.law.trav;
+  }
   const T c0 = T(cos(psi)), s0 = T(sin(psi));
   const T lat = -s0 * st.law.drift[0] + c0 * st.law.drift[1];
   T corr = -p.law.drift_gain * lat;
@@ -106,7 +113,7 @@ inline T steered(const State<T>& st, const Params<T>& p, T psi) {
 template <class T>
 inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt, T* v_out) {
   gait::step(st.law, p.law, dirs, n, q, psi, dt, v_out);
-  const T h = steered(st, p, psi);
+  const T h = steered(st, p, psi, n);
   const T c = T(cos(h)), s = T(sin(h));
   T m[9];
   gait::quat_matrix(q, m);

@@ -40,7 +40,9 @@ def core_gait_params(params: GaitParams, spec: RobotSpec) -> Any:
                             math.radians(params.kick_angle_deg), law, params.drift_gain,
                             math.radians(params.steer_max_deg), params.still_distance, params.dead_stalls,
                             params.escape_kicks, params.escape_gain, math.radians(params.escape_angle_deg),
-                            params.escape_duration, params.escape_retract)
+                            params.escape_duration, params.escape_retract, math.radians(params.traverse_grade_deg),
+                            math.radians(params.traverse_rate_deg), math.radians(params.traverse_switch_deg),
+                            params.traverse_filter, spec.leg_length_min, spec.leg_length_max)
 
 
 @dataclass

@@ -24,6 +24,14 @@ with the shallow legs.)
 The omnidirectional remedy (law="omni", the default): Eq. 19 evaluated at a steered heading, with a
 stall watchdog, both driven by a rolling odometry from the attitude alone (no position needed):
 
+0. Traverse (traverse_grade_deg > 0, at most 16 legs; off by default): the law steers from psi + trav
+   instead of psi. Its ground estimate is the plane through the three lowest estimated feet (the law's own
+   commands integrated into leg lengths, clipped to the stroke), low-passed; where the grade along
+   psi + trav is steeper than traverse_grade_deg, trav turns off the fall line towards its side (a new
+   traverse takes the nearer side) at traverse_rate_deg; where it is not, trav returns towards 0. When
+   trav is more than traverse_switch_deg off psi on its side (the tracker's heading has swung back
+   towards the route), the side flips and the heading turns through the fall line to the other side
+   (a switchback). docs/gait.md "Traverse".
 1. Rolling odometry. A body that rolls on flat ground by a small angle a about a horizontal axis
    moves its centre by h * a perpendicular to that axis (h = centre height): the world-frame
    rotation between consecutive attitudes, dq = q (x) conj(q_prev) -> angles (a_x, a_y) = 2 sgn(dq_w)
@@ -109,6 +117,10 @@ DEFAULT_ESCAPE_GAIN: float = D.GAIT["escape_gain"]  # [centre heights] rolled be
 DEFAULT_ESCAPE_ANGLE_DEG: float = D.GAIT["escape_angle_deg"]  # [deg] heading offset of an escape
 DEFAULT_ESCAPE_DURATION: float = D.GAIT["escape_duration"]  # [s] length of an escape
 DEFAULT_ESCAPE_RETRACT: float = D.GAIT["escape_retract"]  # [s] its first part: every leg retracts
+DEFAULT_TRAVERSE_GRADE_DEG: float = D.GAIT["traverse_grade_deg"]  # [deg] steepest grade along the heading; 0 = off
+DEFAULT_TRAVERSE_RATE_DEG: float = D.GAIT["traverse_rate_deg"]  # [deg/s] how fast the traverse turns
+DEFAULT_TRAVERSE_SWITCH_DEG: float = D.GAIT["traverse_switch_deg"]  # [deg] this far off psi: switch sides
+DEFAULT_TRAVERSE_FILTER: float = D.GAIT["traverse_filter"]  # [s] ground estimate's low-pass time constant
 
 
 FNV_OFFSET = 2166136261
@@ -145,6 +157,12 @@ class GaitParams:
         escape_angle_deg: [deg] heading offset of an escape, in (0, 180].
         escape_duration: [s] > 0, the length of an escape.
         escape_retract: [s] in [0, escape_duration]: the escape's first part, every leg retracting.
+        traverse_grade_deg: omni only [deg], in [0, 45): where the law's ground estimate says its heading
+            climbs steeper than this, it turns off the fall line (a traverse, switching sides; module
+            docstring step 0); 0 = off (the law without it, bit for bit).
+        traverse_rate_deg: [deg/s] > 0, how fast the traverse turns the heading.
+        traverse_switch_deg: [deg] in (0, 180): a traverse this far off the commanded heading switches sides.
+        traverse_filter: [s] > 0, the time constant of the ground estimate's low-pass.
     """
 
     alpha_deg: float = DEFAULT_ALPHA_DEG
@@ -163,6 +181,10 @@ class GaitParams:
     escape_angle_deg: float = DEFAULT_ESCAPE_ANGLE_DEG
     escape_duration: float = DEFAULT_ESCAPE_DURATION
     escape_retract: float = DEFAULT_ESCAPE_RETRACT
+    traverse_grade_deg: float = DEFAULT_TRAVERSE_GRADE_DEG
+    traverse_rate_deg: float = DEFAULT_TRAVERSE_RATE_DEG
+    traverse_switch_deg: float = DEFAULT_TRAVERSE_SWITCH_DEG
+    traverse_filter: float = DEFAULT_TRAVERSE_FILTER
 
     def __post_init__(self) -> None:
         beta = v.in_range(self.beta_deg, "beta_deg", 0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
@@ -199,6 +221,13 @@ class GaitParams:
         object.__setattr__(self, "escape_duration", v.positive(self.escape_duration, "escape_duration", unit="s"))
         object.__setattr__(self, "escape_retract", v.in_range(self.escape_retract, "escape_retract", 0.0,
                                                               self.escape_duration, unit="s"))
+        object.__setattr__(self, "traverse_grade_deg", v.in_range(self.traverse_grade_deg, "traverse_grade_deg", 0.0,
+                                                                  45.0, hi_open=True, unit="deg"))
+        object.__setattr__(self, "traverse_rate_deg", v.positive(self.traverse_rate_deg, "traverse_rate_deg",
+                                                                 unit="deg/s"))
+        object.__setattr__(self, "traverse_switch_deg", v.in_range(self.traverse_switch_deg, "traverse_switch_deg",
+                                                                   0.0, 180.0, lo_open=True, hi_open=True, unit="deg"))
+        object.__setattr__(self, "traverse_filter", v.positive(self.traverse_filter, "traverse_filter", unit="s"))
 
     @property
     def alpha(self) -> float:
@@ -304,7 +333,9 @@ _OMNI_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
     "q_prev": ((4,), np.float64), "drift": ((2,), np.float64), "moved": ((2,), np.float64),
     "progress": ((), np.float64), "blame": ((MAX_LEGS,), np.int64), "push": ((MAX_LEGS,), bool),
     "turn": ((2,), np.float64), "turn_rho2": ((), np.float64), "turn_time": ((), np.float64),
-    "next_turn": ((3,), np.float64), "turn_ok": ((), bool), "fails": ((), np.int64), "escape": ((), bool)}
+    "next_turn": ((3,), np.float64), "turn_ok": ((), bool), "fails": ((), np.int64), "escape": ((), bool),
+    "ground": ((3,), np.float64), "trav": ((), np.float64), "ext": ((MAX_LEGS,), np.float64),
+    "tside": ((), np.float64)}
 
 
 @dataclass
@@ -318,8 +349,11 @@ class GaitState:
     world-horizontal vector; moved: (B, 2) rolling displacement since still_time was last reset;
     progress: (B,) rolled distance along the heading since the last kick (1 before any, so that the first
     kick's side comes from the drift); fails: (B,) stalls in a row after which the robot had rolled less
-    than escape_gain along the heading; escape: (B,) the running kick is an escape. Distances in centre
-    heights."""
+    than escape_gain along the heading; escape: (B,) the running kick is an escape; ground: (B, 3) the
+    traverse's low-passed ground normal (world, not normalised); trav: (B,) the traverse's heading offset
+    from the commanded heading [rad]; ext: (B, 16) the traverse's leg length estimates above leg_length_min
+    [m]; tside: (B,) the traverse's side (+1 left of the fall line, -1 right; +1 before any). Distances in
+    centre heights."""
 
     pattern: NDArray[np.int64]
     still_time: NDArray[np.float64]
@@ -338,12 +372,16 @@ class GaitState:
     turn_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     fails: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     escape: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    ground: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    trav: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    ext: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, MAX_LEGS)))
+    tside: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
-    def __post_init__(self) -> None:  # omitted omni fields get their reset values (progress: 1)
+    def __post_init__(self) -> None:  # omitted omni fields get their reset values (progress, tside: 1)
         b = np.shape(self.pattern)[0]
         for name, (shape, dtype) in _OMNI_FIELDS.items():
             if len(getattr(self, name)) != b:
-                setattr(self, name, (np.ones if name == "progress" else np.zeros)((b, *shape), dtype=dtype))
+                setattr(self, name, (np.ones if name in ("progress", "tside") else np.zeros)((b, *shape), dtype=dtype))
 
     @classmethod
     def zeros(cls, batch: int = 1) -> GaitState:
@@ -417,6 +455,50 @@ def arm_replan(leg_directions: Any, m: NDArray[np.float64], c: NDArray[np.float6
     st.next_turn = np.where(st.turn_ok[:, None], new, st.next_turn)
 
 
+def traverse(state: Any, p: Any, spec: RobotSpec, q: NDArray[np.float64], psi: NDArray[np.float64],
+             dt: float) -> NDArray[np.float64]:
+    """Omni step 0 (gait.hpp traverse, p.traverse_grade_deg > 0, at most MAX_LEGS legs): updates
+    ``state.ground`` (the plane through the three lowest estimated feet, low-passed) and ``state.trav``;
+    returns the heading the law steers from, psi + trav (B,)."""
+    d = np.asarray(spec.leg_directions, dtype=np.float64)
+    n = d.shape[0]
+    m = quat_to_matrix(q)
+    b = np.arange(q.shape[0])
+    L = spec.leg_length_min + state.ext[:, :n]
+    z = L * (m[:, None, 2, 0] * d[None, :, 0] + m[:, None, 2, 1] * d[None, :, 1] + m[:, None, 2, 2] * d[None, :, 2])
+    if d.shape[0] >= 3:
+        lo = np.argsort(z, axis=1, kind="stable")[:, :3]  # strictly lower first, ties by index (gait.hpp)
+        f = []
+        for e in range(3):
+            de, Le = d[lo[:, e]], L[b, lo[:, e]]
+            f.append((Le * (m[:, 0, 0] * de[:, 0] + m[:, 0, 1] * de[:, 1] + m[:, 0, 2] * de[:, 2]),
+                      Le * (m[:, 1, 0] * de[:, 0] + m[:, 1, 1] * de[:, 1] + m[:, 1, 2] * de[:, 2]), z[b, lo[:, e]]))
+        u0, u1, u2 = f[1][0] - f[0][0], f[1][1] - f[0][1], f[1][2] - f[0][2]
+        w0, w1, w2 = f[2][0] - f[0][0], f[2][1] - f[0][1], f[2][2] - f[0][2]
+        nv = np.stack([u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0], axis=1)
+        nv = np.where(nv[:, 2:3] < 0.0, -nv, nv)
+        k = dt / p.traverse_filter
+        k = 1.0 if k > 1.0 else k
+        state.ground = state.ground + k * (nv - state.ground)
+    gx, gy, gz = state.ground[:, 0], state.ground[:, 1], state.ground[:, 2]
+    h = psi + state.trav
+    c, s = np.cos(h), np.sin(h)
+    g = math.radians(p.traverse_grade_deg)
+    lim = math.sin(g) / math.cos(g) * gz
+    turn = math.radians(p.traverse_rate_deg) * dt
+    t = state.trav
+    steep = -(c * gx + s * gy) > lim
+    # a new traverse (trav = 0) takes the nearer side: right when uphill is to the left of the heading
+    side = np.where(steep & (t == 0.0), np.where(s * gx - c * gy > 0.0, -1.0, 1.0), state.tside)
+    away = np.where(side > 0.0, t + turn, t - turn)
+    back = np.where(t > 0.0, np.where(t - turn > 0.0, t - turn, 0.0),
+                    np.where(t < 0.0, np.where(t + turn < 0.0, t + turn, 0.0), t))
+    state.trav = np.where(steep, away, back)
+    sw = math.radians(p.traverse_switch_deg)
+    state.tside = np.where(np.where(side > 0.0, state.trav > sw, state.trav < -sw), -side, side)  # switchback
+    return psi + state.trav
+
+
 def rolling_odometry(state: Any, q: NDArray[np.float64], c: NDArray[np.float64],
                      s: NDArray[np.float64]) -> NDArray[np.float64]:
     """Omni step 1: the rotation between ``state.q_prev`` and ``q`` (B, 4) as a rolling move (heading
@@ -471,6 +553,9 @@ class Gait:
         p = self.params
         st = self.state
         omni = p.law == "omni"
+        trav = omni and p.traverse_grade_deg > 0.0 and self.spec.n_legs <= MAX_LEGS
+        if trav:
+            psi = traverse(st, p, self.spec, q2, psi, dt)
         if omni:
             lat = rolling_odometry(st, q2, np.cos(psi), np.sin(psi))
             m = math.radians(p.steer_max_deg)
@@ -500,6 +585,10 @@ class Gait:
         if watch:
             push = (steep & extend)[:, :nw]
             arm_replan(self.spec.leg_directions, rot, c, s, i, steep, push, turning, st, p)
+        if trav:  # the traverse's length estimate: this call's commands integrated, clipped to the stroke
+            e = st.ext[:, :out.shape[1]] + out * dt
+            top = self.spec.leg_length_max - self.spec.leg_length_min
+            st.ext[:, :out.shape[1]] = np.where(e < 0.0, 0.0, np.where(e > top, top, e))
         if omni:
             st.pattern = pattern_bits(out)
             d = p.still_distance

@@ -202,6 +202,10 @@ class PolicyLaw:
         g, st = self.params, self.gait.state
         if g.law != "omni":
             return psi
+        if g.traverse_grade_deg > 0.0:  # the traverse's offset (gait step 0); the law's ground estimate gets
+            for a in range(min(self.spec.n_legs, st.ext.shape[1])):  # the policy's lengths (policy.hpp)
+                st.ext[0, a] = self.length[a] - self.lo
+            psi = psi + float(st.trav[0])
         c0, s0 = math.cos(psi), math.sin(psi)
         lat = -s0 * float(st.drift[0, 0]) + c0 * float(st.drift[0, 1])
         m = math.radians(g.steer_max_deg)

@@ -213,7 +213,12 @@ def gait_frame(seq: int, alpha: float, beta: float, speed: float, law: str | int
 
 
 def gait_params_frame(seq: int, gait: Any, spec: Any) -> bytes:
-    """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``: every field of the law."""
+    """GAIT from an ``echinus.control.gait.GaitParams`` for a ``RobotSpec``: every field of the law. The
+    traverse (traverse_grade_deg > 0) is host-only: the frame does not carry it, so it is refused here
+    rather than silently dropped."""
+    if getattr(gait, "traverse_grade_deg", 0.0) > 0.0:
+        raise ProtocolError(f"traverse_grade_deg = {gait.traverse_grade_deg!r}: the robot's law runs without the "
+                            "traverse (the GAIT frame does not carry it; docs/gait.md \"Traverse\"); set it to 0")
     return gait_frame(seq, gait.alpha, gait.beta, gait.speed(spec), gait.law, gait.stall_time, gait.kick_duration,
                       math.radians(gait.kick_angle_deg), gait.drift_gain, math.radians(gait.steer_max_deg),
                       gait.still_distance, gait.dead_stalls, gait.escape_kicks, gait.escape_gain,
