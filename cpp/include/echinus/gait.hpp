@@ -341,9 +341,11 @@ inline unsigned long pattern_hash(const T* v, int n) {
 // not steeper, trav returns by as much towards 0 (the route on flatter ground). tside trav > traverse_switch:
 // tside = -tside (switchback: the tracker's heading has swung that far back towards the route, so the robot
 // is well off it; the heading then turns through the fall line, uphill, not downhill, to the other side).
-// Only sin, cos and the four operations: the Q3.12 AVR law builds.
+// Only sin, cos and the four operations: the Q3.12 AVR law builds. Out of line and cold like stall(): off
+// (the default, and always on the robot: the GAIT frame does not carry it) it must not cost the AVR's
+// register allocation of step() anything.
 template <class T>
-inline T traverse(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt) {
+ECHINUS_GAIT_COLD T traverse(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt) {
   T m[9];
   quat_matrix(q, m);
   int lo[3] = {-1, -1, -1};
@@ -393,6 +395,16 @@ inline T traverse(State<T>& st, const Params<T>& p, const T* dirs, int n, const 
   }
   if (st.tside > 0 ? st.trav > p.traverse_switch : st.trav < -p.traverse_switch) st.tside = -st.tside;
   return psi + st.trav;
+}
+
+// The traverse's length estimate: this call's commands integrated, clipped to the stroke (cold, as traverse).
+template <class T>
+ECHINUS_GAIT_COLD void traverse_lengths(State<T>& st, const Params<T>& p, int n, const T* v_out, T dt) {
+  const T top = p.leg_max - p.leg_min;
+  for (int a = 0; a < n; ++a) {
+    const T e = st.ext[a] + v_out[a] * dt;
+    st.ext[a] = e < T(0) ? T(0) : (e > top ? top : e);
+  }
 }
 
 // The law's own watchdog saw a stall (step 3): the kick's side (the other side if the last kick did not
@@ -506,13 +518,7 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     }
   }
   if (!omni) return;
-  if (p.traverse_grade > T(0) && n <= kMaxLegs) {  // the traverse's length estimate: this call's commands
-    const T top = p.leg_max - p.leg_min;
-    for (int a = 0; a < n; ++a) {
-      const T e = st.ext[a] + v_out[a] * dt;
-      st.ext[a] = e < T(0) ? T(0) : (e > top ? top : e);
-    }
-  }
+  if (p.traverse_grade > T(0) && n <= kMaxLegs) traverse_lengths(st, p, n, v_out, dt);
   // 3. stall watchdog on the rolling odometry
   // the extend bits of legs 0-31 (bit a = leg a extends), a diagnostic: the FNV-1a hash of them that this
   // was before cost the AVR ~1 000 cycles an update (the 32-bit multiply by shifts and adds, 12 times)
