@@ -430,3 +430,54 @@ TEST(GaitStep, DeadLegBlameAndReplan) {
   EXPECT_EQ(a0.push, 0u);
   EXPECT_EQ(a0.turn_time, 0.0);
 }
+
+// The traverse (step 0, docs/gait.md "Traverse"): three feet on a plane rising along +x by 10 deg (leg_min 1,
+// no extension, so the feet are the directions), one leg up. Held there, the heading settles where the grade
+// along it is traverse_grade (cos theta = tan(3 deg) / tan(10 deg) off the fall line), on the nearer side,
+// within one turn step; off (traverse_grade = 0), step() leaves the traverse's state untouched.
+TEST(GaitTraverse, SettlesAtTheGradeAndOffDoesNothing) {
+  const double a = deg(10.0), z = -0.8;
+  const double dirs[12] = {0.3, 0.0, z + 0.3 * std::tan(a), -0.15, 0.26, z - 0.15 * std::tan(a),
+                           -0.15, -0.26, z - 0.15 * std::tan(a), 0.0, 0.0, 1.0};
+  const double q[4] = {1, 0, 0, 0};
+  eg::Params<double> p = eg::default_params<double>(0.056);
+  p.traverse_grade = deg(3.0);
+  p.traverse_rate = deg(20.0);
+  p.traverse_filter = 1.0;
+  p.leg_min = 1.0;
+  p.leg_max = 1.2;
+  ASSERT_TRUE(eg::params_valid(p));
+  eg::State<double> st;
+  eg::reset_state(st);
+  double h = 0.0;
+  for (int k = 0; k < 3000; ++k) h = eg::traverse(st, p, dirs, 4, q, 0.1, 0.01);
+  const double theta = std::acos(std::tan(deg(3.0)) / std::tan(a));
+  EXPECT_NEAR(h, theta, deg(20.0) * 0.01 + 1e-9);  // left: psi = 0.1 leans left of the fall line
+  EXPECT_EQ(st.tside, 1);
+  const double grade = std::atan(-(std::cos(h) * st.ground[0] + std::sin(h) * st.ground[1]) / st.ground[2]);
+  EXPECT_NEAR(grade, deg(3.0), deg(0.1));
+  // off: the law runs as before and the traverse's state stays at its reset values
+  eg::Params<double> off = p;
+  off.traverse_grade = 0.0;
+  off.traverse_filter = 0.0;  // not read when off: still valid
+  EXPECT_TRUE(eg::params_valid(off));
+  eg::State<double> s0, s1;
+  eg::reset_state(s0);
+  eg::reset_state(s1);
+  double v0[4], v1[4];
+  eg::Params<double> plain = eg::default_params<double>(0.056);
+  for (int k = 0; k < 200; ++k) {
+    eg::step(s0, off, dirs, 4, q, 0.1, 0.01, v0);
+    eg::step(s1, plain, dirs, 4, q, 0.1, 0.01, v1);
+    for (int n = 0; n < 4; ++n) EXPECT_EQ(v0[n], v1[n]);
+  }
+  EXPECT_EQ(s0.trav, 0.0);
+  EXPECT_EQ(s0.ground[2], 0.0);
+  // bad values are refused
+  eg::Params<double> bad = p;
+  bad.traverse_grade = deg(45.0);
+  EXPECT_FALSE(eg::params_valid(bad));
+  bad = p;
+  bad.traverse_switch = kPi;
+  EXPECT_FALSE(eg::params_valid(bad));
+}
