@@ -41,11 +41,23 @@ struct Box {
     // `reach`: a point whose distance exceeds it may answer +inf instead. Exact: when some q_i > reach
     // the point is outside and its distance, sqrt(o_x^2 + o_y^2 + o_z^2), is at least o_i (sqrt(x * x)
     // == x in IEEE arithmetic, and adding squares only rounds up from there), so it exceeds reach too.
+    // The axes are rotated one at a time, each tested against reach as soon as it is known: the same
+    // expressions as mul_t(R, p - center) and a - half, so the same bits, and a far foot (mostly beyond
+    // one face) costs one axis, not three. "Some q_i > reach" is the test max(q) > reach was (a NaN
+    // q_i fails both; a NaN centre then yields no touch either way).
     SurfacePoint query(Vec3 p, Vec3 hint, double reach = std::numeric_limits<double>::infinity()) const {
-        const Vec3 l = mul_t(R, p - center);
-        const Vec3 a{std::fabs(l.x), std::fabs(l.y), std::fabs(l.z)};
-        const Vec3 q = a - half;
-        if (std::max(q.x, std::max(q.y, q.z)) > reach) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
+        const SurfacePoint far{std::numeric_limits<double>::infinity(), {0, 0, 1}};
+        const Vec3 e = p - center;
+        Vec3 l, q;
+        l.x = R.m[0][0] * e.x + R.m[1][0] * e.y + R.m[2][0] * e.z;
+        q.x = std::fabs(l.x) - half.x;
+        if (q.x > reach) return far;
+        l.y = R.m[0][1] * e.x + R.m[1][1] * e.y + R.m[2][1] * e.z;
+        q.y = std::fabs(l.y) - half.y;
+        if (q.y > reach) return far;
+        l.z = R.m[0][2] * e.x + R.m[1][2] * e.y + R.m[2][2] * e.z;
+        q.z = std::fabs(l.z) - half.z;
+        if (q.z > reach) return far;
         const Vec3 o{std::max(q.x, 0.0), std::max(q.y, 0.0), std::max(q.z, 0.0)};
         const double outside = norm(o);
         Vec3 nl;
@@ -85,9 +97,10 @@ struct Heightfield {
     double cell = 1.0, ox = 0.0, oy = 0.0;
     double hmax = 0.0;
     double s_min = 1.0;  // smallest 1 / sqrt(1 + |grad h|^2) over the cells (the steepest slope)
+    double u_max = 0.0, v_max = 0.0;  // nx - 1, ny - 1 as doubles (exact), not converted per query
     SurfacePoint query(Vec3 p) const {
         const double u = (p.x - ox) / cell, v = (p.y - oy) / cell;
-        if (!(u >= 0.0 && v >= 0.0 && u <= nx - 1 && v <= ny - 1))
+        if (!(u >= 0.0 && v >= 0.0 && u <= u_max && v <= v_max))
             return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
         const int i = std::min(static_cast<int>(u), nx - 2), j = std::min(static_cast<int>(v), ny - 2);
         const double fu = u - i, fv = v - j;
@@ -124,6 +137,7 @@ struct Terrain {
         f.hmax = *std::max_element(heights.begin(), heights.end());
         f.h = std::move(heights);
         f.nx = nx; f.ny = ny; f.cell = cell; f.ox = ox; f.oy = oy;
+        f.u_max = nx - 1; f.v_max = ny - 1;
         // The broad phase compares the vertical gap scaled by the steepest cell's slope factor, so it
         // never skips a foot the exact (slope-scaled) distance says is touching.
         double gmax = 0.0;
@@ -144,16 +158,13 @@ struct Terrain {
     SurfacePoint query(int k, Vec3 p, double reach, Vec3 hint = Vec3{}) const {
         const int np = static_cast<int>(planes.size());
         if (k < np) return planes[k].query(p);
-        k -= np;
+        return query_bounded(k - np, p, reach, hint);
+    }
+    // Bounded primitive b (boxes, then heightfields: primitive b + the number of planes), as query.
+    SurfacePoint query_bounded(int b, Vec3 p, double reach, Vec3 hint = Vec3{}) const {
         const int nb = static_cast<int>(boxes.size());
-        if (k < nb) {
-            const Box& b = boxes[k];
-            const Vec3 d = p - b.center;
-            const double r = b.bound + reach;
-            if (norm2(d) > r * r) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
-            return b.query(p, hint, reach);
-        }
-        const Heightfield& f = fields[k - nb];
+        if (b < nb) return boxes[b].query(p, hint, reach);
+        const Heightfield& f = fields[b - nb];
         if ((p.z - f.hmax) * f.s_min > reach) return {std::numeric_limits<double>::infinity(), {0, 0, 1}};
         return f.query(p);
     }

@@ -265,8 +265,8 @@ class alignas(64) World {
             return -1;
         };
         int nt = 0;
+        const int n_planes = static_cast<int>(terrain_.planes.size());
         if (planes_on) {
-            const int n_planes = static_cast<int>(terrain_.planes.size());
             for (int k = 0; k < n_planes; ++k) {
                 const Plane& p = terrain_.planes[k];
                 const double delta = overlap(dot(p.n, c) - p.offset, rs);
@@ -279,7 +279,7 @@ class alignas(64) World {
             if (c.x < a.lo.x || c.x > a.hi.x || c.y < a.lo.y || c.y > a.hi.y || c.z < a.lo.z || c.z > a.hi.z)
                 continue;
             const int pj = prev_of(k);
-            const SurfacePoint sp = terrain_.query(k, c, rs, pj >= 0 ? ps[pj].hint : Vec3{});
+            const SurfacePoint sp = terrain_.query_bounded(k - n_planes, c, rs, pj >= 0 ? ps[pj].hint : Vec3{});
             const double delta = overlap(sp.distance, rs);
             if (delta > 0.0) contact_history::push(t, nt, contact_history::touch(k, pj, delta, sp.normal));
         }
