@@ -69,8 +69,20 @@ def run(families: Sequence[str], split: str, n: int, plant: str, jobs: int | Non
         raise v.ConfigError(f"plant = {plant!r} is unknown; allowed: {', '.join(PLANTS)}")
     work: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = [
         (_job, (f, s, plant, length, gait, policy), {}) for f in families for s in seeds(split, n)]
-    out: list[dict[str, Any]] = run_jobs(work, cores.jobs(jobs), bar)
+    workers = cores.jobs(jobs)
+    if workers > 1 and len(work) > 1:
+        _preload()
+    out: list[dict[str, Any]] = run_jobs(work, workers, bar)
     return out
+
+
+def _preload() -> None:
+    """Imports, before the workers fork, what every worker's first trials import: scoring's k-d tree
+    (scipy.spatial) and the heightfield's smoothing (scipy.ndimage), with the NumPy modules they pull
+    in. The forked workers then share them instead of each importing them again: ~0.55 s of CPU a
+    worker (AMD EPYC Zen 2, measured 2026-12-22), the same time once in the parent."""
+    import scipy.ndimage  # noqa: F401
+    import scipy.spatial  # noqa: F401
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
