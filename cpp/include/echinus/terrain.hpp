@@ -31,7 +31,6 @@ struct Box {
     Vec3 center;
     Vec3 half;
     Mat3 R;
-    double bound = 0.0;  // circumscribed radius, for the broad phase
     SurfacePoint query(Vec3 p) const { return query(p, Vec3{}); }
 
     // With `hint` (the contact's normal on the previous step, or zero): a point inside the box is
@@ -129,8 +128,7 @@ struct Terrain {
         planes.push_back({s * n, s * offset});
     }
     void add_box(Vec3 c, Vec3 half, const Mat3& R) {
-        Box b{c, half, R, norm(half)};
-        boxes.push_back(b);
+        boxes.push_back(Box{c, half, R});
     }
     void add_heightfield(std::vector<double> heights, int nx, int ny, double cell, double ox, double oy) {
         Heightfield f;
