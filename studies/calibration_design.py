@@ -57,12 +57,9 @@ def record_s(prototype: int, seed: int, folder: Path) -> dict[str, Any]:
     return dict(truth)
 
 
-def crb_compare(gait: GaitFile, out: Path) -> dict[str, Any]:
-    """Cramer-Rao bounds of the plan and of a closed-loop S run of the same length, both on the nominal
-    model with perfect sensors, each window's start error eliminated as a nuisance (as an offset, and
-    simulated: design.information_per_run); written to ``out``."""
-    from echinus.calibration.logs import STATIC_TILT
-    from echinus.calibration.problem import param_names
+def nominal_logs(gait: GaitFile) -> tuple[Any, Any]:
+    """The plan and a closed-loop S run of the same length, recorded on the nominal model with perfect
+    sensors, as calibrate's RunLogs (plan, S run)."""
     from echinus.control.controller import ClosedLoopController
     from echinus.control.gait import GaitParams
     from echinus.control.loop import generate_gait
@@ -84,6 +81,53 @@ def crb_compare(gait: GaitFile, out: Path) -> dict[str, Any]:
     pos = np.vstack([run.initial["position"], run.position[:-1]])
     logs = design.synthetic_log(spec, flat, 5e-4, run.tick_period, run.commands, ori, pos,
                                 np.full(n, spec.leg_length_min), 30.0)
+    return logp, logs
+
+
+def crb_mu(gait: GaitFile, segments: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+    """Where the information about mu_s is: per window of the plan and of an S run of its length (both
+    as calibrate windows and screens them), the Cramer-Rao sd of ln mu_s from that window alone with
+    every other parameter known (1 / sqrt(F_mu,mu)), and over all windows with the others known and
+    unknown; written to ``out``."""
+    from echinus.calibration.logs import STATIC_TILT, choose_windows
+    from echinus.calibration.problem import Params, Problem
+    from echinus.model.contact import ContactParams
+
+    c0 = ContactParams()
+    logp, logs = nominal_logs(gait)
+    res: dict[str, Any] = {}
+    for name, log, win, tilt in (("plan", logp, 6.0, design.ROLL_TILT), ("s_run", logs, 2.0, STATIC_TILT)):
+        wins = choose_windows([log], win, 10_000, roll_tilt=tilt)
+        pb = Problem([log], wins, c0, 0)
+        flip = pb.start_sensitive(Params(c0.mu_s, c0.k_n, np.ones(pb.n), 0.0, 0.0))
+        kept = [w for w, f in zip(wins, flip, strict=True) if not f] if sum(not f for f in flip) >= 3 else wins
+        Fw = design.information_per_window([log], kept, c0)
+        F = np.sum(Fw, axis=0)
+        rows = []
+        for w, Fj in zip(kept, Fw, strict=True):
+            t0 = w.start * log.tick
+            seg = next((s["kind"] + " " + ",".join(str(x) for x in s["legs"]) for s in segments
+                        if s["start_s"] <= t0 + 1.0 < s["start_s"] + s["duration_s"]), "S gait") if name == "plan" \
+                else "S gait"
+            rows.append({"start_s": t0, "length_s": w.length * log.tick, "segment": seg,
+                         "mu_sd_alone": float(1.0 / math.sqrt(Fj[0, 0])) if Fj[0, 0] > 0 else None})
+        res[name] = {"windows": rows, "mu_sd_others_known": float(1.0 / math.sqrt(F[0, 0])),
+                     "mu_sd_others_unknown": float(design.crb(F)[0])}
+    write_json(out, res)
+    return res
+
+
+def crb_compare(gait: GaitFile, out: Path) -> dict[str, Any]:
+    """Cramer-Rao bounds of the plan and of a closed-loop S run of the same length, both on the nominal
+    model with perfect sensors, each window's start error eliminated as a nuisance (as an offset, and
+    simulated: design.information_per_run); written to ``out``."""
+    from echinus.calibration.logs import STATIC_TILT
+    from echinus.calibration.problem import param_names
+    from echinus.model.contact import ContactParams
+
+    c0 = ContactParams()
+    n = gait.robot.n_legs
+    logp, logs = nominal_logs(gait)
     res: dict[str, Any] = {}
     for name, log, win, tilt in (("plan", logp, 6.0, design.ROLL_TILT), ("s_run", logs, 2.0, STATIC_TILT)):
         for phys in (False, True):
@@ -156,12 +200,15 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=10)
     ap.add_argument("--budget", type=float, default=120.0, help="[s] plan length (default: %(default)s)")
     ap.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations of both fits")
-    ap.add_argument("--what", choices=("plan", "s_runs", "both", "crb"), default="both", help="the plan's fits, "
+    ap.add_argument("--what", choices=("plan", "s_runs", "both", "crb", "crb_mu"), default="both",
+                    help="the plan's fits, "
                     "today's two-S-run fits or both (one rows file each: rows_plan.json, rows_s_runs.json, rows.json); "
-                    "crb: the Cramer-Rao bounds of the plan and an S run of its length (crb_physics.json)")
+                    "crb: the Cramer-Rao bounds of the plan and an S run of its length (crb_physics.json); "
+                    "crb_mu: the mu_s bound of each of their windows (crb_mu.json)")
     ap.add_argument("--windows", type=int, default=40, help="two-S-run fits: windows per run (default: %(default)s)")
-    ap.add_argument("--fit-starts", action="store_true", help="both fits with each window's start tilt fitted as a "
-                    "nuisance (calibrate --fit-starts); rows in rows_<what>_fit_starts.json, fits in WORK/p<K>_*_fs")
+    ap.add_argument("--fit-starts", action="store_true", help="both fits with each window's start tilt and x-y fitted "
+                    "as nuisances (calibrate --fit-starts); rows in rows_<what>_fit_starts_xy.json, fits in "
+                    "WORK/p<K>_*_fsxy (rows_<what>_fit_starts.json: the tilts alone, before the x-y)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -187,9 +234,12 @@ def main() -> None:
     if a.what == "crb":
         print(json.dumps(crb_compare(gait, res_dir / "crb_physics.json"), indent=1))
         return
-    fs = "_fit_starts" if a.fit_starts else ""
+    if a.what == "crb_mu":
+        print(json.dumps(crb_mu(gait, pj["segments"], res_dir / "crb_mu.json"), indent=1))
+        return
+    fs = "_fit_starts_xy" if a.fit_starts else ""
     rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
-    sfx = "_fs" if a.fit_starts else ""
+    sfx = "_fsxy" if a.fit_starts else ""
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}
     for k in range(a.first, a.first + a.count):
@@ -201,7 +251,7 @@ def main() -> None:
             truth = record_plan(gait, k, 1, out / f"p{k}_plan")
             calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit{sfx}", window_s=window_s, per_run=per_run,
                       max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True,
-                      fit_starts=a.fit_starts)
+                      fit_starts=a.fit_starts, start_xy=a.fit_starts)
             row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit{sfx}", truth, drift)
             row["plan"]["cpu_s"] = time.process_time() - c0
         if a.what in ("s_runs", "both"):
@@ -211,7 +261,7 @@ def main() -> None:
                 truth = record_s(k, s, out / f"p{k}_s{s}")
                 dirs.append(out / f"p{k}_s{s}")
             calibrate(dirs, out / f"p{k}_s_fit{sfx}", per_run=a.windows, max_iter=a.iterations, progress=False,
-                      fit_starts=a.fit_starts)
+                      fit_starts=a.fit_starts, start_xy=a.fit_starts)
             row["truth"], row["s_runs"] = truth, scored(out / f"p{k}_s_fit{sfx}", truth, drift)
             row["s_runs"]["cpu_s"] = time.process_time() - c0
         rows.append(row)

@@ -171,13 +171,14 @@ def tilted_short_plan(tmp_path_factory):
     return pb, leg
 
 
-def test_start_tilt_jacobian_is_the_dense_one(tilted_short_plan) -> None:
-    """The block-sparse columns of the start tilts (one simulation per axis for all windows) equal the
-    forward differences of one tilt at a time: the windows are independent simulations."""
+@pytest.mark.parametrize("start_xy", [False, True], ids=["tilts", "tilts_and_xy"])
+def test_start_tilt_jacobian_is_the_dense_one(tilted_short_plan, start_xy: bool) -> None:
+    """The block-sparse columns of the start nuisances (one simulation per axis for all windows) equal
+    the forward differences of one at a time: the windows are independent simulations."""
     from echinus.calibration.fit import STEP, CountingResidual, jacobian
 
     pb, _ = tilted_short_plan
-    ev = CountingResidual(pb, None, fit_starts=True)
+    ev = CountingResidual(pb, None, fit_starts=True, start_xy=start_xy)
     th = np.zeros(ev.k + ev.starts)
     th[ev.k:] = 0.003  # away from zero, so the prior rows' columns are not the only thing that is right
     steps = np.full(len(th), STEP["start_tilt"])
@@ -208,3 +209,30 @@ def test_fitted_starts_recover_a_gain_a_tilted_start_hides(tilted_short_plan) ->
     assert e_fs < 0.5 * e_plain and e_fs < 0.01
     lo, hi = fs.ci[f"leg_gain_{leg}"]
     assert lo <= 1.03 <= hi
+
+
+def test_start_shift_moves_only_its_windows_camera_rows_by_the_shift(tilted_short_plan) -> None:
+    """A window's start x-y shift (--fit-starts) on flat ground: the simulated motion is the same from a
+    shifted start (translation invariance), so the residual changes only on that window's camera rows
+    of that axis, by the shift over SIGMA_POS (the recorded path is taken relative to the shifted start),
+    and by nothing on its attitude rows or on the other windows."""
+    from echinus.calibration.fit import CountingResidual
+    from echinus.calibration.problem import SIGMA_POS
+
+    pb, _ = tilted_short_plan
+    ev = CountingResidual(pb, None, fit_starts=True, start_xy=True)
+    th = np.zeros((2, ev.k + ev.starts))
+    d = 0.004  # [m]
+    th[1, ev.k + 2] = d  # window 0, start_x
+    r = ev.residuals(th)
+    m = len(pb.row_window)
+    diff = r[1, :m] - r[0, :m]
+    own = pb.row_window == 0
+    cam = np.zeros(m, dtype=bool)
+    n_att = 3 * len(pb.att_k[0][pb.windows[0].start + pb.att_k[0] + 1 < pb.logs[0].ticks])
+    start = int(np.flatnonzero(own)[0])
+    cam[start + n_att:start + n_att + 2 * len(pb.cam_k[0]):2] = True  # x rows of window 0's camera block
+    assert cam.sum() >= 10
+    np.testing.assert_allclose(diff[cam], d / SIGMA_POS, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(diff[~cam], 0.0, rtol=0, atol=1e-6)
+    assert r[1, m + 2] == pytest.approx(d / 0.01)  # its prior row: shift / START_XY_PRIOR

@@ -154,14 +154,24 @@ def jacobian(pb: Problem) -> NDArray[np.float64]:
 
 def information_per_run(logs: list[RunLog], windows: list[Window], contact: ContactParams,
                         threads: int = 0, start_physics: bool = False) -> list[NDArray[np.float64]]:
-    """J^T J of each run's windows (summed over its windows), all simulated in one batch, with each
+    """J^T J of each run's windows: ``information_per_window`` summed over each run's windows, in order."""
+    n = logs[0].robot.n_legs
+    out = [np.zeros((n + 4, n + 4)) for _ in logs]
+    for w, F in zip(windows, information_per_window(logs, windows, contact, threads, start_physics), strict=True):
+        out[w.run] += F
+    return out
+
+
+def information_per_window(logs: list[RunLog], windows: list[Window], contact: ContactParams,
+                           threads: int = 0, start_physics: bool = False) -> list[NDArray[np.float64]]:
+    """J^T J of each window (the order of ``windows``), all simulated in one batch, with each
     window's start attitude error (prior sd START_SD per axis) eliminated as a nuisance (Schur
     complement), so that a parameter is not credited with what a start error explains. By default the
     error only shifts the window's measured attitudes (a constant offset); ``start_physics`` also
     simulates its effect on the motion (3 more simulations per window): near a tipping edge a start
     error of a fraction of a degree changes the outcome, and the information there is not usable."""
     n = logs[0].robot.n_legs
-    out = [np.zeros((n + 4, n + 4)) for _ in logs]
+    out: list[NDArray[np.float64]] = []
     if not windows:
         return out
     pb = Problem(logs, windows, contact, threads)
@@ -187,12 +197,12 @@ def information_per_run(logs: list[RunLog], windows: list[Window], contact: Cont
             Js = np.stack([c[r0:r0 + m] for c in cols], axis=1)  # (m, 3) per rad of start tilt
             B = Js.T @ Jw
             C = Js.T @ Js + np.eye(3) / START_SD**2
-            out[w.run] += Jw.T @ Jw - B.T @ np.linalg.solve(C, B)
+            out.append(Jw.T @ Jw - B.T @ np.linalg.solve(C, B))
         else:
             # the offset shifts every attitude sample alike: the attitude rows summed per axis
             k = 3 * int(np.count_nonzero(w.start + pb.att_k[j] + 1 < pb.logs[w.run].ticks))
             A = Jw[:k].reshape(-1, 3, Jw.shape[1]).sum(axis=0)  # (3, P)
-            out[w.run] += Jw.T @ Jw - (A.T @ A) / (k // 3 + (SIGMA_ATT / START_SD) ** 2)
+            out.append(Jw.T @ Jw - (A.T @ A) / (k // 3 + (SIGMA_ATT / START_SD) ** 2))
         r0 += m
     return out
 
@@ -595,4 +605,5 @@ def record(plant: Any, gait: GaitFile, sensors: SensorConfig, seed: int) -> Run:
 
 
 __all__ = ["PLAN_OUTPUTS", "Plan", "Segment", "block_min_eig", "crb", "criterion", "design", "information_per_run",
+           "information_per_window",
            "record", "run_information", "synthetic_log", "write_plan"]

@@ -27,14 +27,20 @@ F_SCALE = 2.0  # soft-L1 knee, in residual units (sigma): windows that roll the 
 
 # theta steps for the finite differences and the bounds of the search (see calibration.problem for theta)
 STEP = {"mu_s": 0.01, "k_n": 0.05, "gain": 0.002, "imu_yaw_offset": 0.002, "imu_yaw_rate": 2e-5,
-        "restitution": 0.05, "k_s_ratio": 0.05, "start_tilt": 0.002}
+        "restitution": 0.05, "k_s_ratio": 0.05, "start_tilt": 0.002, "start_xy": 0.002}
 
 
 BOUND = {"mu_s": 0.7, "k_n": 2.0, "gain": 0.25, "imu_yaw_offset": 0.3, "imu_yaw_rate": 2e-3,
-         "restitution": 1.2, "k_s_ratio": 1.5, "start_tilt": 0.05}
+         "restitution": 1.2, "k_s_ratio": 1.5, "start_tilt": 0.05, "start_xy": 0.05}
 
 
 START_PRIOR = START_SIGMA  # [rad] per axis: prior of a window's start tilt (--fit-starts): the rest-phase IMU's error
+
+
+START_XY_PRIOR = 0.01  # [m] per axis: prior of a window's start x-y shift (--fit-starts): one camera frame's noise
+
+
+START_NAMES = ("start_tilt_x", "start_tilt_y", "start_x", "start_y")  # a window's nuisances (--fit-starts), in order
 
 
 IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.radians(1.0),
@@ -44,7 +50,9 @@ IDENTIFIABLE = {"mu_s": 0.05, "k_n": 0.25, "gain": 0.01, "imu_yaw_offset": math.
 def param_kind(name: str) -> str:
     """The parameter class of a theta name (every leg gain is "gain", every start tilt "start_tilt"): the
     key of STEP, BOUND, IDENTIFIABLE."""
-    return "gain" if name.startswith("leg_gain") else "start_tilt" if name.startswith("start_tilt") else name
+    if name.startswith("leg_gain"):
+        return "gain"
+    return "start_tilt" if name.startswith("start_tilt") else "start_xy" if name.startswith("start_") else name
 
 
 @dataclass
@@ -59,24 +67,29 @@ class FitResult:
     evaluations: int
     history: list[float] = field(default_factory=list)
     start_tilts: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # (W, 2) [rad], --fit-starts
+    start_xy: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # (W, 2) [m], --fit-starts
 
 
 class CountingResidual:
     """The fit's residual of theta vectors (rows), counting evaluations and updating a progress bar.
     ``fit_starts``: theta goes on past the physical block (n + 6) with each window's start tilt (x, y)
-    [rad], and the residual with one prior row per tilt (tilt / START_PRIOR)."""
+    [rad] (``start_xy``: and its x-y shift [m], START_NAMES), and the residual with one prior row per
+    nuisance (tilt / START_PRIOR, shift / START_XY_PRIOR)."""
 
-    def __init__(self, problem: Problem, progress: Any, fit_starts: bool = False) -> None:
+    def __init__(self, problem: Problem, progress: Any, fit_starts: bool = False, start_xy: bool = False) -> None:
         self.pb, self.bar, self.n = problem, progress, 0
         self.k = problem.n + 6  # the physical block of theta
-        self.starts = 2 * len(problem.windows) if fit_starts else 0
+        self.per = 4 if start_xy else 2  # nuisances per window
+        self.starts = self.per * len(problem.windows) if fit_starts else 0
+        self.prior = np.tile([START_PRIOR, START_PRIOR, START_XY_PRIOR, START_XY_PRIOR][:self.per],
+                             len(problem.windows))
 
     def residuals(self, thetas: NDArray[np.float64]) -> NDArray[np.float64]:
         T = np.atleast_2d(thetas)
         ps = [decode(t[:self.k], self.pb.contact0, self.pb.n) for t in T]
         if self.starts:
             tilt = T[:, self.k:]
-            r = np.hstack([self.pb.residuals(ps, tilt.reshape(len(T), -1, 2)), tilt / START_PRIOR])
+            r = np.hstack([self.pb.residuals(ps, tilt.reshape(len(T), -1, self.per)), tilt / self.prior])
         else:
             r = self.pb.residuals(ps)
         self.n += len(ps)
@@ -168,18 +181,19 @@ def _trust_step(A: NDArray[np.float64], g: NDArray[np.float64], delta: float) ->
 def jacobian(ev: CountingResidual, th: NDArray[np.float64], free: list[int],
              steps: NDArray[np.float64]) -> NDArray[np.float64]:
     """Forward-difference Jacobian of the residual at theta ``th`` over the ``free`` indices (steps by index).
-    Start tilts (--fit-starts) are block-sparse (a window's tilt moves only its rows and its prior row):
-    one simulation tilts every window about x, one about y, and each column keeps its window's rows."""
+    Start nuisances (--fit-starts) are block-sparse (a window's start moves only its rows and its prior
+    row): one simulation moves every window's start along one of START_NAMES, and each column keeps its
+    window's rows."""
     phys = [i for i in free if i < ev.k]
     pts = np.repeat(th[None], len(phys) + 1, axis=0)
     for c, i in enumerate(phys):
         pts[c + 1, i] += steps[i]
     tilt = [i for i in free if i >= ev.k]
-    axes = sorted({(i - ev.k) % 2 for i in tilt})
+    axes = sorted({(i - ev.k) % ev.per for i in tilt})
     for a in axes:
         p = th.copy()
         for i in tilt:
-            if (i - ev.k) % 2 == a:
+            if (i - ev.k) % ev.per == a:
                 p[i] += steps[i]
         pts = np.vstack([pts, p[None]])
     r = ev.residuals(pts)
@@ -190,7 +204,7 @@ def jacobian(ev: CountingResidual, th: NDArray[np.float64], free: list[int],
     owner = np.concatenate([ev.pb.row_window, np.full(ev.starts, -1)])
     m = len(ev.pb.row_window)
     for c, i in enumerate(tilt):
-        j, a = divmod(i - ev.k, 2)
+        j, a = divmod(i - ev.k, ev.per)
         d = r[1 + len(phys) + axes.index(a)] - r[0]
         col = np.where(owner == j, d, 0.0)
         col[m + i - ev.k] = d[m + i - ev.k]
@@ -243,18 +257,21 @@ def parse_hold(text: str) -> dict[str, float]:
 
 
 def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int = 0, progress: Any = None,
-        free_extra: bool = True, hold: dict[str, float] | None = None, fit_starts: bool = False) -> FitResult:
+        free_extra: bool = True, hold: dict[str, float] | None = None, fit_starts: bool = False,
+        start_xy: bool = False) -> FitResult:
     """Fit theta to ``problem``; ``cma_generations`` > 0 runs CMA-ES first (seeded by ``seed``). ``hold``:
     parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise.
     ``fit_starts``: each window's start tilt (x, y) fitted with the physical parameters as a nuisance,
-    with a prior of START_PRIOR per axis (docs/calibration.md, "Fitted starts")."""
+    with a prior of START_PRIOR per axis; ``start_xy`` (with it): the start's x-y shift too, prior
+    START_XY_PRIOR per axis (docs/calibration.md, "Fitted starts", "The bias")."""
     n = problem.n
     names = param_names(n, extra=True)
     W = len(problem.windows) if fit_starts else 0
-    names_all = names + [f"start_tilt_{ax}_{j}" for j in range(W) for ax in "xy"]
+    per = 4 if start_xy else 2
+    names_all = names + [f"{s}_{j}" for j in range(W) for s in START_NAMES[:per]]
     steps = np.array([STEP[param_kind(k)] for k in names_all])
     bound = np.array([BOUND[param_kind(k)] for k in names_all])
-    ev = CountingResidual(problem, progress, fit_starts)
+    ev = CountingResidual(problem, progress, fit_starts, start_xy)
     th = np.zeros(len(names_all))
     cost0 = float(robust_cost(ev.residuals(th[None]))[0])
     held = hold_theta(hold or {}, problem.contact0, n)
@@ -293,8 +310,9 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
         ident[names[i]] = (False, f"held at {value_of(decode(th, problem.contact0, n), names[i]):.6g} (--hold)")
     cost = float(robust_cost(ev.residuals(th[None]))[0])
     k = len(names)
+    st = th[k:].reshape(-1, ev.per)
     return FitResult(th[:k], decode(th[:k], problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history,
-                     th[k:].reshape(-1, 2))
+                     st[:, :2], st[:, 2:4] if start_xy else np.zeros((0, 2)))
 
 
 def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],

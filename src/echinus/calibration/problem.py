@@ -103,6 +103,7 @@ class Problem:
     threads: int = 0
     dropped: int = 0  # windows left out by the start-sensitivity screen (calibration.report.calibrate)
     still_xy: bool = False  # camera start from the frames of the rest phase only (calibration.logs.measured_start)
+    settle_s: float = SETTLE  # [s] legs held before each window (0: the window starts from the start state itself)
 
     def __post_init__(self) -> None:
         self.robot = self.logs[0].robot
@@ -133,13 +134,20 @@ class Problem:
         q = self.starts[j][0]
         return q if tilt is None else quat_mul(quat_exp(np.array([tilt[0], tilt[1], 0.0])), q)
 
+    def start_xy(self, j: int, start: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """Window j's start x, y [m]: the measured one (camera frames), moved by ``start[2:4]`` [m] where
+        given (``calibrate --fit-starts``: the camera's averaged start as a nuisance too)."""
+        xy = self.starts[j][1]
+        return xy if start is None or len(start) < 4 else xy + np.asarray(start[2:4])
+
     def simulate(self, params: list[Params], tilts: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every window for every parameter set at once: (positions (P, W, L + 1, 3), orientations
         (P, W, L + 1, 4)): index 0 after the settling (SETTLE, legs held), then after each tick.
-        ``tilts`` (P, W, 2): start tilts per parameter set and window (``start_attitude``)."""
+        ``tilts`` (P, W, 2 or 4): start tilts [rad] (and x-y shifts [m]) per parameter set and window
+        (``start_attitude``, ``start_xy``)."""
         W, L = len(self.windows), max(w.length for w in self.windows)
-        settle = int(round(SETTLE / self.logs[0].tick))
+        settle = int(round(self.settle_s / self.logs[0].tick))
         legs = [integrate_legs(self.logs[r], np.array([p.gains for p in params]),
                                [w.start for w in self.windows if w.run == r]) for r in range(len(self.logs))]
         worlds, cmds = [], np.zeros((len(params) * W, L, self.n))
@@ -154,7 +162,7 @@ class Problem:
             for j, w in enumerate(self.windows):
                 log = self.logs[w.run]
                 q_imu = self.start_attitude(j, None if tilts is None else tilts[i, j])
-                xy = self.starts[j][1]
+                xy = self.start_xy(j, None if tilts is None else tilts[i, j])
                 q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)), q_imu)
                 lg = legs[w.run][i, order[j]]
                 z = _rest_height(self.robot, q, lg, self.ground[j], contact.k_n)
@@ -164,7 +172,8 @@ class Problem:
                 cmds[i * W + j, :w.length] = log.commands[w.start:w.start + w.length]
         batch = BatchWorld(worlds, threads=self.threads)
         steps = int(round(self.logs[0].tick / self.logs[0].dt))
-        batch.step(np.zeros(self.n), steps * settle)
+        if settle:
+            batch.step(np.zeros(self.n), steps * settle)
         pos, ori = np.empty((len(worlds), L + 1, 3)), np.empty((len(worlds), L + 1, 4))
         pos[:, 0], ori[:, 0] = batch.positions(), batch.orientations()
         for k in range(L):
@@ -197,8 +206,8 @@ class Problem:
     def residuals(self, params: list[Params], tilts: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """(P, M) residuals, in units of SIGMA_ATT and SIGMA_POS: the attitude change since the window's
         start (body frame, so the IMU's start error and yaw reference cancel) and the camera position
-        change, predicted minus recorded. ``tilts`` (P, W, 2): corrected starts (``start_attitude``), used
-        for the simulation and as the reference of the recorded attitude change alike. Sets
+        change, predicted minus recorded. ``tilts`` (P, W, 2 or 4): corrected starts (``start_attitude``,
+        ``start_xy``), used for the simulation and as the reference of the recorded change alike. Sets
         ``row_window``: the window of each residual row."""
         pos, ori = self.simulate(params, tilts)
         out = []
@@ -210,7 +219,7 @@ class Problem:
                 rows = w.start + k + 1  # the reading at the next tick's start sees the state after tick k
                 ok = rows < log.ticks
                 q0m = self.start_attitude(j, None if tilts is None else tilts[i, j])
-                xy0 = self.starts[j][1]
+                xy0 = self.start_xy(j, None if tilts is None else tilts[i, j])
                 d_meas = quat_mul(conj(q0m), log.imu[rows[ok]])
                 d_pred = quat_mul(conj(ori[i, j, 0]), ori[i, j, k[ok] + 1])
                 parts.append(rotvec_between(d_pred, d_meas).ravel() / SIGMA_ATT)

@@ -51,12 +51,13 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None,
               roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False,
-              fit_starts: bool = False) -> tuple[FitResult, list[Path]]:
+              fit_starts: bool = False, start_xy: bool = False) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
     kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
     50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json);
     ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start);
-    ``fit_starts``: each window's start tilt fitted as a nuisance (calibration.fit.fit)."""
+    ``fit_starts``: each window's start tilt fitted as a nuisance, ``start_xy``: its x-y too
+    (calibration.fit.fit)."""
     import sys
 
     from tqdm import tqdm
@@ -88,7 +89,8 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     pb.dropped = dropped
     with tqdm(unit="sims", desc=f"calibrate ({len(pb.windows)} windows, {pb.sim_seconds:.0f} sim s each)",
               disable=not (progress and sys.stderr.isatty())) as bar:
-        res = fit(pb, cma_generations, max_iter, seed, bar, hold=hold, fit_starts=fit_starts)
+        res = fit(pb, cma_generations, max_iter, seed, bar, hold=hold, fit_starts=fit_starts or start_xy,
+                  start_xy=start_xy)
     nominal = _nominal(pb)
     held: dict[str, Any] = {}
     if holdout is not None:
@@ -155,7 +157,8 @@ def fit_json(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any],
             pb.sim_seconds, "evaluations": res.evaluations, "cost_nominal": res.cost0, "cost": res.cost,
             "parameters": params, "units": {"k_n": "N/m", "imu_yaw_offset": "rad", "imu_yaw_rate": "rad/s"},
             "holdout": held, **({"start_tilts_deg": np.degrees(res.start_tilts).tolist()}  # --fit-starts: (W, 2)
-                                if len(res.start_tilts) else {})}
+                                if len(res.start_tilts) else {}),
+            **({"start_shifts_cm": (100.0 * res.start_xy).tolist()} if len(res.start_xy) else {})}  # --fit-start-xy
 
 
 def _figure(pb: Problem, params: list[Params], path: str) -> None:

@@ -24,7 +24,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     res, made = calibrate(args.runs, args.out, holdout=args.holdout, window_s=args.window or 2.0,
                           per_run=args.windows, cma_generations=args.cma, max_iter=args.iterations,
                           progress=not args.quiet, hold=parse_hold(args.hold or ""), roll_tilt_deg=args.roll_tilt,
-                          still_xy=args.still_xy, fit_starts=args.fit_starts)
+                          still_xy=args.still_xy, fit_starts=args.fit_starts, start_xy=args.fit_start_xy)
     print(f"robust cost {res.cost0:.0f} (nominal) -> {res.cost:.0f}; mu_s {res.params.mu_s:.4g}, "
           f"k_n {res.params.k_n:.4g} N/m")
     for p in made:
@@ -96,6 +96,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "before it only (a window that starts just after a roll; a designed run: see its plan.json)")
     p.add_argument("--fit-starts", action="store_true", help="fit each window's start tilt (2 angles, prior 0.5 deg) "
                    "with the physical parameters, as nuisances (docs/calibration.md, \"Fitted starts\")")
+    p.add_argument("--fit-start-xy", action="store_true", help="--fit-starts and each window's start x-y too "
+                   "(2 shifts, prior 1 cm; docs/calibration.md, \"The bias\")")
     p.add_argument("--plan", action="store_true", help="write a calibration run (gait.csv + gait.json, plan.json, "
                    "plan.md) designed by its Fisher information to identify every leg gain, mu_s, k_n and the IMU yaw")
     p.add_argument("--budget", type=float, help="--plan: [s] length of the run (default 120, range 10-600)")
