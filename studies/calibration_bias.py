@@ -1,0 +1,249 @@
+"""Where does the calibration's bias come from? (docs/calibration.md, "The bias".) A run recorded on a
+prototype robot of the development range is windowed and screened exactly as ``echinus calibrate`` does
+it; then the robust cost is evaluated at the drawn (true) parameters and at the nominal ones with each
+part of the windows' start state taken from the recorded truth instead of the sensors, one at a time:
+the attitude (tilt and heading), the camera x-y, the leg lengths integrated from the commands, the height
+and settling. The part whose truth makes the true parameters the cheapest is what the fit lacks.
+
+    python studies/calibration_bias.py --robot 0 [--what plan|s] [--fit 12] [--work DIR] [--out DIR]
+
+``--fit N``: each variant is also fitted (N Gauss-Newton evaluations from the nominal model), and so is
+the measured start with ``--fit-starts``. Robots: the tuning range of the one seed rule (``--robot 0`` is
+prototype 10000, echinus.util.seeds); never a test robot. Writes ``OUT/bias_<what>_<K>.json``
+(default OUT: docs/results/calibration_bias/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from echinus.calibration import design
+from echinus.calibration.fit import robust_cost
+from echinus.calibration.logs import choose_windows, integrate_legs, load_run
+from echinus.calibration.problem import SETTLE, Params, Problem, _qz, _rest_height
+from echinus.calibration.report import _contact0, _nominal
+from echinus.control.gaitfile import GaitFile
+from echinus.control.loop import Run
+from echinus.control.routes import Route
+from echinus.control.sensors import SensorConfig
+from echinus.eval.runs import RunConfig, execute, write_run
+from echinus.eval.scoring import score_run
+from echinus.sim.model_table import gained_world
+from echinus.sim.plants import make_plant
+from echinus.sim.world import BatchWorld
+from echinus.util.files import write_json
+from echinus.util.quat import quat_mul
+from echinus.util.seeds import seeds
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "calibration_bias"  # the default --out
+
+# (name, true attitude, true x-y, true legs, true height, settling [s]); the rest: calibrate's measured start
+VARIANTS = (("measured (calibrate)", False, False, False, False, SETTLE),
+            ("true attitude", True, False, False, False, SETTLE),
+            ("true x-y", False, True, False, False, SETTLE),
+            ("true legs", False, False, True, False, SETTLE),
+            ("true attitude + x-y", True, True, False, False, SETTLE),
+            ("true attitude + x-y, no settling", True, True, False, False, 0.0),
+            ("true attitude + x-y + height", True, True, False, True, SETTLE),
+            ("true start (attitude, x-y, legs, height), no settling", True, True, True, True, 0.0))
+
+
+class StartProblem(Problem):
+    """calibrate's Problem with parts of each window's start replaced by the truth: ``legs_true`` (W, N)
+    leg lengths, ``z_true`` (W,) centre heights (Problem.settle_s: the legs-held settling before each window)."""
+
+    legs_true: NDArray[np.float64] | None = None
+    z_true: NDArray[np.float64] | None = None
+
+    def simulate(self, params: list[Params], tilts: NDArray[np.float64] | None = None,
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        W, L = len(self.windows), max(w.length for w in self.windows)
+        settle = int(round(self.settle_s / self.logs[0].tick))
+        legs = [integrate_legs(self.logs[r], np.array([p.gains for p in params]),
+                               [w.start for w in self.windows if w.run == r]) for r in range(len(self.logs))]
+        order, seen = [], [0] * len(self.logs)
+        for w in self.windows:
+            order.append(seen[w.run])
+            seen[w.run] += 1
+        worlds, cmds = [], np.zeros((len(params) * W, L, self.n))
+        for i, p in enumerate(params):
+            contact = p.contact(self.contact0)
+            base = gained_world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
+            for j, w in enumerate(self.windows):
+                log = self.logs[w.run]
+                q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)),
+                             self.start_attitude(j, None if tilts is None else tilts[i, j]))
+                xy = self.start_xy(j, None if tilts is None else tilts[i, j])
+                lg = legs[w.run][i, order[j]] if self.legs_true is None else self.legs_true[j]
+                z = (_rest_height(self.robot, q, lg, self.ground[j], contact.k_n) if self.z_true is None
+                     else float(self.z_true[j]))
+                wd = base.copy()
+                wd.reset((xy[0], xy[1], z), q, lg)
+                worlds.append(wd)
+                cmds[i * W + j, :w.length] = log.commands[w.start:w.start + w.length]
+        batch = BatchWorld(worlds, threads=self.threads)
+        steps = int(round(self.logs[0].tick / self.logs[0].dt))
+        if settle:
+            batch.step(np.zeros(self.n), steps * settle)
+        pos, ori = np.empty((len(worlds), L + 1, 3)), np.empty((len(worlds), L + 1, 4))
+        pos[:, 0], ori[:, 0] = batch.positions(), batch.orientations()
+        for k in range(L):
+            batch.step(cmds[:, k], steps)
+            pos[:, k + 1], ori[:, k + 1] = batch.positions(), batch.orientations()
+        return pos.reshape(len(params), W, L + 1, 3), ori.reshape(len(params), W, L + 1, 4)
+
+
+def record(what: str, prototype: int, seed: int, folder: Path, gait: GaitFile | None,
+           noise: float | None) -> tuple[Run, dict[str, Any]]:
+    """A run of robot ``prototype`` (deployment ``seed``) written to ``folder``; its truth (Run) and draw.
+    ``noise``: the sensors' noise scale (default: the prototype's)."""
+    if what == "plan":
+        assert gait is not None
+        cfg = RunConfig(controller="open", plant="prototype", prototype=prototype, seed=seed,
+                        path=Route.preset("line"), timeout=gait.duration + 1.0)
+        plant = make_plant("prototype", cfg.robot, seed=seed, prototype=prototype)
+        sens = cfg.sensors.scaled(plant.noise_scale if noise is None else noise)
+        run = design.record(plant, gait, sens, seed)
+        write_run(folder, cfg, run, score_run(run, cfg.path, cfg.robot), {}, html=False, plot=False)
+        return run, plant.draw.to_dict()
+    cfg = RunConfig(controller="closed", plant="prototype", prototype=prototype, seed=seed, path=Route.preset("s"))
+    run, score, extra = execute(cfg, progress=False)
+    truth = dict(extra.pop("prototype"))
+    write_run(folder, cfg, run, score, extra, html=False, plot=False)
+    return run, truth
+
+
+def true_params(truth: dict[str, Any], drift: float) -> Params:
+    return Params(float(truth["mu_s"]), float(truth["k_n"]), np.array(truth["leg_gains"]), 0.0, drift)
+
+
+def true_starts(pb: Problem, runs: list[Run], drift: float) -> tuple[list[Any], NDArray[np.float64],
+                                                                      NDArray[np.float64]]:
+    """Per window: the true start (attitude in the IMU's frame, x-y), leg lengths and height at the
+    window's first tick (the state after the tick before)."""
+    starts, legs, z = [], [], []
+    for w in pb.windows:
+        r = runs[w.run]
+        k = w.start - 1
+        q = np.asarray(r.initial.get("orientation", (1.0, 0.0, 0.0, 0.0)), dtype=float) if k < 0 else r.orientation[k]
+        p = np.asarray(r.initial["position"], dtype=float) if k < 0 else r.position[k]
+        lg = (np.asarray(r.initial["leg_lengths"], dtype=float) if k < 0 else r.leg_lengths[k])
+        q_imu = quat_mul(_qz(drift * w.start * pb.logs[w.run].tick), q)  # the IMU's drift, noise-free
+        starts.append((q_imu, np.array(p[:2])))
+        legs.append(lg)
+        z.append(p[2])
+    return starts, np.array(legs), np.array(z)
+
+
+def costs(pb: Problem, ps: list[Params]) -> list[float]:
+    return [float(c) for c in robust_cost(pb.residuals(ps))]
+
+
+def errors(res: Any, truth: dict[str, Any], drift: float, cost_truth: float) -> dict[str, Any]:
+    """A fit's errors against the drawn parameters and how many gain intervals hold the truth."""
+    g = np.array(truth["leg_gains"])
+    return {"gain_rms_err": float(np.sqrt(np.mean((res.params.gains - g) ** 2))),
+            "gain_rms_nominal": float(np.sqrt(np.mean((1.0 - g) ** 2))),
+            "mu_err": res.params.mu_s / truth["mu_s"] - 1.0, "k_n_err": res.params.k_n / truth["k_n"] - 1.0,
+            "yaw_offset_err_deg": math.degrees(res.params.yaw0), "yaw_rate_err": res.params.yaw_rate - drift,
+            "gain_intervals_holding_truth": int(sum(res.ci[f"leg_gain_{i}"][0] <= x <= res.ci[f"leg_gain_{i}"][1]
+                                                    for i, x in enumerate(g))),
+            "cost_fit": res.cost, "cost_truth": cost_truth, "evaluations": res.evaluations}
+
+
+def main() -> None:
+    from echinus.calibration.fit import fit
+    from echinus.calibration.problem import rotvec_between
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", type=int, default=0, help="the robot: tuning seed number N (prototype 10000 + N)")
+    ap.add_argument("--what", choices=("plan", "s"), default="plan", help="the designed plan (120 s budget) or two "
+                    "closed-loop S runs")
+    ap.add_argument("--noise", type=float, default=None, help="sensor noise scale (default: the prototype's 2)")
+    ap.add_argument("--fit", type=int, default=0, help="also fit each variant with N Gauss-Newton evaluations")
+    ap.add_argument("--work", default="out/calibration_bias", help="folder of the plan and the runs")
+    ap.add_argument("--out", default=str(RESULTS), help="folder of bias_<what>_<K>.json (default: %(default)s)")
+    a = ap.parse_args()
+    prototype = seeds("tuning", 1, start=a.robot)[0]
+    work = Path(a.work)
+    t0 = time.process_time()
+    gait = None
+    window_s, per_run, roll_tilt, still_xy = 2.0, 20, None, False
+    if a.what == "plan":
+        plan_dir = work / "plan"
+        if not (plan_dir / "gait.csv").is_file():
+            design.write_plan(design.design(budget_s=120.0), plan_dir)
+        gait = GaitFile.read(plan_dir / "gait.csv")
+        pj = json.loads((plan_dir / "plan.json").read_text())
+        window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
+        roll_tilt, still_xy = math.radians(float(pj["calibrate"]["roll_tilt_deg"])), True
+    tag = f"{a.what}_{prototype}" + ("" if a.noise is None else f"_noise{a.noise:g}")
+    runs: list[Run] = []
+    logs: list[Any] = []
+    truth: dict[str, Any] = {}
+    for s in ((1,) if a.what == "plan" else (1, 2)):
+        run, truth = record(a.what, prototype, s, work / f"{tag}_s{s}", gait, a.noise)
+        runs.append(run)
+        logs.append(load_run(work / f"{tag}_s{s}", logs[0].robot if logs else None))
+    drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype IMU's drift (its yaw offset is 0)
+    c0 = _contact0(logs[0])
+    kw: dict[str, Any] = {} if roll_tilt is None else {"roll_tilt": roll_tilt}
+    wins = choose_windows(logs, window_s, per_run, **kw)
+    pb = StartProblem(logs, wins, c0, 0, still_xy=still_xy)
+    flip = pb.start_sensitive(_nominal(pb))
+    if np.count_nonzero(flip) and len(wins) - np.count_nonzero(flip) >= 3:
+        pb = StartProblem(logs, [w for w, f in zip(wins, flip, strict=True) if not f], c0, 0, still_xy=still_xy)
+    tp, nom = true_params(truth, drift), _nominal(pb)
+    meas = list(pb.starts)
+    st, legs, z = true_starts(pb, runs, drift)
+    rv = [rotvec_between(m[0][None], s[0][None])[0] for m, s in zip(meas, st, strict=True)]
+    att_err = [math.degrees(float(np.linalg.norm(r[:2]))) for r in rv]
+    yaw_err = [math.degrees(float(r[2])) for r in rv]
+    xy_err = [100 * float(np.linalg.norm(m[1] - s[1])) for m, s in zip(meas, st, strict=True)]
+    legs_meas = np.vstack([integrate_legs(logs[r], tp.gains[None], [w.start for w in pb.windows if w.run == r])[0]
+                           for r in range(len(logs))])
+    order = np.argsort([w.run for w in pb.windows], kind="stable")
+    leg_err = np.empty(len(pb.windows))
+    leg_err[order] = 1000 * np.max(np.abs(legs_meas - legs[order]), axis=1)
+    rows = []
+    print(f"robot {prototype}, {a.what}: {len(pb.windows)} windows, {pb.residuals([nom]).shape[1]} residual rows; "
+          f"measured start errors: tilt RMS per axis {math.sqrt(np.mean(np.square(att_err)) / 2):.2f} deg (max "
+          f"{max(att_err):.2f}), heading RMS {math.sqrt(np.mean(np.square(yaw_err))):.2f} deg, x-y RMS per axis "
+          f"{math.sqrt(np.mean(np.square(xy_err)) / 2):.2f} cm (max {max(xy_err):.2f}), legs max {max(leg_err):.2f} mm",
+          flush=True)
+    for name, att, xy, lg, zz, settle in VARIANTS:
+        pb.starts = [((s if att else m)[0], (s if xy else m)[1]) for m, s in zip(meas, st, strict=True)]
+        pb.legs_true, pb.z_true, pb.settle_s = (legs if lg else None), (z if zz else None), settle
+        c = costs(pb, [tp, nom])
+        row: dict[str, Any] = {"start": name, "cost_truth": c[0], "cost_nominal": c[1]}
+        if a.fit:
+            row["fit"] = errors(fit(pb, max_iter=a.fit, free_extra=False), truth, drift, c[0])
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if a.fit:  # calibrate's own remedy: the measured start, its tilt and x-y fitted as nuisances
+        pb.starts, pb.legs_true, pb.z_true, pb.settle_s = meas, None, None, SETTLE
+        res = fit(pb, max_iter=a.fit, free_extra=False, fit_starts=True, start_xy=True)
+        hold = {"mu_s": tp.mu_s, "k_n": tp.k_n, "imu_yaw_offset": 0.0, "imu_yaw_rate": drift,
+                **{f"leg_gain_{i}": float(g) for i, g in enumerate(tp.gains)}}
+        at_truth = fit(pb, max_iter=a.fit, free_extra=False, fit_starts=True, start_xy=True, hold=hold)  # starts free
+        rows.append({"start": "measured, --fit-starts (tilt and x-y fitted)",
+                     "fit": errors(res, truth, drift, at_truth.cost)})
+        print(json.dumps(rows[-1]), flush=True)
+    out = {"prototype": prototype, "what": a.what, "noise": a.noise, "windows": len(pb.windows),
+           "rows_residual": int(pb.residuals([nom]).shape[1]), "truth": truth,
+           "start_errors": {"tilt_deg": att_err, "heading_deg": yaw_err, "xy_cm": xy_err, "legs_mm": leg_err.tolist()},
+           "variants": rows, "cpu_s": time.process_time() - t0}
+    write_json(Path(a.out) / f"bias_{tag}.json", out)
+    print(f"CPU {out['cpu_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
