@@ -331,6 +331,45 @@ inline unsigned long pattern_hash(const T* v, int n) {
   return h;
 }
 
+// The plane through the three lowest estimated feet f_a = L_a R(q) d_a, L_a = base + len[a] (len[a] alone
+// without kBase: chosen at compile time, no branch per leg), strictly lower winning, lowest index first: its
+// upward normal, unnormalised (n_z >= 0), in nv; false with fewer than three legs. The traverse below and
+// policy.hpp's slope signals both use it.
+template <class T, bool kBase>
+inline bool lowest_plane(const T m[9], const T* dirs, int n, const T* len, T base, T nv[3]) {
+  int lo[3] = {-1, -1, -1};
+  T zl[3] = {T(0), T(0), T(0)};
+  for (int a = 0; a < n; ++a) {
+    const T* d = dirs + 3 * a;
+    const T z = (kBase ? base + len[a] : len[a]) * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2]);
+    if (lo[0] < 0 || z < zl[0]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = lo[0]; zl[1] = zl[0]; lo[0] = a; zl[0] = z;
+    } else if (lo[1] < 0 || z < zl[1]) {
+      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = a; zl[1] = z;
+    } else if (lo[2] < 0 || z < zl[2]) {
+      lo[2] = a; zl[2] = z;
+    }
+  }
+  if (lo[2] < 0) return false;
+  T f[3][3];
+  for (int e = 0; e < 3; ++e) {
+    const T* d = dirs + 3 * lo[e];
+    const T L = kBase ? base + len[lo[e]] : len[lo[e]];
+    f[e][0] = L * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]);
+    f[e][1] = L * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]);
+    f[e][2] = zl[e];
+  }
+  const T u0 = f[1][0] - f[0][0], u1 = f[1][1] - f[0][1], u2 = f[1][2] - f[0][2];
+  const T w0 = f[2][0] - f[0][0], w1 = f[2][1] - f[0][1], w2 = f[2][2] - f[0][2];
+  nv[0] = u1 * w2 - u2 * w1;
+  nv[1] = u2 * w0 - u0 * w2;
+  nv[2] = u0 * w1 - u1 * w0;
+  if (nv[2] < T(0)) {
+    nv[0] = -nv[0]; nv[1] = -nv[1]; nv[2] = -nv[2];
+  }
+  return true;
+}
+
 // Step 0, the traverse (traverse_grade > 0, n <= kMaxLegs): the heading the law steers from, psi + trav.
 // The ground: the plane through the three lowest estimated feet f_n = (leg_min + ext_n) R(q) d_n (ext_n: the
 // law's own commands integrated, clipped to the stroke, as policy.hpp's estimate; the prototype cannot sense
@@ -348,34 +387,8 @@ template <class T>
 ECHINUS_GAIT_COLD T traverse(State<T>& st, const Params<T>& p, const T* dirs, int n, const T q[4], T psi, T dt) {
   T m[9];
   quat_matrix(q, m);
-  int lo[3] = {-1, -1, -1};
-  T zl[3] = {T(0), T(0), T(0)};
-  for (int a = 0; a < n; ++a) {  // the three lowest feet (strictly lower wins: lowest index first)
-    const T* d = dirs + 3 * a;
-    const T z = (p.leg_min + st.ext[a]) * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2]);
-    if (lo[0] < 0 || z < zl[0]) {
-      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = lo[0]; zl[1] = zl[0]; lo[0] = a; zl[0] = z;
-    } else if (lo[1] < 0 || z < zl[1]) {
-      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = a; zl[1] = z;
-    } else if (lo[2] < 0 || z < zl[2]) {
-      lo[2] = a; zl[2] = z;
-    }
-  }
-  if (lo[2] >= 0) {
-    T f[3][3];
-    for (int e = 0; e < 3; ++e) {
-      const T* d = dirs + 3 * lo[e];
-      const T L = p.leg_min + st.ext[lo[e]];
-      f[e][0] = L * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]);
-      f[e][1] = L * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]);
-      f[e][2] = zl[e];
-    }
-    const T u0 = f[1][0] - f[0][0], u1 = f[1][1] - f[0][1], u2 = f[1][2] - f[0][2];
-    const T w0 = f[2][0] - f[0][0], w1 = f[2][1] - f[0][1], w2 = f[2][2] - f[0][2];
-    T nv[3] = {u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0};
-    if (nv[2] < T(0)) {
-      nv[0] = -nv[0]; nv[1] = -nv[1]; nv[2] = -nv[2];
-    }
+  T nv[3];
+  if (lowest_plane<T, true>(m, dirs, n, st.ext, p.leg_min, nv)) {
     T k = dt / p.traverse_filter;
     k = k > T(1) ? T(1) : k;
     for (int e = 0; e < 3; ++e) st.ground[e] = st.ground[e] + k * (nv[e] - st.ground[e]);

@@ -154,34 +154,10 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   const T c = T(cos(h)), s = T(sin(h));
   T m[9];
   gait::quat_matrix(q, m);
-  // ground estimate: the plane through the three lowest estimated feet (strictly lower wins: lowest index)
-  int lo[3] = {-1, -1, -1};
-  T zl[3] = {T(0), T(0), T(0)};
-  for (int a = 0; a < n; ++a) {
-    const T* d = dirs + 3 * a;
-    const T z = st.length[a] * (m[6] * d[0] + m[7] * d[1] + m[8] * d[2]);
-    if (lo[0] < 0 || z < zl[0]) {
-      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = lo[0]; zl[1] = zl[0]; lo[0] = a; zl[0] = z;
-    } else if (lo[1] < 0 || z < zl[1]) {
-      lo[2] = lo[1]; zl[2] = zl[1]; lo[1] = a; zl[1] = z;
-    } else if (lo[2] < 0 || z < zl[2]) {
-      lo[2] = a; zl[2] = z;
-    }
-  }
-  T up = T(0), side = T(0);
-  if (lo[2] >= 0) {
-    T f[3][3];
-    for (int e = 0; e < 3; ++e) {
-      const T* d = dirs + 3 * lo[e];
-      const T L = st.length[lo[e]];
-      f[e][0] = L * (m[0] * d[0] + m[1] * d[1] + m[2] * d[2]);
-      f[e][1] = L * (m[3] * d[0] + m[4] * d[1] + m[5] * d[2]);
-      f[e][2] = zl[e];
-    }
-    const T u0 = f[1][0] - f[0][0], u1 = f[1][1] - f[0][1], u2 = f[1][2] - f[0][2];
-    const T w0 = f[2][0] - f[0][0], w1 = f[2][1] - f[0][1], w2 = f[2][2] - f[0][2];
-    T nx = u1 * w2 - u2 * w1, ny = u2 * w0 - u0 * w2, nz = u0 * w1 - u1 * w0;
-    if (nz < T(0)) { nx = -nx; ny = -ny; nz = -nz; }
+  // ground estimate: the plane through the three lowest estimated feet (gait.hpp lowest_plane)
+  T up = T(0), side = T(0), nv[3];
+  if (gait::lowest_plane<T, false>(m, dirs, n, st.length, T(0), nv)) {
+    const T nx = nv[0], ny = nv[1], nz = nv[2];
     const T nn = T(sqrt(nx * nx + ny * ny + nz * nz));
     if (nn > T(1e-12)) {
       up = -(c * nx + s * ny) / nn;     // the ground rises along the heading: normal tilts backwards
