@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from echinus.calibration import design
 from echinus.calibration.fit import robust_cost
 from echinus.calibration.logs import choose_windows, integrate_legs, load_run
-from echinus.calibration.problem import SETTLE, Params, Problem, _qz, _rest_height
+from echinus.calibration.problem import SETTLE, Params, Problem, _qz
 from echinus.calibration.report import _contact0, _nominal
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run
@@ -36,9 +36,8 @@ from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.eval.runs import RunConfig, execute, write_run
 from echinus.eval.scoring import score_run
-from echinus.sim.model_table import gained_world
+from echinus.model.contact import ContactParams
 from echinus.sim.plants import make_plant
-from echinus.sim.world import BatchWorld
 from echinus.util.files import write_json
 from echinus.util.quat import quat_mul
 from echinus.util.seeds import seeds
@@ -63,42 +62,12 @@ class StartProblem(Problem):
     legs_true: NDArray[np.float64] | None = None
     z_true: NDArray[np.float64] | None = None
 
-    def simulate(self, params: list[Params], tilts: NDArray[np.float64] | None = None,
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        W, L = len(self.windows), max(w.length for w in self.windows)
-        settle = int(round(self.settle_s / self.logs[0].tick))
-        legs = [integrate_legs(self.logs[r], np.array([p.gains for p in params]),
-                               [w.start for w in self.windows if w.run == r]) for r in range(len(self.logs))]
-        order, seen = [], [0] * len(self.logs)
-        for w in self.windows:
-            order.append(seen[w.run])
-            seen[w.run] += 1
-        worlds, cmds = [], np.zeros((len(params) * W, L, self.n))
-        for i, p in enumerate(params):
-            contact = p.contact(self.contact0)
-            base = gained_world(self.robot, self.logs[0].terrain, contact, p.gains, self.logs[0].dt)
-            for j, w in enumerate(self.windows):
-                log = self.logs[w.run]
-                q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)),
-                             self.start_attitude(j, None if tilts is None else tilts[i, j]))
-                xy = self.start_xy(j, None if tilts is None else tilts[i, j])
-                lg = legs[w.run][i, order[j]] if self.legs_true is None else self.legs_true[j]
-                z = (_rest_height(self.robot, q, lg, self.ground[j], contact.k_n) if self.z_true is None
-                     else float(self.z_true[j]))
-                wd = base.copy()
-                wd.reset((xy[0], xy[1], z), q, lg)
-                worlds.append(wd)
-                cmds[i * W + j, :w.length] = log.commands[w.start:w.start + w.length]
-        batch = BatchWorld(worlds, threads=self.threads)
-        steps = int(round(self.logs[0].tick / self.logs[0].dt))
-        if settle:
-            batch.step(np.zeros(self.n), steps * settle)
-        pos, ori = np.empty((len(worlds), L + 1, 3)), np.empty((len(worlds), L + 1, 4))
-        pos[:, 0], ori[:, 0] = batch.positions(), batch.orientations()
-        for k in range(L):
-            batch.step(cmds[:, k], steps)
-            pos[:, k + 1], ori[:, k + 1] = batch.positions(), batch.orientations()
-        return pos.reshape(len(params), W, L + 1, 3), ori.reshape(len(params), W, L + 1, 4)
+    def window_start(self, j: int, legs: NDArray[np.float64], q: NDArray[np.float64],
+                     contact: ContactParams) -> tuple[NDArray[np.float64], float]:
+        lg = legs if self.legs_true is None else self.legs_true[j]
+        if self.z_true is not None:
+            return lg, float(self.z_true[j])
+        return super().window_start(j, lg, q, contact)
 
 
 def record(what: str, prototype: int, seed: int, folder: Path, gait: GaitFile | None,

@@ -140,6 +140,12 @@ class Problem:
         xy = self.starts[j][1]
         return xy if start is None or len(start) < 4 else xy + np.asarray(start[2:4])
 
+    def window_start(self, j: int, legs: NDArray[np.float64], q: NDArray[np.float64],
+                     contact: ContactParams) -> tuple[NDArray[np.float64], float]:
+        """Window j's leg lengths and centre height at its start: the legs integrated from the commands, the
+        rest height on the ground under the measured start (studies/calibration_bias.py puts the truth here)."""
+        return legs, _rest_height(self.robot, q, legs, self.ground[j], contact.k_n)
+
     def simulate(self, params: list[Params], tilts: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every window for every parameter set at once: (positions (P, W, L + 1, 3), orientations
@@ -164,8 +170,7 @@ class Problem:
                 q_imu = self.start_attitude(j, None if tilts is None else tilts[i, j])
                 xy = self.start_xy(j, None if tilts is None else tilts[i, j])
                 q = quat_mul(_qz(-(p.yaw0 + p.yaw_rate * w.start * log.tick)), q_imu)
-                lg = legs[w.run][i, order[j]]
-                z = _rest_height(self.robot, q, lg, self.ground[j], contact.k_n)
+                lg, z = self.window_start(j, legs[w.run][i, order[j]], q, contact)
                 wd = base.copy()
                 wd.reset((xy[0], xy[1], z), q, lg)
                 worlds.append(wd)
