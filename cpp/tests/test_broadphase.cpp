@@ -209,3 +209,37 @@ TEST(BroadPhase, FootSublistsBitIdentical) {
     }
     EXPECT_GT(std::fabs(on.state().position.x), 0.3);  // it left the pile
 }
+
+// Each foot's own top (the highest padded top of its sublist): a foot above it, though below the
+// tallest top in the robot's list, takes the one-plane path or none. Tall posts among low boards keep
+// the robot's top high while the feet walk the floor and the boards beside them: bit-identical to
+// testing every primitive (broad phase off, which has no sublists and no per-foot top).
+TEST(BroadPhase, FootTopBelowTheTallestTopBitIdentical) {
+    const Robot r = fibonacci(12);
+    Terrain t;
+    t.add_plane({0, 0, 1}, 0.0);
+    Lcg g{21};
+    for (int k = 0; k < 80; ++k)  // low boards, 1-2 cm thick, over 2 x 2 m
+        t.add_box({2.0 * g() - 0.6, 2.0 * g() - 1.0, 0.005}, {0.12, 0.05, 0.005 + 0.005 * g()}, yaw(3.0 * g()));
+    for (int k = 0; k < 30; ++k)  // thin posts 0.4 m tall: the robot's list always holds one
+        t.add_box({2.0 * g() - 0.6, 2.0 * g() - 1.0, 0.2}, {0.01, 0.01, 0.2}, Mat3{});
+    World on(r, t, ContactParams{}, 5e-4, {0, 0, -9.81}, true);
+    World off(r, t, ContactParams{}, 5e-4, {0, 0, -9.81}, false);
+    World floor_only(r, piles(0, 1.0, 1), ContactParams{}, 5e-4, {0, 0, -9.81}, true);
+    for (World* w : {&on, &off, &floor_only}) {
+        w->reset({-0.4, 0, 0.45}, {1, 0, 0, 0}, nullptr, {0.4, 0.05, 0}, {0, 0, 0});
+        w->set_external_wrench({3.0, 0.4, 0}, {0, 0, 0});
+    }
+    Lcg u{4};
+    std::vector<double> speeds(r.n_legs());
+    int min_cand = 1 << 30;
+    for (int block = 0; block < 100; ++block) {  // 2 s
+        for (double& s : speeds) s = (u() < 0.5 ? -1 : 1) * r.leg_speed;
+        for (World* w : {&on, &off, &floor_only}) w->step(speeds.data(), 40);
+        ASSERT_TRUE(same(on, off)) << "block " << block;
+        if (block >= 5) min_cand = std::min(min_cand, on.candidates());
+    }
+    EXPECT_GE(min_cand, 8);  // every foot used its sublist (World::kFootListFrom)
+    EXPECT_GT(std::fabs(on.state().position.x - floor_only.state().position.x), 0.01);  // the boards mattered
+    EXPECT_GT(on.state().position.x, 0.0);  // it travelled
+}

@@ -326,10 +326,12 @@ class alignas(64) World {
     static constexpr double kFootSkin = 0.02;  // [m]: a foot moves < 1 mm a step
     struct FootList {
         double x = 0.0, y = 0.0, z = 0.0;  // foot centre at the build
+        double top = -std::numeric_limits<double>::infinity();  // highest padded AABB top of the list used
         std::uint64_t gen = 0;  // cand_gen_ at the build (0: never built; 64 bits never wrap)
         int n = 0;  // entries in foot_cand_, or -1: too many, use the robot's list
     };
-    void foot_candidates(int i, Vec3 c, const int*& cand, int& nc) {
+    // `top`: the highest padded AABB top of the list handed back (the sublist's, or the robot's).
+    void foot_candidates(int i, Vec3 c, const int*& cand, int& nc, double& top) {
         FootList& fl = foot_[i];
         const double ex = c.x - fl.x, ey = c.y - fl.y, ez = c.z - fl.z;
         if (!(fl.gen == cand_gen_ && ex * ex + ey * ey + ez * ez <= kFootSkin * kFootSkin)) {
@@ -340,16 +342,21 @@ class alignas(64) World {
             const double r2 = r * r;
             int* out = &foot_cand_[static_cast<size_t>(i) * kFootCand];
             int m = 0;
+            double t = -std::numeric_limits<double>::infinity();
             for (int q = 0; q < n_cand_; ++q) {
                 const int k = cand_[q];
-                if (!(distance2(c, grid_->bounds(k)) <= r2)) continue;
+                const Aabb& a = grid_->bounds(k);
+                if (!(distance2(c, a) <= r2)) continue;
                 if (m == kFootCand) { m = -1; break; }
                 out[m++] = k;
+                t = std::max(t, a.hi.z);
             }
             fl.x = c.x; fl.y = c.y; fl.z = c.z;
             fl.gen = cand_gen_;
             fl.n = m;
+            fl.top = m < 0 ? cand_top_ : t;
         }
+        top = fl.top;
         if (fl.n < 0) return;
         cand = &foot_cand_[static_cast<size_t>(i) * kFootCand];
         nc = fl.n;
@@ -530,12 +537,35 @@ class alignas(64) World {
             for (; i < n; ++i) list(i);
             n_near_ = nnear;
         }
+        const bool sublists = broad_ && nc >= kFootListFrom;  // each flagged foot scans its own sublist
         for (int q = 0; q < nnear; ++q) {
-            const int i = near_[q], flag = near_flag_[q];
+            const int i = near_[q];
+            int flag = near_flag_[q];
             const double reach = L_[i] - rs;
             const Vec3 d = R * r.dirs[i];
             const Vec3 c = x + reach * d;
             Slot* ps = &slots_[static_cast<size_t>(i) * kSlots];
+            const int* fcand = cand_.data();
+            int fnc = nc;  // read only when flag & 2
+            if (sublists && flag >= 2) {
+                // The foot's own top: touches() skips every candidate whose padded AABB top is below
+                // c.z, so with c.z above the top of the list it would be handed, it queries none: the
+                // leg is as if flagged for the planes only (1: the one-plane path) or for nothing (0).
+                // Pass 1's reach test against the robot's tallest top could not do this: it has no foot
+                // centre, so no proof that the foot is still within its sublist's skin. (NaN: no cut.)
+                double top;
+                foot_candidates(i, c, fcand, fnc, top);
+                if (c.z > top) {
+                    fnc = 0;
+                    flag &= 1;
+                    if (flag == 0) {  // touches() would find nothing: the reset of nt == 0 below
+                        nslot_[i] = 0;
+                        force_[i] = Vec3{};
+                        load_[i] = 0.0;
+                        continue;
+                    }
+                }
+            }
             if (flag == 1 && n_planes == 1) {
                 // One plane and nothing else in reach: the general path below reduced to one touch
                 // (same arithmetic, bit-identical), without its bookkeeping.
@@ -593,11 +623,8 @@ class alignas(64) World {
                 }
                 continue;
             }
-            const int* fc = cand_.data();
-            int fnc = (flag & 2) ? nc : 0;
-            if (fnc >= kFootListFrom && broad_) foot_candidates(i, c, fc, fnc);
             Touch t[kSlots];
-            const int nt = touches(i, c, flag & 1, fc, fnc, t);
+            const int nt = touches(i, c, flag & 1, fcand, (flag & 2) ? fnc : 0, t);
             if (nt == 0) {
                 nslot_[i] = 0;
                 force_[i] = Vec3{};
