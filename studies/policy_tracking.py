@@ -48,16 +48,19 @@ def packaged_policy() -> PolicyParams:
         return load_policy(str(p))
 
 
-def with_turn(p: PolicyParams, share: float, offset: float, tau: float, dead: float = 0.0) -> PolicyParams:
+def with_turn(p: PolicyParams, share: float, offset: float, tau: float, dead: float = 0.0,
+              source: str = "heading") -> PolicyParams:
     """``p`` with the "turn" row added (fields zero; its share ``share`` per rad beyond the dead zone ``dead``
-    [rad]) and ``offset`` added to the constant row's share."""
+    [rad]; the turn signal on ``source``: the tracker's "heading" or the "route"'s tangent) and ``offset`` added
+    to the constant row's share."""
     if "turn" in p.signals:
         raise ValueError("the policy already has a turn row")
     mix = list(p.mix)
     if "one" in p.signals:
         mix[p.signals.index("one")] += offset
     return dataclasses.replace(p, signals=(*p.signals, "turn"), a=(*p.a, *([0.0] * NB)), b=(*p.b, *([0.0] * NB)),
-                               mix=(*mix, share), turn_tau=tau, turn_dead=dead)
+                               mix=(*mix, share), turn_tau=tau, turn_dead=dead,
+                               turn_source=source)
 
 
 def spath_runs(pol: PolicyParams | None, split: str, n: int, jobs: int) -> tuple[list[Any], list[Any]]:
@@ -194,18 +197,18 @@ def omni_ok(pol: PolicyParams | None, split: str, n: int, jobs: int) -> tuple[in
 
 
 def grid(out: Path, n: int, n_flat: int, n_omni: int, jobs: int, taus: list[float], shares: list[float],
-         offsets: list[float], deads: list[float]) -> dict[str, Any]:
+         offsets: list[float], deads: list[float], source: str = "heading") -> dict[str, Any]:
     """Every (turn_tau, turn_dead, share, offset) on tuning seeds, beside the law and the packaged policy."""
     t0, c0 = time.time(), time.process_time()
     base = packaged_policy()
     law_ct = np.array([r["mean_cross_track_cm"] for r in spath_rows(*spath_runs(None, "tuning", n, jobs))])
-    res: dict[str, Any] = {"split": "tuning", "robots": n, "flat": n_flat, "omni": n_omni,
+    res: dict[str, Any] = {"split": "tuning", "robots": n, "flat": n_flat, "omni": n_omni, "turn_source": source,
                            "law": {"mean_cross_track_cm": float(law_ct.mean()),
                                    "flat": flat_speed(None, "tuning", n_flat, jobs),
                                    "omni": omni_ok(None, "tuning", n_omni, jobs)}, "settings": []}
     print(f"law: S {law_ct.mean():.2f} cm, flat {res['law']['flat']}, omni {res['law']['omni']}", flush=True)
     cands: list[tuple[dict[str, float], PolicyParams]] = [({}, base)]
-    cands += [({"turn_tau": t, "turn_dead": d, "share": s, "offset": o}, with_turn(base, s, o, t, d))
+    cands += [({"turn_tau": t, "turn_dead": d, "share": s, "offset": o}, with_turn(base, s, o, t, d, source))
               for t, d, s, o in itertools.product(taus, deads, shares, offsets)]
     for setting, p in cands:
         ct = np.array([r["mean_cross_track_cm"] for r in spath_rows(*spath_runs(p, "tuning", n, jobs))])
@@ -281,6 +284,8 @@ def main() -> None:
     g.add_argument("--share", type=float, nargs="+", default=[3.0, 10.0])
     g.add_argument("--dead", type=float, nargs="+", default=[0.0, 0.2])
     g.add_argument("--offset", type=float, nargs="+", default=[0.0])
+    g.add_argument("--source", default="heading", choices=["heading", "route"],
+                   help="what the turn signal low-passes: the tracker's heading or the route's tangent")
     g.add_argument("--save", help="also write the best setting's policy.toml here (the lowest S error with the "
                    "flat speed >= 60 mm/s)")
     k = sub.add_parser("pick", help="candidate policy files on validation seeds, paired with the law")
@@ -298,12 +303,13 @@ def main() -> None:
     elif a.cmd == "pick":
         pick(out, a.files, a.n, a.omni, a.jobs)
     else:
-        res = grid(out, a.n, a.flat, a.omni, a.jobs, a.tau, a.share, a.offset, a.dead)
+        res = grid(out, a.n, a.flat, a.omni, a.jobs, a.tau, a.share, a.offset, a.dead, a.source)
         ok = [s for s in res["settings"] if "turn_tau" in s and s["flat"][1] >= 60.0]
         if a.save and ok:
             b = min(ok, key=lambda s: s["mean_cross_track_cm"])
-            save_policy(a.save, with_turn(packaged_policy(), b["share"], b["offset"], b["turn_tau"], b["turn_dead"]),
-                        {"source": "python studies/policy_tracking.py grid",
+            save_policy(a.save, with_turn(packaged_policy(), b["share"], b["offset"], b["turn_tau"], b["turn_dead"],
+                                                a.source),
+                        {"source": f"python studies/policy_tracking.py grid --source {a.source}",
                          **{k: b[k] for k in ("turn_tau", "turn_dead", "share", "offset")}})
             print(f"saved {a.save}: {b}")
 

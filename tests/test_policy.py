@@ -204,6 +204,34 @@ def test_turn_policy_on_the_s_path_in_the_compiled_loop_equals_the_python_contro
     assert np.ptp(a.heading) > 0.1  # the tracker turned
 
 
+def test_route_turn_policy_on_the_s_path_in_the_compiled_loop_equals_the_python_controller() -> None:
+    """turn_source "route": the turn signal low-passes the route tangent's heading at the tracker's progress
+    (loop::PolicyDrive::route, ClosedLoopController.on_camera), bit for bit in both loops, and it drives
+    differently from the same policy on the tracker's heading."""
+    pol = dataclasses.replace(_random_policy(np.random.default_rng(13), ("one", "stall", "kick", "turn"), scale=0.3,
+                                             mix=(0.0, 0.0, 1.0, 3.0), kick_hold=2.0, turn_tau=1.0), turn_dead=0.05)
+    a, _ = _both(SPEC, dataclasses.replace(pol, turn_source="route"), "prototype", 8.0, 3, Route.preset("s"))
+    b, _ = _both(SPEC, pol, "prototype", 8.0, 3, Route.preset("s"))
+    assert not np.array_equal(a.commands, b.commands)
+
+
+def test_route_turn_signal_reads_zero_on_a_straight_route() -> None:
+    """On a straight route the route turn signal stays 0 whatever the robot's corrections, so a turn row with a
+    large share runs exactly the policy without it; the same row on the tracker's heading does not (the
+    corrections, a new yaw estimate, read as turns)."""
+    base = _random_policy(np.random.default_rng(15), ("one", "stall"), scale=0.3, mix=(0.1, 0.0))
+    z = (0.0,) * NB
+    row = PolicyParams(base.signals + ("turn",), base.w_law, base.gain, base.a + z, base.b + z, base.gait,
+                       base.mix + (30.0,), turn_tau=3.0, turn_source="route")
+    runs = {}
+    for name, pol in (("base", base), ("route", row), ("heading", dataclasses.replace(row, turn_source="heading"))):
+        plant = make_plant("prototype", SPEC, seed=5)
+        runs[name] = run_closed_loop(plant, ClosedLoopController(SPEC, Route.line(1.0, 0.7), policy=pol),
+                                     SensorConfig(), 8.0, 5)
+    np.testing.assert_array_equal(runs["route"].commands, runs["base"].commands)
+    assert not np.array_equal(runs["heading"].commands, runs["base"].commands)
+
+
 def test_same_policy_runs_on_nozaki32_and_equals_its_reference() -> None:
     spec = ec.RobotSpec.nozaki32()
     a, _ = _both(spec, _random_policy(np.random.default_rng(9), scale=0.3), "nominal", 3.0, 1)
@@ -245,6 +273,13 @@ def test_policy_file_round_trips_and_bad_files_are_refused(tmp_path: FsPath) -> 
     save_policy(tmp_path / "t.toml", turn)
     assert load_policy(tmp_path / "t.toml") == turn
     assert "turn_tau" not in (tmp_path / "p.toml").read_text()  # files without the signal are written as before
+    assert "turn_source" not in (tmp_path / "t.toml").read_text()  # the tracker's heading, as before
+    route = dataclasses.replace(turn, turn_source="route")
+    save_policy(tmp_path / "r.toml", route)
+    assert load_policy(tmp_path / "r.toml") == route
+    (tmp_path / "src.toml").write_text('[policy]\nsignals = ["one", "turn"]\nturn_tau = 1.0\nturn_source = "yaw"\n')
+    with pytest.raises(ConfigError, match=r"src\.toml.*policy\.turn_source = 'yaw'.*heading, route"):
+        load_policy(tmp_path / "src.toml")
     with pytest.raises(ConfigError, match="no such policy file"):
         load_policy(tmp_path / "none.toml")
 

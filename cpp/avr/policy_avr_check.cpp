@@ -23,6 +23,7 @@ int main() {
   p.kick_hold = 5.0f;
   p.turn_tau = 1.0f;
   p.turn_dead = 0.1f;
+  p.turn_route = 0;
   p.n_signals = 5;  // one, uphill, stall, kick, turn: every signal's code is linked
   for (int g = 0; g < 5; ++g) p.signals[g] = static_cast<unsigned char>(g < 2 ? g : g + 1);
   for (int i = 0; i < echinus::policy::kMaxSignals * echinus::policy::kBasis; ++i) p.a[i] = p.b[i] = g_psi;

@@ -48,6 +48,7 @@ int main() {
   g_p.kick_hold = kKickHold;
   g_p.turn_tau = kTurnTau;
   g_p.turn_dead = kTurnDead;
+  g_p.turn_route = 0;
   for (int i = 0; i < kNSignals * echinus::policy::kBasis; ++i) {
     g_p.a[i] = kA[i];
     g_p.b[i] = kB[i];

@@ -23,7 +23,7 @@ void bind_policy(nb::module_& m) {
         .def("__init__",
              [](PParams* p, const gait::Params<double>& law, double w_law, double gain, double leg_min, double stroke,
                 const std::vector<int>& signals, const CArr& a, const CArr& b, const std::vector<double>& mix,
-                double kick_hold, double turn_tau, double turn_dead) {
+                double kick_hold, double turn_tau, double turn_dead, int turn_route) {
                  const size_t g = signals.size();
                  if (g < 1 || g > static_cast<size_t>(policy::kMaxSignals))
                      throw nb::value_error("PolicyParams: 1 to 5 signals");
@@ -34,6 +34,8 @@ void bind_policy(nb::module_& m) {
                  if (!(kick_hold >= 0.0)) throw nb::value_error("PolicyParams: kick_hold must be >= 0");
                  if (!(turn_tau >= 0.0)) throw nb::value_error("PolicyParams: turn_tau must be >= 0");
                  if (!(turn_dead >= 0.0)) throw nb::value_error("PolicyParams: turn_dead must be >= 0");
+                 if (turn_route != 0 && turn_route != 1)
+                     throw nb::value_error("PolicyParams: turn_route is 0 (the tracker's heading) or 1 (the route's)");
                  new (p) PParams();
                  p->law = law;
                  p->w_law = w_law;
@@ -43,6 +45,7 @@ void bind_policy(nb::module_& m) {
                  p->kick_hold = kick_hold;
                  p->turn_tau = turn_tau;
                  p->turn_dead = turn_dead;
+                 p->turn_route = static_cast<unsigned char>(turn_route);
                  p->n_signals = static_cast<int>(g);
                  for (size_t i = 0; i < g; ++i) {
                      if (signals[i] < 0 || signals[i] > policy::sig_turn)
@@ -60,7 +63,7 @@ void bind_policy(nb::module_& m) {
              },
              nb::arg("law"), nb::arg("w_law"), nb::arg("gain"), nb::arg("leg_min"), nb::arg("stroke"),
              nb::arg("signals"), nb::arg("a"), nb::arg("b"), nb::arg("mix") = std::vector<double>(),
-             nb::arg("kick_hold") = 0.0, nb::arg("turn_tau") = 0.0, nb::arg("turn_dead") = 0.0)
+             nb::arg("kick_hold") = 0.0, nb::arg("turn_tau") = 0.0, nb::arg("turn_dead") = 0.0, nb::arg("turn_route") = 0)
         .def_ro("law", &PParams::law)
         .def_ro("w_law", &PParams::w_law)
         .def_ro("gain", &PParams::gain);

@@ -35,6 +35,7 @@ ep::Params<double> params(double w_law, double gain, double scale, unsigned seed
   p.kick_hold = 0.0;
   p.turn_tau = 0.0;
   p.turn_dead = 0.0;
+  p.turn_route = 0;
   p.n_signals = 3;
   p.signals[0] = ep::sig_one;
   p.signals[1] = ep::sig_uphill;
@@ -204,4 +205,37 @@ TEST(Policy, TurnSignalHandsTurnsToTheLaw) {
     }
   }
   EXPECT_GT(differs, 0);
+}
+
+// turn_route = 1: the turn signal reads the route's heading (set_route), not the tracker's: 0 before the
+// first set_route and on a straight route whatever psi does; a turning route reads w (tau - dt).
+TEST(Policy, RouteTurnSignalReadsTheRoute) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(8, 800, q, h);
+  ep::Params<double> p = params(0.3, 4.0, 0.7, 9);
+  ep::Params<double> r = p;  // without the turn row (its fields are 0 below)
+  p.n_signals = 4;
+  p.signals[3] = ep::sig_turn;
+  for (int k = 0; k < ep::kBasis; ++k) p.a[3 * ep::kBasis + k] = p.b[3 * ep::kBasis + k] = 0.0;
+  p.turn_tau = 0.1;
+  p.turn_route = 1;
+  p.mix[3] = 20.0;
+  ep::State<double> st, sr;
+  ep::reset_state(st, p);
+  ep::reset_state(sr, r);
+  double u[n], v[n];
+  for (int k = 0; k < 800; ++k) {  // the tracker's heading h wanders; the route stays at 0.7 rad from tick 300
+    if (k >= 300) ep::set_route(st, 0.7);
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k] + 0.02 * k, 0.01, u);
+    ep::step(sr, r, d.data(), n, &q[4 * k], h[k] + 0.02 * k, 0.01, v);
+    for (int a = 0; a < n; ++a) ASSERT_EQ(u[a], v[a]) << "tick " << k << " leg " << a;
+  }
+  ep::reset_state(st, p);
+  for (int k = 1; k <= 400; ++k) {  // the route turns at 1 rad/s through +pi; the tracker's heading stays 0
+    ep::set_route(st, 3.1 + 0.01 * k);
+    ep::step(st, p, d.data(), n, &q[4 * k], 0.0, 0.01, u);
+  }
+  EXPECT_NEAR(std::fabs(ep::wrap_pi(st.psi_f[0] - st.psi_f[1])), 0.09, 1e-9);  // w (tau - dt)
 }

@@ -49,6 +49,9 @@ class Drive {
     // q_z(yaw) q_true): from now on the law must see the true geometry, as the firmware does after a
     // YAW_ALIGN frame (docs/protocol.md): H(psi + yaw)^T R(q_z(yaw) q) = H(psi)^T R(q).
     virtual void align(double yaw) { (void)yaw; }
+    // The heading [rad] of the route's tangent at the tracker's progress, after each camera update (the
+    // policy's route turn signal; the law ignores it).
+    virtual void route(double psi) { (void)psi; }
 };
 
 class GaitDrive final : public Drive {
@@ -292,6 +295,8 @@ class Engine {
         double h = 0.0;
         int mode = Mode::none;
         done_ = tracker.update(p, h, mode);
+        const double* tg = tracker.path.tangent_at(tracker.progress);
+        drive.route(std::atan2(tg[1], tg[0]));
         const double turn = std::remainder(h - heading_, 2.0 * 3.141592653589793);
         if (std::fabs(turn) > ctl.deadband || mode != mode_) heading_ = h;
         mode_ = mode;

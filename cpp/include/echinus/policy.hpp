@@ -18,7 +18,10 @@
 // else 0), the turn signal (max(0, |psi_1 - psi_2| - turn_dead) [rad]: the tracker's heading psi low-passed
 // twice in cascade with time constant turn_tau, psi_1 from psi and psi_2 from psi_1; in a steady turn at w
 // rad/s psi_2 lags psi_1 by w x turn_tau, a step of the heading (a detour) shows at most 1/e of itself and
-// its wander less; turn_dead is the dead zone the wander on a straight stays within). M hands the legs back
+// its wander less; turn_dead is the dead zone the wander on a straight stays within; with turn_route = 1 psi
+// is instead the heading of the route's tangent at the tracker's progress (set_route(), in the camera's
+// frame, so a new yaw estimate is no turn), which the robot's
+// corrections, a stuck leg's veer or a pile do not move, so a straight route reads 0). M hands the legs back
 // to the law (its recovery, its slower tracking in turns) by signal: mix = 0 is the field alone; M = 1 is the
 // law exactly.
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
@@ -54,6 +57,7 @@ struct Params {
   T kick_hold;                        // [s] the kick signal's fall after a kick (0: none)
   T turn_tau;                         // [s] the turn signal's low-pass of the heading (> 0 where it is used)
   T turn_dead;                        // [rad] the turn signal's dead zone (>= 0)
+  unsigned char turn_route;           // the turn signal reads 0: the tracker's heading, 1: the route's (set_route)
 };
 
 template <class T>
@@ -64,6 +68,8 @@ struct State {
   T since_kick;        // [s] since the law's last kick ended; < 0 before any
   T psi_f[2];          // [rad] the turn signal's heading low-passed once and twice, in [-pi, pi]
   bool have_psi;       // psi_f holds headings (false until the first step)
+  T psi_route;         // [rad] the route tangent's heading at the tracker's progress (set_route)
+  bool have_route;     // psi_route is set (false: the route turn signal reads 0)
 };
 
 template <class T>
@@ -74,6 +80,17 @@ inline void reset_state(State<T>& st, const Params<T>& p) {
   st.since_kick = T(-1);
   st.psi_f[0] = st.psi_f[1] = T(0);
   st.have_psi = false;
+  st.psi_route = T(0);
+  st.have_route = false;
+}
+
+// The route's heading at the tracker's reference point for the turn signal with turn_route = 1 (the caller's
+// loop: loop::PolicyDrive, echinus.control.controller, in the camera's frame); before the first call the
+// route turn signal reads 0.
+template <class T>
+inline void set_route(State<T>& st, T psi_route) {
+  st.psi_route = psi_route;
+  st.have_route = true;
 }
 
 // x wrapped into [-pi, pi] (fmod is exact, the same in C's libm and Python's math.fmod).
@@ -177,7 +194,8 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
   }
   T turn = T(0);
   for (int g = 0; g < p.n_signals; ++g)
-    if (p.signals[g] == sig_turn) turn = turn_signal(st, p, psi, dt);
+    if (p.signals[g] == sig_turn && !(p.turn_route && !st.have_route))
+      turn = turn_signal(st, p, p.turn_route ? st.psi_route : psi, dt);
   T sig[kMaxSignals];
   T M = T(0);
   for (int g = 0; g < p.n_signals; ++g) {

@@ -17,8 +17,13 @@ class PolicyDrive final : public Drive {
         policy::reset_state(st_, p_);
     }
     void tick(Plant& plant, const double q[4], double heading, double tick_dt, long steps, double* u) override {
+        if (have_route_) policy::set_route(st_, route_);  // the camera's frame: a new yaw estimate is no turn
         policy::step(st_, p_, dirs_.data(), n_, q, aligned_ ? heading + yaw_ : heading, tick_dt, u);
         plant.step(u, steps);
+    }
+    void route(double psi) override {
+        route_ = psi;
+        have_route_ = true;
     }
     void align(double yaw) override {
         yaw_ = yaw;
@@ -43,6 +48,8 @@ class PolicyDrive final : public Drive {
     int n_;
     double yaw_ = 0.0;
     bool aligned_ = false;
+    double route_ = 0.0;
+    bool have_route_ = false;
 };
 
 }  // namespace loop

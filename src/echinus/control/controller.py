@@ -82,6 +82,7 @@ class ClosedLoopController:
             self.law = Gait(self.spec, self.gait)
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
         self._mode = ""
+        self._route: float | None = None
         v.in_range(self.heading_deadband_deg, "heading_deadband_deg", 0.0, 45.0, unit="deg")
         v.positive(self.stall_distance, "stall_distance", unit="m")
         v.positive(self.stall_smoothing, "stall_smoothing", unit="s")
@@ -98,6 +99,7 @@ class ClosedLoopController:
         self._anchor = None
         self._smooth = None
         self.yaw = None
+        self._route = None
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
 
     def align(self, yaw: float) -> None:
@@ -108,6 +110,8 @@ class ClosedLoopController:
     def on_camera(self, reading: Reading) -> None:
         cmd = self.tracker.update(reading.value)
         self.last_command = cmd
+        tg = self.tracker.path.tangent_at(self.tracker.progress)  # the policy's route turn signal
+        self._route = float(math.atan2(tg[1], tg[0]))
         # A deadband keeps camera noise (a few mm -> ~1 deg at the lookahead) from flickering the
         # heading: flicker toggles the legs near a region boundary and hides a stall from the law's
         # watchdog (docs/control.md).
@@ -134,4 +138,6 @@ class ClosedLoopController:
 
     def on_imu(self, reading: Reading, dt: float) -> NDArray[np.float64]:
         heading = self.heading if self.yaw is None else self.heading + self.yaw
+        if self._route is not None and self.policy is not None:  # loop::PolicyDrive::tick: the camera's frame
+            self.law.route(self._route)
         return np.asarray(self.law(reading.value, heading, dt))

@@ -40,6 +40,7 @@ from echinus.util import files
 from echinus.util import validation as v
 
 SIGNALS = ("one", "uphill", "lateral", "stall", "kick", "turn")
+TURN_SOURCES = ("heading", "route")  # policy.hpp Params::turn_route 0, 1
 MAX_SIGNALS = 5  # policy.hpp kMaxSignals
 NB = 16  # basis polynomials per field
 MAX_LEGS = 64  # policy.hpp kMaxLegs
@@ -50,7 +51,9 @@ class PolicyParams:
     """The policy's numbers: ``signals`` (names from SIGNALS, 1-5), ``w_law``, ``gain`` and the fields
     ``a``, ``b`` (len(signals) x 16 each, row g for signal g), ``mix`` (the law's share, one per signal;
     default 0), ``kick_hold`` [s] (the kick signal's fall after a kick), ``turn_tau`` [s] (the turn signal's
-    low-pass; needed > 0 with "turn") and ``turn_dead`` [rad] (its dead zone): settings, not trained. The law
+    low-pass; needed > 0 with "turn"), ``turn_dead`` [rad] (its dead zone) and ``turn_source`` (what the turn
+    signal low-passes: "heading", the tracker's heading; "route", the heading of the route's tangent at the
+    tracker's progress, which the robot's corrections do not move): settings, not trained. The law
     underneath: ``gait``."""
 
     signals: tuple[str, ...] = ("one", "uphill", "stall")
@@ -63,6 +66,7 @@ class PolicyParams:
     kick_hold: float = 0.0
     turn_tau: float = 0.0
     turn_dead: float = 0.0
+    turn_source: str = "heading"
 
     def __post_init__(self) -> None:
         sig = tuple(self.signals)
@@ -87,6 +91,8 @@ class PolicyParams:
         object.__setattr__(self, "turn_tau", v.in_range(self.turn_tau, "policy.turn_tau", 0.0, 3600.0, unit="s"))
         object.__setattr__(self, "turn_dead", v.in_range(self.turn_dead, "policy.turn_dead", 0.0, math.pi,
                                                          unit="rad"))
+        if self.turn_source not in TURN_SOURCES:
+            raise v.ConfigError(f"policy.turn_source = {self.turn_source!r}: one of {', '.join(TURN_SOURCES)}")
         if "turn" in sig and not self.turn_tau > 0.0:
             raise v.ConfigError(f"policy.turn_tau = {self.turn_tau!r}: the \"turn\" signal needs a low-pass time "
                                 "constant in (0, 3600] s")
@@ -111,14 +117,15 @@ class PolicyParams:
             raise v.ConfigError(f"policy vector has {len(x)} values; this policy has {self.size}")
         n = NB * len(self.signals)
         return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:2 + 2 * n]), self.gait,
-                            tuple(x[2 + 2 * n:]), self.kick_hold, self.turn_tau, self.turn_dead)
+                            tuple(x[2 + 2 * n:]), self.kick_hold, self.turn_tau, self.turn_dead, self.turn_source)
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": {"signals": list(self.signals), "w_law": self.w_law, "gain": self.gain,
                            "a": list(self.a), "b": list(self.b), "mix": list(self.mix),
                            "kick_hold": self.kick_hold,
                            **({"turn_tau": self.turn_tau, "turn_dead": self.turn_dead} if "turn" in self.signals
-                              else {})},
+                              else {}),
+                           **({"turn_source": self.turn_source} if self.turn_source != "heading" else {})},
                 "gait": self.gait.to_dict()}
 
     @classmethod
@@ -128,12 +135,13 @@ class PolicyParams:
         if not isinstance(p, dict):
             raise v.ConfigError(f"{source or '<policy>'}: no [policy] table")
         v.known_keys(p, {"signals", "w_law", "gain", "a", "b", "mix", "kick_hold", "turn_tau",
-                         "turn_dead"}, "policy", source)
+                         "turn_dead", "turn_source"}, "policy", source)
         gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
         try:
             return cls(tuple(p.get("signals", ("one", "uphill", "stall"))), p.get("w_law", 1.0), p.get("gain", 0.0),
                        tuple(p.get("a", ())), tuple(p.get("b", ())), gait, tuple(p.get("mix", ())),
-                       p.get("kick_hold", 0.0), p.get("turn_tau", 0.0), p.get("turn_dead", 0.0))
+                       p.get("kick_hold", 0.0), p.get("turn_tau", 0.0), p.get("turn_dead", 0.0),
+                       p.get("turn_source", "heading"))
         except v.ConfigError as e:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
@@ -169,7 +177,8 @@ def core_policy_params(params: PolicyParams, spec: RobotSpec) -> Any:
     return _core.PolicyParams(core_gait_params(params.gait, spec), params.w_law, params.gain, spec.leg_length_min,
                               spec.leg_length_max - spec.leg_length_min, idx,
                               np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64),
-                              list(params.mix), params.kick_hold, params.turn_tau, params.turn_dead)
+                              list(params.mix), params.kick_hold, params.turn_tau, params.turn_dead,
+                              TURN_SOURCES.index(params.turn_source))
 
 
 def _wrap_pi(x: float) -> float:
@@ -226,6 +235,12 @@ class PolicyLaw:
         self.slope = (0.0, 0.0)
         self.since_kick = -1.0
         self.psi_f: list[float] | None = None  # the turn signal's headings low-passed once, twice (State psi_f)
+        self.psi_route: float | None = None  # the route's heading at the tracker's progress (State psi_route)
+
+    def route(self, psi: float) -> None:
+        """policy.hpp set_route(): the route tangent's heading [rad] the turn signal reads with turn_source
+        "route", in the camera's frame (until the first call that signal reads 0)."""
+        self.psi_route = float(psi)
 
     def turn_signal(self, psi: float, dt: float) -> float:
         """policy.hpp turn_signal(): psi_1 follows psi and psi_2 follows psi_1 by dt / turn_tau of the gap; then
@@ -307,7 +322,8 @@ class PolicyLaw:
             self.since_kick = self.since_kick + dt
             if self.since_kick < p.kick_hold:
                 kick = 1.0 - self.since_kick / p.kick_hold
-        turn = self.turn_signal(psi, dt) if "turn" in p.signals else 0.0
+        src = self.psi_route if p.turn_source == "route" else psi  # None: no route heading yet, reads 0
+        turn = self.turn_signal(src, dt) if "turn" in p.signals and src is not None else 0.0
         sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick, "turn": turn}[k]
                for k in p.signals]
         M = 0.0
