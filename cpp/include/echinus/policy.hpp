@@ -20,8 +20,8 @@
 // rad/s psi_2 lags psi_1 by w x turn_tau, a step of the heading (a detour) shows at most 1/e of itself and
 // its wander less; turn_dead is the dead zone the wander on a straight stays within; with turn_route = 1 psi
 // is instead the heading of the route's tangent at the tracker's progress (set_route(), in the camera's
-// frame, so a new yaw estimate is no turn), which the robot's
-// corrections, a stuck leg's veer or a pile do not move, so a straight route reads 0). M hands the legs back
+// frame, so a new yaw estimate is no turn), which the robot's corrections, a stuck leg's veer or a pile do
+// not move: a straight route reads 0). M hands the legs back
 // to the law (its recovery, its slower tracking in turns) by signal: mix = 0 is the field alone; M = 1 is the
 // law exactly.
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
