@@ -5,6 +5,7 @@ docs/learning.md, "Tracking: the law's share in turns".
 
     python studies/policy_tracking.py diagnose --split validation --n 10     # where the error comes from
     python studies/policy_tracking.py grid --n 10 --flat 5 --omni 40         # turn_tau x dead zone x share
+    python studies/policy_tracking.py grid --source route ...                # the turn signal on the route's tangent
     python studies/policy_tracking.py diagnose --policy FILE ...             # any policy.toml beside the law
     python studies/policy_tracking.py pick A.toml B.toml ...                 # validation, paired with the law
 
