@@ -54,6 +54,18 @@ class Drive {
     virtual void route(double psi) { (void)psi; }
 };
 
+// A kick the loop orders (its stall watchdog, reference.kick in Python): the law turns the other way for
+// `duration` unless a kick already runs. GaitDrive applies it to its law, PolicyDrive to the law underneath.
+inline void kick_law(gait::State<double>& st, const gait::Params<double>& p, double duration) {
+    if (st.kick_time <= 0.0) {
+        st.sign = static_cast<signed char>(-st.sign);
+        st.kick_time = gait::kick_length(st, p, duration);
+        st.still_time = 0.0;
+        st.progress = 0.0;
+        if (p.dead_stalls > 0) gait::on_stall(st, duration);
+    }
+}
+
 class GaitDrive final : public Drive {
   public:
     GaitDrive(const gait::Params<double>& p, const double* dirs, int n) : p_(p), dirs_(dirs, dirs + 3 * n), n_(n) {
@@ -68,15 +80,7 @@ class GaitDrive final : public Drive {
         yaw_ = yaw;
         aligned_ = true;
     }
-    void kick(double duration) override {
-        if (st_.kick_time <= 0.0) {
-            st_.sign = static_cast<signed char>(-st_.sign);
-            st_.kick_time = gait::kick_length(st_, p_, duration);
-            st_.still_time = 0.0;
-            st_.progress = 0.0;
-            if (p_.dead_stalls > 0) gait::on_stall(st_, duration);
-        }
-    }
+    void kick(double duration) override { kick_law(st_, p_, duration); }
     gait::State<double>& state() { return st_; }
     const gait::Params<double>& params() const { return p_; }
 

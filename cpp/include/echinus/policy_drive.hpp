@@ -29,16 +29,7 @@ class PolicyDrive final : public Drive {
         yaw_ = yaw;
         aligned_ = true;
     }
-    void kick(double duration) override {  // GaitDrive::kick on the law's state
-        gait::State<double>& g = st_.law;
-        if (g.kick_time <= 0.0) {
-            g.sign = static_cast<signed char>(-g.sign);
-            g.kick_time = gait::kick_length(g, p_.law, duration);
-            g.still_time = 0.0;
-            g.progress = 0.0;
-            if (p_.law.dead_stalls > 0) gait::on_stall(g, duration);
-        }
-    }
+    void kick(double duration) override { kick_law(st_.law, p_.law, duration); }
     policy::State<double>& state() { return st_; }
 
   private:
