@@ -33,6 +33,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import time
 from importlib import resources
 from pathlib import Path
@@ -43,6 +44,7 @@ import numpy as np
 from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
 from echinus.control.policy import PolicyParams
+from echinus.control.tracker import Tracker
 from echinus.eval.stats import format_rate, mcnemar, wilson_interval
 from echinus.model.terrain_gen import within_healthy_time
 from echinus.tuning import policy_trials as P
@@ -50,7 +52,7 @@ from echinus.util import files
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "dead_leg"  # the default --out
 TIMEOUT, STUCK = 300.0, 30.0
-GOAL = 0.05  # [m] the tracker's goal tolerance (Tracker.goal_tolerance)
+GOAL = {f.name: f.default for f in dataclasses.fields(Tracker)}["goal_tolerance"]  # [m] "reached": the tracker's
 HEALTHY_AT = 1000.0  # [s] "stuck" after the timeout: the healthy run of the same trial
 
 
@@ -84,10 +86,7 @@ def _rate(ok: list[bool]) -> dict[str, Any]:
 
 
 def _uptime() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:  # pragma: no cover - not Linux
-        return ""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def dead_set(ctl: tuple[PolicyParams | None, GaitParams], split: str, n: int, at: float, jobs: int,

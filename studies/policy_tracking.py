@@ -28,6 +28,7 @@ import argparse
 import dataclasses
 import itertools
 import math
+import os
 import time
 from importlib import resources
 from pathlib import Path
@@ -264,10 +265,7 @@ def pick(out: Path, paths: list[str], n: int, n_omni: int, jobs: int) -> dict[st
 
 
 def _uptime() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:  # pragma: no cover - not Linux
-        return ""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main() -> None:
