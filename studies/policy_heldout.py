@@ -171,19 +171,19 @@ def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration
 # ---- the paper's S path -----------------------------------------------------------------------------------
 
 
-def spath(out: Path, n: int, jobs: int) -> dict[str, Any]:
-    """The paper's S path (Route.preset("s")), closed loop, prototype plant, test seeds 30000..: the mean
-    cross-track error [m] of each run (echinus.eval.scoring), paired law vs policy."""
+def spath(out: Path, n: int, jobs: int, plant: str = "prototype") -> dict[str, Any]:
+    """The paper's S path (Route.preset("s")), closed loop, prototype (or MuJoCo) plant, test seeds 30000..: the
+    mean cross-track error [m] of each run (echinus.eval.scoring), paired law vs policy."""
     from echinus.control.loop import run_closed_loop_batch
     from echinus.eval.experiments.common import closed_result, closed_spec, make_path
     from echinus.util.seeds import seeds
 
     pol = packaged_policy()
     t0, c0 = time.time(), time.process_time()
-    res: dict[str, Any] = {"robots": n, "plant": "prototype", "seeds": [30000, 30000 + n - 1], "rows": {}}
+    res: dict[str, Any] = {"robots": n, "plant": plant, "seeds": [30000, 30000 + n - 1], "rows": {}}
     ct: dict[str, Any] = {}
     for name, p in zip(NAMES, (None, pol), strict=True):
-        specs = [closed_spec(make_path("s"), "prototype", s, TIMEOUT, stuck_time=STUCK,
+        specs = [closed_spec(make_path("s"), plant, s, TIMEOUT, stuck_time=STUCK,
                              gait_params=p.gait if p else None, policy=p) for s in seeds("test", n, 0, "evaluate")]
         runs = run_closed_loop_batch(specs, threads=jobs)
         rows = [{"seed": sp.seed, **_slim(closed_result(sp, r).score)} for sp, r in zip(specs, runs, strict=True)]
@@ -204,8 +204,8 @@ def spath(out: Path, n: int, jobs: int) -> dict[str, Any]:
     except ImportError:  # pragma: no cover - scipy is optional here
         pass
     res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
-    files.write_json(out / "spath.json", res)
-    print(f"S path: law {res['law']['mean_cross_track_cm']:.2f} cm, policy {res['policy']['mean_cross_track_cm']:.2f}"
+    files.write_json(out / ("spath.json" if plant == "prototype" else f"spath_{plant}.json"), res)
+    print(f"S path ({plant}): law {res['law']['mean_cross_track_cm']:.2f} cm, policy {res['policy']['mean_cross_track_cm']:.2f}"
           f" cm, policy - law {res['policy_minus_law_cm']}", flush=True)
     return res
 
@@ -364,6 +364,8 @@ def main() -> None:
     o.add_argument("--plant", default="prototype", choices=["nominal", "prototype"])
     s = sub.add_parser("spath", help="the paper's S path: cross-track error")
     s.add_argument("--n", type=int, default=20)
+    s.add_argument("--plant", default="prototype", choices=["prototype", "mujoco"],
+                   help="mujoco: the second physics (writes spath_mujoco.json)")
     for q in (o, s):
         q.add_argument("--policy", help="a policy.toml in place of the packaged policy")
     d = sub.add_parser("deadleg", help="a leg dead from the start")
@@ -384,7 +386,7 @@ def main() -> None:
     elif a.cmd == "omni":
         omni(out, a.n, a.plant, a.jobs)
     elif a.cmd == "spath":
-        spath(out, a.n, a.jobs)
+        spath(out, a.n, a.jobs, a.plant)
     elif a.cmd == "deadleg":
         deadleg(out, a.jobs, a.search, a.leg)
     else:
