@@ -205,8 +205,8 @@ def spath(out: Path, n: int, jobs: int, plant: str = "prototype") -> dict[str, A
         pass
     res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
     files.write_json(out / ("spath.json" if plant == "prototype" else f"spath_{plant}.json"), res)
-    print(f"S path ({plant}): law {res['law']['mean_cross_track_cm']:.2f} cm, policy {res['policy']['mean_cross_track_cm']:.2f}"
-          f" cm, policy - law {res['policy_minus_law_cm']}", flush=True)
+    print(f"S path ({plant}): law {res['law']['mean_cross_track_cm']:.2f} cm, policy "
+          f"{res['policy']['mean_cross_track_cm']:.2f} cm, policy - law {res['policy_minus_law_cm']}", flush=True)
     return res
 
 
