@@ -239,3 +239,84 @@ TEST(Policy, RouteTurnSignalReadsTheRoute) {
   }
   EXPECT_NEAR(std::fabs(ep::wrap_pi(st.psi_f[0] - st.psi_f[1])), 0.09, 1e-9);  // w (tau - dt)
 }
+
+// Skipping the rows that add +-0 (a signal of 0, an all-zero field row, +0 and -0 mixed) gives the bits of the
+// full sums: step() against the same step written out here with every row summed (no skip).
+TEST(Policy, ZeroRowsSkippedGiveTheSameBits) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(12, 400, q, h);
+  ep::Params<double> p = params(0.2, 5.0, 0.8, 13);
+  p.n_signals = 5;
+  p.signals[3] = ep::sig_kick;  // 0 until a kick
+  p.signals[4] = ep::sig_lateral;
+  p.kick_hold = 0.5;
+  for (int k = 0; k < ep::kBasis; ++k) {
+    p.a[1 * ep::kBasis + k] = 0.0;                     // uphill: a row zero, b row not
+    p.b[2 * ep::kBasis + k] = k % 2 ? -0.0 : 0.0;      // stall: b row zero (signed zeros)
+    p.a[4 * ep::kBasis + k] = p.b[4 * ep::kBasis + k] = 0.0;  // lateral: both zero
+  }
+  ep::State<double> st, sr;
+  ep::reset_state(st, p);
+  ep::reset_state(sr, p);
+  double u[n];
+  for (int k = 0; k < 400; ++k) {
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    // the reference: the law and the signals from a twin state, then every row summed as before the skip
+    double law[n], lengths[n];
+    for (int a = 0; a < n; ++a) lengths[a] = sr.length[a];
+    eg::step(sr.law, p.law, d.data(), n, &q[4 * k], h[k], 0.01, law);
+    const double hh = ep::steered(sr, p, h[k], n);
+    const double c = std::cos(hh), s = std::sin(hh);
+    double m[9];
+    eg::quat_matrix(&q[4 * k], m);
+    double nv[3], up = 0.0, side = 0.0;
+    if (eg::lowest_plane<double, false>(m, d.data(), n, lengths, 0.0, nv)) {
+      const double nn = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
+      if (nn > 1e-12) {
+        up = -(c * nv[0] + s * nv[1]) / nn;
+        side = -(-s * nv[0] + c * nv[1]) / nn;
+      }
+    }
+    const double stall = sr.law.still_time < p.law.stall_time ? sr.law.still_time / p.law.stall_time : 1.0;
+    double kick = 0.0;
+    if (sr.law.kick_time > 0.0) {
+      kick = 1.0;
+      sr.since_kick = 0.0;
+    } else if (sr.since_kick >= 0.0) {
+      sr.since_kick += 0.01;
+      if (sr.since_kick < p.kick_hold) kick = 1.0 - sr.since_kick / p.kick_hold;
+    }
+    const double sig[5] = {1.0, up, stall, kick, side};
+    double M = 0.0;
+    for (int g = 0; g < 5; ++g) M = M + sig[g] * p.mix[g];
+    M = M < 0.0 ? 0.0 : (M > 1.0 ? 1.0 : M);
+    const double v = p.law.speed;
+    for (int a = 0; a < n; ++a) {
+      double r[3], phi[ep::kBasis];
+      eg::forward_direction_m(m, c, s, &d[3 * a], r);
+      ep::basis(r, phi);
+      double A = 0.0, B = 0.0;
+      for (int g = 0; g < 5; ++g) {
+        double fa = 0.0, fb = 0.0;
+        for (int k2 = 0; k2 < ep::kBasis; ++k2) {
+          fa = fa + p.a[ep::kBasis * g + k2] * phi[k2];
+          fb = fb + p.b[ep::kBasis * g + k2] * phi[k2];
+        }
+        A = A + sig[g] * fa;
+        B = B + sig[g] * fb;
+      }
+      double target = 0.5 + A;
+      target = target < 0.0 ? 0.0 : (target > 1.0 ? 1.0 : target);
+      const double ell = (sr.length[a] - p.leg_min) / p.stroke;
+      double x = p.w_law * (law[a] / v) + p.gain * (target - ell) + B;
+      x = x < -1.0 ? -1.0 : (x > 1.0 ? 1.0 : x);
+      if (M > 0.0) x = (1.0 - M) * x + M * (law[a] / v);
+      const double out = v * x;
+      ASSERT_EQ(u[a], out) << "tick " << k << " leg " << a;
+      const double L = sr.length[a] + out * 0.01;
+      sr.length[a] = L < p.leg_min ? p.leg_min : (L > p.leg_min + p.stroke ? p.leg_min + p.stroke : L);
+    }
+  }
+}

@@ -206,6 +206,24 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
                                                                    : (k == sig_kick ? kick : (k == sig_turn ? turn : T(1)))));
     M = M + sig[g] * p.mix[g];
   }
+  // Rows that add exactly +-0 are skipped (the same bits, fewer multiply-adds: the AVR's cost): a signal of 0
+  // (sig x a finite row sum = +-0) or an all-zero row (+-0 x phi sums to +0, times a finite signal). A and B
+  // start at +0 and a sum is -0 only if both terms are, so adding +-0 leaves them as they were. (Finite rows:
+  // the fields are finite and below ~1e37 in size, so 16 terms of |phi| <= 4 cannot overflow, also in float.)
+  bool use_a[kMaxSignals], use_b[kMaxSignals];
+  int last = -1;
+  for (int g = 0; g < p.n_signals; ++g) {
+    bool za = true, zb = true;
+    for (int k = 0; k < kBasis; ++k) {
+      za = za && p.a[kBasis * g + k] == T(0);
+      zb = zb && p.b[kBasis * g + k] == T(0);
+    }
+    const bool quiet = sig[g] == T(0), finite = sig[g] - sig[g] == T(0);
+    use_a[g] = !(quiet || (za && finite));
+    use_b[g] = !(quiet || (zb && finite));
+    if (use_a[g] || use_b[g]) last = g;
+  }
+  M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);
   M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);
   const T v = p.law.speed, hi = p.leg_min + p.stroke;
   for (int a = 0; a < n; ++a) {
@@ -214,16 +232,26 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     gait::forward_direction_m(m, c, s, d, r);
     basis(r, phi);
     T A = T(0), B = T(0);
-    for (int g = 0; g < p.n_signals; ++g) {
+    for (int g = 0; g <= last; ++g) {
       const T* ag = p.a + kBasis * g;
       const T* bg = p.b + kBasis * g;
-      T fa = T(0), fb = T(0);
-      for (int k = 0; k < kBasis; ++k) {
-        fa = fa + ag[k] * phi[k];
-        fb = fb + bg[k] * phi[k];
+      if (use_a[g] && use_b[g]) {
+        T fa = T(0), fb = T(0);
+        for (int k = 0; k < kBasis; ++k) {
+          fa = fa + ag[k] * phi[k];
+          fb = fb + bg[k] * phi[k];
+        }
+        A = A + sig[g] * fa;
+        B = B + sig[g] * fb;
+      } else if (use_a[g]) {
+        T fa = T(0);
+        for (int k = 0; k < kBasis; ++k) fa = fa + ag[k] * phi[k];
+        A = A + sig[g] * fa;
+      } else if (use_b[g]) {
+        T fb = T(0);
+        for (int k = 0; k < kBasis; ++k) fb = fb + bg[k] * phi[k];
+        B = B + sig[g] * fb;
       }
-      A = A + sig[g] * fa;
-      B = B + sig[g] * fb;
     }
     T target = T(0.5) + A;
     target = target < T(0) ? T(0) : (target > T(1) ? T(1) : target);
