@@ -29,11 +29,11 @@ SPEC = ec.RobotSpec.paper12()
 
 def _random_policy(rng: np.random.Generator, signals: tuple[str, ...] = ("one", "uphill", "lateral", "stall"),
                    scale: float = 0.6, gait: GaitParams | None = None, mix: tuple[float, ...] = (),
-                   kick_hold: float = 0.0, turn_tau: float = 0.0) -> PolicyParams:
+                   kick_hold: float = 0.0, turn_tau: float = 0.0, start_time: float = 0.0) -> PolicyParams:
     n = NB * len(signals)
     return PolicyParams(signals, float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, 3.0)),
                         tuple(rng.normal(0, scale, n)), tuple(rng.normal(0, scale, n)), gait or GaitParams(), mix,
-                        kick_hold, turn_tau)
+                        kick_hold, turn_tau, start_time=start_time)
 
 
 def _walk(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -232,6 +232,61 @@ def test_route_turn_signal_reads_zero_on_a_straight_route() -> None:
     assert not np.array_equal(runs["heading"].commands, runs["base"].commands)
 
 
+def test_zero_rows_and_the_start_signal_equal_the_python_reference_bit_for_bit() -> None:
+    """policy.hpp skips the rows that add +-0 (an all-zero field row, a signal of 0: the AVR's cost) and the
+    Python reference sums every row: the same bits. With the start signal (the heading's gap to the route
+    beyond start_dead, for start_time seconds; the route handed to set_route each step) in the game too."""
+    rng = np.random.default_rng(21)
+    pol = _random_policy(rng, ("one", "uphill", "stall", "kick", "lateral", "start"),
+                         mix=(0.1, 0.0, 0.3, 0.6, 0.0, 4.0), kick_hold=1.5, start_time=5.0)
+    a, b = np.array(pol.a), np.array(pol.b)
+    a[NB:2 * NB] = 0.0  # uphill: its target row zero
+    b[2 * NB:3 * NB] = np.where(np.arange(NB) % 2, -0.0, 0.0)  # stall: its bias row signed zeros
+    a[4 * NB:5 * NB] = b[4 * NB:5 * NB] = 0.0  # lateral: both zero
+    pol = dataclasses.replace(pol, a=tuple(a), b=tuple(b), start_time=5.0, start_dead=0.15)
+    q, h = _walk(rng, 800)
+    route = h + 0.4 * np.sin(np.arange(len(h)) / 40.0)  # the gap in and out of the dead zone
+    uc, gc = _core.policy_rollout(core_policy_params(pol, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01,
+                                  route)
+    law = PolicyLaw(SPEC, pol)
+    up = []
+    for qi, hi, ri in zip(q, h, route, strict=True):
+        law.route(float(ri))
+        up.append(law(qi, hi, 0.01))
+    np.testing.assert_array_equal(uc, np.array(up))
+    # the row acts: without it the commands differ within the window
+    base = dataclasses.replace(pol, signals=pol.signals[:-1], a=pol.a[:-NB], b=pol.b[:-NB], mix=pol.mix[:-1])
+    ub, _ = _core.policy_rollout(core_policy_params(base, SPEC), np.ascontiguousarray(SPEC.leg_directions), q, h, 0.01,
+                                 route)
+    assert np.any(uc[:499] != ub[:499])
+
+
+def test_start_policy_in_the_compiled_loop_equals_the_python_controller() -> None:
+    """The start signal's gap between the tracker's heading and the route's (loop::PolicyDrive::route, in the
+    heading's frame; ClosedLoopController.on_imu) bit for bit in both loops, from a tilted drop as in the omni
+    test; the row changes the run."""
+    from echinus.util.quat import quat_to_matrix
+
+    base = _random_policy(np.random.default_rng(16), ("one", "stall"), scale=0.3, mix=(0.0, 0.0))
+    pol = PolicyParams(base.signals + ("start",), base.w_law, base.gain, base.a + (0.0,) * NB, base.b + (0.0,) * NB,
+                       base.gait, base.mix + (5.0,), start_time=4.0, start_dead=0.05)
+    q = np.array([0.9, 0.3, -0.2, 0.25])
+    q = q / np.linalg.norm(q)
+    init = {"position": (0.0, 0.0, SPEC.rest_height(quat_to_matrix(q)) + 0.005), "orientation": tuple(q)}
+    runs = {}
+    for name, p in (("start", pol), ("base", base)):
+        out = []
+        for fast in (True, False):
+            plant = make_plant("prototype", SPEC, seed=6)
+            ctl = ClosedLoopController(SPEC, Route.line(1.0, 0.7), policy=p)
+            out.append(run_closed_loop(plant, ctl, SensorConfig().scaled(getattr(plant, "noise_scale", 1.0)), 6.0, 6,
+                                       fast=fast, initial=init))
+        for key in ("time", "position", "commands", "heading"):
+            np.testing.assert_array_equal(getattr(out[0], key), getattr(out[1], key), err_msg=f"{name} {key}")
+        runs[name] = out[0]
+    assert not np.array_equal(runs["start"].commands, runs["base"].commands)
+
+
 def test_same_policy_runs_on_nozaki32_and_equals_its_reference() -> None:
     spec = ec.RobotSpec.nozaki32()
     a, _ = _both(spec, _random_policy(np.random.default_rng(9), scale=0.3), "nominal", 3.0, 1)
@@ -280,6 +335,17 @@ def test_policy_file_round_trips_and_bad_files_are_refused(tmp_path: FsPath) -> 
     (tmp_path / "src.toml").write_text('[policy]\nsignals = ["one", "turn"]\nturn_tau = 1.0\nturn_source = "yaw"\n')
     with pytest.raises(ConfigError, match=r"src\.toml.*policy\.turn_source = 'yaw'.*heading, route"):
         load_policy(tmp_path / "src.toml")
+    start = dataclasses.replace(_random_policy(np.random.default_rng(17), ("one", "start"), mix=(0.0, 3.0),
+                                               start_time=20.0), start_dead=0.1)
+    save_policy(tmp_path / "s.toml", start)
+    assert load_policy(tmp_path / "s.toml") == start
+    assert "start_time" not in (tmp_path / "t.toml").read_text()  # files without the signal are written as before
+    (tmp_path / "st.toml").write_text('[policy]\nsignals = ["one", "start"]\n')
+    with pytest.raises(ConfigError, match=r"st\.toml.*policy\.start_time = 0\.0.*\(0, 3600\] s"):
+        load_policy(tmp_path / "st.toml")
+    (tmp_path / "sd.toml").write_text('[policy]\nsignals = ["one", "start"]\nstart_time = 1.0\nstart_dead = -0.1\n')
+    with pytest.raises(ConfigError, match=r"sd\.toml.*policy\.start_dead"):
+        load_policy(tmp_path / "sd.toml")
     with pytest.raises(ConfigError, match="no such policy file"):
         load_policy(tmp_path / "none.toml")
 

@@ -40,6 +40,8 @@ def params_header(p: PolicyParams, spec: RobotSpec) -> str:
         f"const unsigned char kSignals[{n}] = {{" + ", ".join(str(SIGNALS.index(s)) for s in p.signals) + "};",
         f"const float kMix[{n}] = {arr(list(p.mix))};", f"const float kKickHold = {p.kick_hold!r}f;",
         f"const float kTurnTau = {p.turn_tau!r}f;", f"const float kTurnDead = {p.turn_dead!r}f;",
+        f"const unsigned char kTurnRoute = {1 if p.turn_source == 'route' else 0};",
+        f"const float kStartTime = {p.start_time!r}f;", f"const float kStartDead = {p.start_dead!r}f;",
         f"const float kA[{NB * n}] = {arr(list(p.a))};", f"const float kB[{NB * n}] = {arr(list(p.b))};",
         f"const float kGait[13] = {arr(gait)};", f"const int kGaitLaw = {1 if g.law == 'omni' else 0};",
         f"const unsigned char kGaitDeadStalls = {g.dead_stalls};",

@@ -24,14 +24,17 @@ int main() {
   p.turn_tau = 1.0f;
   p.turn_dead = 0.1f;
   p.turn_route = 0;
-  p.n_signals = 5;  // one, uphill, stall, kick, turn: every signal's code is linked
-  for (int g = 0; g < 5; ++g) p.signals[g] = static_cast<unsigned char>(g < 2 ? g : g + 1);
+  p.start_time = 20.0f;
+  p.start_dead = 0.1f;
+  p.n_signals = 6;  // one, uphill, stall, kick, turn, start: every signal's code is linked
+  for (int g = 0; g < 6; ++g) p.signals[g] = static_cast<unsigned char>(g < 2 ? g : g + 1);
   for (int i = 0; i < echinus::policy::kMaxSignals * echinus::policy::kBasis; ++i) p.a[i] = p.b[i] = g_psi;
   for (int g = 0; g < echinus::policy::kMaxSignals; ++g) p.mix[g] = g_psi;
   echinus::policy::reset_state(g_state, p);
   float v[12];
   for (;;) {
     const float q[4] = {g_q[0], g_q[1], g_q[2], g_q[3]};
+    echinus::policy::set_route(g_state, float(g_psi));
     echinus::policy::step(g_state, p, kDirs, 12, q, float(g_psi), 0.02f, v);
     for (int n = 0; n < 12; ++n) g_out[n] = v[n];
   }

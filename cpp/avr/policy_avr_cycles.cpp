@@ -1,6 +1,6 @@
 // The learned policy's cycle cost on the atmega2560 (docs/learning.md "Where it runs"): policy.hpp in float
 // for the 12-leg robot, one policy::step per 10 ms tick on a sequence of attitudes, bracketed by the
-// firmware's GPIOR0 markers (1 .. 0 around policy::step, 3 .. 2 around the float law alone, gait::step), so
+// firmware's GPIOR0 markers (1 .. 0 around set_route + policy::step, 3 .. 2 around the float law alone), so
 // that the SIL harness (firmware/sil/harness.c, echinus.hw.firmware.update_cycles) counts the cycles as it
 // counts the firmware's control update. The policy's numbers come from policy_avr_params.h, generated from a
 // policy.toml (tests/test_policy_avr.py writes it; build: make -C cpp/avr cycles PARAMS=DIR). Compiled with
@@ -9,7 +9,8 @@
 #include <math.h>
 
 #include "echinus/policy.hpp"
-#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kTurnTau, kTurnDead, kA, kB, kGait (alpha .. escape_retract, law)
+#include "policy_avr_params.h"  // kWLaw, kGain, kNSignals, kSignals, kMix, kKickHold, kTurnTau, kTurnDead,
+                                // kTurnRoute, kStartTime, kStartDead, kA, kB, kGait (alpha .. escape_retract, law)
 #include "paper12_dirs.h"  // kDirs
 
 namespace {
@@ -48,7 +49,9 @@ int main() {
   g_p.kick_hold = kKickHold;
   g_p.turn_tau = kTurnTau;
   g_p.turn_dead = kTurnDead;
-  g_p.turn_route = 0;
+  g_p.turn_route = kTurnRoute;
+  g_p.start_time = kStartTime;
+  g_p.start_dead = kStartDead;
   for (int i = 0; i < kNSignals * echinus::policy::kBasis; ++i) {
     g_p.a[i] = kA[i];
     g_p.b[i] = kB[i];
@@ -63,6 +66,7 @@ int main() {
     const float q[4] = {c, 0.05f * s, s, 0.05f * c};
     const float psi = 0.3f;
     GPIOR0 = 1;
+    echinus::policy::set_route(g_pol, psi - 0.2f * s);  // the route's heading: the turn and start signals move
     echinus::policy::step(g_pol, g_p, kDirs, 12, q, psi, 0.01f, v);
     GPIOR0 = 0;
     for (int n = 0; n < 12; ++n) g_out[n] = v[n];

@@ -240,6 +240,56 @@ TEST(Policy, RouteTurnSignalReadsTheRoute) {
   EXPECT_NEAR(std::fabs(ep::wrap_pi(st.psi_f[0] - st.psi_f[1])), 0.09, 1e-9);  // w (tau - dt)
 }
 
+// The start signal: max(0, |wrap(psi - psi_route_h)| - start_dead) while the time since reset is below
+// start_time, 0 before the first set_route and after the window. A start row with a share hands the legs to
+// the law exactly (M = 1) while the gap is large, and changes nothing otherwise.
+TEST(Policy, StartSignalHandsTheLegsToTheLawWhileFarFromTheRoute) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(10, 600, q, h);
+  ep::Params<double> p = params(0.3, 4.0, 0.7, 11);
+  ep::Params<double> r = p;  // without the start row (its fields are 0 below)
+  p.n_signals = 4;
+  p.signals[3] = ep::sig_start;
+  for (int k = 0; k < ep::kBasis; ++k) p.a[3 * ep::kBasis + k] = p.b[3 * ep::kBasis + k] = 0.0;
+  p.start_time = 4.0;
+  p.start_dead = 0.2;
+  p.mix[3] = 10.0;  // a gap of 0.3 rad beyond the dead zone: M >= 1
+  ep::State<double> st, sr;
+  ep::reset_state(st, p);
+  ep::reset_state(sr, r);
+  eg::State<double> gs;
+  eg::reset_state(gs);
+  double u[n], v[n], w[n];
+  int far = 0;
+  for (int k = 0; k < 600; ++k) {  // 6 s: the window ends at 4 s; the route at h + 0.6 rad from 1 s to 3 s
+    const double gap = k >= 100 && k < 300 ? 0.6 : 0.1;  // 0.1 rad: within the dead zone
+    if (k >= 50) ep::set_route(st, h[k] + 0.3, h[k] - gap);  // the turn frame's value does not matter here
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    ep::step(sr, r, d.data(), n, &q[4 * k], h[k], 0.01, v);
+    eg::step(gs, p.law, d.data(), n, &q[4 * k], h[k], 0.01, w);
+    for (int a = 0; a < n; ++a) {
+      if (k >= 100 && k < 300) {
+        ASSERT_EQ(u[a], w[a]) << "tick " << k << " leg " << a;  // the law's command
+      } else if (k < 100) {
+        ASSERT_EQ(u[a], v[a]) << "tick " << k << " leg " << a;  // no route yet, then within the dead zone
+      }
+    }
+    far += k >= 100 && k < 300;
+  }
+  EXPECT_EQ(far, 200);
+  // past the window (6 s > 4 s) the gap reads 0 whatever it is: the commands of the policy without the row,
+  // from the same state
+  ep::State<double> s2 = st, r2 = st;
+  for (int k = 0; k < 100; ++k) {
+    ep::set_route(s2, 0.0, h[k] + 1.0);
+    ep::step(s2, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    ep::step(r2, r, d.data(), n, &q[4 * k], h[k], 0.01, v);
+    for (int a = 0; a < n; ++a) ASSERT_EQ(u[a], v[a]) << "after the window, tick " << k << " leg " << a;
+  }
+}
+
 // Skipping the rows that add +-0 (a signal of 0, an all-zero field row, +0 and -0 mixed) gives the bits of the
 // full sums: step() against the same step written out here with every row summed (no skip).
 TEST(Policy, ZeroRowsSkippedGiveTheSameBits) {

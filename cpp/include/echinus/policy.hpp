@@ -21,7 +21,10 @@
 // its wander less; turn_dead is the dead zone the wander on a straight stays within; with turn_route = 1 psi
 // is instead the heading of the route's tangent at the tracker's progress (set_route(), in the camera's
 // frame, so a new yaw estimate is no turn), which the robot's corrections, a stuck leg's veer or a pile do
-// not move: a straight route reads 0). M hands the legs back
+// not move: a straight route reads 0), the start signal (max(0, |wrap(psi - psi_r)| - start_dead) [rad] while
+// the time since reset is below start_time, then 0: the gap between the tracker's heading psi and the route
+// tangent's psi_r (set_route, in psi's frame), which pure pursuit opens when the robot is off the line, by
+// about atan(offset / lookahead); 0 before the first set_route). M hands the legs back
 // to the law (its recovery, its slower tracking in turns) by signal: mix = 0 is the field alone; M = 1 is the
 // law exactly.
 // w_law = 1 with everything else 0 is the law, bit for bit; all zero commands every leg to stop.
@@ -38,10 +41,18 @@ namespace echinus {
 namespace policy {
 
 const int kBasis = 16;
-const int kMaxSignals = 5;
+const int kMaxSignals = 6;
 const int kMaxLegs = 64;  // length-estimate slots (nozaki32, fibonacci(n <= 64))
 
-enum Signal : unsigned char { sig_one = 0, sig_uphill = 1, sig_lateral = 2, sig_stall = 3, sig_kick = 4, sig_turn = 5 };
+enum Signal : unsigned char {
+  sig_one = 0,
+  sig_uphill = 1,
+  sig_lateral = 2,
+  sig_stall = 3,
+  sig_kick = 4,
+  sig_turn = 5,
+  sig_start = 6
+};
 
 template <class T>
 struct Params {
@@ -58,6 +69,8 @@ struct Params {
   T turn_tau;                         // [s] the turn signal's low-pass of the heading (> 0 where it is used)
   T turn_dead;                        // [rad] the turn signal's dead zone (>= 0)
   unsigned char turn_route;           // the turn signal reads 0: the tracker's heading, 1: the route's (set_route)
+  T start_time;                       // [s] the start signal's window from reset (> 0 where it is used)
+  T start_dead;                       // [rad] the start signal's dead zone on the heading's gap to the route (>= 0)
 };
 
 template <class T>
@@ -70,6 +83,8 @@ struct State {
   bool have_psi;       // psi_f holds headings (false until the first step)
   T psi_route;         // [rad] the route tangent's heading at the tracker's progress (set_route)
   bool have_route;     // psi_route is set (false: the route turn signal reads 0)
+  T psi_route_h;       // [rad] the same route heading in the frame of step()'s psi (the start signal's gap)
+  T time;              // [s] since reset (the start signal's window)
 };
 
 template <class T>
@@ -82,15 +97,23 @@ inline void reset_state(State<T>& st, const Params<T>& p) {
   st.have_psi = false;
   st.psi_route = T(0);
   st.have_route = false;
+  st.psi_route_h = T(0);
+  st.time = T(0);
 }
 
 // The route's heading at the tracker's reference point for the turn signal with turn_route = 1 (the caller's
-// loop: loop::PolicyDrive, echinus.control.controller, in the camera's frame); before the first call the
-// route turn signal reads 0.
+// loop: loop::PolicyDrive, echinus.control.controller, in the camera's frame) and, in the frame of the
+// heading handed to step() (the camera's + the yaw alignment), for the start signal's gap; before the first
+// call both signals read 0.
+template <class T>
+inline void set_route(State<T>& st, T psi_route, T psi_route_h) {
+  st.psi_route = psi_route;
+  st.psi_route_h = psi_route_h;
+  st.have_route = true;
+}
 template <class T>
 inline void set_route(State<T>& st, T psi_route) {
-  st.psi_route = psi_route;
-  st.have_route = true;
+  set_route(st, psi_route, psi_route);
 }
 
 // x wrapped into [-pi, pi] (fmod is exact, the same in C's libm and Python's math.fmod).
@@ -192,18 +215,29 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     st.since_kick = st.since_kick + dt;
     if (st.since_kick < p.kick_hold) kick = T(1) - st.since_kick / p.kick_hold;
   }
-  T turn = T(0);
-  for (int g = 0; g < p.n_signals; ++g)
+  T turn = T(0), start = T(0);
+  st.time = st.time + dt;
+  for (int g = 0; g < p.n_signals; ++g) {
     if (p.signals[g] == sig_turn && !(p.turn_route && !st.have_route))
       turn = turn_signal(st, p, p.turn_route ? st.psi_route : psi, dt);
+    if (p.signals[g] == sig_start && st.have_route && st.time < p.start_time) {
+      const T d = wrap_pi(psi - st.psi_route_h);
+      const T e = d < T(0) ? -d : d;
+      start = e > p.start_dead ? e - p.start_dead : T(0);
+    }
+  }
   T sig[kMaxSignals];
   T M = T(0);
   for (int g = 0; g < p.n_signals; ++g) {
     const unsigned char k = p.signals[g];
-    sig[g] = k == sig_uphill ? up
-                             : (k == sig_lateral ? side
-                                                 : (k == sig_stall ? stall
-                                                                   : (k == sig_kick ? kick : (k == sig_turn ? turn : T(1)))));
+    T x = T(1);  // sig_one
+    if (k == sig_uphill) x = up;
+    else if (k == sig_lateral) x = side;
+    else if (k == sig_stall) x = stall;
+    else if (k == sig_kick) x = kick;
+    else if (k == sig_turn) x = turn;
+    else if (k == sig_start) x = start;
+    sig[g] = x;
     M = M + sig[g] * p.mix[g];
   }
   // Rows that add exactly +-0 are skipped (the same bits, fewer multiply-adds: the AVR's cost): a signal of 0
@@ -223,7 +257,6 @@ inline void step(State<T>& st, const Params<T>& p, const T* dirs, int n, const T
     use_b[g] = !(quiet || (zb && finite));
     if (use_a[g] || use_b[g]) last = g;
   }
-  M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);
   M = M < T(0) ? T(0) : (M > T(1) ? T(1) : M);
   const T v = p.law.speed, hi = p.leg_min + p.stroke;
   for (int a = 0; a < n; ++a) {

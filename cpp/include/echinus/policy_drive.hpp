@@ -17,7 +17,9 @@ class PolicyDrive final : public Drive {
         policy::reset_state(st_, p_);
     }
     void tick(Plant& plant, const double q[4], double heading, double tick_dt, long steps, double* u) override {
-        if (have_route_) policy::set_route(st_, route_);  // the camera's frame: a new yaw estimate is no turn
+        // the turn signal in the camera's frame (a new yaw estimate is no turn); the start signal's gap in the
+        // heading's frame
+        if (have_route_) policy::set_route(st_, route_, aligned_ ? route_ + yaw_ : route_);
         policy::step(st_, p_, dirs_.data(), n_, q, aligned_ ? heading + yaw_ : heading, tick_dt, u);
         plant.step(u, steps);
     }

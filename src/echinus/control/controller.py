@@ -139,5 +139,5 @@ class ClosedLoopController:
     def on_imu(self, reading: Reading, dt: float) -> NDArray[np.float64]:
         heading = self.heading if self.yaw is None else self.heading + self.yaw
         if self._route is not None and self.policy is not None:  # loop::PolicyDrive::tick: the camera's frame
-            self.law.route(self._route)
+            self.law.route(self._route, self._route if self.yaw is None else self._route + self.yaw)
         return np.asarray(self.law(reading.value, heading, dt))

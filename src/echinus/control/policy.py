@@ -14,7 +14,9 @@ ground plane through the three lowest estimated feet: sine of its rise along / t
 then falling linearly to 0 over ``kick_hold`` seconds) and "turn" (|psi_1 - psi_2| [rad], the tracker's
 heading psi low-passed twice in cascade with time constant ``turn_tau``: w x turn_tau in a steady turn at w
 rad/s, at most 1/e of a step; less a dead zone ``turn_dead`` [rad], the heading's wander on a straight;
-never below 0).
+never below 0) and "start" (|psi - psi_r| less a dead zone ``start_dead`` [rad], >= 0, while the time since
+reset is below ``start_time``, then 0: the gap between the tracker's heading and the route tangent's heading
+psi_r at its progress, which pure pursuit opens when the robot is off the line, ~atan(offset / lookahead)).
 M, the law's share by signal, hands the legs back to the law (its recovery): mix = 0 is the field alone.
 
 The reference keeps the parts whose bits matter NumPy-free (``math``, sequential sums in the header's
@@ -39,22 +41,23 @@ from echinus.model.robot import RobotSpec
 from echinus.util import files
 from echinus.util import validation as v
 
-SIGNALS = ("one", "uphill", "lateral", "stall", "kick", "turn")
+SIGNALS = ("one", "uphill", "lateral", "stall", "kick", "turn", "start")
 TURN_SOURCES = ("heading", "route")  # policy.hpp Params::turn_route 0, 1
-MAX_SIGNALS = 5  # policy.hpp kMaxSignals
+MAX_SIGNALS = 6  # policy.hpp kMaxSignals
 NB = 16  # basis polynomials per field
 MAX_LEGS = 64  # policy.hpp kMaxLegs
 
 
 @dataclass(frozen=True)
 class PolicyParams:
-    """The policy's numbers: ``signals`` (names from SIGNALS, 1-5), ``w_law``, ``gain`` and the fields
+    """The policy's numbers: ``signals`` (names from SIGNALS, 1-6), ``w_law``, ``gain`` and the fields
     ``a``, ``b`` (len(signals) x 16 each, row g for signal g), ``mix`` (the law's share, one per signal;
     default 0), ``kick_hold`` [s] (the kick signal's fall after a kick), ``turn_tau`` [s] (the turn signal's
     low-pass; needed > 0 with "turn"), ``turn_dead`` [rad] (its dead zone) and ``turn_source`` (what the turn
     signal low-passes: "heading", the tracker's heading; "route", the heading of the route's tangent at the
-    tracker's progress, which the robot's corrections do not move): settings, not trained. The law
-    underneath: ``gait``."""
+    tracker's progress, which the robot's corrections do not move), ``start_time`` [s] (the start signal's
+    window from reset; needed > 0 with "start") and ``start_dead`` [rad] (its dead zone on the heading's gap to
+    the route): settings, not trained. The law underneath: ``gait``."""
 
     signals: tuple[str, ...] = ("one", "uphill", "stall")
     w_law: float = 1.0
@@ -67,6 +70,8 @@ class PolicyParams:
     turn_tau: float = 0.0
     turn_dead: float = 0.0
     turn_source: str = "heading"
+    start_time: float = 0.0
+    start_dead: float = 0.0
 
     def __post_init__(self) -> None:
         sig = tuple(self.signals)
@@ -96,6 +101,13 @@ class PolicyParams:
         if "turn" in sig and not self.turn_tau > 0.0:
             raise v.ConfigError(f"policy.turn_tau = {self.turn_tau!r}: the \"turn\" signal needs a low-pass time "
                                 "constant in (0, 3600] s")
+        object.__setattr__(self, "start_time", v.in_range(self.start_time, "policy.start_time", 0.0, 3600.0,
+                                                          unit="s"))
+        object.__setattr__(self, "start_dead", v.in_range(self.start_dead, "policy.start_dead", 0.0, math.pi,
+                                                          unit="rad"))
+        if "start" in sig and not self.start_time > 0.0:
+            raise v.ConfigError(f"policy.start_time = {self.start_time!r}: the \"start\" signal needs a window in "
+                                "(0, 3600] s")
 
     @property
     def size(self) -> int:
@@ -117,7 +129,8 @@ class PolicyParams:
             raise v.ConfigError(f"policy vector has {len(x)} values; this policy has {self.size}")
         n = NB * len(self.signals)
         return PolicyParams(self.signals, x[0], x[1], tuple(x[2:2 + n]), tuple(x[2 + n:2 + 2 * n]), self.gait,
-                            tuple(x[2 + 2 * n:]), self.kick_hold, self.turn_tau, self.turn_dead, self.turn_source)
+                            tuple(x[2 + 2 * n:]), self.kick_hold, self.turn_tau, self.turn_dead, self.turn_source,
+                            self.start_time, self.start_dead)
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": {"signals": list(self.signals), "w_law": self.w_law, "gain": self.gain,
@@ -125,7 +138,9 @@ class PolicyParams:
                            "kick_hold": self.kick_hold,
                            **({"turn_tau": self.turn_tau, "turn_dead": self.turn_dead} if "turn" in self.signals
                               else {}),
-                           **({"turn_source": self.turn_source} if self.turn_source != "heading" else {})},
+                           **({"turn_source": self.turn_source} if self.turn_source != "heading" else {}),
+                           **({"start_time": self.start_time, "start_dead": self.start_dead}
+                              if "start" in self.signals else {})},
                 "gait": self.gait.to_dict()}
 
     @classmethod
@@ -135,13 +150,13 @@ class PolicyParams:
         if not isinstance(p, dict):
             raise v.ConfigError(f"{source or '<policy>'}: no [policy] table")
         v.known_keys(p, {"signals", "w_law", "gain", "a", "b", "mix", "kick_hold", "turn_tau",
-                         "turn_dead", "turn_source"}, "policy", source)
+                         "turn_dead", "turn_source", "start_time", "start_dead"}, "policy", source)
         gait = GaitParams.from_dict(dict(data.get("gait", {})), source)
         try:
             return cls(tuple(p.get("signals", ("one", "uphill", "stall"))), p.get("w_law", 1.0), p.get("gain", 0.0),
                        tuple(p.get("a", ())), tuple(p.get("b", ())), gait, tuple(p.get("mix", ())),
                        p.get("kick_hold", 0.0), p.get("turn_tau", 0.0), p.get("turn_dead", 0.0),
-                       p.get("turn_source", "heading"))
+                       p.get("turn_source", "heading"), p.get("start_time", 0.0), p.get("start_dead", 0.0))
         except v.ConfigError as e:
             raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
 
@@ -178,7 +193,7 @@ def core_policy_params(params: PolicyParams, spec: RobotSpec) -> Any:
                               spec.leg_length_max - spec.leg_length_min, idx,
                               np.array(params.a, dtype=np.float64), np.array(params.b, dtype=np.float64),
                               list(params.mix), params.kick_hold, params.turn_tau, params.turn_dead,
-                              TURN_SOURCES.index(params.turn_source))
+                              TURN_SOURCES.index(params.turn_source), params.start_time, params.start_dead)
 
 
 def _wrap_pi(x: float) -> float:
@@ -236,11 +251,16 @@ class PolicyLaw:
         self.since_kick = -1.0
         self.psi_f: list[float] | None = None  # the turn signal's headings low-passed once, twice (State psi_f)
         self.psi_route: float | None = None  # the route's heading at the tracker's progress (State psi_route)
+        self.psi_route_h = 0.0  # the same in the heading's frame, for the start signal (State psi_route_h)
+        self.time = 0.0  # since reset (State time)
 
-    def route(self, psi: float) -> None:
+    def route(self, psi: float, psi_h: float | None = None) -> None:
         """policy.hpp set_route(): the route tangent's heading [rad] the turn signal reads with turn_source
-        "route", in the camera's frame (until the first call that signal reads 0)."""
+        "route", in the camera's frame, and ``psi_h``, the same in the frame of the heading handed to the call
+        (the camera's + the yaw alignment; default ``psi``) for the start signal's gap (until the first call
+        both signals read 0)."""
         self.psi_route = float(psi)
+        self.psi_route_h = float(psi) if psi_h is None else float(psi_h)
 
     def turn_signal(self, psi: float, dt: float) -> float:
         """policy.hpp turn_signal(): psi_1 follows psi and psi_2 follows psi_1 by dt / turn_tau of the gap; then
@@ -324,8 +344,14 @@ class PolicyLaw:
                 kick = 1.0 - self.since_kick / p.kick_hold
         src = self.psi_route if p.turn_source == "route" else psi  # None: no route heading yet, reads 0
         turn = self.turn_signal(src, dt) if "turn" in p.signals and src is not None else 0.0
-        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick, "turn": turn}[k]
-               for k in p.signals]
+        self.time = self.time + dt
+        start = 0.0
+        if "start" in p.signals and self.psi_route is not None and self.time < p.start_time:
+            gap = _wrap_pi(psi - self.psi_route_h)
+            gap = -gap if gap < 0.0 else gap
+            start = gap - p.start_dead if gap > p.start_dead else 0.0
+        sig = [{"one": 1.0, "uphill": up, "lateral": side, "stall": stall, "kick": kick, "turn": turn,
+                "start": start}[k] for k in p.signals]
         M = 0.0
         for g in range(len(sig)):
             M = M + sig[g] * p.mix[g]
