@@ -1,7 +1,8 @@
 """How does the packaged learned policy do against the packaged law on the held-out goals of issue 23 not
 measured yet: 400 omnidirectional starts, the S path's cross-track error, the MuJoCo plant on 100 test
-boards, a leg dead from the start? Test seeds only (echinus.util.seeds, purpose "evaluate"); written up in
-docs/learning.md, "More held-out measurements".
+boards, a leg dead from the start? Test seeds (echinus.util.seeds, purpose "evaluate"; ``start`` and ``omni
+--split`` use tuning / validation seeds to pick a setting); written up in docs/learning.md, "More held-out
+measurements".
 
     nice python studies/policy_heldout.py mujoco --n 100 --chunk 25 --jobs 2   # ~11 min at load 5; resumes
     python studies/policy_heldout.py omni --n 400 --jobs 2                      # flat, omnidirectional starts
@@ -9,12 +10,18 @@ docs/learning.md, "More held-out measurements".
     python studies/policy_heldout.py deadleg --jobs 2 [--search 10]             # a leg dead from t = 0
     python studies/policy_heldout.py report                                      # the md table
     python studies/policy_heldout.py spath --policy FILE --out DIR               # another policy.toml (omni too)
+    python studies/policy_heldout.py omni --split tuning|validation ...          # the same starts, for picking
+    python studies/policy_heldout.py start --share 3 10 --window 20 --dead 0.1 0.3  # the start row, tuning seeds
+    python studies/policy_heldout.py start --share 3 --window 20 --dead 0.1 --save FILE  # write that policy
 
 "law" is what ``echinus.tuning.evaluate`` compares against: the packaged omnidirectional law with its escape
 (echinus/data/defaults.toml); "policy" is the packaged policy (echinus/data/policy.toml). Both run on the
 same trials (paired), on the compiled loop, with the evaluation's rules (300 s timeout, stuck = < 5 cm of
 tracker progress in 30 s). Each part writes its JSON under docs/results/policy_heldout/ (``--out``);
-``report`` writes ``policy_heldout.md`` from them.
+``report`` writes ``policy_heldout.md`` from them. ``start`` adds the policy class's start row (the
+heading's gap to the route, echinus.control.policy) to the packaged policy and scores each setting on tuning
+seeds only (omni starts on both plants, the flat line's speed); the pick on validation seeds is ``omni --split
+validation`` and studies/policy_tracking.py ``pick`` (docs/learning.md, "More held-out measurements").
 """
 
 from __future__ import annotations
@@ -106,8 +113,10 @@ def _summarise_mujoco(done: dict[str, Any]) -> None:
 # ---- flat ground: omnidirectional starts ------------------------------------------------------------------
 
 
-def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, duration: float) -> list[Any]:
-    """The omni test (echinus.eval.omni, docs/gait.md) in the closed loop: start i (test seed 30000 + i) drops
+def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, duration: float,
+               split: str = "test") -> list[Any]:
+    """The omni test (echinus.eval.omni, docs/gait.md) in the closed loop: start i (seed i of ``split``: test
+    30000 + i by default; tuning and validation for picking a policy's settings) drops
     the robot ``drop`` [m] above the floor in a uniform random attitude (drawn from the seed) onto flat ground,
     its route a 1.5 m line (the criterion is at 1 m) along heading 2 pi (i mod 8) / 8; the plant is drawn from
     the same seed."""
@@ -118,7 +127,7 @@ def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, durati
     from echinus.util.seeds import seeds
 
     specs = []
-    for i, s in enumerate(seeds("test", n, 0, "evaluate")):
+    for i, s in enumerate(seeds(split, n, 0, "evaluate")):
         q = random_quaternions(np.random.default_rng(s), 1)[0]
         psi = 2.0 * math.pi * (i % 8) / 8
         z = SPEC.rest_height(quat_to_matrix(q)) + drop
@@ -127,33 +136,45 @@ def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, durati
     return specs
 
 
-def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration: float = 60.0) -> dict[str, Any]:
-    """Success as in echinus.eval.omni: the centre first gets 1 m along the heading within ``duration`` with
-    |lateral| < 15 % of the distance at that moment (from the plant's true positions); also the closed loop's
-    own outcome (reached the route's end)."""
+def omni_rows(pol: PolicyParams | None, n: int, plant: str, jobs: int, drop: float = 0.005,
+              duration: float = 60.0, split: str = "test") -> list[dict[str, Any]]:
+    """One row per start of ``omni_specs``: success as in echinus.eval.omni (below)."""
     from echinus.control.loop import run_closed_loop_batch
 
+    specs = omni_specs(pol, n, plant, drop, duration, split)
+    runs = run_closed_loop_batch(specs, threads=jobs)
+    rows = []
+    for i, (sp, r) in enumerate(zip(specs, runs, strict=True)):
+        psi = 2.0 * math.pi * (i % 8) / 8
+        xy = np.asarray(r.position)[:, :2] - np.asarray(r.initial["position"][:2])[None, :]
+        along = xy @ np.array([math.cos(psi), math.sin(psi)])
+        lat = xy @ np.array([-math.sin(psi), math.cos(psi)])
+        hit = np.nonzero(along >= 1.0)[0]
+        k = int(hit[0]) if hit.size else len(along) - 1
+        t = float(np.asarray(r.time)[k]) if hit.size else math.nan
+        rows.append({"seed": sp.seed, "heading_deg": math.degrees(psi), "outcome": r.outcome,
+                     "one_metre": bool(hit.size), "t_1m_s": t, "lateral_ratio": abs(float(lat[k])) /
+                     max(float(along[k]), 1e-12), "success": bool(hit.size) and abs(float(lat[k])) <
+                     0.15 * max(float(along[k]), 1e-12)})
+    return rows
+
+
+def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration: float = 60.0,
+         split: str = "test") -> dict[str, Any]:
+    """Success as in echinus.eval.omni: the centre first gets 1 m along the heading within ``duration`` with
+    |lateral| < 15 % of the distance at that moment (from the plant's true positions); also the closed loop's
+    own outcome (reached the route's end). ``split`` "tuning" / "validation": the same starts drawn from
+    those seeds (for picking), written to omni_PLANT_SPLIT.json."""
+    from echinus.util.seeds import seeds
+
     pol = packaged_policy()
-    res: dict[str, Any] = {"starts": n, "plant": plant, "drop_m": drop, "duration_s": duration,
-                           "seeds": [30000, 30000 + n - 1], "rows": {}}
+    drawn = seeds(split, n, 0, "evaluate")
+    res: dict[str, Any] = {"starts": n, "plant": plant, "drop_m": drop, "duration_s": duration, "split": split,
+                           "seeds": [drawn[0], drawn[-1]], "rows": {}}
     ok: dict[str, list[bool]] = {}
     t0, c0 = time.time(), time.process_time()
     for name, p in zip(NAMES, (None, pol), strict=True):
-        specs = omni_specs(p, n, plant, drop, duration)
-        runs = run_closed_loop_batch(specs, threads=jobs)
-        rows = []
-        for i, (sp, r) in enumerate(zip(specs, runs, strict=True)):
-            psi = 2.0 * math.pi * (i % 8) / 8
-            xy = np.asarray(r.position)[:, :2] - np.asarray(r.initial["position"][:2])[None, :]
-            along = xy @ np.array([math.cos(psi), math.sin(psi)])
-            lat = xy @ np.array([-math.sin(psi), math.cos(psi)])
-            hit = np.nonzero(along >= 1.0)[0]
-            k = int(hit[0]) if hit.size else len(along) - 1
-            t = float(np.asarray(r.time)[k]) if hit.size else math.nan
-            rows.append({"seed": sp.seed, "heading_deg": math.degrees(psi), "outcome": r.outcome,
-                         "one_metre": bool(hit.size), "t_1m_s": t, "lateral_ratio": abs(float(lat[k])) /
-                         max(float(along[k]), 1e-12), "success": bool(hit.size) and abs(float(lat[k])) <
-                         0.15 * max(float(along[k]), 1e-12)})
+        rows = omni_rows(p, n, plant, jobs, drop, duration, split)
         ok[name] = [r["success"] for r in rows]
         res["rows"][name] = rows
         t1m = [r["t_1m_s"] for r in rows if r["one_metre"]]
@@ -164,7 +185,62 @@ def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration
               flush=True)
     res["mcnemar"] = _paired(ok["law"], ok["policy"])
     res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
-    files.write_json(out / f"omni_{plant}.json", res)
+    files.write_json(out / (f"omni_{plant}.json" if split == "test" else f"omni_{plant}_{split}.json"), res)
+    return res
+
+
+# ---- the start signal: its settings on tuning seeds, the pick on validation seeds -------------------------
+
+
+def with_start(p: PolicyParams, share: float, window: float, dead: float) -> PolicyParams:
+    """``p`` with the "start" row added (fields zero; its share ``share`` per rad of the heading's gap to the
+    route beyond ``dead`` [rad], for the first ``window`` seconds)."""
+    import dataclasses
+
+    from echinus.control.policy import NB
+
+    if "start" in p.signals:
+        raise ValueError("the policy already has a start row")
+    return dataclasses.replace(p, signals=(*p.signals, "start"), a=(*p.a, *([0.0] * NB)), b=(*p.b, *([0.0] * NB)),
+                               mix=(*p.mix, share), start_time=window, start_dead=dead)
+
+
+def _flat(pol: PolicyParams | None, split: str, n: int, jobs: int) -> dict[str, Any]:
+    """The flat 3 m line (echinus train's flat family): reached of n, mean speed [mm/s]."""
+    rows = P.evaluate([pol], P.trial_list(("flat",), split, n, 0), P.Difficulty(families=("flat",)), "prototype",
+                      TIMEOUT, STUCK, jobs)[0]
+    v = [3000.0 / r["duration_s"] for r in rows if r["outcome"] == "reached"]
+    return {"reached": len(v), "trials": n, "mean_speed_mm_s": float(np.mean(v)) if v else math.nan}
+
+
+def start_grid(out: Path, n: int, n_flat: int, jobs: int, shares: list[float], windows: list[float],
+               deads: list[float]) -> dict[str, Any]:
+    """Every (start_time, start_dead, share) on the packaged policy, tuning seeds: the omni starts on both
+    plants (n each) and the flat line's speed, beside the packaged policy."""
+    import itertools
+
+    t0, c0 = time.time(), time.process_time()
+    base = packaged_policy()
+    res: dict[str, Any] = {"split": "tuning", "starts": n, "flat": n_flat, "settings": []}
+    cands: list[tuple[dict[str, float], PolicyParams]] = [({}, base)]
+    cands += [({"start_time": w, "start_dead": d, "share": s}, with_start(base, s, w, d))
+              for w, d, s in itertools.product(windows, deads, shares)]
+    for setting, p in cands:
+        row: dict[str, Any] = dict(setting)
+        for plant in ("prototype", "nominal"):
+            rows = omni_rows(p, n, plant, jobs, split="tuning")
+            row[plant] = {"successes": sum(r["success"] for r in rows), "failed_seeds": [r["seed"] for r in rows
+                          if not r["success"]], "worst_lateral_ratio": max(r["lateral_ratio"] for r in rows),
+                          "median_t_1m_s": float(np.median([r["t_1m_s"] for r in rows if r["one_metre"]]))}
+        row["flat"] = _flat(p, "tuning", n_flat, jobs)
+        res["settings"].append(row)
+        print(f"{setting or 'packaged'}: omni prototype {row['prototype']['successes']}/{n} (worst "
+              f"{row['prototype']['worst_lateral_ratio']:.3f}, median {row['prototype']['median_t_1m_s']:.1f} s), "
+              f"nominal {row['nominal']['successes']}/{n} (worst {row['nominal']['worst_lateral_ratio']:.3f}); flat "
+              f"{row['flat']['reached']}/{n_flat} at {row['flat']['mean_speed_mm_s']:.1f} mm/s", flush=True)
+        files.write_json(out / "start_grid.json", res)
+    res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime()})
+    files.write_json(out / "start_grid.json", res)
     return res
 
 
@@ -362,6 +438,8 @@ def main() -> None:
     o = sub.add_parser("omni", help="omnidirectional starts on flat ground")
     o.add_argument("--n", type=int, default=400)
     o.add_argument("--plant", default="prototype", choices=["nominal", "prototype"])
+    o.add_argument("--split", default="test", choices=["tuning", "validation", "test"],
+                   help="whose seeds draw the starts (tuning / validation: for picking; test: the judgement)")
     s = sub.add_parser("spath", help="the paper's S path: cross-track error")
     s.add_argument("--n", type=int, default=20)
     s.add_argument("--plant", default="prototype", choices=["prototype", "mujoco"],
@@ -371,8 +449,16 @@ def main() -> None:
     d = sub.add_parser("deadleg", help="a leg dead from the start")
     d.add_argument("--search", type=int, default=0, help="CMA-ES generations of a search on each failing leg")
     d.add_argument("--leg", type=int, help="only this leg in --search (default: every failing leg)")
+    g = sub.add_parser("start", help="the start row's settings on tuning seeds (omni starts, flat speed)")
+    g.add_argument("--n", type=int, default=400, help="omni starts per plant")
+    g.add_argument("--flat", type=int, default=10, help="flat 3 m lines")
+    g.add_argument("--share", type=float, nargs="+", default=[3.0, 10.0])
+    g.add_argument("--window", type=float, nargs="+", default=[20.0])
+    g.add_argument("--dead", type=float, nargs="+", default=[0.1, 0.3])
+    g.add_argument("--save", help="write the one setting given (one share, window, dead) on the packaged policy to "
+                   "this policy.toml instead of running the grid")
     r = sub.add_parser("report", help="the md table from the JSON files")
-    for p in (m, o, s, d, r):
+    for p in (m, o, s, d, g, r):
         if p is not r:
             p.add_argument("--jobs", type=int, default=2)
         p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/policy_heldout)")
@@ -384,11 +470,26 @@ def main() -> None:
     if a.cmd == "mujoco":
         mujoco_boards(out, a.n, a.chunk, a.jobs)
     elif a.cmd == "omni":
-        omni(out, a.n, a.plant, a.jobs)
+        omni(out, a.n, a.plant, a.jobs, split=a.split)
     elif a.cmd == "spath":
         spath(out, a.n, a.jobs, a.plant)
     elif a.cmd == "deadleg":
         deadleg(out, a.jobs, a.search, a.leg)
+    elif a.cmd == "start" and a.save:
+        if len(a.share) != 1 or len(a.window) != 1 or len(a.dead) != 1:
+            ap.error("--save writes one setting: give one --share, --window and --dead")
+        import tomllib
+
+        from echinus.control.policy import save_policy
+
+        with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as f:
+            meta = dict(tomllib.loads(f.read_text()).get("meta", {}))  # the packaged file's history, kept
+        meta["start_row"] = (f"start_time {a.window[0]} s, start_dead {a.dead[0]} rad, share {a.share[0]}, its field "
+                             "rows zero: python studies/policy_heldout.py start (docs/learning.md, 'More held-out "
+                             "measurements')")
+        save_policy(a.save, with_start(packaged_policy(), a.share[0], a.window[0], a.dead[0]), meta)
+    elif a.cmd == "start":
+        start_grid(out, a.n, a.flat, a.jobs, a.share, a.window, a.dead)
     else:
         print(report(out), end="")
 

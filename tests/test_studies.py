@@ -118,6 +118,28 @@ def test_policy_heldout_omni_on_two_test_starts_pairs_law_and_policy(tmp_path: P
     assert "2 omnidirectional starts" in (tmp_path / "policy_heldout.md").read_text()
 
 
+def test_policy_heldout_start_row_on_tuning_starts_and_its_saved_file(tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    # The start grid on two tuning starts a plant (seeds 10000, 10001) and one flat line: the packaged policy
+    # and one setting; then --save writes that setting as a policy file the loader reads back.
+    from echinus.control.law_files import load_policy
+
+    path = ROOT / "studies" / "policy_heldout.py"
+    _run(path, ["start", "--n", "2", "--flat", "1", "--share", "3", "--window", "20", "--dead", "0.1", "--jobs", "1",
+                "--out", str(tmp_path)], monkeypatch)
+    res = json.loads((tmp_path / "start_grid.json").read_text())
+    assert res["split"] == "tuning" and len(res["settings"]) == 2
+    assert res["settings"][1]["start_time"] == 20.0 and res["settings"][1]["share"] == 3.0
+    for row in res["settings"]:
+        assert row["prototype"]["successes"] + len(row["prototype"]["failed_seeds"]) == 2
+        assert set(row["prototype"]["failed_seeds"]) <= {10000, 10001}
+    _run(path, ["start", "--share", "3", "--window", "20", "--dead", "0.1", "--save", str(tmp_path / "s.toml")],
+         monkeypatch)
+    pol = load_policy(tmp_path / "s.toml")
+    assert pol.signals[-1] == "start" and pol.mix[-1] == 3.0 and (pol.start_time, pol.start_dead) == (20.0, 0.1)
+    assert pol.a[-16:] == (0.0,) * 16 and pol.b[-16:] == (0.0,) * 16
+
+
 def test_dead_leg_tipping_model_is_the_icosahedron_and_its_plans_never_use_the_dead_leg() -> None:
     import numpy as np
 
