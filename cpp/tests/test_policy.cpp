@@ -239,3 +239,134 @@ TEST(Policy, RouteTurnSignalReadsTheRoute) {
   }
   EXPECT_NEAR(std::fabs(ep::wrap_pi(st.psi_f[0] - st.psi_f[1])), 0.09, 1e-9);  // w (tau - dt)
 }
+
+// The start signal: max(0, |wrap(psi - psi_route_h)| - start_dead) while the time since reset is below
+// start_time, 0 before the first set_route and after the window. A start row with a share hands the legs to
+// the law exactly (M = 1) while the gap is large, and changes nothing otherwise.
+TEST(Policy, StartSignalHandsTheLegsToTheLawWhileFarFromTheRoute) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(10, 600, q, h);
+  ep::Params<double> p = params(0.3, 4.0, 0.7, 11);
+  ep::Params<double> r = p;  // without the start row (its fields are 0 below)
+  p.n_signals = 4;
+  p.signals[3] = ep::sig_start;
+  for (int k = 0; k < ep::kBasis; ++k) p.a[3 * ep::kBasis + k] = p.b[3 * ep::kBasis + k] = 0.0;
+  p.start_time = 4.0;
+  p.start_dead = 0.2;
+  p.mix[3] = 10.0;  // a gap of 0.3 rad beyond the dead zone: M >= 1
+  ep::State<double> st, sr;
+  ep::reset_state(st, p);
+  ep::reset_state(sr, r);
+  eg::State<double> gs;
+  eg::reset_state(gs);
+  double u[n], v[n], w[n];
+  int far = 0;
+  for (int k = 0; k < 600; ++k) {  // 6 s: the window ends at 4 s; the route at h + 0.6 rad from 1 s to 3 s
+    const double gap = k >= 100 && k < 300 ? 0.6 : 0.1;  // 0.1 rad: within the dead zone
+    if (k >= 50) ep::set_route(st, h[k] + 0.3, h[k] - gap);  // the turn frame's value does not matter here
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    ep::step(sr, r, d.data(), n, &q[4 * k], h[k], 0.01, v);
+    eg::step(gs, p.law, d.data(), n, &q[4 * k], h[k], 0.01, w);
+    for (int a = 0; a < n; ++a) {
+      if (k >= 100 && k < 300) {
+        ASSERT_EQ(u[a], w[a]) << "tick " << k << " leg " << a;  // the law's command
+      } else if (k < 100) {
+        ASSERT_EQ(u[a], v[a]) << "tick " << k << " leg " << a;  // no route yet, then within the dead zone
+      }
+    }
+    far += k >= 100 && k < 300;
+  }
+  EXPECT_EQ(far, 200);
+  // past the window (6 s > 4 s) the gap reads 0 whatever it is: the commands of the policy without the row,
+  // from the same state
+  ep::State<double> s2 = st, r2 = st;
+  for (int k = 0; k < 100; ++k) {
+    ep::set_route(s2, 0.0, h[k] + 1.0);
+    ep::step(s2, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    ep::step(r2, r, d.data(), n, &q[4 * k], h[k], 0.01, v);
+    for (int a = 0; a < n; ++a) ASSERT_EQ(u[a], v[a]) << "after the window, tick " << k << " leg " << a;
+  }
+}
+
+// Skipping the rows that add +-0 (a signal of 0, an all-zero field row, +0 and -0 mixed) gives the bits of the
+// full sums: step() against the same step written out here with every row summed (no skip).
+TEST(Policy, ZeroRowsSkippedGiveTheSameBits) {
+  const int n = 12;
+  const std::vector<double> d = fib_dirs(n);
+  std::vector<double> q, h;
+  walk(12, 400, q, h);
+  ep::Params<double> p = params(0.2, 5.0, 0.8, 13);
+  p.n_signals = 5;
+  p.signals[3] = ep::sig_kick;  // 0 until a kick
+  p.signals[4] = ep::sig_lateral;
+  p.kick_hold = 0.5;
+  for (int k = 0; k < ep::kBasis; ++k) {
+    p.a[1 * ep::kBasis + k] = 0.0;                     // uphill: a row zero, b row not
+    p.b[2 * ep::kBasis + k] = k % 2 ? -0.0 : 0.0;      // stall: b row zero (signed zeros)
+    p.a[4 * ep::kBasis + k] = p.b[4 * ep::kBasis + k] = 0.0;  // lateral: both zero
+  }
+  ep::State<double> st, sr;
+  ep::reset_state(st, p);
+  ep::reset_state(sr, p);
+  double u[n];
+  for (int k = 0; k < 400; ++k) {
+    ep::step(st, p, d.data(), n, &q[4 * k], h[k], 0.01, u);
+    // the reference: the law and the signals from a twin state, then every row summed as before the skip
+    double law[n], lengths[n];
+    for (int a = 0; a < n; ++a) lengths[a] = sr.length[a];
+    eg::step(sr.law, p.law, d.data(), n, &q[4 * k], h[k], 0.01, law);
+    const double hh = ep::steered(sr, p, h[k], n);
+    const double c = std::cos(hh), s = std::sin(hh);
+    double m[9];
+    eg::quat_matrix(&q[4 * k], m);
+    double nv[3], up = 0.0, side = 0.0;
+    if (eg::lowest_plane<double, false>(m, d.data(), n, lengths, 0.0, nv)) {
+      const double nn = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
+      if (nn > 1e-12) {
+        up = -(c * nv[0] + s * nv[1]) / nn;
+        side = -(-s * nv[0] + c * nv[1]) / nn;
+      }
+    }
+    const double stall = sr.law.still_time < p.law.stall_time ? sr.law.still_time / p.law.stall_time : 1.0;
+    double kick = 0.0;
+    if (sr.law.kick_time > 0.0) {
+      kick = 1.0;
+      sr.since_kick = 0.0;
+    } else if (sr.since_kick >= 0.0) {
+      sr.since_kick += 0.01;
+      if (sr.since_kick < p.kick_hold) kick = 1.0 - sr.since_kick / p.kick_hold;
+    }
+    const double sig[5] = {1.0, up, stall, kick, side};
+    double M = 0.0;
+    for (int g = 0; g < 5; ++g) M = M + sig[g] * p.mix[g];
+    M = M < 0.0 ? 0.0 : (M > 1.0 ? 1.0 : M);
+    const double v = p.law.speed;
+    for (int a = 0; a < n; ++a) {
+      double r[3], phi[ep::kBasis];
+      eg::forward_direction_m(m, c, s, &d[3 * a], r);
+      ep::basis(r, phi);
+      double A = 0.0, B = 0.0;
+      for (int g = 0; g < 5; ++g) {
+        double fa = 0.0, fb = 0.0;
+        for (int k2 = 0; k2 < ep::kBasis; ++k2) {
+          fa = fa + p.a[ep::kBasis * g + k2] * phi[k2];
+          fb = fb + p.b[ep::kBasis * g + k2] * phi[k2];
+        }
+        A = A + sig[g] * fa;
+        B = B + sig[g] * fb;
+      }
+      double target = 0.5 + A;
+      target = target < 0.0 ? 0.0 : (target > 1.0 ? 1.0 : target);
+      const double ell = (sr.length[a] - p.leg_min) / p.stroke;
+      double x = p.w_law * (law[a] / v) + p.gain * (target - ell) + B;
+      x = x < -1.0 ? -1.0 : (x > 1.0 ? 1.0 : x);
+      if (M > 0.0) x = (1.0 - M) * x + M * (law[a] / v);
+      const double out = v * x;
+      ASSERT_EQ(u[a], out) << "tick " << k << " leg " << a;
+      const double L = sr.length[a] + out * 0.01;
+      sr.length[a] = L < p.leg_min ? p.leg_min : (L > p.leg_min + p.stroke ? p.leg_min + p.stroke : L);
+    }
+  }
+}
