@@ -143,19 +143,18 @@ def omni_rows(pol: PolicyParams | None, n: int, plant: str, jobs: int, drop: flo
 
     specs = omni_specs(pol, n, plant, drop, duration, split)
     runs = run_closed_loop_batch(specs, threads=jobs)
+    from echinus.eval.omni import judge
+
     rows = []
     for i, (sp, r) in enumerate(zip(specs, runs, strict=True)):
         psi = 2.0 * math.pi * (i % 8) / 8
         xy = np.asarray(r.position)[:, :2] - np.asarray(r.initial["position"][:2])[None, :]
-        along = xy @ np.array([math.cos(psi), math.sin(psi)])
-        lat = xy @ np.array([-math.sin(psi), math.cos(psi)])
-        hit = np.nonzero(along >= 1.0)[0]
-        k = int(hit[0]) if hit.size else len(along) - 1
-        t = float(np.asarray(r.time)[k]) if hit.size else math.nan
+        j = judge(xy[None], np.array([psi]))
+        k = int(j.index[0])
+        t = float(np.asarray(r.time)[k]) if j.reached[0] else math.nan
         rows.append({"seed": sp.seed, "heading_deg": math.degrees(psi), "outcome": r.outcome,
-                     "one_metre": bool(hit.size), "t_1m_s": t, "lateral_ratio": abs(float(lat[k])) /
-                     max(float(along[k]), 1e-12), "success": bool(hit.size) and abs(float(lat[k])) <
-                     0.15 * max(float(along[k]), 1e-12)})
+                     "one_metre": bool(j.reached[0]), "t_1m_s": t, "lateral_ratio": float(j.lateral_ratio[0]),
+                     "success": bool(j.success[0])})
     return rows
 
 

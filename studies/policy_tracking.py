@@ -185,16 +185,15 @@ def omni_ok(pol: PolicyParams | None, split: str, n: int, jobs: int) -> tuple[in
         heads.append(psi)
         specs.append(closed_spec(Route.line(1.5, psi), "prototype", s, 60.0, gait_params=pol.gait if pol else None,
                                  policy=pol, initial={"position": (0.0, 0.0, z), "orientation": tuple(q)}))
+    from echinus.eval.omni import judge
+
     ok, worst = 0, 0.0
     for psi, r in zip(heads, run_closed_loop_batch(specs, threads=jobs), strict=True):
         xy = np.asarray(r.position)[:, :2] - np.asarray(r.initial["position"][:2])[None, :]
-        along = xy @ np.array([math.cos(psi), math.sin(psi)])
-        lat = xy @ np.array([-math.sin(psi), math.cos(psi)])
-        hit = np.nonzero(along >= 1.0)[0]
-        if hit.size:
-            ratio = abs(float(lat[hit[0]])) / float(along[hit[0]])
-            worst = max(worst, ratio)
-            ok += ratio < 0.15
+        j = judge(xy[None], np.array([psi]))
+        if j.reached[0]:
+            worst = max(worst, float(j.lateral_ratio[0]))
+            ok += bool(j.success[0])
     return ok, worst
 
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from echinus.control.gait import GaitParams
 from echinus.eval.omni import omni_trials
@@ -36,3 +39,21 @@ def test_paper_law_stalls_at_dead_points() -> None:
     dist = np.linalg.norm(r.track[stalled, -1, :], axis=1)
     tips = np.minimum(np.abs(dist - 0.11), np.abs(dist - 0.25))
     assert np.all(tips < 0.015), dist[tips >= 0.015]
+
+
+def test_judge_the_one_success_rule() -> None:
+    """Constructed tracks: along the heading with a lateral offset of 10 % (success), 20 % (the drift rule
+    fails it) and a track that stops short of the distance (never reached: the last record is judged)."""
+    from echinus.eval.omni import judge
+
+    s = (np.arange(13) / 10.0)[:, None]  # 10 / 10 is exactly 1.0
+    psi = np.array([0.0, math.pi / 2, 0.0])
+    xy = np.stack([np.hstack([s, 0.1 * s]),                    # heading +x, 10 % to the left
+                   np.hstack([0.2 * s, s]),                    # heading +y, 20 % to its right
+                   np.hstack([0.5 * s, 0.0 * s])])             # gets only 0.6 m
+    j = judge(xy, psi)
+    assert j.reached.tolist() == [True, True, False]
+    assert j.index.tolist() == [10, 10, 12]
+    assert j.success.tolist() == [True, False, False]
+    assert j.lateral_ratio[:2] == pytest.approx([0.1, 0.2])
+    assert j.along[2] == pytest.approx(0.6)

@@ -86,6 +86,34 @@ def omni_trials(
     track = b._b.run_gait(states, core_gait_params(params, spec), np.ascontiguousarray(spec.leg_directions),
                           np.ascontiguousarray(psi), steps, ticks, every, b.threads)
     xy = np.asarray(track)[:, :, :2] - p0[:, None, :]
+    j = judge(xy, psi, distance, max_lateral)
+    t_goal = np.where(j.reached, (j.index + 1) * every * control_period, np.nan)
+    return OmniTrials(psi, j.success, t_goal, j.along, j.lateral, time.perf_counter() - t0, xy,
+                      every * control_period)
+
+
+@dataclass
+class Judged:
+    """Per start: got ``distance`` along the heading, the record index where it first did (the last record
+    if never), along-heading and lateral displacement there [m], and the start's success."""
+
+    reached: NDArray[np.bool_]
+    index: NDArray[np.int64]
+    along: NDArray[np.float64]
+    lateral: NDArray[np.float64]
+    success: NDArray[np.bool_]
+
+    @property
+    def lateral_ratio(self) -> NDArray[np.float64]:
+        return np.abs(self.lateral) / np.maximum(self.along, 1e-12)
+
+
+def judge(xy: NDArray[np.float64], heading: NDArray[np.float64], distance: float = 1.0,
+          max_lateral: float = 0.15) -> Judged:
+    """The omni success rule, the one copy: ``xy`` (starts, records, 2) the centre relative to the start [m],
+    ``heading`` (starts,) [rad]; a start succeeds when the centre first gets ``distance`` along the heading
+    with |lateral| < ``max_lateral`` x the distance along at that record."""
+    xy, psi = np.asarray(xy, dtype=np.float64), np.asarray(heading, dtype=np.float64)
     fwd = np.stack([np.cos(psi), np.sin(psi)], axis=1)
     left = np.stack([-np.sin(psi), np.cos(psi)], axis=1)
     along = np.einsum("bkd,bd->bk", xy, fwd)
@@ -93,11 +121,10 @@ def omni_trials(
     hit = along >= distance
     reached = hit.any(axis=1)
     k = np.where(reached, hit.argmax(axis=1), along.shape[1] - 1)
-    rows = np.arange(len(worlds))
+    rows = np.arange(len(psi))
     a_k, l_k = along[rows, k], lat[rows, k]
-    t_goal = np.where(reached, (k + 1) * every * control_period, np.nan)
     success = reached & (np.abs(l_k) < max_lateral * np.maximum(a_k, 1e-12))
-    return OmniTrials(psi, success, t_goal, a_k, l_k, time.perf_counter() - t0, xy, every * control_period)
+    return Judged(reached, k, a_k, l_k, success)
 
 
 def _main(argv: Sequence[str] | None = None) -> None:  # pragma: no cover - a research helper
