@@ -183,6 +183,12 @@ void bind_engine(nb::module_& m) {
                  l.eng.ctl = loop::ControllerConfig{deadband, stall_distance, stall_smoothing, stall_time, watchdog,
                                                     kick_duration, stuck_time, stuck_progress};
              })
+        .def("set_detour",
+             [](Loop& l, double time, double progress, double offset, double ahead, double rejoin, double reach,
+                double limit, double grow) {
+                 l.eng.detour = loop::Detour{};
+                 l.eng.detour.cfg = loop::DetourParams{time, progress, offset, ahead, rejoin, reach, limit, grow};
+             })
         .def("set_events",
              [](Loop& l, const CArr& times, const std::vector<int>& kinds, const CArr& a, const CArr& b) {
                  const size_t e = times.size();
@@ -277,6 +283,7 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("heading", [](const Loop& l) { return l.eng.heading(); })
         .def_prop_ro("captures", [](const Loop& l) { return l.eng.captures(); })
         .def_prop_ro("events_fired", [](const Loop& l) { return l.eng.next_event(); })
+        .def_prop_ro("detours", [](const Loop& l) { return l.eng.detour.count; })
         .def_prop_ro("stuck_at", [](const Loop& l) { return l.eng.stuck_at(); })
         .def_prop_ro("yaw_estimate", [](const Loop& l) {  // [rad], or None before the first
             return l.eng.yaw_align.ready() ? nb::cast(l.eng.yaw_align.estimate()) : nb::none();

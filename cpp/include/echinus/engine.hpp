@@ -27,6 +27,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "echinus/detour.hpp"
 #include "echinus/gait.hpp"
 #include "echinus/math.hpp"
 #include "echinus/plant.hpp"
@@ -165,6 +166,7 @@ class Engine {
           u_(n_legs, 0.0) {}
 
     Tracker tracker;
+    Detour detour;  // the pile detour (detour.hpp); off unless detour.cfg.time >= 0
     CameraModel camera;
     ControllerConfig ctl;
     Records rec;
@@ -299,6 +301,7 @@ class Engine {
         double h = 0.0;
         int mode = Mode::none;
         done_ = tracker.update(p, h, mode);
+        if (!done_ && detour.update(tracker.path, tracker.progress, time, p, h)) mode = Mode::detour;
         const double* tg = tracker.path.tangent_at(tracker.progress);
         drive.route(std::atan2(tg[1], tg[0]));
         const double turn = std::remainder(h - heading_, 2.0 * 3.141592653589793);

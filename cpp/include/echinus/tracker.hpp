@@ -13,8 +13,9 @@
 namespace echinus {
 namespace loop {
 
-// Command.mode's strings ('approach' = far rule, 'follow' = circle rule, 'avoid', 'done') as numbers.
-enum Mode : int { none = 0, approach = 1, follow = 2, avoid = 3, done = 4 };
+// Command.mode's strings ('approach' = far rule, 'follow' = circle rule, 'avoid', 'done') as numbers;
+// 'detour' is the engine's pile detour (detour.hpp), not a tracker rule.
+enum Mode : int { none = 0, approach = 1, follow = 2, avoid = 3, done = 4, detour = 5 };
 
 // An obstacle as the tracker's last rule sees it: the bounding circle [m] of a CircleObstacle or a
 // BoxObstacle (their bounding()); Python replans the path around them before the loop gets it.

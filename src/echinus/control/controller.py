@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus import _core
+from echinus.control.detour import Detour, DetourParams
 from echinus.control.gait import Gait, GaitParams
 from echinus.control.routes import Route
 from echinus.control.sensors import Reading
@@ -60,6 +61,7 @@ class ClosedLoopController:
     stall_smoothing: float = 0.5  # [s] time constant of the camera position average the watchdog uses
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # the IMU-to-camera yaw estimator
     policy: Any = None  # a learned PolicyParams (echinus.control.policy) in place of the law; its law = gait
+    detour: DetourParams = field(default_factory=DetourParams)  # the pile detour (echinus.control.detour); off
     tracker: Tracker = field(init=False)
     law: Any = field(init=False)  # Gait, or PolicyLaw with a policy
     heading: float = field(init=False, default=0.0)
@@ -87,11 +89,13 @@ class ClosedLoopController:
         v.positive(self.stall_distance, "stall_distance", unit="m")
         v.positive(self.stall_smoothing, "stall_smoothing", unit="s")
         self.kick_request = False
+        self.detour_state = Detour(self.detour)
         self._anchor: tuple[float, NDArray[np.float64]] | None = None
         self._smooth: tuple[float, NDArray[np.float64]] | None = None
 
     def reset(self) -> None:
         self.tracker.reset()
+        self.detour_state.reset()
         self.law.reset()
         self.done = False
         self._mode = ""
@@ -102,6 +106,11 @@ class ClosedLoopController:
         self._route = None
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
 
+    @property
+    def detours(self) -> int:
+        """How many pile detours this run has started."""
+        return self.detour_state.count
+
     def align(self, yaw: float) -> None:
         """The yaw alignment's new estimate [rad] of the IMU's yaw off the camera frame: from now on the
         law runs at the heading + yaw on the raw attitude, as the firmware after a YAW_ALIGN frame."""
@@ -110,15 +119,20 @@ class ClosedLoopController:
     def on_camera(self, reading: Reading) -> None:
         cmd = self.tracker.update(reading.value)
         self.last_command = cmd
+        heading, mode = cmd.heading, cmd.mode
+        if not cmd.done:  # the pile detour replaces the heading only; the progress stays the route's
+            h = self.detour_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value)
+            if h is not None:
+                heading, mode = h, "detour"
         tg = self.tracker.path.tangent_at(self.tracker.progress)  # the policy's route turn signal
         self._route = float(math.atan2(tg[1], tg[0]))
         # A deadband keeps camera noise (a few mm -> ~1 deg at the lookahead) from flickering the
         # heading: flicker toggles the legs near a region boundary and hides a stall from the law's
         # watchdog (docs/control.md).
-        turn = math.remainder(cmd.heading - self.heading, 2 * math.pi)
-        if abs(turn) > math.radians(self.heading_deadband_deg) or cmd.mode != self._mode:
-            self.heading = cmd.heading
-        self._mode = cmd.mode
+        turn = math.remainder(heading - self.heading, 2 * math.pi)
+        if abs(turn) > math.radians(self.heading_deadband_deg) or mode != self._mode:
+            self.heading = heading
+        self._mode = mode
         self.done = cmd.done
         # Progress watchdog: the law's own watchdog sees only its command pattern, which sensor noise
         # can keep changing at a dead point; the camera shows directly that the robot is not moving.

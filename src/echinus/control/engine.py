@@ -104,6 +104,8 @@ class LoopRun:
         lp.set_controller(math.radians(controller.heading_deadband_deg), controller.stall_distance,
                           controller.stall_smoothing, g.stall_time, g.law == "omni", g.kick_duration, stuck,
                           events.stuck_progress if events is not None else 0.05)
+        if controller.detour.enabled:
+            lp.set_detour(*controller.detour.core_args())
         self.schedule = fault_schedule(events, faults, plant, timeout)
         if faults is not None and faults.imu_windows():
             w = faults.imu_windows()
@@ -188,6 +190,7 @@ class LoopRun:
         k = int(self.loop.tick)
         self.ctl.tracker.progress = float(self.loop.progress)
         self.ctl.heading = float(self.loop.heading)
+        self.ctl.detour_state.count = int(self.loop.detours)
         self.ctl.done = self.outcome == "reached"
         y = self.loop.yaw_estimate
         self.ctl.yaw = None if y is None else float(y)
