@@ -1,0 +1,227 @@
+"""Does a detour round the pile raise the board rate? The study of docs/tuning.md, "A detour round the pile".
+
+    python studies/board_detour.py dev --n 100 --jobs 2 [--grid NAME]      # validation seeds: pick a variant
+    python studies/board_detour.py heldout --variant NAME --n 300 --jobs 2  # test seeds, once, after the pick
+    python studies/board_detour.py mujoco --variant NAME --n 50 --who policy   # MuJoCo boards, test seeds
+
+The detour (echinus.control.detour, C++ detour.hpp; off by default) is the controller's, so the law and the
+learned policy both get it. Every trial is one of ``echinus.tuning.policy_trials.trial_spec`` (the 3 m line,
+boards <= 0.2 m, the evaluation's rules: 300 s timeout, stuck = < 5 cm of the tracker's progress along the
+route in 30 s, reached = within the tracker's goal tolerance of the route's end), with the controller's
+``detour`` set, on the compiled loop, scored by ``closed_result``. "law": the packaged omnidirectional law
+with its escape (defaults.toml), "policy": the packaged policy (data/policy.toml). Each variant is paired
+(exact McNemar) with the same controller without the detour on the same seeds, and with the other
+controller. ``dev`` uses validation seeds 20000.. only; ``heldout`` and ``mujoco`` the test seeds 30000..,
+plus (heldout) the flat 3 m line x ``--flat`` (the mean speed and the outcomes, with and without).
+Results: JSON under docs/results/board_detour/ (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from echinus.control.detour import DetourParams
+from echinus.control.law_files import load_policy
+from echinus.control.loop import run_closed_loop_batch
+from echinus.eval.experiments.common import closed_result
+from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.tuning import evaluate as E
+from echinus.tuning import policy_trials as P
+from echinus.util import files
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "board_detour"
+HELDOUT = RESULTS.parent / "policy_heldout"  # policy_heldout.py's stored MuJoCo rows (the pairs without the detour)
+TIMEOUT, STUCK = 300.0, 30.0
+KEEP = ("duration_s", "completion", "mean_speed_mm_s", "mean_cross_track_m")  # the score fields kept per row
+DIFF = P.Difficulty(families=("boards",), boards_max_height=0.2)
+
+# Variants (DetourParams overrides); "off" is the controller as packaged.
+VARIANTS: dict[str, dict[str, float]] = {
+    "off": {},
+    "t10": {"time": 10.0},
+    "t8": {"time": 8.0},
+    "t12": {"time": 12.0},
+    "t10_o3": {"time": 10.0, "offset": 0.3},
+    "t10_o5": {"time": 10.0, "offset": 0.5},
+    "t10_a2": {"time": 10.0, "ahead": 0.2, "rejoin": 0.5},
+    "t10_a4": {"time": 10.0, "ahead": 0.4, "rejoin": 0.8},
+    "t10_g0": {"time": 10.0, "grow": 0.0},
+    "t10_g1": {"time": 10.0, "grow": 1.0},
+    # the pick (validation seeds 20000-20199, docs/tuning.md "A detour round the pile"): 15 s stalled,
+    # abandoned after 8 s (the next at once, the other side), the same offset every try
+    "pick": {"time": 15.0, "limit": 8.0, "grow": 0.0},
+}
+GRIDS = {"first": ["off", "t10", "t8", "t12"], "shape": ["off", "t10_o3", "t10_o5", "t10_a2", "t10_a4"],
+         "grow": ["off", "t10_g0", "t10_g1"]}
+
+
+def packaged_policy() -> Any:
+    with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as p:
+        return load_policy(str(p))
+
+
+def _chunk(job: tuple[str, dict[str, float], list[tuple[str, int]], str]) -> list[dict[str, Any]]:
+    """One worker's trials: (controller, detour overrides, (family, seed) trials, plant) -> score rows."""
+    who, det, trials, plant = job
+    pol = packaged_policy() if who == "policy" else None
+    specs = []
+    for family, seed in trials:
+        sp, _ = P.trial_spec(pol, family, seed, DIFF, plant, TIMEOUT, STUCK)
+        sp.records = "score"
+        sp.controller = dataclasses.replace(sp.controller, detour=DetourParams(**det))
+        specs.append(sp)
+    rows = []
+    for sp, r, (family, seed) in zip(specs, run_closed_loop_batch(specs, threads=1), trials, strict=True):
+        sc = closed_result(sp, r).score
+        rows.append({"family": family, "seed": seed, "outcome": sc["outcome"], "detours": sp.controller.detours,
+                     **{k: sc[k] for k in KEEP if k in sc}})
+    return rows
+
+
+def run(who: str, det: dict[str, float], trials: list[tuple[str, int]], plant: str, jobs: int) -> list[dict[str, Any]]:
+    """Every trial, in ``jobs`` processes (seeded trials: the rows do not depend on ``jobs``)."""
+    k = max(1, math.ceil(len(trials) / (4 * max(1, jobs))))
+    parts = [(who, det, trials[i:i + k], plant) for i in range(0, len(trials), k)]
+    if jobs <= 1:
+        return [r for p in parts for r in _chunk(p)]
+    with ProcessPoolExecutor(jobs) as ex:
+        return [r for rs in ex.map(_chunk, parts) for r in rs]
+
+
+def _rate(ok: list[bool]) -> dict[str, Any]:
+    k, n = sum(ok), len(ok)
+    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
+            "text": format_rate(k, n)}
+
+
+def _pair(a: list[bool], b: list[bool]) -> dict[str, Any]:
+    g, lo, p = mcnemar(a, b)
+    return {"gained": g, "lost": lo, "p": p}
+
+
+def _meta(t0: float, c0: float) -> dict[str, Any]:
+    return {"wall_s": round(time.time() - t0, 1), "cpu_s_parent": round(time.process_time() - c0, 1),
+            "load": [round(x, 2) for x in os.getloadavg()],
+            "cpu": "AMD EPYC (Zen 2), 2 vCPUs, no AVX-512"}
+
+
+def compare(names: list[str], trials: list[tuple[str, int]], plant: str, jobs: int,
+            who_list: tuple[str, ...] = ("law", "policy")) -> dict[str, Any]:
+    """Each controller x each variant on ``trials``; rates and pairings against the same controller's "off"."""
+    out: dict[str, Any] = {"plant": plant, "trials": len(trials), "seeds": [trials[0][1], trials[-1][1]],
+                           "variants": {n: VARIANTS[n] for n in names}, "rows": {}, "summary": {}}
+    ok: dict[str, list[bool]] = {}
+    for who in who_list:
+        for name in names:
+            t0, c0 = time.time(), time.process_time()
+            rows = run(who, VARIANTS[name], trials, plant, jobs)
+            key = f"{who}/{name}"
+            out["rows"][key] = rows
+            ok[key] = [r["outcome"] == "reached" for r in rows]
+            s: dict[str, Any] = {**_rate(ok[key]), **_meta(t0, c0),
+                                 "outcomes": {o: sum(r["outcome"] == o for r in rows)
+                                              for o in sorted({r["outcome"] for r in rows})},
+                                 "detours_mean": sum(r["detours"] for r in rows) / len(rows)}
+            if name != "off" and f"{who}/off" in ok:
+                s["vs_off"] = _pair(ok[f"{who}/off"], ok[key])
+            if who != "law" and f"law/{name}" in ok:
+                s["vs_law_same"] = _pair(ok[f"law/{name}"], ok[key])
+            if "law/off" in ok and key != "law/off":
+                s["vs_law_off"] = _pair(ok["law/off"], ok[key])
+            if who != "policy" and "policy/off" in ok:
+                s["vs_policy_off"] = _pair(ok["policy/off"], ok[key])
+            out["summary"][key] = s
+            print(f"{key:16s} {s['text']}  " + "  ".join(f"{c} {s[c]['gained']}/{s[c]['lost']} p={s[c]['p']:.3g}"
+                                                          for c in ("vs_off", "vs_law_off", "vs_policy_off")
+                                                          if c in s)
+                  + f"  detours/trial {s['detours_mean']:.2f}  ({s['wall_s']:.0f} s wall, load {s['load'][0]})",
+                  flush=True)
+    return out
+
+
+def flat(names: list[str], n: int, jobs: int) -> dict[str, Any]:
+    """The flat 3 m line x n (test seeds), each controller with and without the detour: outcomes, mean speed."""
+    trials = P.trial_list(("flat",), "test", n)
+    out: dict[str, Any] = {}
+    for who in ("law", "policy"):
+        for name in names:
+            rows = run(who, VARIANTS[name], trials, "prototype", jobs)
+            ok = [r["outcome"] == "reached" for r in rows]
+            res = out[f"{who}/{name}"] = {**_rate(ok), "speed": E._speed(rows, 3.0),
+                                          "detours": sum(r["detours"] for r in rows), "rows": rows}
+            print(f"flat {who}/{name}: {res['text']}, {res['speed']['mean_mm_s']:.1f} mm/s, detours {res['detours']}",
+                  flush=True)
+    return out
+
+
+def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...]) -> dict[str, Any]:
+    """MuJoCo boards, test seeds 30000..: the variant on the first ``n``, paired with the rows without it that
+    studies/policy_heldout.py mujoco stored (the same trials of policy_trials.trial_spec; the first ``check``
+    seeds are rerun without the detour and must give the stored outcome and duration)."""
+    stored = json.loads((HELDOUT / "mujoco.json").read_text())["rows"]
+    trials = P.trial_list(("boards",), "test", n)
+    out: dict[str, Any] = {"plant": "mujoco", "trials": n, "variant": VARIANTS[variant], "summary": {}, "rows": {}}
+    for w in who:
+        base = stored[w][:n]
+        assert [r["seed"] for r in base] == [s for _, s in trials]
+        t0, c0 = time.time(), time.process_time()
+        again = run(w, {}, trials[:check], "mujoco", jobs)
+        for r, b in zip(again, base, strict=False):
+            assert (r["outcome"], r["duration_s"]) == (b["outcome"], b["duration_s"]), (r, b)
+        rows = run(w, VARIANTS[variant], trials, "mujoco", jobs)
+        ok0 = [r["outcome"] == "reached" for r in base]
+        ok1 = [r["outcome"] == "reached" for r in rows]
+        out["rows"][f"{w}/{variant}"] = rows
+        out["summary"][w] = {"off": _rate(ok0), variant: _rate(ok1), "vs_off": _pair(ok0, ok1),
+                             "checked": check, **_meta(t0, c0)}
+        s = out["summary"][w]
+        print(f"mujoco {w}: off {s['off']['text']}, {variant} {s[variant]['text']}, gained/lost "
+              f"{s['vs_off']['gained']}/{s['vs_off']['lost']} p={s['vs_off']['p']:.3g} ({s['wall_s']:.0f} s wall)",
+              flush=True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mode", choices=("dev", "heldout", "mujoco"))
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--start", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--grid", default="first", choices=[*sorted(GRIDS), "cli"])
+    ap.add_argument("--variant", default="pick", choices=sorted(VARIANTS))
+    ap.add_argument("--variants", default="", help="extra variants 'name:key=value,key=value;name:...' (dev)")
+    ap.add_argument("--flat", type=int, default=100)
+    ap.add_argument("--check", type=int, default=4, help="mujoco: seeds rerun without the detour, to check "
+                    "that they reproduce the stored rows")
+    ap.add_argument("--who", default="law,policy")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    a = ap.parse_args()
+    who = tuple(a.who.split(","))
+    if a.variants:
+        for item in a.variants.split(";"):
+            name, _, kv = item.partition(":")
+            VARIANTS[name] = {k: float(x) for k, x in (e.split("=") for e in kv.split(","))}
+        GRIDS["cli"] = ["off", *(item.partition(":")[0] for item in a.variants.split(";"))]
+    if a.mode == "dev":
+        res = compare(GRIDS[a.grid], P.trial_list(("boards",), "validation", a.n, a.start), "prototype", a.jobs, who)
+        files.write_json(a.out / f"dev_{a.grid}.json", res)
+    elif a.mode == "heldout":
+        names = ["off", a.variant]
+        res = compare(names, P.trial_list(("boards",), "test", a.n, a.start), "prototype", a.jobs, who)
+        res["flat"] = flat(names, a.flat, a.jobs) if a.flat else {}
+        files.write_json(a.out / f"heldout_{a.variant}.json", res)
+    else:
+        files.write_json(a.out / f"mujoco_{a.variant}.json", mujoco(a.variant, a.n, a.check, a.jobs, who))
+
+
+if __name__ == "__main__":
+    main()
