@@ -163,15 +163,16 @@ def flat(names: list[str], n: int, jobs: int) -> dict[str, Any]:
     return out
 
 
-def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...]) -> dict[str, Any]:
-    """MuJoCo boards, test seeds 30000..: the variant on the first ``n``, paired with the rows without it that
+def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...], start: int = 0) -> dict[str, Any]:
+    """MuJoCo boards, test seeds 30000 + start..: the variant on ``n`` of them, paired with the rows without it that
     studies/policy_heldout.py mujoco stored (the same trials of policy_trials.trial_spec; the first ``check``
     seeds are rerun without the detour and must give the stored outcome and duration)."""
     stored = json.loads((HELDOUT / "mujoco.json").read_text())["rows"]
-    trials = P.trial_list(("boards",), "test", n)
-    out: dict[str, Any] = {"plant": "mujoco", "trials": n, "variant": VARIANTS[variant], "summary": {}, "rows": {}}
+    trials = P.trial_list(("boards",), "test", n, start)
+    out: dict[str, Any] = {"plant": "mujoco", "trials": n, "start": start, "variant": VARIANTS[variant],
+                           "summary": {}, "rows": {}}
     for w in who:
-        base = stored[w][:n]
+        base = stored[w][start:start + n]
         assert [r["seed"] for r in base] == [s for _, s in trials]
         t0, c0 = time.time(), time.process_time()
         again = run(w, {}, trials[:check], "mujoco", jobs)
@@ -220,7 +221,8 @@ def main() -> None:
         res["flat"] = flat(names, a.flat, a.jobs) if a.flat else {}
         files.write_json(a.out / f"heldout_{a.variant}.json", res)
     else:
-        files.write_json(a.out / f"mujoco_{a.variant}.json", mujoco(a.variant, a.n, a.check, a.jobs, who))
+        name = f"mujoco_{a.variant}" + (f"_from{a.start}" if a.start else "")
+        files.write_json(a.out / f"{name}.json", mujoco(a.variant, a.n, a.check, a.jobs, who, a.start))
 
 
 if __name__ == "__main__":
