@@ -113,3 +113,23 @@ def test_bad_settings_are_refused() -> None:
     with pytest.raises(ConfigError, match="unknown|ofset"):
         DetourParams.from_dict({"ofset": 0.3})
     assert DetourParams.from_dict({"time": 12, "offset": 0.5}) == DetourParams(time=12.0, offset=0.5)
+
+
+def test_run_file_detour_table(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """`echinus run --config` takes a [detour] table: it reaches the controller, round-trips through
+    summary.json's [detour], is absent from the summary when off (old summaries unchanged), and a bad key or
+    the SIL plant is refused naming the file and key."""
+    from echinus.eval.runs import RunConfig
+
+    p = tmp_path / "run.toml"
+    p.write_text("[run]\npath = 'line'\n[detour]\ntime = 15.0\nlimit = 8.0\ngrow = 0.0\n")
+    cfg = RunConfig.from_toml(p)
+    assert cfg.make_controller().detour == DetourParams(time=15.0, limit=8.0, grow=0.0)
+    assert DetourParams.from_dict(cfg.to_dict()["detour"]) == cfg.detour
+    assert "detour" not in RunConfig().to_dict()
+    p.write_text("[detour]\ntime = 15.0\nwait = 3\n")
+    with pytest.raises(ConfigError, match=rf"{p}.*detour.*wait"):
+        RunConfig.from_toml(p)
+    p.write_text("[run]\nplant = 'sil'\n[detour]\ntime = 15.0\n")
+    with pytest.raises(ConfigError, match=rf"{p}.*detour.time"):
+        RunConfig.from_toml(p)

@@ -46,6 +46,7 @@ preset = "flat"
     ("[run]\ndt = 0.001\n", "run.dt"),
     ("[run]\nprototype = 2\n", "run.prototype"),
     ("[faults]\nyaw_misalignment = 0.5\n", "faults"),
+    ("[detour]\ntime = 15.0\n", "detour"),
     ("[sensors]\nimu_rate = 200.0\n", "sensors.imu_rate"),
     ("[sensors]\ncamera_noise = 0.01\n", "sensors.camera_noise"),
     ("[gait]\nstall_time = 7.95\n", "gait.stall_time"),

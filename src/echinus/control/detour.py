@@ -64,6 +64,9 @@ class DetourParams:
         v.known_keys(d, known, "detour", source=source)
         return cls(**{k: float(x) for k, x in d.items()})
 
+    def to_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
     def core_args(self) -> tuple[float, ...]:
         """The arguments of ``_core.Loop.set_detour``."""
         return (self.time, self.progress, self.offset, self.ahead, self.rejoin, self.reach, self.limit, self.grow)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from echinus.control.controller import ClosedLoopController, default_timeout
+from echinus.control.detour import DetourParams
 from echinus.control.gait import GaitParams
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
@@ -75,6 +76,7 @@ class RunConfig:
     model: Any = None  # a [model] table: the calibrated model (sim.model_table.ModelTable)
     faults: Faults = field(default_factory=Faults)  # a [faults] table (echinus.sim.faults)
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # [yaw_align] (echinus.control.yaw_align)
+    detour: DetourParams = field(default_factory=DetourParams)  # [detour] (echinus.control.detour); off by default
     policy: Any = None  # `run --policy FILE`: a learned PolicyParams drives; its [gait] replaces gait
 
     def __post_init__(self) -> None:
@@ -94,6 +96,10 @@ class RunConfig:
         if self.policy is not None and self.plant == "sil":
             raise v.ConfigError("--policy: the learned policy runs in the compiled loop (not in the SIL firmware); "
                                 "choose another plant")
+        if self.detour.enabled and self.plant == "sil":
+            raise v.ConfigError(f"{v.where(self.source, 'detour.time')} = {self.detour.time:g} s: the pile detour runs "
+                                "in the simulated closed loop, not with the SIL firmware's host; choose another plant "
+                                "or remove [detour]")
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
         try:
@@ -135,7 +141,7 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
         v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model", "faults",
-                            "yaw_align"}, "top level", source)
+                            "yaw_align", "detour"}, "top level", source)
         run = dict(data.get("run", {}))
         v.known_keys(run, RUN_KEYS, "run", source)
         kw: dict[str, Any] = {"source": source}
@@ -150,7 +156,7 @@ class RunConfig:
             if key in run:
                 kw[key] = run[key]
         kw.update(v.tables(data, {**WORLD_TABLES, "gait": GaitParams.from_dict, "sensors": SensorConfig.from_dict,
-                                  "yaw_align": YawAlignParams.from_dict}, source))
+                                  "yaw_align": YawAlignParams.from_dict, "detour": DetourParams.from_dict}, source))
         if "model" in data:
             from echinus.sim.model_table import ModelTable
 
@@ -168,6 +174,7 @@ class RunConfig:
             "gait": self.gait.to_dict(), "sensors": self.sensors.to_dict(), "yaw_align": self.yaw_align.to_dict(),
             **({} if self.model is None else {"model": self.model.to_dict()}),
             **({"faults": self.faults.to_dict()} if self.faults else {}),
+            **({"detour": self.detour.to_dict()} if self.detour.enabled else {}),
             **({} if self.policy is None else {"policy": self.policy.to_dict()["policy"]}),
         }
 
@@ -179,7 +186,8 @@ class RunConfig:
         return make_plant(kind, self.robot, self.terrain, self.contact, self.dt, self.seed, prototype=self.prototype)
 
     def make_controller(self) -> ClosedLoopController:
-        return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align, policy=self.policy)
+        return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align, policy=self.policy,
+                                    detour=self.detour)
 
 
 def _progress(total: float, desc: str, enabled: bool) -> Any:
