@@ -7,6 +7,7 @@ import json
 import tomllib
 from pathlib import Path as FsPath
 
+import numpy as np
 import pytest
 
 from echinus.cli import main
@@ -168,6 +169,24 @@ def test_free_numbers_only_and_a_validation_table(tmp_path: FsPath) -> None:
     assert val["chosen"] in ["law"] + [c["name"] for c in val["candidates"]]
     with pytest.raises(ConfigError, match="train.free"):
         _cfg(tmp_path, text.replace('free = ["w_law", "mix"]', 'free = ["legs"]'), "bad.toml")
+
+
+def test_free_rows_of_one_signal(tmp_path: FsPath) -> None:
+    """train.free "a.lateral", "b.lateral", "mix.lateral": exactly that signal's rows move (a, b: 16 numbers
+    each, mix: one), in the vector's order; a row of a signal not in policy.signals, of a block that has no
+    rows, or beside its whole block is refused naming the key."""
+    pol = '[policy]\nsignals = ["one", "uphill", "lateral"]\nw_law = 1.0\n'
+    text = TINY.replace("candidates = 1", 'candidates = 1\nfree = ["mix.lateral", "b.lateral", "a.lateral"]')
+    cfg = _cfg(tmp_path, text + pol)
+    n = 16 * 3
+    assert list(cfg.free_index()) == [*range(2 + 32, 2 + 48), *range(2 + n + 32, 2 + n + 48), 2 + 2 * n + 2]
+    x = cfg.full_vector(np.arange(33.0) + 1.0)
+    pol_x = cfg.start.with_vector(x)
+    assert pol_x.a[32:] == tuple(np.arange(16.0) + 1.0) and pol_x.b[32:] == tuple(np.arange(16.0) + 17.0)
+    assert pol_x.mix == (0.0, 0.0, 33.0) and pol_x.a[:32] == cfg.start.a[:32] and pol_x.w_law == 1.0
+    for bad in ('["a.turn"]', '["gain.lateral"]', '["a", "a.lateral"]', '["a.lateral", "a.lateral"]'):
+        with pytest.raises(ConfigError, match="train.free"):
+            _cfg(tmp_path, TINY.replace("candidates = 1", f"candidates = 1\nfree = {bad}") + pol, "bad.toml")
 
 
 def test_a_training_start_with_the_turn_signal_keeps_its_settings(tmp_path: FsPath) -> None:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from echinus.control.gait import GaitParams
-from echinus.control.policy import PolicyParams, save_policy
+from echinus.control.policy import NB, PolicyParams, save_policy
 from echinus.eval.plots import plot_search
 from echinus.tuning import policy_trials as P
 from echinus.tuning import tune_trials as TT
@@ -39,6 +39,7 @@ TRAIN_KEYS = {"seed": 0, "generations": 20, "population": 12, "sigma0": 0.2, "tr
               "candidates": 3, "time_weight": 0.5, "free": ["w_law", "gain", "a", "b", "mix"], "guard_p": 0.2,
               "baseline": False}
 BLOCKS = ("w_law", "gain", "a", "b", "mix")  # PolicyParams.blocks()
+ROW_BLOCKS = ("a", "b", "mix")  # blocks with one row per signal (train.free "a.lateral")
 TRIAL_KEYS = {"plant": "prototype", "timeout": 300.0, "stuck_time": 30.0}
 STAGE_KEYS = {"from", "families", "boards_max_height", "slope_deg", "dead_at"}
 # The final pick only, or more generations of the same run: changing them keeps the generations done.
@@ -77,9 +78,9 @@ class TrainConfig:
         self.baseline = g["baseline"]
         free = g["free"]
         if (not isinstance(free, list) or not free or len(set(free)) != len(free)
-                or any(k not in BLOCKS for k in free)):
+                or any(not isinstance(k, str) or k.split(".")[0] not in BLOCKS for k in free)):
             raise v.ConfigError(f"{source}: train.free = {free!r} must be a non-empty list of distinct names of "
-                                f"{', '.join(BLOCKS)}")
+                                f"{', '.join(BLOCKS)} (or a, b, mix with one signal: \"a.lateral\")")
         self.free = tuple(free)
         self.candidates = v.integer(g["candidates"], "train.candidates", 1, 1000, source)
         self.time_weight = v.in_range(g["time_weight"], "train.time_weight", 0.0, 10.0, source=source)
@@ -117,6 +118,12 @@ class TrainConfig:
                                                 source)
         except v.ConfigError as e:
             raise v.ConfigError(e.args[0] if str(e).startswith(source) else f"{source}: {e}") from None
+        for k in self.free:  # a row of one signal: "a.lateral" moves that signal's 16 numbers of a
+            blk, _, sig = k.partition(".")
+            if sig and (blk not in ROW_BLOCKS or sig not in self.start.signals or blk in self.free):
+                raise v.ConfigError(f"{source}: train.free = {list(self.free)!r}: {k!r} must name a row of "
+                                    f"{', '.join(ROW_BLOCKS)} of a signal of policy.signals "
+                                    f"{list(self.start.signals)} whose whole block is not also free")
 
     @staticmethod
     def _validation(x: Any, source: str) -> dict[str, int] | int:
@@ -132,8 +139,17 @@ class TrainConfig:
 
     def free_index(self) -> np.ndarray:
         """The positions in the policy vector that CMA-ES moves (``train.free``); the others stay the start's."""
-        bl = self.start.blocks()
-        return np.concatenate([np.arange(self.start.size)[bl[k]] for k in BLOCKS if k in self.free])
+        bl, idx = self.start.blocks(), np.arange(self.start.size)
+        out = []
+        for k in BLOCKS:
+            if k in self.free:
+                out.append(idx[bl[k]])
+                continue
+            per = 1 if k == "mix" else NB  # numbers per signal row of the block
+            for g, sig in enumerate(self.start.signals):
+                if f"{k}.{sig}" in self.free:
+                    out.append(idx[bl[k]][g * per:(g + 1) * per])
+        return np.concatenate(out)
 
     def full_vector(self, x: Any) -> np.ndarray:
         out = self.start.vector()
