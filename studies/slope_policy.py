@@ -1,0 +1,276 @@
+"""Does a policy trained with the law's traverse on climb routes straight up slopes of up to 10 deg, without
+losing boards, flat ground or the stuck leg? (docs/learning.md, "Slopes: a traverse", "A field for the
+traverse")
+
+    nice echinus train examples/train-slope.toml --out out/train-slope --jobs 2     # tuning seeds
+    python studies/slope_policy.py pick --train out/train-slope                     # validation seeds
+    python studies/slope_policy.py test                                             # test seeds, once
+    python studies/policy_heldout.py omni --policy docs/results/slope_policy/policy.toml --out DIR   # omni, S
+
+``pick``: the candidates of the training (train.json's validation list: the start, the CMA mean, the best
+and the mean of its last generations) run on VALIDATION seeds (echinus.util.seeds 20000..), paired against
+the packaged policy (echinus/data/policy.toml) on the same trials: routes straight up U(0, 10) deg, boards
+(piles <= 0.2 m), the flat 3 m line and the dead-leg family; ``echinus.tuning.train.pick`` chooses (a
+candidate losing a family to the packaged policy with McNemar p < 0.2 is out; of the rest the best mean
+objective). Writes docs/results/slope_policy/pick.json and the chosen policy.toml.
+``test``: the chosen policy, the packaged policy and the packaged law (with its escape; defaults.toml) on
+TEST seeds (30000..), paired: straight up U(0, 10) deg (100), any direction U(0, 10) deg (100), boards
+(300), the flat 3 m line (100, with the mean speed), a leg stuck at 15 s on the 2 m line (12, one per leg,
+studies/dead_leg.py's 3x-healthy rule), and the steepest slope climbed on ``--steep`` routes straight up
+U(10, 14) deg (the climb study's limit is about 12 deg on a traverse). Wilson 95 % intervals, exact McNemar.
+``mujoco``: straight up U(0, 10) deg on the MuJoCo plant (never used in training or the pick), test seeds.
+The trials are the terrain benchmark's (echinus.tuning.policy_trials) with its rules: the tracker's end
+reached, stuck = < 5 cm of progress in 30 s, 300 s timeout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from dead_leg import dead_set  # the stuck-leg set and its 3x-healthy rule (studies/dead_leg.py)
+
+from echinus.control.gait import GaitParams
+from echinus.control.law_files import load_policy
+from echinus.control.policy import PolicyParams, save_policy
+from echinus.eval.experiments.learned import packaged_policy
+from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.tuning import policy_trials as P
+from echinus.tuning.train import TrainConfig, objectives
+from echinus.tuning.train import pick as train_pick
+from echinus.util import files
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "slope_policy"
+TIMEOUT, STUCK, TIME_WEIGHT, GUARD_P = 300.0, 30.0, 0.5, 0.2
+DIFF = P.Difficulty(families=("uphill", "slope", "boards", "flat", "dead_leg"), boards_max_height=0.2,
+                    slope_deg=(0.0, 10.0), dead_at=(5.0, 30.0))  # examples/train-hybrid.toml's validation stage
+STEEP = (10.0, 14.0)
+STUCK_AT = 15.0  # [s] the issue's stuck-leg goal
+
+
+def ok(rs: list[dict[str, Any]]) -> list[bool]:
+    return [r["outcome"] == "reached" for r in rs]
+
+
+def rate_of(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    k, n = sum(ok(rs)), len(rs)
+    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
+            "text": format_rate(k, n)}
+
+
+def paired(base: list[bool], new: list[bool]) -> dict[str, Any]:
+    g, lost, p = mcnemar(base, new)
+    return {"gained": g, "lost": lost, "p": p, "text": f"{g} / {lost}, p = {p:.3g}"}
+
+
+def steepest(rs: list[dict[str, Any]]) -> float | None:
+    won = [r["terrain_angle_deg"] for r in rs if r["outcome"] == "reached"]
+    return max(won) if won else None
+
+
+def by_angle(rs: list[dict[str, Any]], edges: tuple[float, ...] = (0.0, 2.5, 5.0, 7.5, 10.0)) -> list[str]:
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = [r for r in rs if lo <= r["terrain_angle_deg"] < hi]
+        out.append(f"{sum(ok(sel))}/{len(sel)}")
+    return out
+
+
+def speed(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    sp = [3.0 / r["duration_s"] for r in rs if r["outcome"] == "reached" and r["duration_s"] > 0]
+    if len(sp) < 2:
+        return {"mean_mm_s": math.nan, "ci95_mm_s": [math.nan, math.nan], "n": len(sp)}
+    m, h = float(np.mean(sp)), 1.96 * float(np.std(sp, ddof=1)) / math.sqrt(len(sp))
+    return {"mean_mm_s": 1000 * m, "ci95_mm_s": [1000 * (m - h), 1000 * (m + h)], "n": len(sp)}
+
+
+def slim(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    keep = ("seed", "outcome", "completion", "duration_s", "terrain_angle_deg", "terrain_uphill_deg")
+    return [{k: r[k] for k in keep if k in r} for r in rs]
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _tag(a: argparse.Namespace) -> str:
+    """The outputs' suffix: pick_TAG.json, policy_TAG.toml, test_TAG.json (one per training run)."""
+    return f"_{a.tag}" if a.tag else ""
+
+
+def controllers(policy: PolicyParams) -> dict[str, PolicyParams | None]:
+    """name -> policy (None: the packaged law, GaitParams() = defaults.toml, as echinus.tuning.evaluate)."""
+    return {"law": None, "packaged": packaged_policy(), "candidate": policy}
+
+
+# ---- the pick on validation seeds -----------------------------------------------------------------------------
+
+
+def pick(a: argparse.Namespace) -> dict[str, Any]:
+    tr = json.loads((Path(a.train) / "train.json").read_text())
+    cfg = TrainConfig(tr["config"], tr["source"])
+    cands = [(c["name"], c["vector"]) for c in tr["validation"]["candidates"]]
+    counts = {"uphill": a.uphill, "boards": a.boards, "flat": a.flat, "dead_leg": a.dead}
+    per = {f: P.trial_list((f,), "validation", n, 0, purpose="tune") for f, n in counts.items() if n > 0}
+    trials = [t for i in range(max(counts.values())) for f in per for t in per[f][i:i + 1]]
+    pols: list[PolicyParams | None] = [packaged_policy(), *(cfg.start.with_vector(x) for _, x in cands)]
+    t0, c0 = time.time(), time.process_time()
+    rows = P.evaluate(pols, trials, DIFF, "prototype", TIMEOUT, STUCK, a.jobs)
+    # train's pick with the packaged policy in the law's place: its vector is returned when every candidate is out
+    res = train_pick(rows[0], [(n, list(x), rs) for (n, x), rs in zip(cands, rows[1:], strict=True)], [],
+                     TIMEOUT, TIME_WEIGHT, GUARD_P)
+    for c, rs in zip(res["candidates"], rows[1:], strict=True):
+        c["steepest_uphill_deg"] = steepest([r for r in rs if r["family"] == "uphill"])
+        print(f"{c['name']}: objective {c['objective']:.3f}, " + ", ".join(
+            f"{f} {d['reached']:.2f} (packaged {d['law_reached']:.2f}; {d['gained']}/{d['lost']}, p {d['p']:.2g})"
+            for f, d in c["families"].items()) + ("" if c["passed"] else "  OUT"), flush=True)
+    chosen = res["chosen"] if res["chosen"] != "law" else "packaged policy"
+    print(f"chosen: {chosen} (packaged policy objective {res['law']['objective']:.3f})", flush=True)
+    out = {"train": str(a.train), "split": "validation", "trials": len(trials), "counts": counts,
+           "seeds": [min(s for _, s in trials), max(s for _, s in trials)], "baseline": "packaged policy",
+           **{k: x for k, x in res.items() if k != "vector"}, "chosen": chosen,
+           "wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "load": load()}
+    files.write_text(RESULTS / f"pick{_tag(a)}.json", json.dumps(out, indent=1) + "\n")
+    if res["chosen"] != "law":
+        won = next(c for c in res["candidates"] if c["name"] == res["chosen"])
+        meta = {"source": f"echinus train {tr['source']}, then python studies/slope_policy.py pick",
+                "chosen": res["chosen"], "validation_objective": won["objective"],
+                "validation_reached": won["reached"], "validation_seeds": out["seeds"],
+                "packaged_objective": res["law"]["objective"]}
+        save_policy(RESULTS / f"policy{_tag(a)}.toml", cfg.start.with_vector(res["vector"]), meta)
+    return out
+
+
+# ---- held out, once, on test seeds ------------------------------------------------------------------------------
+
+
+def _set(ctls: dict[str, PolicyParams | None], family: str, n: int, diff: P.Difficulty, jobs: int,
+         plant: str = "prototype") -> dict[str, Any]:
+    trials = P.trial_list((family,), "test", n, 0, purpose="evaluate")
+    t0, c0 = time.time(), time.process_time()
+    rows = P.evaluate(list(ctls.values()), trials, diff, plant, TIMEOUT, STUCK, jobs)
+    rs = dict(zip(ctls, rows, strict=True))
+    cell: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "plant": plant}
+    for k, r in rs.items():
+        cell[k] = {**rate_of(r), "rows": slim(r)}
+        if family in ("uphill", "slope"):
+            cell[k].update(steepest_deg=steepest(r), by_angle=by_angle(r) if diff.slope_deg == (0.0, 10.0)
+                           else by_angle(r, (diff.slope_deg[0], 11.0, 12.0, 13.0, diff.slope_deg[1])))
+        if family == "flat":
+            cell[k]["speed"] = speed(r)
+        cell[k]["objective"] = objectives([r], TIMEOUT, TIME_WEIGHT)[0]
+    for base in ("law", "packaged"):
+        cell[f"candidate_vs_{base}"] = paired(ok(rs[base]), ok(rs["candidate"]))
+    cell.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0, load=load())
+    print(family, plant, n, {k: cell[k]["text"] for k in ctls}, "vs law", cell["candidate_vs_law"]["text"],
+          "vs packaged", cell["candidate_vs_packaged"]["text"], f"{cell['cpu_s']:.0f} s CPU, load {cell['load']}",
+          flush=True)
+    return cell
+
+
+def test(a: argparse.Namespace) -> dict[str, Any]:
+    ctls = controllers(load_policy(a.policy))
+    path = RESULTS / f"test{_tag(a)}.json"
+    res: dict[str, Any] = json.loads(path.read_text()) if path.exists() and a.keep else {}
+    res.update({"policy": str(a.policy), "split": "test", "timeout_s": TIMEOUT, "stuck_s": STUCK})
+    sets = res.setdefault("sets", {})
+    plan = [("uphill", a.slopes, DIFF), ("steep", a.steep, P.Difficulty(families=("uphill",), slope_deg=STEEP)),
+            ("boards", a.boards, DIFF), ("flat", a.flat, DIFF), ("slope", a.any_slopes, DIFF)]
+    for name, n, diff in plan:
+        if n > 0 and name not in sets:
+            sets[name] = _set(ctls, "uphill" if name == "steep" else name, n, diff, a.jobs)
+            files.write_text(path, json.dumps(res, indent=1) + "\n")
+    if a.stuck and "stuck" not in sets:
+        law = GaitParams()
+        t0, c0 = time.time(), time.process_time()
+        cell: dict[str, Any] = {}
+        for k, pol in ctls.items():
+            d = dead_set((pol, law), "test", 12, STUCK_AT, a.jobs)
+            d.pop("_healthy")
+            cell[k] = d
+        for base in ("law", "packaged"):
+            cell[f"candidate_vs_{base}"] = paired([r["within_3x"] for r in cell[base]["rows"]],
+                                                  [r["within_3x"] for r in cell["candidate"]["rows"]])
+        cell.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0, load=load())
+        print("stuck at 15 s", {k: f"{cell[k]['within_3x']}/12" for k in ctls}, flush=True)
+        sets["stuck"] = cell
+        files.write_text(path, json.dumps(res, indent=1) + "\n")
+    files.write_text(RESULTS / f"test{_tag(a)}.md", markdown(res))
+    return res
+
+
+def mujoco(a: argparse.Namespace) -> dict[str, Any]:
+    ctls = controllers(load_policy(a.policy))
+    cell = _set(ctls, "uphill", a.n, DIFF, a.jobs, plant="mujoco")
+    files.write_text(RESULTS / f"mujoco{_tag(a)}.json", json.dumps(cell, indent=1) + "\n")
+    return cell
+
+
+def markdown(res: dict[str, Any]) -> str:
+    s = res["sets"]
+    names = {"uphill": "straight up U(0, 10) deg", "slope": "any direction U(0, 10) deg",
+             "boards": "boards (piles <= 0.2 m)", "flat": "flat 3 m line", "steep": "straight up U(10, 14) deg"}
+    lines = ["| set (prototype plant, test seeds) | law | packaged policy | candidate | vs law | vs packaged |",
+             "|---|---|---|---|---|---|"]
+    for fam, label in names.items():
+        if fam in s:
+            c = s[fam]
+            lines.append(f"| {label}, {c['seeds'][0]}-{c['seeds'][1]} | {c['law']['text']} | "
+                         f"{c['packaged']['text']} | {c['candidate']['text']} | {c['candidate_vs_law']['text']} | "
+                         f"{c['candidate_vs_packaged']['text']} |")
+            if "steepest_deg" in c["law"]:
+                def deg(x: float | None) -> str:
+                    return "none" if x is None else f"{x:.1f} deg"
+                lines.append("| ... steepest climbed; by angle | "
+                             + " | ".join(f"{deg(c[k]['steepest_deg'])}; {', '.join(c[k]['by_angle'])}"
+                                          for k in ("law", "packaged", "candidate")) + " | | |")
+            if "speed" in c["law"]:
+                lines.append("| ... mean speed [mm/s] (95 % CI) | " + " | ".join(
+                    f"{c[k]['speed']['mean_mm_s']:.1f} ({c[k]['speed']['ci95_mm_s'][0]:.1f}-"
+                    f"{c[k]['speed']['ci95_mm_s'][1]:.1f})" for k in ("law", "packaged", "candidate")) + " | | |")
+    if "stuck" in s:
+        c = s["stuck"]
+        lines.append("| leg stuck at 15 s, 2 m line, within 3x healthy time (12) | " + " | ".join(
+            f"{c[k]['within_3x']}/12" for k in ("law", "packaged", "candidate"))
+            + f" | {c['candidate_vs_law']['text']} | {c['candidate_vs_packaged']['text']} |")
+    lines += ["", "Wilson 95 % intervals; exact McNemar of the candidate against each (gained / lost). By angle: "
+              "0-2.5, 2.5-5, 5-7.5, 7.5-10 deg (U(10, 14): 10-11, 11-12, 12-13, 13-14 deg)."]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("pick")
+    p.add_argument("--train", default="out/train-slope")
+    p.add_argument("--uphill", type=int, default=60)
+    p.add_argument("--boards", type=int, default=60)
+    p.add_argument("--flat", type=int, default=10)
+    p.add_argument("--dead", type=int, default=12)
+    t = sub.add_parser("test")
+    t.add_argument("--slopes", type=int, default=100)
+    t.add_argument("--any-slopes", type=int, default=100)
+    t.add_argument("--boards", type=int, default=300)
+    t.add_argument("--flat", type=int, default=100)
+    t.add_argument("--steep", type=int, default=20)
+    t.add_argument("--no-stuck", dest="stuck", action="store_false")
+    t.add_argument("--keep", action="store_true", help="keep the sets already in test.json (an interrupted run)")
+    m = sub.add_parser("mujoco")
+    m.add_argument("--n", type=int, default=30)
+    for q in (t, m):
+        q.add_argument("--policy", default=str(RESULTS / "policy.toml"))
+    for q in (p, t, m):
+        q.add_argument("--jobs", type=int, default=2)
+        q.add_argument("--tag", default="", help="suffix of the output files (one per training run)")
+    a = ap.parse_args()
+    {"pick": pick, "test": test, "mujoco": mujoco}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    main()
