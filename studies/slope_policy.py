@@ -26,6 +26,7 @@ reached, stuck = < 5 cm of progress in 30 s, 300 s timeout.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -34,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dead_leg import dead_set  # the stuck-leg set and its 3x-healthy rule (studies/dead_leg.py)
 
 from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
@@ -93,6 +93,16 @@ def speed(rs: list[dict[str, Any]]) -> dict[str, Any]:
 def slim(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     keep = ("seed", "outcome", "completion", "duration_s", "terrain_angle_deg", "terrain_uphill_deg")
     return [{k: r[k] for k in keep if k in r} for r in rs]
+
+
+def dead_set(*args: Any) -> dict[str, Any]:
+    """studies/dead_leg.py's stuck-leg set and its 3x-healthy rule (a study is a script: loaded from its file)."""
+    spec = importlib.util.spec_from_file_location("_study_dead_leg", Path(__file__).with_name("dead_leg.py"))
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out: dict[str, Any] = mod.dead_set(*args)
+    return out
 
 
 def load() -> str:
