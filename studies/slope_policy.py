@@ -4,6 +4,7 @@ traverse")
 
     nice echinus train examples/train-slope.toml --out out/train-slope --jobs 2     # tuning seeds
     python studies/slope_policy.py pick --train out/train-slope                     # validation seeds
+    python studies/slope_policy.py curve --train out/train-slope                    # the start per generation
     python studies/slope_policy.py test                                             # test seeds, once
     python studies/policy_heldout.py omni --policy docs/results/slope_policy/policy.toml --out DIR   # omni, S
 
@@ -13,6 +14,7 @@ the packaged policy (echinus/data/policy.toml) on the same trials: routes straig
 (piles <= 0.2 m), the flat 3 m line and the dead-leg family; ``echinus.tuning.train.pick`` chooses (a
 candidate losing a family to the packaged policy with McNemar p < 0.2 is out; of the rest the best mean
 objective). Writes docs/results/slope_policy/pick.json and the chosen policy.toml.
+``curve``: the training's start on every generation's own tuning trials: how many candidates beat it there.
 ``test``: the chosen policy, the packaged policy and the packaged law (with its escape; defaults.toml) on
 TEST seeds (30000..), paired: straight up U(0, 10) deg (100), any direction U(0, 10) deg (100), boards
 (300), the flat 3 m line (100, with the mean speed), a leg stuck at 15 s on the 2 m line (12, one per leg,
@@ -157,6 +159,34 @@ def pick(a: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def curve(a: argparse.Namespace) -> dict[str, Any]:
+    """The training's start on each generation's own tuning trials (the same seeds every candidate ran): how
+    many of the generation's candidates beat the start there, i.e. did the search find a direction at all."""
+    tr = json.loads((Path(a.train) / "train.json").read_text())
+    cfg = TrainConfig(tr["config"], tr["source"])
+    t0, c0 = time.time(), time.process_time()
+    rows = []
+    for h in tr["history"]:
+        g = h["generation"]
+        diff = cfg.stage(g)
+        trials = P.trial_list(diff.families, "tuning", cfg.trials, g * cfg.trials, purpose="tune")
+        if [trials[0][1], trials[-1][1]] != h["seeds"]:
+            raise SystemExit(f"generation {g}: its seeds {h['seeds']} are not train's rule's")
+        rs = P.evaluate([cfg.start], trials, diff, cfg.plant, cfg.timeout, cfg.stuck_time, a.jobs)[0]
+        f0 = objectives([rs], cfg.timeout, cfg.time_weight)[0]
+        up = [r for r in rs if r["family"] == "uphill"]
+        rows.append({"generation": g, "families": h["families"], "start_objective": f0,
+                     "start_uphill": f"{sum(ok(up))}/{len(up)}", "best": h["objective_best"],
+                     "mean": h["objective_mean"], "beat_start": sum(f > f0 for f in h["objectives"]),
+                     "population": len(h["objectives"]), "sigma": h["sigma"]})
+        print(g, h["families"], f"start {f0:.3f} (uphill {rows[-1]['start_uphill']}), best {h['objective_best']:.3f},"
+              f" mean {h['objective_mean']:.3f}, {rows[-1]['beat_start']}/{rows[-1]['population']} beat it", flush=True)
+    out = {"train": str(a.train), "rows": rows, "wall_s": time.time() - t0, "cpu_s": time.process_time() - c0,
+           "load": load()}
+    files.write_text(RESULTS / f"curve{_tag(a)}.json", json.dumps(out, indent=1) + "\n")
+    return out
+
+
 # ---- held out, once, on test seeds ------------------------------------------------------------------------------
 
 
@@ -176,11 +206,12 @@ def _set(ctls: dict[str, PolicyParams | None], family: str, n: int, diff: P.Diff
             cell[k]["speed"] = speed(r)
         cell[k]["objective"] = objectives([r], TIMEOUT, TIME_WEIGHT)[0]
     for base in ("law", "packaged"):
-        cell[f"candidate_vs_{base}"] = paired(ok(rs[base]), ok(rs["candidate"]))
+        if base in rs:
+            cell[f"candidate_vs_{base}"] = paired(ok(rs[base]), ok(rs["candidate"]))
     cell.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0, load=load())
-    print(family, plant, n, {k: cell[k]["text"] for k in ctls}, "vs law", cell["candidate_vs_law"]["text"],
-          "vs packaged", cell["candidate_vs_packaged"]["text"], f"{cell['cpu_s']:.0f} s CPU, load {cell['load']}",
-          flush=True)
+    print(family, plant, n, {k: cell[k]["text"] for k in ctls}, {k: x["text"] for k, x in cell.items()
+                                                                 if k.startswith("candidate_vs_")},
+          f"{cell['cpu_s']:.0f} s CPU, load {cell['load']}", flush=True)
     return cell
 
 
@@ -216,7 +247,7 @@ def test(a: argparse.Namespace) -> dict[str, Any]:
 
 
 def mujoco(a: argparse.Namespace) -> dict[str, Any]:
-    ctls = controllers(load_policy(a.policy))
+    ctls = {k: x for k, x in controllers(load_policy(a.policy)).items() if k in a.controllers}
     cell = _set(ctls, "uphill", a.n, DIFF, a.jobs, plant="mujoco")
     files.write_text(RESULTS / f"mujoco{_tag(a)}.json", json.dumps(cell, indent=1) + "\n")
     return cell
@@ -263,6 +294,8 @@ def main() -> None:
     p.add_argument("--boards", type=int, default=60)
     p.add_argument("--flat", type=int, default=10)
     p.add_argument("--dead", type=int, default=12)
+    c = sub.add_parser("curve")
+    c.add_argument("--train", default="out/train-slope")
     t = sub.add_parser("test")
     t.add_argument("--slopes", type=int, default=100)
     t.add_argument("--any-slopes", type=int, default=100)
@@ -273,13 +306,15 @@ def main() -> None:
     t.add_argument("--keep", action="store_true", help="keep the sets already in test.json (an interrupted run)")
     m = sub.add_parser("mujoco")
     m.add_argument("--n", type=int, default=30)
+    m.add_argument("--controllers", nargs="+", default=["law", "packaged", "candidate"],
+                   choices=["law", "packaged", "candidate"])
     for q in (t, m):
         q.add_argument("--policy", default=str(RESULTS / "policy.toml"))
-    for q in (p, t, m):
+    for q in (p, c, t, m):
         q.add_argument("--jobs", type=int, default=2)
         q.add_argument("--tag", default="", help="suffix of the output files (one per training run)")
     a = ap.parse_args()
-    {"pick": pick, "test": test, "mujoco": mujoco}[a.cmd](a)
+    {"pick": pick, "curve": curve, "test": test, "mujoco": mujoco}[a.cmd](a)
 
 
 if __name__ == "__main__":
