@@ -138,6 +138,9 @@ def main() -> None:
                     "closed-loop S runs")
     ap.add_argument("--noise", type=float, default=None, help="sensor noise scale (default: the prototype's 2)")
     ap.add_argument("--fit", type=int, default=0, help="also fit each variant with N Gauss-Newton evaluations")
+    ap.add_argument("--settle", type=float, default=0.0, help="[s] the plan designed with this settling rest "
+                    "(calibrate --plan --settle) and windowed with its --still (default: 0, the plan of before)")
+    ap.add_argument("--budget", type=float, default=120.0, help="[s] the plan's length (default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_bias", help="folder of the plan and the runs")
     ap.add_argument("--out", default=str(RESULTS), help="folder of bias_<what>_<K>.json (default: %(default)s)")
     a = ap.parse_args()
@@ -145,16 +148,19 @@ def main() -> None:
     work = Path(a.work)
     t0 = time.process_time()
     gait = None
-    window_s, per_run, roll_tilt, still_xy = 2.0, 20, None, False
+    window_s, per_run, roll_tilt, still_xy, still_s = 2.0, 20, None, False, 0.0
     if a.what == "plan":
-        plan_dir = work / "plan"
+        plan_dir = work / ("plan" + (f"_settle{a.settle:g}" if a.settle else "")
+                           + (f"_b{a.budget:g}" if a.budget != 120.0 else ""))
         if not (plan_dir / "gait.csv").is_file():
-            design.write_plan(design.design(budget_s=120.0), plan_dir)
+            design.write_plan(design.design(budget_s=a.budget, settle_s=a.settle), plan_dir)
         gait = GaitFile.read(plan_dir / "gait.csv")
         pj = json.loads((plan_dir / "plan.json").read_text())
         window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
         roll_tilt, still_xy = math.radians(float(pj["calibrate"]["roll_tilt_deg"])), True
-    tag = f"{a.what}_{prototype}" + ("" if a.noise is None else f"_noise{a.noise:g}")
+        still_s = float(pj["calibrate"].get("still_s", 0.0))
+    tag = (f"{a.what}_{prototype}" + ("" if a.noise is None else f"_noise{a.noise:g}")
+           + (f"_settle{a.settle:g}" if a.settle else "") + (f"_b{a.budget:g}" if a.budget != 120.0 else ""))
     runs: list[Run] = []
     logs: list[Any] = []
     truth: dict[str, Any] = {}
@@ -164,7 +170,7 @@ def main() -> None:
         logs.append(load_run(work / f"{tag}_s{s}", logs[0].robot if logs else None))
     drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype IMU's drift (its yaw offset is 0)
     c0 = _contact0(logs[0])
-    kw: dict[str, Any] = {} if roll_tilt is None else {"roll_tilt": roll_tilt}
+    kw: dict[str, Any] = {} if roll_tilt is None else {"roll_tilt": roll_tilt, "still_s": still_s}
     wins = choose_windows(logs, window_s, per_run, **kw)
     pb = StartProblem(logs, wins, c0, 0, still_xy=still_xy)
     flip = pb.start_sensitive(_nominal(pb))
@@ -182,11 +188,17 @@ def main() -> None:
     order = np.argsort([w.run for w in pb.windows], kind="stable")
     leg_err = np.empty(len(pb.windows))
     leg_err[order] = 1000 * np.max(np.abs(legs_meas - legs[order]), axis=1)
+    # the true turning rate at each window's start, over the 0.1 s before it (what the settling from rest ignores)
+    spin = [math.degrees(float(np.linalg.norm(rotvec_between(runs[w.run].orientation[w.start - 11][None],
+                                                             runs[w.run].orientation[w.start - 1][None])))) / 0.1
+            if w.start > 11 else 0.0 for w in pb.windows]
     rows = []
     print(f"robot {prototype}, {a.what}: {len(pb.windows)} windows, {pb.residuals([nom]).shape[1]} residual rows; "
           f"measured start errors: tilt RMS per axis {math.sqrt(np.mean(np.square(att_err)) / 2):.2f} deg (max "
           f"{max(att_err):.2f}), heading RMS {math.sqrt(np.mean(np.square(yaw_err))):.2f} deg, x-y RMS per axis "
-          f"{math.sqrt(np.mean(np.square(xy_err)) / 2):.2f} cm (max {max(xy_err):.2f}), legs max {max(leg_err):.2f} mm",
+          f"{math.sqrt(np.mean(np.square(xy_err)) / 2):.2f} cm (max {max(xy_err):.2f}), legs max "
+          f"{max(leg_err):.2f} mm; true turning rate at the starts RMS {math.sqrt(np.mean(np.square(spin))):.2f} deg/s "
+          f"(max {max(spin):.2f})",
           flush=True)
     for name, att, xy, lg, zz, settle in VARIANTS:
         pb.starts = [((s if att else m)[0], (s if xy else m)[1]) for m, s in zip(meas, st, strict=True)]
@@ -208,7 +220,8 @@ def main() -> None:
         print(json.dumps(rows[-1]), flush=True)
     out = {"prototype": prototype, "what": a.what, "noise": a.noise, "windows": len(pb.windows),
            "rows_residual": int(pb.residuals([nom]).shape[1]), "truth": truth,
-           "start_errors": {"tilt_deg": att_err, "heading_deg": yaw_err, "xy_cm": xy_err, "legs_mm": leg_err.tolist()},
+           "start_errors": {"tilt_deg": att_err, "heading_deg": yaw_err, "xy_cm": xy_err, "legs_mm": leg_err.tolist(),
+                            "rate_deg_s": spin},
            "variants": rows, "cpu_s": time.process_time() - t0}
     write_json(Path(a.out) / f"bias_{tag}.json", out)
     print(f"CPU {out['cpu_s']:.0f} s")

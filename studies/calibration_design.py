@@ -209,6 +209,9 @@ def main() -> None:
     ap.add_argument("--fit-starts", action="store_true", help="both fits with each window's start tilt and x-y fitted "
                     "as nuisances (calibrate --fit-starts); rows in rows_<what>_fit_starts_xy.json, fits in "
                     "WORK/p<K>_*_fsxy (rows_<what>_fit_starts.json: the tilts alone, before the x-y)")
+    ap.add_argument("--settle", type=float, default=0.0, help="[s] the plan designed with this settling rest "
+                    "(calibrate --plan --settle) and fitted with --still of its plan.json; rows in "
+                    "rows_<what>[_fit_starts_xy]_settle<S>[_b<budget>].json (default: 0, the plan of before)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -220,7 +223,7 @@ def main() -> None:
     pj: dict[str, Any] = {}
     if a.what != "s_runs":
         if not (plan_dir / "gait.csv").is_file():
-            plan = design.design(budget_s=a.budget)
+            plan = design.design(budget_s=a.budget, settle_s=a.settle)
             design.write_plan(plan, plan_dir)
             print(f"plan: {plan.duration:.1f} s, {plan.windows} windows, design {time.process_time() - t0:.0f} s CPU",
                   flush=True)
@@ -228,8 +231,10 @@ def main() -> None:
         pj = json.loads((plan_dir / "plan.json").read_text())
         window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
         roll_tilt = float(pj["calibrate"]["roll_tilt_deg"])
-        for name in ("plan.json", "plan.md"):
-            write_text(res_dir / name, (plan_dir / name).read_text())
+        still_s = float(pj["calibrate"].get("still_s", 0.0))
+        tag = (f"_settle{a.settle:g}" if a.settle else "") + (f"_b{a.budget:g}" if a.budget != 120.0 else "")
+        for name in ("plan.json", "plan.md"):  # the plan of before: plan.json; others: plan_settle<S>_b<B>.json
+            write_text(res_dir / name.replace(".", tag + ".", 1), (plan_dir / name).read_text())
     drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype's IMU drift: fit.json's imu_yaw_rate truth
     if a.what == "crb":
         print(json.dumps(crb_compare(gait, res_dir / "crb_physics.json"), indent=1))
@@ -237,7 +242,8 @@ def main() -> None:
     if a.what == "crb_mu":
         print(json.dumps(crb_mu(gait, pj["segments"], res_dir / "crb_mu.json"), indent=1))
         return
-    fs = "_fit_starts_xy" if a.fit_starts else ""
+    fs = ("_fit_starts_xy" if a.fit_starts else "") + (f"_settle{a.settle:g}" if a.settle else "") \
+        + (f"_b{a.budget:g}" if a.budget != 120.0 else "")
     rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
     sfx = "_fsxy" if a.fit_starts else ""
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
@@ -251,7 +257,7 @@ def main() -> None:
             truth = record_plan(gait, k, 1, out / f"p{k}_plan")
             calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit{sfx}", window_s=window_s, per_run=per_run,
                       max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True,
-                      fit_starts=a.fit_starts, start_xy=a.fit_starts)
+                      fit_starts=a.fit_starts, start_xy=a.fit_starts, still_s=still_s)
             row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit{sfx}", truth, drift)
             row["plan"]["cpu_s"] = time.process_time() - c0
         if a.what in ("s_runs", "both"):

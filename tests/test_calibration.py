@@ -202,6 +202,34 @@ def test_rest_phase_start_is_unbiased_and_averages_the_noise_down() -> None:
     assert 0.4 < ratio < 0.7
 
 
+def test_still_windows_start_only_after_the_robot_has_settled() -> None:
+    """A robot that lands after a roll (40 deg/s for 1 s: no window there) and settles (6 deg/s decaying
+    with a 0.4 s time constant: 0.3 deg per 50 ms at first, well within the 2 deg rest test), read with
+    1 deg IMU noise, 20 draws: without ``still_s`` windows start while it turns faster than 1 deg/s (the
+    first 0.72 s of the settling) in most draws; with ``still_s = 1`` in none, and the default call is
+    the old one."""
+    T, tick, r0, tau = 600, 0.01, math.radians(6.0), 0.4
+    tt = np.arange(T) * tick
+    t = np.maximum(tt - 1.0, 0.0)
+    ang = np.minimum(tt, 1.0) * math.radians(40.0) + r0 * tau * (1.0 - np.exp(-t / tau))
+    rate = np.where(tt >= 1.0, r0 * np.exp(-t / tau), math.radians(40.0))
+    plain_fast, still_fast, still_n = 0, 0, []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        imu = np.array([quat_mul(quat_exp([a, 0.0, 0.0]), quat_exp(rng.normal(0.0, math.radians(1.0), 3)))
+                        for a in ang])
+        log = RunLog("synthetic", tick, np.zeros((T, 12)), imu, np.zeros((T, 2)), tt, SPEC, ec.Terrain.flat(), 1e-3,
+                     {})
+        plain = choose_windows([log], 1.0, 100)
+        assert plain == choose_windows([log], 1.0, 100, still_s=0.0)
+        still = choose_windows([log], 1.0, 100, still_s=1.0)
+        plain_fast += any(rate[w.start] > math.radians(1.0) for w in plain)
+        still_fast += any(rate[w.start] > math.radians(1.0) for w in still)
+        still_n.append(len(still))
+    assert plain_fast >= 10 and still_fast == 0
+    assert min(still_n) >= 1 and np.mean(still_n) >= 2.5  # the rest after the settling is still windowed
+
+
 def _mean5(q: np.ndarray) -> np.ndarray:
     m = q.sum(axis=0)
     return m / np.linalg.norm(m)

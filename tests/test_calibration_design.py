@@ -118,6 +118,35 @@ def test_fit_on_a_short_plan_recovers_a_perturbed_gain(tmp_path) -> None:
     assert abs(g - 1.03) < 0.01 and lo > 1.0  # found, and the interval tells it from the nominal 1
 
 
+def _start_rates(plan: design.Plan) -> list[float]:
+    """[deg/s] the nominal robot's turning rate over the 0.1 s before each window calibrate takes from the
+    plan (choose_windows with the plan's roll tilt and --still on the noise-free nominal run)."""
+    from echinus.calibration.logs import choose_windows
+    from echinus.calibration.problem import rotvec_between
+
+    run = replay_gait(make_plant("nominal", SPEC), plan.gait())
+    ori = np.vstack([plan.initial["orientation"], run.orientation[:-1]])  # at each tick's start
+    pos = np.vstack([plan.initial["position"], run.position[:-1]])
+    log = design.synthetic_log(SPEC, make_plant("nominal", SPEC).terrain, plan.dt, plan.tick, plan.commands, ori, pos,
+                               np.array(plan.initial["leg_lengths"]), 30.0)
+    wins = choose_windows([log], plan.window_s, 10_000, roll_tilt=design.ROLL_TILT, still_s=plan.still_s)
+    return [math.degrees(float(np.linalg.norm(rotvec_between(ori[w.start - 10][None], ori[w.start][None])))) / 0.1
+            for w in wins]
+
+
+def test_settled_plan_starts_every_window_at_rest(plan: design.Plan) -> None:
+    """The plan of before starts windows while the robot still turns after a roll (tens of deg/s: the
+    settling bias of docs/calibration.md); with ``settle_s`` every window starts from rest, as simulated."""
+    assert max(_start_rates(plan)) > 5.0
+    settled = design.design(budget_s=30.0, threads=1, settle_s=1.0)
+    assert settled.still_s == 1.0 and any(s.kind == "roll" for s in settled.segments)
+    rates = _start_rates(settled)
+    assert len(rates) == settled.windows + settled.dropped and max(rates) < 0.2
+    js = design.plan_json(settled)
+    assert js["calibrate"]["still_s"] == 1.0 and js["calibrate"]["command"].endswith("--still-xy --still 1")
+    assert "still_s" not in design.plan_json(plan)["calibrate"]  # the plan of before: the same plan.json
+
+
 def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> None:
     from echinus.cli import main
 
@@ -130,7 +159,10 @@ def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> No
            (["--plan", "--window", "1"], "--window"),
            ([], "at least one run folder"),
            ([str(tmp_path / "p"), "--budget", "20"], "--plan only"),
-           (["--plan", "--hold", "mu_s=0.6"], "--hold is for fitting")]
+           (["--plan", "--hold", "mu_s=0.6"], "--hold is for fitting"),
+           (["--plan", "--settle", "9"], "--settle"),
+           ([str(tmp_path / "p"), "--settle", "1"], "--plan only"),
+           ([str(tmp_path / "p"), "--still", "-1"], "--still")]
     for extra, msg in bad:
         capsys.readouterr()
         assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2

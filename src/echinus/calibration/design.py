@@ -118,6 +118,7 @@ class Plan:
     dropped: int = 0
     # the sum of the chosen probes' information, each computed alone (``info``: the whole run as windowed)
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    still_s: float = 0.0  # [s] calibrate --still for this plan (design(settle_s=...); 0: off)
 
     @property
     def duration(self) -> float:
@@ -311,8 +312,12 @@ def _tilt_change(ori: NDArray[np.float64]) -> float:
 # -------------------------------------------------------------------------- the design
 def design(robot: RobotSpec | None = None, contact: ContactParams | None = None, budget_s: float = 120.0,
            window_s: float = 6.0, dt: float = DEFAULT_DT, sensors: SensorConfig | None = None,
-           threads: int = 0, progress: Any = None) -> Plan:
-    """The plan, built greedily on the nominal model (module docstring)."""
+           threads: int = 0, progress: Any = None, settle_s: float = 0.0) -> Plan:
+    """The plan, built greedily on the nominal model (module docstring). ``settle_s`` [s] (0: off, the plan
+    of before): a rest that long before every probe that follows a probe and before every roll, the first
+    probe after a roll started only once the nominal robot has been still that long, and the plan fitted
+    with ``calibrate --still settle_s``, so that every window starts from rest as the fit simulates it
+    (docs/calibration.md "The settling")."""
     from echinus.sim.model_table import gained_world
 
     robot = robot if robot is not None else RobotSpec.paper12()
@@ -320,6 +325,7 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
     sensors = sensors if sensors is not None else SensorConfig()
     budget_s = v.in_range(budget_s, "--budget", 10.0, 600.0, unit="s")
     window_s = v.in_range(window_s, "--window", 2.0, 10.0, unit="s")
+    settle_s = v.in_range(settle_s, "--settle", 0.0, 5.0, unit="s")
     tick = 1.0 / sensors.imu_rate
     steps = int(round(tick / dt))
     if steps < 1 or abs(steps * dt - tick) > 1e-9:
@@ -388,11 +394,13 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
         log = synthetic_log(robot, terrain, dt, tick, np.vstack(cmds + [u]), np.vstack([h[0] for h in hist] + [o]),
                             np.vstack([h[1] for h in hist] + [p]), np.array(init["leg_lengths"]),
                             sensors.camera_rate)
-        starts = [x.start - now for x in choose_windows([log], window_s, 10_000, roll_tilt=ROLL_TILT)
+        starts = [x.start - now for x in choose_windows([log], window_s, 10_000, roll_tilt=ROLL_TILT,
+                                                        still_s=settle_s)
                   if x.start >= now + after]
         return starts[0] if starts else after
 
-    add("rest", (), np.zeros((2 * lag, n)))  # choose_windows' first window starts 2 x 50 ms in
+    settle = int(round(settle_s / tick))
+    add("rest", (), np.zeros((2 * lag + settle, n)))  # choose_windows' first window starts 2 x 50 ms in
     first_gain, roll_s = math.inf, 0.0
     while t < budget_s:
         for j in range(PER_FACE):
@@ -428,6 +436,8 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
                 break
             legs, amp, u = keep[best]
             F = F + infos[best]
+            if j > 0 and settle:
+                add("rest", (), overlay(np.zeros((settle, n))))
             add("probe", legs, u, amp, rate[best] * len(u) * tick)
             if j == 0:
                 first_gain = rate[best] * len(u) * tick
@@ -435,6 +445,8 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
                 break
         if t >= budget_s:
             break
+        if settle:
+            add("rest", (), overlay(np.zeros((settle, n))))
         # roll onto the face whose legs are least known, looking two rolls ahead (a roll over an edge
         # brings one new leg under the robot)
         sd = np.minimum(1.0 / np.sqrt(np.maximum(np.diag(F)[2:2 + n], 1e-300)), NEED_CAP)
@@ -473,7 +485,7 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
     if pend:  # the last roll's leg back to its stop
         add("rest", (), overlay(np.zeros((max(len(q) for q in pend.values()), n))))
     commands = np.vstack(cmds)
-    plan = Plan(robot, contact, tick, dt, commands, np.zeros_like(commands), init, segs, window_s)
+    plan = Plan(robot, contact, tick, dt, commands, np.zeros_like(commands), init, segs, window_s, still_s=settle_s)
     plan.predicted = F
     finish(plan, sensors, threads)
     return plan
@@ -492,15 +504,16 @@ def finish(plan: Plan, sensors: SensorConfig, threads: int = 0) -> None:
     plan.legs = legs
     log = synthetic_log(r, Terrain.flat(), plan.dt, plan.tick, plan.commands, ori, pos,
                         np.array(plan.initial["leg_lengths"]), sensors.camera_rate)
-    plan.info, plan.windows, plan.dropped = run_information(log, plan.contact, plan.window_s, threads)
+    plan.info, plan.windows, plan.dropped = run_information(log, plan.contact, plan.window_s, threads,
+                                                            still_s=plan.still_s)
 
 
 def run_information(log: RunLog, contact: ContactParams, window_s: float, threads: int = 0,
                     per_run: int = 10_000, start_physics: bool = False,
-                    roll_tilt: float = ROLL_TILT) -> tuple[NDArray[np.float64], int, int]:
+                    roll_tilt: float = ROLL_TILT, still_s: float = 0.0) -> tuple[NDArray[np.float64], int, int]:
     """The Fisher information of one run (perfect sensors) as ``echinus calibrate`` windows and screens
     it; returns (F, windows kept, windows dropped by the start screen)."""
-    wins = choose_windows([log], window_s, per_run, roll_tilt=roll_tilt)
+    wins = choose_windows([log], window_s, per_run, roll_tilt=roll_tilt, still_s=still_s)
     pb = Problem([log], wins, contact, threads)
     nominal = Params(contact.mu_s, contact.k_n, np.ones(pb.n), 0.0, 0.0)
     flip = pb.start_sensitive(nominal)
@@ -524,9 +537,10 @@ def plan_json(plan: Plan) -> dict[str, Any]:
         "duration_s": plan.duration, "tick_s": plan.tick, "rows": len(plan.commands),
         "calibrate": {"window_s": plan.window_s, "windows": plan.windows, "dropped_by_start_screen": plan.dropped,
                       "roll_tilt_deg": math.degrees(ROLL_TILT),
-                      "still_xy": True,
+                      "still_xy": True, **({"still_s": plan.still_s} if plan.still_s else {}),
                       "command": f"echinus calibrate RUN --window {plan.window_s:g} --windows {plan.windows + 10} "
-                                 f"--roll-tilt {math.degrees(ROLL_TILT):g} --still-xy"},
+                                 f"--roll-tilt {math.degrees(ROLL_TILT):g} --still-xy"
+                                 + (f" --still {plan.still_s:g}" if plan.still_s else "")},
         "identifies": names,
         "cramer_rao_sd": {k: (float(s) if math.isfinite(s) else None) for k, s in zip(names, sd, strict=True)},
         "cramer_rao_note": "theta units (calibration.problem): ln mu_s, ln k_n (relative), gains (absolute), "

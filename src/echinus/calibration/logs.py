@@ -49,6 +49,11 @@ REST_DEGREE = 1  # polynomial in time fitted to the rest phase's readings (1: a 
 REST_MAX_S = 1.0  # [s] of rest before a window that its start attitude is estimated from
 
 
+STILL_TILT = math.radians(0.5)  # [rad] ``choose_windows(still_s=S)``: the means of the two halves of the last S
+# seconds' IMU readings this close count as still (S = 1 s at 100 Hz and 1 deg noise: 0.2 deg sd per axis of their
+# difference; a robot still settling at 1 deg/s or more is refused)
+
+
 @dataclass
 class RunLog:
     """One recorded run. ``time[k]`` is the end of tick k; ``imu[k]`` the attitude read at its start;
@@ -198,8 +203,16 @@ def _static(log: RunLog, a: int, lag: int, tilt: float = STATIC_TILT) -> bool:
     return _angle(qa, qb) < tilt
 
 
+def _still(log: RunLog, a: int, ticks: int) -> bool:
+    """The IMU readings of the ``ticks`` before tick ``a``: the means of their two halves within STILL_TILT."""
+    h = ticks // 2
+    if a - 2 * h < 0:
+        return False
+    return _angle(_mean_quat(log.imu[a - 2 * h:a - h]), _mean_quat(log.imu[a - h:a])) < STILL_TILT
+
+
 def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: float = 0.5,
-                   margin_s: float = 0.5, roll_tilt: float = STATIC_TILT) -> list[Window]:
+                   margin_s: float = 0.5, roll_tilt: float = STATIC_TILT, still_s: float = 0.0) -> list[Window]:
     """Up to ``per_run`` windows of at most ``length_s`` [s] per run, spread evenly. Each starts where the
     IMU shows the robot at rest (two 50 ms averages within STATIC_TILT), since it is re-initialised with
     zero velocity, and ends before the next roll: where the robot tips over, the outcome hangs on a
@@ -208,15 +221,20 @@ def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: flo
     not yet balanced on an edge; windows shorter than ``min_s`` are dropped. ``roll_tilt`` [rad]: the
     change between two 50 ms averages that counts as a roll once a window runs (a designed run's probes
     tilt the robot slowly for seconds, and at the prototype's IMU noise two averages differ by more than
-    2 deg every ~50th time: ``echinus calibrate --roll-tilt``)."""
+    2 deg every ~50th time: ``echinus calibrate --roll-tilt``). ``still_s`` [s] (0: off): a window also
+    needs the IMU still over the ``still_s`` before it (``_still``): every window is simulated from rest,
+    and a robot still settling after a roll or a retraction starts it with a velocity the simulation does
+    not have (docs/calibration.md "The settling"; ``echinus calibrate --still``)."""
     out: list[Window] = []
     for r, log in enumerate(logs):
         n, lag = int(round(length_s / log.tick)), max(1, int(round(0.05 / log.tick)))
         n_min = int(round(min_s / log.tick))
+        still = int(round(still_s / log.tick))
         found = []
         a = 2 * lag
         while a + n_min + 1 <= log.ticks:
-            if not (_static(log, a, lag) and np.isfinite(log.camera[max(0, a - 6 * lag):a, 0]).any()):
+            if not (_static(log, a, lag) and np.isfinite(log.camera[max(0, a - 6 * lag):a, 0]).any()
+                    and (still <= 0 or _still(log, a, still))):
                 a += lag
                 continue
             e = a + lag

@@ -51,13 +51,14 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None,
               roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False,
-              fit_starts: bool = False, start_xy: bool = False) -> tuple[FitResult, list[Path]]:
+              fit_starts: bool = False, start_xy: bool = False, still_s: float = 0.0) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
     kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
     50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json);
     ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start);
     ``fit_starts``: each window's start tilt fitted as a nuisance, ``start_xy``: its x-y too
-    (calibration.fit.fit)."""
+    (calibration.fit.fit); ``still_s``: windows start only where the IMU was still that long before
+    (logs.choose_windows; a designed run: its plan.json)."""
     import sys
 
     from tqdm import tqdm
@@ -69,13 +70,14 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     cma_generations = v.integer(cma_generations, "--cma", 0, 10_000)
     max_iter = v.integer(max_iter, "--iterations", 1, 10_000)
     roll_tilt = math.radians(v.in_range(roll_tilt_deg, "--roll-tilt", 0.5, 30.0, unit="deg"))
+    still_s = v.in_range(still_s, "--still", 0.0, 5.0, unit="s")
     _distinct_runs(runs, holdout)
     outp = files.check_out_dir(out, outputs=CALIBRATE_OUTPUTS)  # before the fit: a bad folder fails now
     logs: list[RunLog] = []
     for r in runs:
         logs.append(load_run(r, logs[0].robot if logs else None))
     contact0 = _contact0(logs[0])
-    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt), contact0, threads,
+    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt, still_s=still_s), contact0, threads,
                  still_xy=still_xy)
     # Windows whose nominal outcome flips with the start's measurement error are dropped (kept if
     # fewer than 3 would remain): they pull the fit towards parameters that damp tipping.
@@ -95,7 +97,8 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     held: dict[str, Any] = {}
     if holdout is not None:
         hl = load_run(holdout, logs[0].robot)
-        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt), contact0, threads,
+        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt, still_s=still_s), contact0,
+                     threads,
                      still_xy=still_xy)
         before, after = prediction_error(hp, [nominal, res.params])
         held = {"run": str(holdout), "windows": len(hp.windows), "nominal": before, "calibrated": after}

@@ -15,7 +15,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not args.runs:
         raise v.ConfigError("calibrate: give at least one run folder (RUN_DIR ...), or --plan to write a "
                             "calibration run")
-    for flag in ("budget", "config"):
+    for flag in ("budget", "config", "settle"):
         if getattr(args, flag) is not None:
             raise v.ConfigError(f"calibrate --{flag} is for --plan only (it shapes the designed run)")
     from echinus.calibration.fit import parse_hold
@@ -24,7 +24,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     res, made = calibrate(args.runs, args.out, holdout=args.holdout, window_s=args.window or 2.0,
                           per_run=args.windows, cma_generations=args.cma, max_iter=args.iterations,
                           progress=not args.quiet, hold=parse_hold(args.hold or ""), roll_tilt_deg=args.roll_tilt,
-                          still_xy=args.still_xy, fit_starts=args.fit_starts, start_xy=args.fit_start_xy)
+                          still_xy=args.still_xy, fit_starts=args.fit_starts, start_xy=args.fit_start_xy,
+                          still_s=args.still)
     print(f"robust cost {res.cost0:.0f} (nominal) -> {res.cost:.0f}; mu_s {res.params.mu_s:.4g}, "
           f"k_n {res.params.k_n:.4g} N/m")
     for p in made:
@@ -51,6 +52,7 @@ def _plan(args: argparse.Namespace) -> int:
             raise v.ConfigError(f"calibrate --plan: --{flag} is for fitting runs, not for designing one")
     budget = v.in_range(120.0 if args.budget is None else args.budget, "--budget", 10.0, 600.0, unit="s")
     window = v.in_range(6.0 if args.window is None else args.window, "--window", 2.0, 10.0, unit="s")
+    settle = v.in_range(0.0 if args.settle is None else args.settle, "--settle", 0.0, 5.0, unit="s")
     files.check_out_dir(args.out, outputs=design.PLAN_OUTPUTS)  # a bad folder fails before the design
     kw: dict[str, Any] = {}
     if args.config:
@@ -62,7 +64,7 @@ def _plan(args: argparse.Namespace) -> int:
                                 "ground (record it on a flat floor)")
         kw = {"robot": cfg.robot, "contact": cfg.contact, "sensors": cfg.sensors, "dt": cfg.dt}
     with tqdm(unit="probe", desc="calibrate --plan", disable=args.quiet or not sys.stderr.isatty()) as bar:
-        plan = design.design(budget_s=budget, window_s=window, progress=bar, **kw)
+        plan = design.design(budget_s=budget, window_s=window, progress=bar, settle_s=settle, **kw)
     made = design.write_plan(plan, args.out)
     js = design.plan_json(plan)
     sd = js["cramer_rao_sd"]
@@ -94,6 +96,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "ends a window as a roll (default: %(default)s; a designed run: the value in its plan.json)")
     p.add_argument("--still-xy", action="store_true", help="each window's camera start from the frames of the rest "
                    "before it only (a window that starts just after a roll; a designed run: see its plan.json)")
+    p.add_argument("--still", type=float, default=0.0, help="[s] a window starts only where the IMU was still for "
+                   "this long before it (default: 0, off; a designed run with --settle: the value in its plan.json)")
     p.add_argument("--fit-starts", action="store_true", help="fit each window's start tilt (2 angles, prior 0.5 deg) "
                    "with the physical parameters, as nuisances (docs/calibration.md, \"Fitted starts\")")
     p.add_argument("--fit-start-xy", action="store_true", help="--fit-starts and each window's start x-y too "
@@ -101,6 +105,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--plan", action="store_true", help="write a calibration run (gait.csv + gait.json, plan.json, "
                    "plan.md) designed by its Fisher information to identify every leg gain, mu_s, k_n and the IMU yaw")
     p.add_argument("--budget", type=float, help="--plan: [s] length of the run (default 120, range 10-600)")
+    p.add_argument("--settle", type=float, help="--plan: [s] rest before each probe and roll, every window started "
+                   "only once the robot has been still this long (default 0: off; fit with the plan's --still)")
     p.add_argument("--config", help="--plan: run TOML whose [robot], [contact], [sensors] and dt the plan is for")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_calibrate)
