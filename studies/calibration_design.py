@@ -212,6 +212,8 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=0.0, help="[s] the plan designed with this settling rest "
                     "(calibrate --plan --settle) and fitted with --still of its plan.json; rows in "
                     "rows_<what>[_fit_starts_xy]_settle<S>[_b<budget>].json (default: 0, the plan of before)")
+    ap.add_argument("--roll-tilt", type=float, default=None, help="[deg] calibrate --roll-tilt for the plan's fits "
+                    "instead of its plan.json's (30: windows run through the rolls; rows file suffix _rt<deg>)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -230,7 +232,7 @@ def main() -> None:
         gait = GaitFile.read(plan_dir / "gait.csv")
         pj = json.loads((plan_dir / "plan.json").read_text())
         window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
-        roll_tilt = float(pj["calibrate"]["roll_tilt_deg"])
+        roll_tilt = float(pj["calibrate"]["roll_tilt_deg"]) if a.roll_tilt is None else a.roll_tilt
         still_s = float(pj["calibrate"].get("still_s", 0.0))
         tag = (f"_settle{a.settle:g}" if a.settle else "") + (f"_b{a.budget:g}" if a.budget != 120.0 else "")
         for name in ("plan.json", "plan.md"):  # the plan of before: plan.json; others: plan_settle<S>_b<B>.json
@@ -243,7 +245,7 @@ def main() -> None:
         print(json.dumps(crb_mu(gait, pj["segments"], res_dir / "crb_mu.json"), indent=1))
         return
     fs = ("_fit_starts_xy" if a.fit_starts else "") + (f"_settle{a.settle:g}" if a.settle else "") \
-        + (f"_b{a.budget:g}" if a.budget != 120.0 else "")
+        + (f"_b{a.budget:g}" if a.budget != 120.0 else "") + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "")
     rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
     sfx = "_fsxy" if a.fit_starts else ""
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []

@@ -118,33 +118,57 @@ def test_fit_on_a_short_plan_recovers_a_perturbed_gain(tmp_path) -> None:
     assert abs(g - 1.03) < 0.01 and lo > 1.0  # found, and the interval tells it from the nominal 1
 
 
-def _start_rates(plan: design.Plan) -> list[float]:
-    """[deg/s] the nominal robot's turning rate over the 0.1 s before each window calibrate takes from the
-    plan (choose_windows with the plan's roll tilt and --still on the noise-free nominal run)."""
-    from echinus.calibration.logs import choose_windows
-    from echinus.calibration.problem import rotvec_between
+@pytest.fixture(scope="module")
+def settled() -> design.Plan:
+    return design.design(budget_s=30.0, threads=1, settle_s=1.0, through_rolls=True)
 
+
+def _nominal_log(plan: design.Plan):
+    """The plan run on the nominal model, recorded with perfect sensors: (log, attitude at each tick's start)."""
     run = replay_gait(make_plant("nominal", SPEC), plan.gait())
-    ori = np.vstack([plan.initial["orientation"], run.orientation[:-1]])  # at each tick's start
+    ori = np.vstack([plan.initial["orientation"], run.orientation[:-1]])
     pos = np.vstack([plan.initial["position"], run.position[:-1]])
     log = design.synthetic_log(SPEC, make_plant("nominal", SPEC).terrain, plan.dt, plan.tick, plan.commands, ori, pos,
                                np.array(plan.initial["leg_lengths"]), 30.0)
+    return log, ori
+
+
+def _start_rates(plan: design.Plan) -> list[float]:
+    """[deg/s] the nominal robot's turning rate over the 0.1 s before each window calibrate takes from the
+    plan, windows ending before each roll (choose_windows with --roll-tilt 3 and the plan's --still on the
+    noise-free nominal run). Through the rolls the tiling can start a window where a leg has just begun to
+    push (commanded, quasi-static: 8.7 deg/s on the settled 30 s plan), which the still test cannot see."""
+    from echinus.calibration.logs import choose_windows
+    from echinus.calibration.problem import rotvec_between
+
+    log, ori = _nominal_log(plan)
     wins = choose_windows([log], plan.window_s, 10_000, roll_tilt=design.ROLL_TILT, still_s=plan.still_s)
     return [math.degrees(float(np.linalg.norm(rotvec_between(ori[w.start - 10][None], ori[w.start][None])))) / 0.1
             for w in wins]
 
 
-def test_settled_plan_starts_every_window_at_rest(plan: design.Plan) -> None:
+def test_settled_plan_starts_every_window_at_rest(plan: design.Plan, settled: design.Plan) -> None:
     """The plan of before starts windows while the robot still turns after a roll (tens of deg/s: the
     settling bias of docs/calibration.md); with ``settle_s`` every window starts from rest, as simulated."""
     assert max(_start_rates(plan)) > 5.0
-    settled = design.design(budget_s=30.0, threads=1, settle_s=1.0)
     assert settled.still_s == 1.0 and any(s.kind == "roll" for s in settled.segments)
     rates = _start_rates(settled)
-    assert len(rates) == settled.windows + settled.dropped and max(rates) < 0.2
+    assert max(rates) < 0.2
     js = design.plan_json(settled)
-    assert js["calibrate"]["still_s"] == 1.0 and js["calibrate"]["command"].endswith("--still-xy --still 1")
+    assert js["calibrate"]["still_s"] == 1.0
+    assert js["calibrate"]["command"].endswith("--roll-tilt 30 --still-xy --still 1")
     assert "still_s" not in design.plan_json(plan)["calibrate"]  # the plan of before: the same plan.json
+
+
+def test_windows_through_the_rolls_bound_mu_s_and_the_gains(settled: design.Plan) -> None:
+    """The same commands windowed as before (each window ending 0.5 s before a roll) and through the rolls
+    (the plan's --roll-tilt 30): the tip and the landing carry the information about mu_s, which the
+    quasi-static probes lack (docs/calibration.md "Windows through the rolls")."""
+    log, _ = _nominal_log(settled)
+    cut = design.run_information(log, ContactParams(), settled.window_s, threads=1, still_s=settled.still_s)[0]
+    sd_cut, sd = design.crb(cut), design.crb(settled.info)
+    # measured: 58 % cut at the rolls, 1.5 % through them (the 30 s plan: 2 rolls)
+    assert sd[0] < 0.1 * sd_cut[0] and sd[0] < 0.03
 
 
 def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> None:
@@ -162,7 +186,8 @@ def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> No
            (["--plan", "--hold", "mu_s=0.6"], "--hold is for fitting"),
            (["--plan", "--settle", "9"], "--settle"),
            ([str(tmp_path / "p"), "--settle", "1"], "--plan only"),
-           ([str(tmp_path / "p"), "--still", "-1"], "--still")]
+           ([str(tmp_path / "p"), "--still", "-1"], "--still"),
+           ([str(tmp_path / "p"), "--through-rolls"], "--plan only")]
     for extra, msg in bad:
         capsys.readouterr()
         assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2

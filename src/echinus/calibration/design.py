@@ -87,6 +87,11 @@ ROLL_TILT = math.radians(3.0)  # [rad] calibrate --roll-tilt for a plan: a probe
 # far more, and the prototype's IMU noise (1 deg) puts two 50 ms averages 2 deg apart every ~50th time
 
 
+THROUGH_TILT = math.radians(30.0)  # [rad] calibrate --roll-tilt for a plan windowed through its rolls
+# (design(through_rolls=True)): a roll changes two 50 ms averages by 5.1 deg at most (the nominal plan; the
+# prototype IMU adds about 1), so no window ends at one
+
+
 @dataclass
 class Segment:
     kind: str  # "rest", "probe" or "roll"
@@ -119,6 +124,7 @@ class Plan:
     # the sum of the chosen probes' information, each computed alone (``info``: the whole run as windowed)
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
     still_s: float = 0.0  # [s] calibrate --still for this plan (design(settle_s=...); 0: off)
+    roll_tilt: float = ROLL_TILT  # [rad] calibrate --roll-tilt for this plan (THROUGH_TILT: through the rolls)
 
     @property
     def duration(self) -> float:
@@ -312,12 +318,15 @@ def _tilt_change(ori: NDArray[np.float64]) -> float:
 # -------------------------------------------------------------------------- the design
 def design(robot: RobotSpec | None = None, contact: ContactParams | None = None, budget_s: float = 120.0,
            window_s: float = 6.0, dt: float = DEFAULT_DT, sensors: SensorConfig | None = None,
-           threads: int = 0, progress: Any = None, settle_s: float = 0.0) -> Plan:
+           threads: int = 0, progress: Any = None, settle_s: float = 0.0, through_rolls: bool = False) -> Plan:
     """The plan, built greedily on the nominal model (module docstring). ``settle_s`` [s] (0: off, the plan
     of before): a rest that long before every probe that follows a probe and before every roll, the first
     probe after a roll started only once the nominal robot has been still that long, and the plan fitted
     with ``calibrate --still settle_s``, so that every window starts from rest as the fit simulates it
-    (docs/calibration.md "The settling")."""
+    (docs/calibration.md "The settling"). ``through_rolls``: the same commands, fitted with windows that run
+    through the rolls (``calibrate --roll-tilt 30``, THROUGH_TILT): the tip and the landing carry most of the
+    information about mu_s and the gains (docs/calibration.md "Windows through the rolls"); the plan's
+    bounds are those of that windowing."""
     from echinus.sim.model_table import gained_world
 
     robot = robot if robot is not None else RobotSpec.paper12()
@@ -485,7 +494,8 @@ def design(robot: RobotSpec | None = None, contact: ContactParams | None = None,
     if pend:  # the last roll's leg back to its stop
         add("rest", (), overlay(np.zeros((max(len(q) for q in pend.values()), n))))
     commands = np.vstack(cmds)
-    plan = Plan(robot, contact, tick, dt, commands, np.zeros_like(commands), init, segs, window_s, still_s=settle_s)
+    plan = Plan(robot, contact, tick, dt, commands, np.zeros_like(commands), init, segs, window_s, still_s=settle_s,
+                roll_tilt=THROUGH_TILT if through_rolls else ROLL_TILT)
     plan.predicted = F
     finish(plan, sensors, threads)
     return plan
@@ -505,7 +515,7 @@ def finish(plan: Plan, sensors: SensorConfig, threads: int = 0) -> None:
     log = synthetic_log(r, Terrain.flat(), plan.dt, plan.tick, plan.commands, ori, pos,
                         np.array(plan.initial["leg_lengths"]), sensors.camera_rate)
     plan.info, plan.windows, plan.dropped = run_information(log, plan.contact, plan.window_s, threads,
-                                                            still_s=plan.still_s)
+                                                            roll_tilt=plan.roll_tilt, still_s=plan.still_s)
 
 
 def run_information(log: RunLog, contact: ContactParams, window_s: float, threads: int = 0,
@@ -536,10 +546,10 @@ def plan_json(plan: Plan) -> dict[str, Any]:
         "echinus": __version__, "format": "echinus-calibration-plan", "version": 1,
         "duration_s": plan.duration, "tick_s": plan.tick, "rows": len(plan.commands),
         "calibrate": {"window_s": plan.window_s, "windows": plan.windows, "dropped_by_start_screen": plan.dropped,
-                      "roll_tilt_deg": math.degrees(ROLL_TILT),
+                      "roll_tilt_deg": math.degrees(plan.roll_tilt),
                       "still_xy": True, **({"still_s": plan.still_s} if plan.still_s else {}),
                       "command": f"echinus calibrate RUN --window {plan.window_s:g} --windows {plan.windows + 10} "
-                                 f"--roll-tilt {math.degrees(ROLL_TILT):g} --still-xy"
+                                 f"--roll-tilt {math.degrees(plan.roll_tilt):g} --still-xy"
                                  + (f" --still {plan.still_s:g}" if plan.still_s else "")},
         "identifies": names,
         "cramer_rao_sd": {k: (float(s) if math.isfinite(s) else None) for k, s in zip(names, sd, strict=True)},
@@ -618,6 +628,6 @@ def record(plant: Any, gait: GaitFile, sensors: SensorConfig, seed: int) -> Run:
                np.full(K, np.nan), rec["imu"], rec["camera"], "timeout", dict(gait.initial), gait.tick_period)
 
 
-__all__ = ["PLAN_OUTPUTS", "Plan", "Segment", "block_min_eig", "crb", "criterion", "design", "information_per_run",
-           "information_per_window",
+__all__ = ["PLAN_OUTPUTS", "THROUGH_TILT", "Plan", "Segment", "block_min_eig", "crb", "criterion", "design",
+           "information_per_run", "information_per_window",
            "record", "run_information", "synthetic_log", "write_plan"]

@@ -15,6 +15,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not args.runs:
         raise v.ConfigError("calibrate: give at least one run folder (RUN_DIR ...), or --plan to write a "
                             "calibration run")
+    if args.through_rolls:
+        raise v.ConfigError("calibrate --through-rolls is for --plan only (fit a plan with its plan.json's "
+                            "--roll-tilt)")
     for flag in ("budget", "config", "settle"):
         if getattr(args, flag) is not None:
             raise v.ConfigError(f"calibrate --{flag} is for --plan only (it shapes the designed run)")
@@ -64,7 +67,8 @@ def _plan(args: argparse.Namespace) -> int:
                                 "ground (record it on a flat floor)")
         kw = {"robot": cfg.robot, "contact": cfg.contact, "sensors": cfg.sensors, "dt": cfg.dt}
     with tqdm(unit="probe", desc="calibrate --plan", disable=args.quiet or not sys.stderr.isatty()) as bar:
-        plan = design.design(budget_s=budget, window_s=window, progress=bar, settle_s=settle, **kw)
+        plan = design.design(budget_s=budget, window_s=window, progress=bar, settle_s=settle,
+                             through_rolls=args.through_rolls, **kw)
     made = design.write_plan(plan, args.out)
     js = design.plan_json(plan)
     sd = js["cramer_rao_sd"]
@@ -107,6 +111,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--budget", type=float, help="--plan: [s] length of the run (default 120, range 10-600)")
     p.add_argument("--settle", type=float, help="--plan: [s] rest before each probe and roll, every window started "
                    "only once the robot has been still this long (default 0: off; fit with the plan's --still)")
+    p.add_argument("--through-rolls", action="store_true", help="--plan: fit the plan with windows that run "
+                   "through its rolls (its plan.json's --roll-tilt 30; with --settle 1 the recommended plan)")
     p.add_argument("--config", help="--plan: run TOML whose [robot], [contact], [sensors] and dt the plan is for")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_calibrate)
