@@ -30,19 +30,16 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import math
 import os
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
 from echinus.control.policy import PolicyParams, save_policy
 from echinus.eval.experiments.learned import packaged_policy
-from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.eval.stats import mcnemar
 from echinus.tuning import policy_trials as P
 from echinus.tuning.train import TrainConfig, objectives
 from echinus.tuning.train import pick as train_pick
@@ -56,40 +53,22 @@ STEEP = (10.0, 14.0)
 STUCK_AT = 15.0  # [s] the issue's stuck-leg goal
 
 
-def ok(rs: list[dict[str, Any]]) -> list[bool]:
-    return [r["outcome"] == "reached" for r in rs]
+def _study(name: str) -> Any:
+    """Another study's module (a study is a script: loaded from its file)."""
+    spec = importlib.util.spec_from_file_location(f"_study_{name}", Path(__file__).with_name(f"{name}.py"))
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def rate_of(rs: list[dict[str, Any]]) -> dict[str, Any]:
-    k, n = sum(ok(rs)), len(rs)
-    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
-            "text": format_rate(k, n)}
+_T = _study("traverse")  # the traverse study's summaries, one copy: reached, rates, steepest, by angle, speed
+ok, rate_of, steepest, by_angle, speed = _T.ok, _T.rate_of, _T.steepest, _T.by_angle, _T.speed
 
 
 def paired(base: list[bool], new: list[bool]) -> dict[str, Any]:
     g, lost, p = mcnemar(base, new)
     return {"gained": g, "lost": lost, "p": p, "text": f"{g} / {lost}, p = {p:.3g}"}
-
-
-def steepest(rs: list[dict[str, Any]]) -> float | None:
-    won = [r["terrain_angle_deg"] for r in rs if r["outcome"] == "reached"]
-    return max(won) if won else None
-
-
-def by_angle(rs: list[dict[str, Any]], edges: tuple[float, ...] = (0.0, 2.5, 5.0, 7.5, 10.0)) -> list[str]:
-    out = []
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        sel = [r for r in rs if lo <= r["terrain_angle_deg"] < hi]
-        out.append(f"{sum(ok(sel))}/{len(sel)}")
-    return out
-
-
-def speed(rs: list[dict[str, Any]]) -> dict[str, Any]:
-    sp = [3.0 / r["duration_s"] for r in rs if r["outcome"] == "reached" and r["duration_s"] > 0]
-    if len(sp) < 2:
-        return {"mean_mm_s": math.nan, "ci95_mm_s": [math.nan, math.nan], "n": len(sp)}
-    m, h = float(np.mean(sp)), 1.96 * float(np.std(sp, ddof=1)) / math.sqrt(len(sp))
-    return {"mean_mm_s": 1000 * m, "ci95_mm_s": [1000 * (m - h), 1000 * (m + h)], "n": len(sp)}
 
 
 def slim(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -98,12 +77,8 @@ def slim(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def dead_set(*args: Any) -> dict[str, Any]:
-    """studies/dead_leg.py's stuck-leg set and its 3x-healthy rule (a study is a script: loaded from its file)."""
-    spec = importlib.util.spec_from_file_location("_study_dead_leg", Path(__file__).with_name("dead_leg.py"))
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out: dict[str, Any] = mod.dead_set(*args)
+    """studies/dead_leg.py's stuck-leg set and its 3x-healthy rule."""
+    out: dict[str, Any] = _study("dead_leg").dead_set(*args)
     return out
 
 

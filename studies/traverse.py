@@ -79,9 +79,9 @@ def steepest(rs: list[dict[str, Any]]) -> float | None:
     return max(won) if won else None
 
 
-def by_angle(rs: list[dict[str, Any]]) -> list[str]:
+def by_angle(rs: list[dict[str, Any]], edges: tuple[float, ...] = (0.0, 2.5, 5.0, 7.5, 10.0)) -> list[str]:
     out = []
-    for lo, hi in ((0.0, 2.5), (2.5, 5.0), (5.0, 7.5), (7.5, 10.0)):
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = [r for r in rs if lo <= r["terrain_angle_deg"] < hi]
         out.append(f"{sum(ok(sel))}/{len(sel)}")
     return out
