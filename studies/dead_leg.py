@@ -4,6 +4,8 @@ packaged policy, and where neither reaches the end, does ANY leg command sequenc
     nice python studies/dead_leg.py detect --stalls 0 1 2 3          # validation seeds: pick the detector
     nice python studies/dead_leg.py search --legs 3 11                 # any-command search, dead from t = 0
     nice python studies/dead_leg.py heldout --stalls 2                 # test seeds: the 24 trials, boards, flat
+    nice python studies/dead_leg.py control --n 12                     # the host-side controller, validation
+    nice python studies/dead_leg.py control-heldout                    # ... test seeds, once
     python studies/dead_leg.py report                                  # dead_leg.md from the JSON files
 
 Written up in docs/learning.md, "A dead leg"; every number in docs/results/dead_leg/ (``--out``), one JSON per
@@ -25,6 +27,14 @@ on the 2 m line, success = reached within 3x the same controller's healthy time 
    30000), law and policy with the detector off and at ``--stalls``; 300 test boards (piles <= 0.2 m, 3 m
    line) on vs off, exact McNemar (a false detection at a pile would cost boards); the flat 3 m line's speed
    (100 test seeds) on vs off.
+4. ``control``: the host-side dead-leg controller (echinus.control.dead_leg: a push test names the leg, then the
+   tipping plan, ``tip_plan``, drives) around the law and the policy, on the Python loop (run_closed_loop(...,
+   fast=False); the compiled loop has no such controller), validation seeds 20000.. (``--n``): healthy, stuck
+   at 15 s, dead from t = 0, within 3x of the same controller's healthy time (also on the Python loop).
+   ``control-heldout``: the same on test seeds 30000-30011 once; and boards / flat test trials on the compiled
+   loop without it, the detector replayed on each run's records (attitude, commands): where it names no leg the
+   run with the controller is that run bit for bit; where it names one, the trial is run again with it on the
+   Python loop (McNemar on vs off).
 """
 
 from __future__ import annotations
@@ -41,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from echinus.control.dead_leg import DeadLegDetector, DeadLegParams, faces, tip_plan
 from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
 from echinus.control.policy import PolicyParams
@@ -83,6 +94,14 @@ def _rate(ok: list[bool]) -> dict[str, Any]:
     k, n = sum(ok), len(ok)
     return {"successes": k, "trials": n, "rate": k / n if n else math.nan,
             "wilson95": list(wilson_interval(k, n)) if n else [math.nan, math.nan], "text": format_rate(k, n)}
+
+
+def _cpu() -> float:
+    """[s] CPU of this process and its finished workers."""
+    import resource
+
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
 
 
 def _uptime() -> str:
@@ -203,147 +222,7 @@ def beam(seed: int, phase: float, width: int, children: int, mutate: float, hori
             "commands": cmds_of[0], "commands_code": "per phase: sum over legs n of (sign(u_n) + 1) 3^n"}
 
 
-# ---- 2b. the tipping model: a plan that never puts the dead leg down --------------------------------------------
-
-
-def faces(dirs: np.ndarray) -> tuple[list[tuple[int, int, int]], dict[tuple[int, int], list[int]]]:
-    """The support triangles of a 12-leg (icosahedral) robot: triples of mutually adjacent legs (nearest
-    neighbours, 63.4 deg apart), and for each edge (a, b), a < b, the two legs that close a triangle on it."""
-    c = dirs @ dirs.T
-    near = c > 0.5 * float(np.max(np.where(c < 0.999, c, -1.0)))  # the nearest-neighbour shell (cos 63.4 deg)
-    np.fill_diagonal(near, False)
-    n = len(dirs)
-    tri = [(a, b, e) for a in range(n) for b in range(a + 1, n) for e in range(b + 1, n)
-           if near[a, b] and near[b, e] and near[a, e]]
-    closing: dict[tuple[int, int], list[int]] = {}
-    for t in tri:
-        for i in range(3):
-            a, b = sorted((t[i], t[(i + 1) % 3]))
-            closing.setdefault((a, b), []).append(t[(i + 2) % 3])
-    return tri, closing
-
-
-def tip_plan(dirs: np.ndarray, start: dict[int, np.ndarray], dead: int, goal: np.ndarray, reach: float,
-             radius: float = 4.0) -> list[tuple[int, int, int]] | None:
-    """Breadth-first search in the tipping model (docs/gait.md "Dead legs"): the robot rests on a triangle of
-    feet (a, b, c) at planar points; a tip over the edge (a, b) needs the third leg c to push and lands on
-    (a, b, e), e the other leg closing (a, b), its foot at c's point mirrored across the edge. A dead leg can
-    push nowhere, and a triangle with it is a trap (of its three edges only the one opposite it leads off it,
-    and that one needs its push), so neither is allowed. ``start``: leg -> planar foot point of the start
-    triangle. Returns the shortest list of tips (a, b, pusher) to a triangle whose centroid is within ``reach``
-    of ``goal`` (None: none within ``radius`` of the start; [] : already there)."""
-    _, closing = faces(dirs)
-    legs = tuple(sorted(start))
-    if dead in legs:
-        return None
-    # the feet land on the triangular lattice of the start triangle: integer coordinates (i, j) on the basis
-    # e1 = P_b - P_a, e2 = P_c - P_a, where the tip's mirror image of c across (a, b) is a + b - c exactly
-    pa, pb, pc = (np.asarray(start[k], dtype=np.float64) for k in legs)
-    basis_m = np.column_stack([pb - pa, pc - pa])
-    g = np.linalg.solve(basis_m, np.asarray(goal, dtype=np.float64) - pa)
-    r2 = (reach / float(np.linalg.norm(pb - pa))) ** 2
-    def far(i: float, j: float) -> float:  # squared distance in units of the edge (the lattice is equilateral)
-        return i * i + j * j + i * j
-    key0 = ((legs[0], 0, 0), (legs[1], 1, 0), (legs[2], 0, 1))
-    prev: dict[Any, Any] = {key0: None}
-    frontier = [key0]
-    lim = (radius / float(np.linalg.norm(pb - pa))) ** 2
-    while frontier:
-        nxt = []
-        for key in frontier:
-            ci, cj = sum(t[1] for t in key) / 3.0, sum(t[2] for t in key) / 3.0
-            if far(ci - g[0], cj - g[1]) <= r2:
-                out = []
-                while prev[key] is not None:
-                    key, tip = prev[key]
-                    out.append(tip)
-                return out[::-1]
-            for m in range(3):
-                c, ic, jc = key[m]
-                (a, ia, ja), (b, ib, jb) = sorted((key[(m + 1) % 3], key[(m + 2) % 3]))
-                pair = closing[(a, b)]
-                e = pair[0] if pair[0] != c else pair[1]
-                if c == dead or e == dead:
-                    continue
-                ie, je = ia + ib - ic, ja + jb - jc
-                if far((ia + ib + ie) / 3.0, (ja + jb + je) / 3.0) > lim:
-                    continue
-                k2 = tuple(sorted(((a, ia, ja), (b, ib, jb), (e, ie, je))))
-                if k2 not in prev:
-                    prev[k2] = (key, (a, b, c))
-                    nxt.append(k2)
-        frontier = nxt
-    return None
-    gx, gy = float(goal[0]), float(goal[1])
-    ox, oy = (sum(float(start[k][i]) for k in legs) / 3.0 for i in (0, 1))
-    key0 = tuple((k, round(float(start[k][0]), 3), round(float(start[k][1]), 3)) for k in legs)
-    prev: dict[Any, Any] = {key0: None}
-    frontier = [key0]
-    while frontier:
-        nxt = []
-        for key in frontier:
-            cx, cy = sum(t[1] for t in key) / 3.0, sum(t[2] for t in key) / 3.0
-            if math.hypot(cx - gx, cy - gy) <= reach:
-                out = []
-                while prev[key] is not None:
-                    key, tip = prev[key]
-                    out.append(tip)
-                return out[::-1]
-            for j in range(3):
-                c, xc, yc = key[j]
-                (a, xa, ya), (b, xb, yb) = key[(j + 1) % 3], key[(j + 2) % 3]
-                if a > b:
-                    a, xa, ya, b, xb, yb = b, xb, yb, a, xa, ya
-                e = closing[(a, b)][0] if closing[(a, b)][0] != c else closing[(a, b)][1]
-                if c == dead or e == dead:
-                    continue
-                ux, uy = xb - xa, yb - ya
-                t = ((xc - xa) * ux + (yc - ya) * uy) / (ux * ux + uy * uy)
-                xe, ye = 2.0 * (xa + t * ux) - xc, 2.0 * (ya + t * uy) - yc
-                if math.hypot((xa + xb + xe) / 3.0 - ox, (ya + yb + ye) / 3.0 - oy) > radius:
-                    continue
-                k2 = tuple(sorted(((a, round(xa, 3), round(ya, 3)), (b, round(xb, 3), round(yb, 3)),
-                                   (e, round(xe, 3), round(ye, 3)))))
-                if k2 not in prev:
-                    prev[k2] = (key, (a, b, c))
-                    nxt.append(k2)
-        frontier = nxt
-    return None
-    key0 = tuple((k, round(float(start[k][0]), 3), round(float(start[k][1]), 3)) for k in legs)
-    prev: dict[Any, Any] = {key0: None}
-    frontier = [key0]
-    o = np.mean([start[k] for k in legs], axis=0)
-    while frontier:
-        nxt = []
-        for key in frontier:
-            pts = {k: np.array([x, y]) for k, x, y in key}
-            cen = np.mean(list(pts.values()), axis=0)
-            if np.linalg.norm(cen - goal) <= reach:
-                out = []
-                while prev[key] is not None:
-                    key, tip = prev[key]
-                    out.append(tip)
-                return out[::-1]
-            for c in pts:
-                if c == dead:
-                    continue
-                a, b = sorted(k for k in pts if k != c)
-                e = next(x for x in closing[(a, b)] if x != c)
-                if e == dead:
-                    continue
-                pa, pb, pc = pts[a], pts[b], pts[c]
-                u = (pb - pa) / np.linalg.norm(pb - pa)
-                q = pa + u * float(np.dot(pc - pa, u))
-                pe = 2.0 * q - pc
-                if np.linalg.norm(pe - o) > radius:
-                    continue
-                new = {a: pa, b: pb, e: pe}
-                k2 = tuple((k, round(float(new[k][0]), 3), round(float(new[k][1]), 3)) for k in sorted(new))
-                if k2 not in prev:
-                    prev[k2] = (key, (a, b, c))
-                    nxt.append(k2)
-        frontier = nxt
-    return None
+# ---- 2b. the tipping model: a plan that never puts the dead leg down (echinus.control.dead_leg) ------------------
 
 
 def _feet(w: Any) -> np.ndarray:
@@ -515,6 +394,168 @@ def heldout(out: Path, stalls: int, boards: int, flat: int, jobs: int) -> dict[s
     return res
 
 
+# ---- 4. the host-side dead-leg controller (echinus.control.dead_leg) -------------------------------------------
+
+
+def host_trial(job: tuple[str, str, int, float, dict[str, Any] | None]) -> dict[str, Any]:
+    """One trial of the packaged ``name`` ("law" / "policy") on the Python loop with the dead-leg controller
+    (``kw``: DeadLegParams fields; None = off): the family's trial of ``seed`` (dead_leg: the leg stuck at
+    ``at`` s), the evaluation's rules; its score row and what the controller decided."""
+    from echinus.control.loop import run_closed_loop
+    from echinus.eval.experiments.common import closed_result
+
+    name, family, seed, at, kw = job
+    pol, law = controllers(0)[name]
+    diff = P.Difficulty(families=(family,), dead_at=(at, at), boards_max_height=0.2)
+    sp, row = P.trial_spec(pol, family, seed, diff, "prototype", TIMEOUT, STUCK, gait=law)
+    sp.controller = dataclasses.replace(sp.controller, dead_leg=DeadLegParams(**kw) if kw is not None else None)
+    r = run_closed_loop(sp.plant, sp.controller, sp.sensors, sp.timeout, sp.seed, fast=False, initial=sp.initial,
+                        events=sp.events, faults=sp.faults)
+    law_ = sp.controller.law
+    det = getattr(law_, "detector", None)
+    return {**row, **_slim(closed_result(sp, r).score), "named": None if det is None else det.dead,
+            "named_at_s": None if det is None else det.dead_at,
+            "log": [[round(t, 2), ev, str(x)] for t, ev, x in getattr(law_, "log", [])][:60]}
+
+
+def _pool(jobs: int) -> Any:
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max(1, jobs))
+
+
+def host_set(ex: Any, name: str, split: str, n: int, kw: dict[str, Any] | None) -> dict[str, Any]:
+    """The dead-leg family on ``n`` seeds of ``split`` (leg = seed mod 12) on the Python loop with the controller
+    ``kw``: healthy, stuck at 15 s, dead from t = 0; within 3x of the same controller's healthy time."""
+    from echinus.util.seeds import seeds
+
+    ss = seeds(split, n, 0, "evaluate")
+    healthy = list(ex.map(host_trial, [(name, "dead_leg", s, HEALTHY_AT, kw) for s in ss]))
+    out: dict[str, Any] = {"healthy_reached": sum(h["outcome"] == "reached" for h in healthy),
+                           "healthy_named": sum(h["named"] is not None for h in healthy)}
+    for at in (15.0, 0.0):
+        hurt = list(ex.map(host_trial, [(name, "dead_leg", s, at, kw) for s in ss]))
+        ok = [within_healthy_time(d, h) for h, d in zip(healthy, hurt, strict=True)]
+        out[f"at_{at:g}"] = {
+            "within_3x": sum(ok), "trials": n, "reached": sum(d["outcome"] == "reached" for d in hurt),
+            "named_right": sum(d["named"] == int(d["terrain_leg"]) for d in hurt),
+            "named_wrong": sum(d["named"] is not None and d["named"] != int(d["terrain_leg"]) for d in hurt),
+            "rows": [{"seed": d["seed"], "leg": int(d["terrain_leg"]), "outcome": d["outcome"],
+                      "time_s": d["duration_s"], "healthy_s": h["duration_s"], "completion": d["completion"],
+                      "within_3x": o, "named": d["named"], "named_at_s": d["named_at_s"], "log": d["log"]}
+                     for h, d, o in zip(healthy, hurt, ok, strict=True)]}
+    return out
+
+
+GRID = {"pushes 1": {"enabled": True}, "pushes 2": {"enabled": True, "pushes": 2}}  # the defaults + pushes
+
+
+def control(out: Path, n: int, jobs: int, grid: list[str]) -> dict[str, Any]:
+    """Validation seeds 20000..: each setting of GRID, law and policy (the pick is made here)."""
+    t0, c0 = time.time(), _cpu()
+    res: dict[str, Any] = {"split": "validation", "seeds": [20000, 20000 + n - 1], "loop": "python (host side)",
+                           "rows": {}}
+    with _pool(jobs) as ex:
+        for key in grid:
+            for name in ("law", "policy"):
+                d = host_set(ex, name, "validation", n, GRID[key])
+                res["rows"][f"{name}/{key}"] = {"params": GRID[key], **d}
+                print(f"validation, {name}, {key}: stuck at 15 s {d['at_15']['within_3x']}/{n} within 3x (named right "
+                      f"{d['at_15']['named_right']}, wrong {d['at_15']['named_wrong']}); from t = 0 "
+                      f"{d['at_0']['within_3x']}/{n} (named right {d['at_0']['named_right']}); healthy named "
+                      f"{d['healthy_named']}/{n}", flush=True)
+                files.write_json(out / "control_validation.json", res)
+    res.update({"wall_s": time.time() - t0, "cpu_s": _cpu() - c0, "uptime": _uptime()})
+    files.write_json(out / "control_validation.json", res)
+    return res
+
+
+def replay_family(ex: Any, name: str, family: str, n: int, kw: dict[str, Any]) -> dict[str, Any]:
+    """``n`` test trials of ``family`` on the compiled loop without the controller, the detector replayed on each
+    run's records (the attitude the law saw, the commands applied): where it never names a leg the run with the
+    controller is this run bit for bit; where it does, that trial is run again on the Python loop with it.
+    Paired: reached off vs on (McNemar), identical runs, and the flat line's speed."""
+    trials = P.trial_list((family,), "test", n)
+    parts = [trials[i::max(1, jobs_of(ex))] for i in range(max(1, jobs_of(ex)))]
+    rows_fired: list[tuple[dict[str, Any], Any]] = []
+    for part in ex.map(_replay_chunk, [(name, family, p, kw) for p in parts if p]):
+        rows_fired += part
+    rows_fired.sort(key=lambda x: x[0]["seed"])
+    off = [r for r, _ in rows_fired]
+    fired = [(r, f) for r, f in rows_fired if f is not None]
+    again = {r["seed"]: x for (r, _), x in zip(fired, ex.map(host_trial, [(name, family, r["seed"], HEALTHY_AT, kw)
+                                                                     for r, _ in fired]), strict=True)}
+    on = [again.get(r["seed"], r) for r in off]
+    ok_off, ok_on = [r["outcome"] == "reached" for r in off], [r["outcome"] == "reached" for r in on]
+    gained, lost, p = mcnemar(ok_off, ok_on)
+    part: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "off": _rate(ok_off), "on": _rate(ok_on),
+                            "mcnemar_on_vs_off": {"gained": gained, "lost": lost, "p": p},
+                            "fired": [{"seed": r["seed"], "leg": f[0], "tick": f[1], "off": r["outcome"],
+                                       "on": again[r["seed"]]["outcome"], "off_s": r["duration_s"],
+                                       "on_s": again[r["seed"]]["duration_s"]} for r, f in fired],
+                            "identical_runs": n - len(fired)}
+    if family == "flat":
+        from echinus.tuning.evaluate import _speed
+
+        part["speed_off"], part["speed_on"] = _speed(off, 3.0), _speed(on, 3.0)
+    return part
+
+
+def jobs_of(ex: Any) -> int:
+    return int(getattr(ex, "_max_workers", 1))
+
+
+def _replay_chunk(job: tuple[str, str, list[tuple[str, int]], dict[str, Any]]
+                  ) -> list[tuple[dict[str, Any], tuple[int, int] | None]]:
+    from echinus.control.engine import tick_steps
+    from echinus.control.loop import run_closed_loop_batch
+    from echinus.eval.experiments.common import closed_result
+
+    name, family, trials, kw = job
+    pol, law = controllers(0)[name]
+    diff = P.Difficulty(families=(family,), boards_max_height=0.2)
+    det = DeadLegDetector(P.SPEC, DeadLegParams(**kw))
+    out = []
+    for fam, seed in trials:
+        sp, row = P.trial_spec(pol, fam, seed, diff, "prototype", TIMEOUT, STUCK, gait=law)
+        r = run_closed_loop_batch([sp], threads=1)[0]
+        tick, steps = tick_steps(sp.sensors, sp.plant.dt)
+        out.append(({**row, **_slim(closed_result(sp, r).score)}, det.replay(r.imu, r.commands, steps * sp.plant.dt)))
+    return out
+
+
+def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int) -> dict[str, Any]:
+    """Test seeds, once: the 12 + 12 dead-leg trials (30000-30011) with the controller ``key`` of GRID, law and
+    policy, on the Python loop; boards and flat by the replay (``replay_family``)."""
+    path = out / "control_heldout.json"
+    res: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    res.update({"split": "test", "setting": key, "params": GRID[key], "loop": "python (host side)"})
+    t0, c0 = time.time(), _cpu()
+    nl = P.SPEC.n_legs
+    with _pool(jobs) as ex:
+        for name in ("law", "policy"):
+            if f"dead_leg/{name}" not in res:
+                d = host_set(ex, name, "test", nl, GRID[key])
+                res[f"dead_leg/{name}"] = d
+                files.write_json(path, res)
+                print(f"test, {name} + dead-leg controller: stuck at 15 s {d['at_15']['within_3x']}/{nl} within 3x, "
+                      f"from t = 0 {d['at_0']['within_3x']}/{nl}; healthy named {d['healthy_named']}", flush=True)
+        for fam, n in (("flat", flat), ("boards", boards)):
+            for name in ("law", "policy"):
+                if n <= 0 or f"{fam}/{name}" in res:
+                    continue
+                part = replay_family(ex, name, fam, n, GRID[key])
+                res[f"{fam}/{name}"] = part
+                files.write_json(path, res)
+                m = part["mcnemar_on_vs_off"]
+                print(f"test {fam}, {name}: off {part['off']['text']}, on {part['on']['text']}, McNemar {m['gained']} "
+                      f"/ {m['lost']}, p = {m['p']:.3g}; fired on {len(part['fired'])}/{n}", flush=True)
+    res.setdefault("timing", []).append({"wall_s": time.time() - t0, "cpu_s": _cpu() - c0,
+                                         "uptime": _uptime()})
+    files.write_json(path, res)
+    return res
+
+
 # ---- the table -------------------------------------------------------------------------------------------------
 
 
@@ -591,6 +632,30 @@ def report(out: Path) -> str:
             bb = (f"reached, {b['time_s']:.0f} s" if b["reached"] else
                   f"{b['best_distance_m']:.2f} m ({b['completion']:.2f})")
             lines.append(f"| {lg} | {bb} | {pl} | {reach} | {hs} | {b['cpu_s']:.0f} + {f['cpu_s']:.1f} s |")
+    cv, chd = load("control_validation.json"), load("control_heldout.json")
+    if cv or chd:
+        lines += ["", "## The host-side dead-leg controller (echinus.control.dead_leg, Python loop)", "",
+                  "| set | controller | stuck at 15 s: within 3x (reached; leg named right / wrong) | from t = 0: "
+                  "within 3x (reached; named right) | healthy runs where it named a leg |", "|---|---|---|---|---|"]
+        for lab, src, keys in (("validation 20000-", cv, list((cv or {}).get("rows", {}))),
+                               ("test 30000-30011", chd, [k for k in (chd or {}) if k.startswith("dead_leg/")])):
+            for key in keys:
+                c = src["rows"][key] if lab.startswith("validation") else src[key]
+                a, b = c["at_15"], c["at_0"]
+                lines.append(f"| {lab} | {key} | {a['within_3x']}/{a['trials']} ({a['reached']}; {a['named_right']} / "
+                             f"{a['named_wrong']}) | {b['within_3x']}/{b['trials']} ({b['reached']}; {b['named_right']}) "
+                             f"| {c['healthy_named']}/{a['trials']} |")
+        if chd:
+            lines += ["", "| test family | controller | off | on | McNemar on vs off | runs where the detector named a "
+                      "leg |", "|---|---|---|---|---|---|"]
+            for key in [k for k in chd if k.startswith(("flat/", "boards/"))]:
+                c = chd[key]
+                m = c["mcnemar_on_vs_off"]
+                sp = (f"; {c['speed_off']['mean_mm_s']:.1f} / {c['speed_on']['mean_mm_s']:.1f} mm/s"
+                      if "speed_off" in c else "")
+                lines.append(f"| {key.split('/')[0]} ({c['seeds'][0]}-{c['seeds'][1]}) | {key.split('/')[1]} | "
+                             f"{c['off']['text']} | {c['on']['text']}{sp} | {m['gained']} / {m['lost']}, p = {m['p']:.2g} "
+                             f"| {len(c['fired'])} |")
     text = "\n".join(lines) + "\n"
     files.write_text(out / "dead_leg.md", text)
     return text
@@ -614,8 +679,15 @@ def main() -> None:
     h.add_argument("--stalls", type=int, default=2)
     h.add_argument("--boards", type=int, default=300)
     h.add_argument("--flat", type=int, default=100)
+    c = sub.add_parser("control", help="the host-side dead-leg controller on validation seeds")
+    c.add_argument("--n", type=int, default=12)
+    c.add_argument("--grid", nargs="+", default=list(GRID), choices=list(GRID))
+    ch = sub.add_parser("control-heldout", help="test seeds, once: the controller on the dead-leg trials, boards, flat")
+    ch.add_argument("--setting", default="pushes 1", choices=list(GRID))
+    ch.add_argument("--boards", type=int, default=300)
+    ch.add_argument("--flat", type=int, default=100)
     r = sub.add_parser("report", help="dead_leg.md from the JSON files")
-    for p in (d, s, h, r):
+    for p in (d, s, h, c, ch, r):
         if p is not r:
             p.add_argument("--jobs", type=int, default=2)
         p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/dead_leg)")
@@ -626,6 +698,10 @@ def main() -> None:
         detect(out, a.stalls, a.n, a.jobs)
     elif a.cmd == "heldout":
         heldout(out, a.stalls, a.boards, a.flat, a.jobs)
+    elif a.cmd == "control":
+        control(out, a.n, a.jobs, a.grid)
+    elif a.cmd == "control-heldout":
+        control_heldout(out, a.setting, a.boards, a.flat, a.jobs)
     elif a.cmd == "search":
         search(out, a.legs, a.phase, a.width, a.children, a.mutate, a.horizon, a.jobs, a.plan_only)
     else:

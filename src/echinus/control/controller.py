@@ -60,6 +60,7 @@ class ClosedLoopController:
     stall_smoothing: float = 0.5  # [s] time constant of the camera position average the watchdog uses
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # the IMU-to-camera yaw estimator
     policy: Any = None  # a learned PolicyParams (echinus.control.policy) in place of the law; its law = gait
+    dead_leg: Any = None  # echinus.control.dead_leg.DeadLegParams: the host-side dead-leg controller (None = off)
     tracker: Tracker = field(init=False)
     law: Any = field(init=False)  # Gait, or PolicyLaw with a policy
     heading: float = field(init=False, default=0.0)
@@ -80,6 +81,10 @@ class ClosedLoopController:
             self.law = PolicyLaw(self.spec, self.policy)
         else:
             self.law = Gait(self.spec, self.gait)
+        if self.dead_leg is not None and self.dead_leg.enabled:
+            from echinus.control.dead_leg import DeadLegLaw
+
+            self.law = DeadLegLaw(self.law, self.spec, self.dead_leg, self.path.end)
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
         self._mode = ""
         self._route: float | None = None
@@ -101,15 +106,26 @@ class ClosedLoopController:
         self.yaw = None
         self._route = None
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
+        if self.dead_leg_on:
+            self.law.yaw = 0.0
 
     def align(self, yaw: float) -> None:
         """The yaw alignment's new estimate [rad] of the IMU's yaw off the camera frame: from now on the
         law runs at the heading + yaw on the raw attitude, as the firmware after a YAW_ALIGN frame."""
         self.yaw = float(yaw)
+        if self.dead_leg_on:
+            self.law.yaw = self.yaw
+
+    @property
+    def dead_leg_on(self) -> bool:
+        """The dead-leg controller wraps the law (echinus.control.dead_leg; host side, the Python loop only)."""
+        return self.dead_leg is not None and bool(self.dead_leg.enabled)
 
     def on_camera(self, reading: Reading) -> None:
         cmd = self.tracker.update(reading.value)
         self.last_command = cmd
+        if self.dead_leg_on:
+            self.law.camera(reading.value)
         tg = self.tracker.path.tangent_at(self.tracker.progress)  # the policy's route turn signal
         self._route = float(math.atan2(tg[1], tg[0]))
         # A deadband keeps camera noise (a few mm -> ~1 deg at the lookahead) from flickering the

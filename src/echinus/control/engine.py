@@ -78,6 +78,9 @@ class LoopRun:
                  faults: Faults | None = None, records: str = "all") -> None:
         if records not in RECORDS:
             raise v.ConfigError(f"records = {records!r} is unknown; allowed: {', '.join(RECORDS)}")
+        if controller.dead_leg_on:
+            raise v.ConfigError("dead_leg.enabled = true runs on the host only (echinus.control.dead_leg): "
+                                "run_closed_loop(..., fast=False), not the compiled loop")
         self.plant, self.ctl, self.drive, self.disturbance = plant, controller, drive, disturbance
         self.tick, self.steps = tick_steps(sensors, plant.dt)
         if faults is not None:
