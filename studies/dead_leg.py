@@ -643,8 +643,8 @@ def report(out: Path) -> str:
                 c = src["rows"][key] if lab.startswith("validation") else src[key]
                 a, b = c["at_15"], c["at_0"]
                 lines.append(f"| {lab} | {key} | {a['within_3x']}/{a['trials']} ({a['reached']}; {a['named_right']} / "
-                             f"{a['named_wrong']}) | {b['within_3x']}/{b['trials']} ({b['reached']}; {b['named_right']}) "
-                             f"| {c['healthy_named']}/{a['trials']} |")
+                             f"{a['named_wrong']}) | {b['within_3x']}/{b['trials']} ({b['reached']}; "
+                             f"{b['named_right']}) | {c['healthy_named']}/{a['trials']} |")
         if chd:
             lines += ["", "| test family | controller | off | on | McNemar on vs off | runs where the detector named a "
                       "leg |", "|---|---|---|---|---|---|"]
@@ -654,8 +654,8 @@ def report(out: Path) -> str:
                 sp = (f"; {c['speed_off']['mean_mm_s']:.1f} / {c['speed_on']['mean_mm_s']:.1f} mm/s"
                       if "speed_off" in c else "")
                 lines.append(f"| {key.split('/')[0]} ({c['seeds'][0]}-{c['seeds'][1]}) | {key.split('/')[1]} | "
-                             f"{c['off']['text']} | {c['on']['text']}{sp} | {m['gained']} / {m['lost']}, p = {m['p']:.2g} "
-                             f"| {len(c['fired'])} |")
+                             f"{c['off']['text']} | {c['on']['text']}{sp} | {m['gained']} / {m['lost']}, "
+                             f"p = {m['p']:.2g} | {len(c['fired'])} |")
     text = "\n".join(lines) + "\n"
     files.write_text(out / "dead_leg.md", text)
     return text
