@@ -62,6 +62,7 @@ class ClosedLoopController:
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # the IMU-to-camera yaw estimator
     policy: Any = None  # a learned PolicyParams (echinus.control.policy) in place of the law; its law = gait
     detour: DetourParams = field(default_factory=DetourParams)  # the pile detour (echinus.control.detour); off
+    dead_leg: Any = None  # echinus.control.dead_leg.DeadLegParams: the host-side dead-leg controller (None = off)
     tracker: Tracker = field(init=False)
     law: Any = field(init=False)  # Gait, or PolicyLaw with a policy
     heading: float = field(init=False, default=0.0)
@@ -82,6 +83,10 @@ class ClosedLoopController:
             self.law = PolicyLaw(self.spec, self.policy)
         else:
             self.law = Gait(self.spec, self.gait)
+        if self.dead_leg is not None and self.dead_leg.enabled:
+            from echinus.control.dead_leg import DeadLegLaw
+
+            self.law = DeadLegLaw(self.law, self.spec, self.dead_leg, self.path.end)
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
         self._mode = ""
         self._route: float | None = None
@@ -105,6 +110,8 @@ class ClosedLoopController:
         self.yaw = None
         self._route = None
         self.heading = float(math.atan2(*self.path.tangent_at(0.0)[::-1]))
+        if self.dead_leg_on:
+            self.law.yaw = 0.0
 
     @property
     def detours(self) -> int:
@@ -115,6 +122,13 @@ class ClosedLoopController:
         """The yaw alignment's new estimate [rad] of the IMU's yaw off the camera frame: from now on the
         law runs at the heading + yaw on the raw attitude, as the firmware after a YAW_ALIGN frame."""
         self.yaw = float(yaw)
+        if self.dead_leg_on:
+            self.law.yaw = self.yaw
+
+    @property
+    def dead_leg_on(self) -> bool:
+        """The dead-leg controller wraps the law (echinus.control.dead_leg; host side, the Python loop only)."""
+        return self.dead_leg is not None and bool(self.dead_leg.enabled)
 
     def on_camera(self, reading: Reading) -> None:
         cmd = self.tracker.update(reading.value)
@@ -124,6 +138,8 @@ class ClosedLoopController:
             h = self.detour_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value)
             if h is not None:
                 heading, mode = h, "detour"
+        if self.dead_leg_on:
+            self.law.camera(reading.value)
         tg = self.tracker.path.tangent_at(self.tracker.progress)  # the policy's route turn signal
         self._route = float(math.atan2(tg[1], tg[0]))
         # A deadband keeps camera noise (a few mm -> ~1 deg at the lookahead) from flickering the
