@@ -13,6 +13,8 @@ measurements".
     python studies/policy_heldout.py omni --split tuning|validation ...          # the same starts, for picking
     python studies/policy_heldout.py start --share 3 10 --window 20 --dead 0.1 0.3  # the start row, tuning seeds
     python studies/policy_heldout.py start --share 3 --window 20 --dead 0.1 --save FILE  # write that policy
+    python studies/policy_heldout.py paired SET --n N --against STORED.json --key policy [--policy FILE] [--detour]
+        [--plant mujoco] [--start K] --label NAME --out DIR   # one controller paired with stored rows (below)
 
 "law" is what ``echinus.tuning.evaluate`` compares against: the packaged omnidirectional law with its escape
 (echinus/data/defaults.toml); "policy" is the packaged policy (echinus/data/policy.toml). Both run on the
@@ -22,6 +24,11 @@ tracker progress in 30 s). Each part writes its JSON under docs/results/policy_h
 heading's gap to the route, echinus.control.policy) to the packaged policy and scores each setting on tuning
 seeds only (omni starts on both plants, the flat line's speed); the pick on validation seeds is ``omni --split
 validation`` and studies/policy_tracking.py ``pick`` (docs/learning.md, "More held-out measurements").
+``paired`` runs one controller (``--policy``, the packaged one by default; ``--detour``: studies/board_detour.py's
+picked pile detour on it) on one set (boards, uphill, slope, flat, stuck = a leg stuck at 15 s, omni, spath) of
+test trials and pairs it (exact McNemar; the S path: the paired cross-track CI) with another controller's rows
+that a scorer stored for the same trials, after rerunning ``--check`` of them to show they reproduce
+(docs/learning.md, "The start signal and the detour together"; docs/results/policy_candidate/).
 """
 
 from __future__ import annotations
@@ -49,6 +56,28 @@ NAMES = ("law", "policy")
 
 
 POLICY: str | None = None  # --policy: a policy.toml in place of the packaged one (omni, spath)
+DETOUR: Any = None  # --detour: board_detour.py's pick (echinus.control.detour.DetourParams) on every controller
+
+
+def _with_detour(sp: Any) -> Any:
+    """The spec with the --detour settings on its controller (unchanged without --detour)."""
+    if DETOUR is not None:
+        import dataclasses
+
+        sp.controller = dataclasses.replace(sp.controller, detour=DETOUR)
+    return sp
+
+
+def detour_pick() -> Any:
+    """board_detour.py's picked DetourParams (its VARIANTS["pick"]: one copy of the settings)."""
+    import sys
+
+    from echinus.control.detour import DetourParams
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from board_detour import VARIANTS
+
+    return DetourParams(**VARIANTS["pick"])
 
 
 def packaged_policy() -> PolicyParams:
@@ -131,8 +160,9 @@ def omni_specs(pol: PolicyParams | None, n: int, plant: str, drop: float, durati
         q = random_quaternions(np.random.default_rng(s), 1)[0]
         psi = 2.0 * math.pi * (i % 8) / 8
         z = SPEC.rest_height(quat_to_matrix(q)) + drop
-        specs.append(closed_spec(Route.line(1.5, psi), plant, s, duration, gait_params=pol.gait if pol else None,
-                                 policy=pol, initial={"position": (0.0, 0.0, z), "orientation": tuple(q)}))
+        specs.append(_with_detour(closed_spec(Route.line(1.5, psi), plant, s, duration,
+                                              gait_params=pol.gait if pol else None, policy=pol,
+                                              initial={"position": (0.0, 0.0, z), "orientation": tuple(q)})))
     return specs
 
 
@@ -154,7 +184,7 @@ def omni_rows(pol: PolicyParams | None, n: int, plant: str, jobs: int, drop: flo
         t = float(np.asarray(r.time)[k]) if j.reached[0] else math.nan
         rows.append({"seed": sp.seed, "heading_deg": math.degrees(psi), "outcome": r.outcome,
                      "one_metre": bool(j.reached[0]), "t_1m_s": t, "lateral_ratio": float(j.lateral_ratio[0]),
-                     "success": bool(j.success[0])})
+                     "success": bool(j.success[0]), "detours": sp.controller.detours})
     return rows
 
 
@@ -246,22 +276,29 @@ def start_grid(out: Path, n: int, n_flat: int, jobs: int, shares: list[float], w
 # ---- the paper's S path -----------------------------------------------------------------------------------
 
 
-def spath(out: Path, n: int, jobs: int, plant: str = "prototype") -> dict[str, Any]:
-    """The paper's S path (Route.preset("s")), closed loop, prototype (or MuJoCo) plant, test seeds 30000..: the
-    mean cross-track error [m] of each run (echinus.eval.scoring), paired law vs policy."""
+def spath_rows(p: PolicyParams | None, n: int, plant: str, jobs: int) -> list[dict[str, Any]]:
+    """One score row per robot (test seeds 30000..) on the paper's S path, closed loop."""
     from echinus.control.loop import run_closed_loop_batch
     from echinus.eval.experiments.common import closed_result, closed_spec, make_path
     from echinus.util.seeds import seeds
 
+    specs = [_with_detour(closed_spec(make_path("s"), plant, s, TIMEOUT, stuck_time=STUCK,
+                                      gait_params=p.gait if p else None, policy=p))
+             for s in seeds("test", n, 0, "evaluate")]
+    runs = run_closed_loop_batch(specs, threads=jobs)
+    return [{"seed": sp.seed, **_slim(closed_result(sp, r).score), "detours": sp.controller.detours}
+            for sp, r in zip(specs, runs, strict=True)]
+
+
+def spath(out: Path, n: int, jobs: int, plant: str = "prototype") -> dict[str, Any]:
+    """The paper's S path (Route.preset("s")), closed loop, prototype (or MuJoCo) plant, test seeds 30000..: the
+    mean cross-track error [m] of each run (echinus.eval.scoring), paired law vs policy."""
     pol = packaged_policy()
     t0, c0 = time.time(), time.process_time()
     res: dict[str, Any] = {"robots": n, "plant": plant, "seeds": [30000, 30000 + n - 1], "rows": {}}
     ct: dict[str, Any] = {}
     for name, p in zip(NAMES, (None, pol), strict=True):
-        specs = [closed_spec(make_path("s"), plant, s, TIMEOUT, stuck_time=STUCK,
-                             gait_params=p.gait if p else None, policy=p) for s in seeds("test", n, 0, "evaluate")]
-        runs = run_closed_loop_batch(specs, threads=jobs)
-        rows = [{"seed": sp.seed, **_slim(closed_result(sp, r).score)} for sp, r in zip(specs, runs, strict=True)]
+        rows = spath_rows(p, n, plant, jobs)
         res["rows"][name] = rows
         ct[name] = np.array([r["mean_cross_track_m"] for r in rows])
         res[name] = {**_rate([r["outcome"] == "reached" for r in rows]),
@@ -364,6 +401,134 @@ def _search(pol: PolicyParams, res: dict[str, Any], gens: int, leg: int | None, 
     return {"method": "CMA-ES over 38 policy numbers, population 10", "generations": gens, "legs": out}
 
 
+# ---- one controller against stored rows of another (the start signal, the detour) -------------------------
+
+SETS = ("boards", "uphill", "slope", "flat", "stuck", "omni", "spath")
+
+
+def _family_rows(pol: PolicyParams | None, family: str, n: int, plant: str, jobs: int,
+                 dead_at: tuple[float, float] = (15.0, 15.0), start: int = 0) -> list[dict[str, Any]]:
+    """Score rows of policy_trials.trial_spec's trials on test seeds (echinus.tuning.evaluate's difficulty:
+    piles <= 0.2 m, slopes 0-10 deg, the leg stuck at ``dead_at``), with --detour on the controller."""
+    from echinus.control.loop import run_closed_loop_batch
+    from echinus.eval.experiments.common import closed_result
+
+    diff = P.Difficulty(families=(family,), boards_max_height=0.2, slope_deg=(0.0, 10.0), dead_at=dead_at)
+    made = [P.trial_spec(pol, f, s, diff, plant, TIMEOUT, STUCK) for f, s in P.trial_list((family,), "test", n, start)]
+    specs = [_with_detour(sp) for sp, _ in made]
+    runs = run_closed_loop_batch(specs, threads=jobs)
+    return [_slim({**row, **closed_result(sp, r).score, "detours": sp.controller.detours})
+            for (sp, row), r in zip(made, runs, strict=True)]
+
+
+def set_rows(pol: PolicyParams | None, name: str, n: int, plant: str, jobs: int, start: int = 0
+             ) -> list[dict[str, Any]]:
+    """Rows of one set with an ``ok`` (the set's success) each: the families as echinus.tuning.evaluate scores
+    them (stuck: the leg stuck at 15 s, within 3x the same controller's healthy time), omni as ``omni``, the S
+    path as ``spath`` (``ok``: reached; ``ct``: its mean cross-track [m])."""
+    from echinus.model.terrain_gen import within_healthy_time
+
+    if start and name in ("omni", "spath", "stuck"):
+        raise ValueError(f"--start is for the terrain families, not {name}")
+    if name == "omni":
+        return [{**r, "ok": r["success"]} for r in omni_rows(pol, n, "prototype", jobs)]
+    if name == "spath":
+        return [{**r, "ok": r["outcome"] == "reached", "ct": r["mean_cross_track_m"]}
+                for r in spath_rows(pol, n, plant, jobs)]
+    if name == "stuck":
+        healthy = _family_rows(pol, "dead_leg", n, plant, jobs, (1000.0, 1000.0))
+        hurt = _family_rows(pol, "dead_leg", n, plant, jobs)
+        return [{**d, "healthy_s": h["duration_s"], "healthy_outcome": h["outcome"], "ok": within_healthy_time(d, h)}
+                for h, d in zip(healthy, hurt, strict=True)]
+    return [{**r, "ok": r["outcome"] == "reached"} for r in _family_rows(pol, name, n, plant, jobs, start=start)]
+
+
+def stored_rows(path: Path, key: str, name: str) -> list[dict[str, Any]]:
+    """The same set's rows of ``key`` ("law", "policy", "other") as a scorer stored them: echinus.tuning.evaluate's
+    eval.json, this script's omni / spath / mujoco JSON, or this part's own JSON (rows["new"])."""
+    from echinus.model.terrain_gen import within_healthy_time
+
+    d = json.loads(path.read_text())
+    if d.get("part") == "paired":
+        return list(d["rows"])
+    if name == "stuck":
+        if d["dead_leg"][key].get("healthy_reached", d["dead_leg"][key]["legs"]) != d["dead_leg"][key]["legs"]:
+            raise ValueError(f"{path}: a healthy run of {key} did not reach the end (not stored per leg)")
+        seeds = range(d["dead_leg"]["seeds"][0], d["dead_leg"]["seeds"][1] + 1)
+        return [{"seed": s, "outcome": r["outcome"], "duration_s": r["time_s"], "healthy_s": r["healthy_s"],
+                 "ok": within_healthy_time({"outcome": r["outcome"], "duration_s": r["time_s"]},
+                                           {"outcome": "reached", "duration_s": r["healthy_s"]})}
+                for s, r in zip(seeds, d["dead_leg"][key]["per_leg"], strict=True)]
+    rows = d[name]["rows"][key] if isinstance(d.get(name), dict) else d["rows"][key]
+    if name == "omni":
+        return [{**r, "ok": r["success"]} for r in rows]
+    if name == "spath":
+        return [{**r, "ok": r["outcome"] == "reached", "ct": r["mean_cross_track_m"]} for r in rows]
+    return [{**r, "ok": r["outcome"] == "reached"} for r in rows]
+
+
+def paired(out: Path, name: str, n: int, plant: str, jobs: int, against: Path, key: str, check: int,
+           base_policy: str | None, label: str, start: int = 0) -> dict[str, Any]:
+    """``--policy`` (with ``--detour`` if given) on ``n`` trials of set ``name``, paired with the stored rows
+    ``key`` of ``against`` (the same trials, another controller: the same policy without the detour, or the
+    packaged policy); the first ``check`` trials of the stored controller (``base_policy``, no detour) are rerun
+    and must reproduce the stored outcome and duration. Writes ``label``.json."""
+    global DETOUR, POLICY
+    t0, c0 = time.time(), time.process_time()
+    base = stored_rows(against, key, name)[start:start + n]
+    if len(base) < n:
+        raise ValueError(f"{against}: only {len(base)} stored rows of {key}/{name}, asked for {n}")
+    checked = []
+    if check > 0:
+        keep = DETOUR, POLICY
+        DETOUR, POLICY = None, base_policy
+        again = set_rows(packaged_policy(), name, check, plant, jobs, start)
+        DETOUR, POLICY = keep
+        for r, b in zip(again, base, strict=False):
+            same = (r["seed"] == b["seed"] and r.get("outcome") == b.get("outcome")
+                    and (name == "omni" or r["duration_s"] == b["duration_s"]) and r["ok"] == b["ok"])
+            checked.append({"seed": r["seed"], "reproduced": bool(same)})
+            if not same:
+                raise AssertionError(f"stored row not reproduced: {r} vs {b}")
+    rows = set_rows(packaged_policy(), name, n, plant, jobs, start)
+    assert [r["seed"] for r in rows] == [b["seed"] for b in base]
+    ok0, ok1 = [b["ok"] for b in base], [r["ok"] for r in rows]
+    res: dict[str, Any] = {"part": "paired", "set": name, "plant": plant, "trials": n,
+                           "seeds": [rows[0]["seed"], rows[-1]["seed"]], "policy": POLICY or "packaged",
+                           "detour": DETOUR.to_dict() if DETOUR is not None else None,
+                           "against": {"file": str(against), "key": key}, "checked": checked,
+                           "stored": _rate(ok0), "new": _rate(ok1), "mcnemar": _paired(ok0, ok1),
+                           "detours": sum(int(r.get("detours", 0)) for r in rows)}
+    if name == "spath":
+        d = 100 * (np.array([r["ct"] for r in rows]) - np.array([b["ct"] for b in base]))
+        h = 1.96 * float(np.std(d, ddof=1)) / math.sqrt(len(d))
+        res["ct_cm"] = {"stored": 100 * float(np.mean([b["ct"] for b in base])),
+                        "new": 100 * float(np.mean([r["ct"] for r in rows])),
+                        "new_minus_stored": float(np.mean(d)), "ci95": [float(np.mean(d)) - h, float(np.mean(d)) + h],
+                        "new_lower": int(np.sum(d < 0)), "n": len(d)}
+    if name in ("uphill", "slope"):
+        res["steepest_reached_deg"] = {k: max((r["terrain_angle_deg"] for r in rs if r["ok"]), default=math.nan)
+                                       for k, rs in (("stored", base), ("new", rows)) if "terrain_angle_deg" in rs[0]}
+    if name == "flat":
+        res["speed"] = {"stored": E_speed(base), "new": E_speed(rows)}
+    res["rows"] = rows
+    res.update({"wall_s": time.time() - t0, "cpu_s": time.process_time() - c0, "uptime": _uptime(),
+                "cpu": "AMD EPYC (Zen 2), 2 vCPUs, no AVX-512"})
+    files.write_json(out / f"{label}.json", res)
+    m = res["mcnemar"]
+    print(f"{label}: stored {res['stored']['text']} -> new {res['new']['text']}, gained/lost {m['gained']}/{m['lost']} "
+          f"p = {m['p']:.3g}" + (f", cross-track {res['ct_cm']}" if "ct_cm" in res else "")
+          + f" ({res['wall_s']:.0f} s wall, {res['cpu_s']:.0f} s CPU, load {res['uptime']})", flush=True)
+    return res
+
+
+def E_speed(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The flat 3 m line's mean speed as echinus.tuning.evaluate reports it."""
+    from echinus.tuning.evaluate import _speed
+
+    return _speed(rows, 3.0)
+
+
 # ---- the table ----------------------------------------------------------------------------------------------
 
 
@@ -456,14 +621,29 @@ def main() -> None:
     g.add_argument("--dead", type=float, nargs="+", default=[0.1, 0.3])
     g.add_argument("--save", help="write the one setting given (one share, window, dead) on the packaged policy to "
                    "this policy.toml instead of running the grid")
+    c = sub.add_parser("paired", help="--policy (and --detour) on one set, paired with stored rows")
+    c.add_argument("set", choices=SETS)
+    c.add_argument("--n", type=int, required=True)
+    c.add_argument("--plant", default="prototype", choices=["prototype", "mujoco"], help="boards / spath only")
+    c.add_argument("--against", required=True, help="the stored JSON (eval.json, omni_*.json, spath*.json, "
+                   "mujoco.json or a paired JSON)")
+    c.add_argument("--key", default="policy", help="whose rows in --against: law, policy or other")
+    c.add_argument("--start", type=int, default=0, help="the first trial (terrain families; for chunks)")
+    c.add_argument("--check", type=int, default=1, help="stored trials rerun (without the detour) to check them")
+    c.add_argument("--check-policy", help="the stored controller's policy.toml (default: --policy)")
+    c.add_argument("--label", required=True, help="the JSON's name under --out")
     r = sub.add_parser("report", help="the md table from the JSON files")
-    for p in (m, o, s, d, g, r):
+    for q in (o, s, c):
+        q.add_argument("--detour", action="store_true", help="board_detour.py's picked detour on every controller")
+    c.add_argument("--policy", help="a policy.toml in place of the packaged policy")
+    for p in (m, o, s, d, g, c, r):
         if p is not r:
             p.add_argument("--jobs", type=int, default=2)
         p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/policy_heldout)")
     a = ap.parse_args()
-    global POLICY
+    global POLICY, DETOUR
     POLICY = getattr(a, "policy", None)
+    DETOUR = detour_pick() if getattr(a, "detour", False) else None
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.cmd == "mujoco":
@@ -474,6 +654,11 @@ def main() -> None:
         spath(out, a.n, a.jobs, a.plant)
     elif a.cmd == "deadleg":
         deadleg(out, a.jobs, a.search, a.leg)
+    elif a.cmd == "paired":
+        if a.plant == "mujoco" and a.set not in ("boards", "spath"):
+            ap.error("--plant mujoco: boards or spath only")
+        paired(out, a.set, a.n, a.plant, a.jobs, Path(a.against), a.key, a.check,
+               a.check_policy if a.check_policy is not None else POLICY, a.label, a.start)
     elif a.cmd == "start" and a.save:
         if len(a.share) != 1 or len(a.window) != 1 or len(a.dead) != 1:
             ap.error("--save writes one setting: give one --share, --window and --dead")

@@ -140,6 +140,31 @@ def test_policy_heldout_start_row_on_tuning_starts_and_its_saved_file(tmp_path: 
     assert pol.a[-16:] == (0.0,) * 16 and pol.b[-16:] == (0.0,) * 16
 
 
+def test_policy_heldout_paired_reruns_stored_rows_and_puts_the_detour_on(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two omni starts stored by `omni`; `paired omni` reruns both (the check) and the same policy again: the
+    # same rows, McNemar 0 / 0. Then the leg stuck at 15 s (seed 30000) with --detour against the stored
+    # eval.json: its seed reproduces without the detour, and the settings on the row are board_detour.py's pick.
+    path = ROOT / "studies" / "policy_heldout.py"
+    _run(path, ["omni", "--n", "2", "--jobs", "1", "--out", str(tmp_path)], monkeypatch)
+    _run(path, ["paired", "omni", "--n", "2", "--check", "2", "--jobs", "1", "--against",
+                str(tmp_path / "omni_prototype.json"), "--label", "same", "--out", str(tmp_path)], monkeypatch)
+    res = json.loads((tmp_path / "same.json").read_text())
+    stored = json.loads((tmp_path / "omni_prototype.json").read_text())["rows"]["policy"]
+    assert res["checked"] == [{"seed": 30000, "reproduced": True}, {"seed": 30001, "reproduced": True}]
+    assert res["detour"] is None and res["mcnemar"] == {"gained": 0, "lost": 0, "p": 1.0}
+    assert [r["lateral_ratio"] for r in res["rows"]] == [r["lateral_ratio"] for r in stored]
+    evaluated = ROOT / "docs" / "results" / "policy_start" / "heldout" / "eval.json"
+    _run(path, ["paired", "stuck", "--n", "1", "--check", "1", "--jobs", "1", "--detour", "--key", "other",
+                "--against", str(evaluated), "--label", "stuck", "--out", str(tmp_path)], monkeypatch)
+    res = json.loads((tmp_path / "stuck.json").read_text())
+    pick = _load(ROOT / "studies" / "board_detour.py").VARIANTS["pick"]
+    assert res["checked"] == [{"seed": 30000, "reproduced": True}]
+    assert all(res["detour"][k] == x for k, x in pick.items()) and res["detour"]["time"] > 0
+    row = res["rows"][0]
+    assert row["ok"] == (row["outcome"] == "reached" and row["duration_s"] <= 3 * row["healthy_s"])
+
+
 def test_dead_leg_tipping_model_is_the_icosahedron_and_its_plans_never_use_the_dead_leg() -> None:
     import numpy as np
 
