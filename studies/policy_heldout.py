@@ -621,6 +621,8 @@ def main() -> None:
     g.add_argument("--dead", type=float, nargs="+", default=[0.1, 0.3])
     g.add_argument("--save", help="write the one setting given (one share, window, dead) on the packaged policy to "
                    "this policy.toml instead of running the grid")
+    g.add_argument("--policy", help="a policy.toml without a start row in place of the packaged policy (which has "
+                   "one since the start row shipped: docs/results/policy_start/policy_before.toml is the one before)")
     c = sub.add_parser("paired", help="--policy (and --detour) on one set, paired with stored rows")
     c.add_argument("set", choices=SETS)
     c.add_argument("--n", type=int, required=True)
@@ -667,7 +669,8 @@ def main() -> None:
         from echinus.control.policy import save_policy
 
         with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as f:
-            meta = dict(tomllib.loads(f.read_text()).get("meta", {}))  # the packaged file's history, kept
+            src = Path(POLICY) if POLICY else f
+            meta = dict(tomllib.loads(src.read_text()).get("meta", {}))  # the base file's history, kept
         meta["start_row"] = (f"start_time {a.window[0]} s, start_dead {a.dead[0]} rad, share {a.share[0]}, its field "
                              "rows zero: python studies/policy_heldout.py start (docs/learning.md, 'More held-out "
                              "measurements')")

@@ -125,16 +125,17 @@ def test_policy_heldout_start_row_on_tuning_starts_and_its_saved_file(tmp_path: 
     from echinus.control.law_files import load_policy
 
     path = ROOT / "studies" / "policy_heldout.py"
+    before = str(ROOT / "docs" / "results" / "policy_start" / "policy_before.toml")  # the packaged one has a start row
     _run(path, ["start", "--n", "2", "--flat", "1", "--share", "3", "--window", "20", "--dead", "0.1", "--jobs", "1",
-                "--out", str(tmp_path)], monkeypatch)
+                "--policy", before, "--out", str(tmp_path)], monkeypatch)
     res = json.loads((tmp_path / "start_grid.json").read_text())
     assert res["split"] == "tuning" and len(res["settings"]) == 2
     assert res["settings"][1]["start_time"] == 20.0 and res["settings"][1]["share"] == 3.0
     for row in res["settings"]:
         assert row["prototype"]["successes"] + len(row["prototype"]["failed_seeds"]) == 2
         assert set(row["prototype"]["failed_seeds"]) <= {10000, 10001}
-    _run(path, ["start", "--share", "3", "--window", "20", "--dead", "0.1", "--save", str(tmp_path / "s.toml")],
-         monkeypatch)
+    _run(path, ["start", "--share", "3", "--window", "20", "--dead", "0.1", "--policy", before,
+                "--save", str(tmp_path / "s.toml")], monkeypatch)
     pol = load_policy(tmp_path / "s.toml")
     assert pol.signals[-1] == "start" and pol.mix[-1] == 3.0 and (pol.start_time, pol.start_dead) == (20.0, 0.1)
     assert pol.a[-16:] == (0.0,) * 16 and pol.b[-16:] == (0.0,) * 16
@@ -155,8 +156,10 @@ def test_policy_heldout_paired_reruns_stored_rows_and_puts_the_detour_on(tmp_pat
     assert res["detour"] is None and res["mcnemar"] == {"gained": 0, "lost": 0, "p": 1.0}
     assert [r["lateral_ratio"] for r in res["rows"]] == [r["lateral_ratio"] for r in stored]
     evaluated = ROOT / "docs" / "results" / "policy_start" / "heldout" / "eval.json"
+    before = ROOT / "docs" / "results" / "policy_start" / "policy_before.toml"  # eval.json's "other" (packaged then)
     _run(path, ["paired", "stuck", "--n", "1", "--check", "1", "--jobs", "1", "--detour", "--key", "other",
-                "--against", str(evaluated), "--label", "stuck", "--out", str(tmp_path)], monkeypatch)
+                "--policy", str(before), "--against", str(evaluated), "--label", "stuck", "--out", str(tmp_path)],
+         monkeypatch)
     res = json.loads((tmp_path / "stuck.json").read_text())
     pick = _load(ROOT / "studies" / "board_detour.py").VARIANTS["pick"]
     assert res["checked"] == [{"seed": 30000, "reproduced": True}]
