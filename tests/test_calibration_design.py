@@ -187,7 +187,19 @@ def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> No
            (["--plan", "--settle", "9"], "--settle"),
            ([str(tmp_path / "p"), "--settle", "1"], "--plan only"),
            ([str(tmp_path / "p"), "--still", "-1"], "--still"),
-           ([str(tmp_path / "p"), "--through-rolls"], "--plan only")]
+           ([str(tmp_path / "p"), "--through-rolls"], "--plan only"),
+           (["--plan", "--settle", "-0.5"], "--settle = -0.5 is outside the allowed range [0, 5] s"),
+           (["--plan", "--settle", "nan"], "--settle = nan must be finite"),
+           ([str(tmp_path / "p"), "--still", "6"], "--still = 6.0 is outside the allowed range [0, 5] s"),
+           ([str(tmp_path / "p"), "--roll-tilt", "0.1"], "--roll-tilt = 0.1 is outside the allowed range [0.5, 30]"),
+           ([str(tmp_path / "p"), "--roll-tilt", "31"], "--roll-tilt = 31.0 is outside the allowed range [0.5, 30]"),
+           # the fit's flags with --plan were dropped without a word: refused, naming the flag
+           (["--plan", "--roll-tilt", "30"], "--roll-tilt is for fitting"),
+           (["--plan", "--roll-tilt", "0"], "--roll-tilt is for fitting"),
+           (["--plan", "--still", "1"], "--still is for fitting"),
+           (["--plan", "--through-rolls", "--still-xy"], "--still-xy is for fitting"),
+           (["--plan", "--fit-starts"], "--fit-starts is for fitting"),
+           (["--plan", "--fit-start-xy"], "--fit-start-xy is for fitting")]
     for extra, msg in bad:
         capsys.readouterr()
         assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2

@@ -26,7 +26,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     res, made = calibrate(args.runs, args.out, holdout=args.holdout, window_s=args.window or 2.0,
                           per_run=args.windows, cma_generations=args.cma, max_iter=args.iterations,
-                          progress=not args.quiet, hold=parse_hold(args.hold or ""), roll_tilt_deg=args.roll_tilt,
+                          progress=not args.quiet, hold=parse_hold(args.hold or ""),
+                          roll_tilt_deg=2.0 if args.roll_tilt is None else args.roll_tilt,
                           still_xy=args.still_xy, fit_starts=args.fit_starts, start_xy=args.fit_start_xy,
                           still_s=args.still)
     print(f"robust cost {res.cost0:.0f} (nominal) -> {res.cost:.0f}; mu_s {res.params.mu_s:.4g}, "
@@ -50,9 +51,11 @@ def _plan(args: argparse.Namespace) -> int:
     if args.runs:
         raise v.ConfigError(f"calibrate --plan takes no run folders (got {', '.join(args.runs)}): it writes the run "
                             "to record; fit the recorded run afterwards with `echinus calibrate RUN_DIR`")
-    for flag in ("holdout", "hold"):
-        if getattr(args, flag):
-            raise v.ConfigError(f"calibrate --plan: --{flag} is for fitting runs, not for designing one")
+    # the fit's flags would be silently dropped: the plan writes them into plan.md's line instead
+    for flag in ("holdout", "hold", "roll_tilt", "still", "still_xy", "fit_starts", "fit_start_xy"):
+        if getattr(args, flag) or (flag == "roll_tilt" and args.roll_tilt is not None):
+            raise v.ConfigError(f"calibrate --plan: --{flag.replace('_', '-')} is for fitting runs, not for "
+                                "designing one (plan.md's line gives the fit its values)")
     budget = v.in_range(120.0 if args.budget is None else args.budget, "--budget", 10.0, 600.0, unit="s")
     window = v.in_range(6.0 if args.window is None else args.window, "--window", 2.0, 10.0, unit="s")
     settle = v.in_range(0.0 if args.settle is None else args.settle, "--settle", 0.0, 5.0, unit="s")
@@ -96,12 +99,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--iterations", type=int, default=8, help="Gauss-Newton evaluations (default: %(default)s)")
     p.add_argument("--hold", help="parameters kept at given values, NAME=VALUE,... (names of fit.json; leg_gains=1 "
                    "holds every gain; imu_yaw_offset [rad], imu_yaw_rate [rad/s])")
-    p.add_argument("--roll-tilt", type=float, default=2.0, help="[deg] change between two 50 ms IMU averages that "
-                   "ends a window as a roll (default: %(default)s; a designed run: the value in its plan.json)")
+    p.add_argument("--roll-tilt", type=float, help="[deg] change between two 50 ms IMU averages that "
+                   "ends a window as a roll (default: 2, range 0.5-30; a designed run: the value in its plan.json)")
     p.add_argument("--still-xy", action="store_true", help="each window's camera start from the frames of the rest "
                    "before it only (a window that starts just after a roll; a designed run: see its plan.json)")
     p.add_argument("--still", type=float, default=0.0, help="[s] a window starts only where the IMU was still for "
-                   "this long before it (default: 0, off; a designed run with --settle: the value in its plan.json)")
+                   "this long before it (default: 0, off, range 0-5; a designed run with --settle: the value in its "
+                   "plan.json)")
     p.add_argument("--fit-starts", action="store_true", help="fit each window's start tilt (2 angles, prior 0.5 deg) "
                    "with the physical parameters, as nuisances (docs/calibration.md, \"Fitted starts\")")
     p.add_argument("--fit-start-xy", action="store_true", help="--fit-starts and each window's start x-y too "
