@@ -1,6 +1,7 @@
 """Ctrl-C and SIGTERM stop a command and its workers (issue 24): a sweep with local worker processes is
 started as a real subprocess, signalled once its workers run, and must be gone, workers included, with
-what finished committed. The bound (20 s) is generous for a loaded 2-core machine; it fails on a hang."""
+what finished committed. The bound (20 s) is generous for a loaded 2-core machine; it fails on a hang. The
+sweep (64 trials on a 40 m line) is long enough that it cannot finish before the signal, even on a fast CPU."""
 
 from __future__ import annotations
 
@@ -20,9 +21,9 @@ LONG = """
 plant = "nominal"
 timeout = 600.0
 [base.path]
-points = [[0.0, 0.0], [5.0, 0.0]]
+points = [[0.0, 0.0], [40.0, 0.0]]
 [sweep]
-seeds = 8
+seeds = 32
 stuck_time = 0
 [sweep.grid]
 "gait.alpha_deg" = [10.0, 20.0]
