@@ -198,3 +198,17 @@ def test_a_training_start_with_the_turn_signal_keeps_its_settings(tmp_path: FsPa
     assert (cand.turn_tau, cand.turn_dead, cand.signals) == (4.0, 0.1, ("one", "turn"))
     with pytest.raises(ConfigError, match=r"bad\.toml.*policy\.turn_tau"):
         _cfg(tmp_path, TINY + turn.replace("turn_tau = 4.0\n", ""), "bad.toml")
+
+
+def test_a_training_start_with_the_start_signal_runs_to_its_pick(tmp_path: FsPath) -> None:
+    """The packaged policy's signals include "start", which needs its window: the pick's law (w_law = 1, all
+    else 0) keeps the start's settings, so a training from it reaches its pick (it once stopped there with
+    "policy.start_time = 0.0"); the policy it writes keeps the window."""
+    one = TINY.replace("generations = 2", "generations = 1").replace('[[stage]]\nfamilies = ["flat"]\n', "")
+    start = ('[policy]\nsignals = ["one", "start"]\nw_law = 1.0\nmix = [0.0, 3.0]\nstart_time = 20.0\n'
+             'start_dead = 0.1\n')
+    cfg = _cfg(tmp_path, one.replace("from = 1\n", "from = 0\n") + start)
+    res = train(cfg, tmp_path / "o", jobs=2, progress=False)
+    assert res["validation"]["chosen"] in ["law"] + [c["name"] for c in res["validation"]["candidates"]]
+    assert "objective" in res["validation"]["law"]
+    assert load_policy(tmp_path / "o" / "policy.toml").start_time == 20.0

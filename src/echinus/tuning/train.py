@@ -274,7 +274,9 @@ def _validate(state: dict[str, Any], cfg: TrainConfig, jobs: int, executor: Any,
     pols: list[PolicyParams | None] = [None, *(cfg.start.with_vector(x) for _, x in cands)]
     rows = P.evaluate(pols, trials, cfg.stages[-1][1], cfg.plant, cfg.timeout, cfg.stuck_time, jobs, executor,
                       address, gait=cfg.start.gait)
-    law = PolicyParams(cfg.start.signals, 1.0, gait=cfg.start.gait)
+    x = np.zeros(cfg.start.size)
+    x[0] = 1.0  # w_law = 1, all else 0: the law; with the start's settings (a "start" row needs its window)
+    law = cfg.start.with_vector(x)
     out = pick(rows[0], [(n, [float(t) for t in x], rs) for (n, x), rs in zip(cands, rows[1:], strict=True)],
                [float(t) for t in law.vector()], cfg.timeout, cfg.time_weight, cfg.guard_p)
     return {"seeds": [min(s for _, s in trials), max(s for _, s in trials)], "trials": len(trials),
