@@ -1,12 +1,21 @@
 """Does a policy trained with the law's traverse on climb routes straight up slopes of up to 10 deg, without
 losing boards, flat ground or the stuck leg? (docs/learning.md, "Slopes: a traverse", "A field for the
-traverse")
+traverse", "A warm start from the climb study")
 
     nice echinus train examples/train-slope.toml --out out/train-slope --jobs 2     # tuning seeds
     python studies/slope_policy.py pick --train out/train-slope                     # validation seeds
     python studies/slope_policy.py curve --train out/train-slope                    # the start per generation
     python studies/slope_policy.py test                                             # test seeds, once
     python studies/policy_heldout.py omni --policy docs/results/slope_policy/policy.toml --out DIR   # omni, S
+    python studies/slope_policy.py warm --with-start                                # climb fields, policy loop
+    python studies/slope_policy.py start          # writes examples/train-slope-warm.toml (the warm start)
+
+``warm``: the climb study's searched 8, 10, 12 deg fields (docs/results/climb_limit/climb.json) mapped into
+the policy's heading frame at their own direction of travel (echinus.tuning.warm_start), step by step: in
+the climb study's world, from the loop's level start pose on a real plane, and in the policy loop on TUNING
+routes straight up at exactly that slope under several frames (the route, the traverse slow or at once, the
+law's steering); writes docs/results/slope_policy/warm.json. ``start``: the training's warm start, the
+packaged policy's rows with the 10 deg field mapped into its uphill and lateral rows.
 
 ``pick``: the candidates of the training (train.json's validation list: the start, the CMA mean, the best
 and the mean of its last generations) run on VALIDATION seeds (echinus.util.seeds 20000..), paired against

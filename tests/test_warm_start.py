@@ -85,11 +85,10 @@ def test_the_shipped_warm_start_is_the_packaged_policy_plus_the_mapped_climb_fie
     values there) its rows add up to the climb study's field, on both sides (the mirror side the mirror)."""
     from pathlib import Path
 
-    from study_loader import load_study
-
     from echinus.eval.experiments.learned import packaged_policy
     from echinus.tuning.train import TrainConfig
     from echinus.util import validation as v
+    from study_loader import load_study
 
     sp = load_study("slope_policy")
     path = Path(__file__).resolve().parents[1] / "examples" / "train-slope-warm.toml"
