@@ -230,11 +230,56 @@ def test_calibrated_column_true_model_is_as_precise_as_no_mismatch(quick: tuple[
     assert cfg.model is not None and cfg.model.contact.mu_s == pytest.approx(n["calibration"]["3000"]["mu_s"][1])
 
 
+def test_calibrated_by_the_designed_plan_reaches_its_bound(quick: tuple[Path, dict]) -> None:
+    """Experiment 9's default calibration (issue 26): the designed plan, written as `calibrate --plan`
+    writes it, deployed on the robot and fitted through its rolls. Where the plan bounds a parameter
+    (a finite Cramer-Rao sd in its plan.json: the legs it pushes, mu_s), the fit lands within 4 of those
+    sd of the robot's drawn value (the fits of docs/calibration.md land at 0.8-2.2 x the bound, RMS),
+    which for these gains (bounds 0.4 %) is closer than the nominal guess 1.0 whenever that is off by 2 %."""
+    out, r = quick
+    n = r["calibrated"]["numbers"]
+    plan = json.loads((out / "calibrated" / "plan" / "plan.json").read_text())
+    assert (out / "calibrated" / "plan" / "gait.csv").is_file()
+    assert n["calibration_protocol"]["calibration"] == "plan"
+    assert n["calibration_protocol"]["plan"]["duration_s"] == plan["duration_s"]
+    assert plan["calibrate"]["roll_tilt_deg"] == pytest.approx(30.0)  # through the rolls
+    fit = json.loads((out / "calibrated" / "p3000" / "fit.json").read_text())
+    assert [Path(x).name for x in fit["runs"]] == ["p3000_plan"]
+    f = n["calibration"]["3000"]
+    truth, got = (np.asarray(x) for x in f["leg_gains"])
+    sd = np.array([plan["cramer_rao_sd"][f"leg_gain_{i}"] or np.inf for i in range(len(truth))])
+    bounded = sd < 0.005
+    assert bounded.sum() >= 3, sd  # the 36 s plan pushes with at least three legs
+    assert np.all(np.abs(got - truth)[bounded] < 4 * sd[bounded]), (got - truth, sd)
+    mu_true, mu_fit = f["mu_s"]
+    assert abs(np.log(mu_fit / mu_true)) < 4 * plan["cramer_rao_sd"]["mu_s"]
+
+
+def test_calibrated_by_two_s_runs_is_one_option_away(tmp_path: Path) -> None:
+    """`calibration = "s_runs"`: experiment 9 as before issue 26, the robot's two closed-loop runs
+    recorded and fitted (no plan designed), on one path."""
+    from echinus.eval.experiments.calibrated import exp_calibrated
+    from echinus.eval.experiments.common import Context
+
+    p = {**load_protocol(quick=True)["calibrated"], "calibration": "s_runs", "paths": ["line@1.0"],
+         "methods": ["proposed", "calibrated"]}
+    sec = exp_calibrated(Context(tmp_path, 1, False), p)
+    n = sec.numbers
+    assert n["calibration_protocol"]["calibration"] == "s_runs" and "plan" not in n["calibration_protocol"]
+    assert not (tmp_path / "calibrated" / "plan").exists()
+    fit = json.loads((tmp_path / "calibrated" / "p3000" / "fit.json").read_text())
+    assert [Path(x).name for x in fit["runs"]] == [f"p3000_s{s}" for s in p["record_seeds"]]
+    assert len(n["calibration"]["3000"]["recorded"]) == len(p["record_seeds"])
+    assert np.isfinite(n["line@1.0/calibrated"]["mean_error_m"])
+    assert f"deployments {', '.join(str(s) for s in p['record_seeds'])}" in sec.setup
+
+
 @pytest.mark.xfail(strict=True, reason="issue 10 item 4 is not met: within 1.5x of no mismatch on the S the "
                    "open-loop gait needs the leg gains to better than 0.1 % RMS and mu_s to better than 1 % "
-                   "(studies/open_loop_tolerance.py: 5 and 3 of 8 robots miss at those errors); the "
-                   "calibration fits the gains to 1.0-2.2 % RMS (the nominal 1.0: 1.4-2.4 %), and on 10 "
-                   "robots the calibrated gait is worse than the nominal one (docs/experiments.md, experiment 9)")
+                   "(studies/open_loop_tolerance.py: 5 and 3 of 8 robots miss at those errors); the designed "
+                   "plan fits the gains to 0.40-0.66 % RMS on robots 3000-3009 (two S runs: 1.0-2.2 %; the "
+                   "quick 36 s plan leaves 8 of 12 legs at the nominal 1.0), and on 10 robots the calibrated "
+                   "point gait is worse than the nominal one on the S and the O (docs/experiments.md, experiment 9)")
 def test_calibrated_model_is_close_enough_for_an_open_loop_gait(quick: tuple[Path, dict]) -> None:
     # Not the goal's own check on the quick robot: that one robot's outcome is a lottery (with 4 windows
     # instead of 6 it meets the goal on all three paths, with 6 it misses the O by 4x).
@@ -251,7 +296,18 @@ def test_calibrated_protocol_inputs(tmp_path: Path) -> None:
     p = dict(load_protocol(quick=True)["calibrated"])
     ctx = Context(tmp_path, 1, False)
     with pytest.raises(ValueError, match=r"deploy_seeds \[2\] are also record_seeds"):
-        exp_calibrated(ctx, {**p, "deploy_seeds": [2, 3]})
+        exp_calibrated(ctx, {**p, "calibration": "s_runs", "deploy_seeds": [2, 3]})
+    with pytest.raises(ValueError, match=r"deploy_seeds \[1\] are also plan_seed"):
+        exp_calibrated(ctx, {**p, "deploy_seeds": [1, 3]})
+    with pytest.raises(ValueError, match=r"calibrated.calibration = 'runs': allowed 'plan', 's_runs'"):
+        exp_calibrated(ctx, {**p, "calibration": "runs"})
+    with pytest.raises(ValueError, match=r"calibrated.plan_budget = 5.0 is outside the allowed range \[10, 600\] s"):
+        exp_calibrated(ctx, {**p, "plan_budget": 5.0})
+    with pytest.raises(ValueError, match=r"calibrated.plan_settle = -1.0 is outside the allowed range \[0, 5\] s"):
+        exp_calibrated(ctx, {**p, "plan_settle": -1.0})
+    with pytest.raises(ValueError, match=r"calibrated.plan_iterations"):
+        exp_calibrated(ctx, {**p, "plan_iterations": 0})
+    assert not (tmp_path / "calibrated").exists()  # refused before any work
     with pytest.raises(ValueError, match="calibrated.methods"):
         exp_calibrated(ctx, {**p, "methods": ["proposed", "discrete"]})
     with pytest.raises(ValueError, match="calibrated.methods"):

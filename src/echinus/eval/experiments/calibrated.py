@@ -1,18 +1,22 @@
 """Experiment 9 (issue 10, extension of Fig. 10): the proposed open-loop gait generated on a model
-calibrated from two recorded closed-loop runs of each prototype robot, deployed on new deployments of
-the same robot, beside the gaits of Fig. 10 deployed on the same robots.
+calibrated from recorded runs of each prototype robot, deployed on new deployments of the same robot,
+beside the gaits of Fig. 10 deployed on the same robots.
 
-Per prototype robot K (a range used nowhere else): two closed-loop runs (``echinus run --plant prototype
---prototype K --seed S`` for S in record_seeds) are written as run folders, ``echinus calibrate`` fits the
-model to them (it reads only what a robot records), the proposed gait is generated on the fitted
-model.toml, and every method's gait is deployed on K with the deploy_seeds (placements the fit never
-saw). Columns: proposed (the default law generated on the nominal model alone, as Fig. 10 before issue
-26), prior ensemble (the law picked over the prototype prior, experiment 3's proposed gait), calibrated
-(generated on the fitted point), calibrated ensemble (the law picked over plants drawn from the robot's
-fit.json posterior, generated on its point: echinus.eval.robust_gait), true model (generated on K's drawn
-parameters: what a perfect calibration gives), discrete, IK; and the no-mismatch figure (the nominal
-gait on the nominal plant). The unit of the statistics is the robot: a robot's deployments differ only
-in placement, so each robot's mean over its deployments is one sample.
+Per prototype robot K (a range used nowhere else), the protocol's ``calibration`` says what is recorded:
+"plan" (the default since issue 26): the designed calibration manoeuvre (``echinus calibrate --plan
+--settle S --through-rolls``, designed once on the nominal model) deployed open loop on K with deployment
+plan_seed, fitted through its rolls with plan.md's line and ``--fit-start-xy``; "s_runs" (before issue 26):
+two closed-loop S runs (``echinus run --plant prototype --prototype K --seed S`` for S in record_seeds).
+The runs are written as run folders, ``echinus calibrate`` fits the model to them (it reads only what a
+robot records), the proposed gait is generated on the fitted model.toml, and every method's gait is
+deployed on K with the deploy_seeds (placements the fit never saw). Columns: proposed (the default law
+generated on the nominal model alone, as Fig. 10 before issue 26), prior ensemble (the law picked over
+the prototype prior, experiment 3's proposed gait), calibrated (generated on the fitted point), calibrated
+ensemble (the law picked over plants drawn from the robot's fit.json posterior, generated on its point:
+echinus.eval.robust_gait), true model (generated on K's drawn parameters: what a perfect calibration
+gives), discrete, IK; and the no-mismatch figure (the nominal gait on the nominal plant). The unit of
+the statistics is the robot: a robot's deployments differ only in placement, so each robot's mean over
+its deployments is one sample.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from echinus.util import validation as v
 METHODS = ("proposed", "prior ensemble", "calibrated", "calibrated ensemble", "true model", "discrete",
            "ik")  # the order of the table and figure
 SHARED = ("proposed", "prior ensemble", "discrete", "ik")  # one gait for every robot (the others per robot)
+CALIBRATIONS = ("plan", "s_runs")  # the protocol's ``calibration``: what each robot records for its fit
 
 
 def _record(path_name: str, prototype: int, seed: int, folder: str) -> dict[str, Any]:
@@ -59,6 +64,51 @@ def _record(path_name: str, prototype: int, seed: int, folder: str) -> dict[str,
     truth = extra.pop("prototype")
     write_run(Path(folder), cfg, run, score, extra, html=False, plot=False)  # calibrate reads csv + json only
     return {"truth": truth, "outcome": score.outcome, "duration_s": score.duration}
+
+
+def _record_plan(gait: Any, prototype: int, seed: int, folder: str) -> dict[str, Any]:
+    """The calibration plan deployed open loop on prototype K with its sensors (what ``echinus robot
+    --gait`` records), written as a run folder; K's drawn parameters are returned, not written."""
+    from echinus.calibration import design
+    from echinus.control.routes import Route
+    from echinus.eval.runs import RunConfig, write_run
+    from echinus.eval.scoring import score_run
+    from echinus.sim.plants import make_plant
+
+    cfg = RunConfig(controller="open", plant="prototype", prototype=prototype, seed=seed, path=Route.preset("line"),
+                    timeout=gait.duration + 1.0)
+    plant = make_plant("prototype", cfg.robot, seed=seed, prototype=prototype)
+    run = design.record(plant, gait, cfg.sensors.scaled(plant.noise_scale), seed)
+    score = score_run(run, cfg.path, cfg.robot)
+    write_run(Path(folder), cfg, run, score, {"plan": True}, html=False, plot=False)
+    return {"truth": plant.draw.to_dict(), "outcome": "plan", "duration_s": gait.duration}
+
+
+def check_protocol(p: dict[str, Any]) -> dict[str, Any]:
+    """The calibration keys of the protocol, validated (ConfigError naming the key, value and range);
+    returns them with their defaults."""
+    cal = p.get("calibration", "plan")
+    if cal not in CALIBRATIONS:
+        raise v.ConfigError(f"calibrated.calibration = {cal!r}: allowed {', '.join(repr(c) for c in CALIBRATIONS)} "
+                            "(the designed plan, or two closed-loop runs on record_path)")
+    return {"calibration": cal,
+            "plan_budget": v.in_range(p.get("plan_budget", 120.0), "calibrated.plan_budget", 10.0, 600.0, unit="s"),
+            "plan_settle": v.in_range(p.get("plan_settle", 1.0), "calibrated.plan_settle", 0.0, 5.0, unit="s"),
+            "plan_iterations": v.integer(p.get("plan_iterations", 12), "calibrated.plan_iterations", 1, 10_000),
+            "plan_seed": v.integer(p.get("plan_seed", 1), "calibrated.plan_seed", 0, 2**63 - 1)}
+
+
+def _design_plan(ctx: Context, c: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """The calibration plan (designed once on the nominal model, the same for every robot), written to
+    OUT/calibrated/plan (gait.csv, gait.json, plan.json, plan.md) as ``calibrate --plan`` writes it."""
+    from echinus.calibration import design
+    from echinus.control.gaitfile import GaitFile
+
+    plan = design.design(budget_s=c["plan_budget"], settle_s=c["plan_settle"], through_rolls=True,
+                         threads=ctx.workers)
+    folder = ctx.out / "calibrated" / "plan"
+    design.write_plan(plan, folder)
+    return GaitFile.read(folder / "gait.csv"), json.loads((folder / "plan.json").read_text(encoding="utf-8"))
 
 
 def _deploy(method: str, path_name: str, robot: int, deploys: list[int], payload: Any,
@@ -101,26 +151,47 @@ def mean_ci(x: Any, confidence: float = 0.95) -> tuple[float, float, float]:
     return m, m - h, m + h
 
 
-def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
-                   logs: Path) -> tuple[dict[int, Any], dict[int, Any], dict[str, Any]]:
-    """Record each robot's runs (in ``logs``), calibrate, and return its [model] table, its fit.json and
-    the fit summary (keyed by robot as a string, as results.json has it)."""
+def _calibrate_all(ctx: Context, p: dict[str, Any], c: dict[str, Any], robots: list[int],
+                   logs: Path) -> tuple[dict[int, Any], dict[int, Any], dict[str, Any], dict[str, Any]]:
+    """Record each robot's runs (in ``logs``), calibrate, and return its [model] table, its fit.json,
+    the fit summary (keyed by robot as a string, as results.json has it) and the plan's summary (empty
+    for "s_runs")."""
     from echinus.calibration.report import calibrate
 
-    jobs: list[Any] = [(_record, (str(p["record_path"]), k, int(s), str(logs / "recorded" / f"p{k}_s{s}")), {})
-                       for k in robots for s in p["record_seeds"]]
+    kw: dict[str, Any]
+    plan_info: dict[str, Any] = {}
+    if c["calibration"] == "plan":
+        gait, pj = _design_plan(ctx, c)
+        names = {k: [f"p{k}_plan"] for k in robots}
+        jobs: list[Any] = [(_record_plan, (gait, k, c["plan_seed"], str(logs / "recorded" / f"p{k}_plan")), {})
+                           for k in robots]
+        pc = pj["calibrate"]  # plan.md's line, with --fit-start-xy (docs/calibration.md, "Windows through the rolls")
+        kw = {"window_s": float(pc["window_s"]), "per_run": int(pc["windows"]) + 10,
+              "max_iter": c["plan_iterations"], "roll_tilt_deg": float(pc["roll_tilt_deg"]),
+              "still_xy": bool(pc["still_xy"]), "still_s": float(pc.get("still_s", 0.0)),
+              "fit_starts": True, "start_xy": True}
+        plan_info = {"duration_s": pj["duration_s"], "windows": pc["windows"], "command": pc["command"],
+                     "probes": sum(s["kind"] == "probe" for s in pj["segments"]),
+                     "rolls": sum(s["kind"] == "roll" for s in pj["segments"]),
+                     "cramer_rao_sd": pj["cramer_rao_sd"]}
+    else:
+        names = {k: [f"p{k}_s{s}" for s in p["record_seeds"]] for k in robots}
+        jobs = [(_record, (str(p["record_path"]), k, int(s), str(logs / "recorded" / f"p{k}_s{s}")), {})
+                for k in robots for s in p["record_seeds"]]
+        kw = {"per_run": int(p["windows"]), "max_iter": int(p["iterations"])}
     rec = ctx.run(jobs, "calibrated: record")
-    truth = {k: rec[i * len(p["record_seeds"])]["truth"] for i, k in enumerate(robots)}
+    per = len(jobs) // len(robots)
+    truth = {k: rec[i * per]["truth"] for i, k in enumerate(robots)}
     models: dict[int, Any] = {}
     posteriors: dict[int, Any] = {}
     fits: dict[str, Any] = {}
     out = ctx.out.resolve()
-    for k in robots:
+    for i, k in enumerate(robots):
         # relative to the temporary folder, so that fit.json and report.md name the runs the same each time
-        dirs: list[str | Path] = [Path("recorded") / f"p{k}_s{s}" for s in p["record_seeds"]]
+        dirs: list[str | Path] = [Path("recorded") / n for n in names[k]]
+        c0 = time.process_time()
         with contextlib.chdir(logs):
-            res, made = calibrate(dirs, out / "calibrated" / f"p{k}", per_run=int(p["windows"]),
-                                  max_iter=int(p["iterations"]), threads=ctx.workers, progress=False)
+            res, made = calibrate(dirs, out / "calibrated" / f"p{k}", threads=ctx.workers, progress=False, **kw)
         models[k] = tomllib.loads(made[0].read_text(encoding="utf-8"))["model"]
         posteriors[k] = json.loads(made[1].read_text(encoding="utf-8"))  # fit.json: the posterior's intervals
         g_true = np.asarray(truth[k]["leg_gains"])
@@ -128,10 +199,10 @@ def _calibrate_all(ctx: Context, p: dict[str, Any], robots: list[int],
             "mu_s": [truth[k]["mu_s"], res.params.mu_s], "k_n": [truth[k]["k_n"], res.params.k_n],
             "gain_rms_error_fit": float(np.sqrt(np.mean((res.params.gains - g_true) ** 2))),
             "gain_rms_error_nominal": float(np.sqrt(np.mean((1.0 - g_true) ** 2))),
-            "cost_nominal": res.cost0, "cost": res.cost,
-            "recorded": [{"outcome": r["outcome"], "duration_s": r["duration_s"]}
-                         for r, j in zip(rec, jobs, strict=True) if j[1][1] == k]}
-    return models, posteriors, fits
+            "leg_gains": [g_true.tolist(), np.asarray(res.params.gains).tolist()],
+            "cost_nominal": res.cost0, "cost": res.cost, "fit_cpu_s": round(time.process_time() - c0, 2),
+            "recorded": [{"outcome": r["outcome"], "duration_s": r["duration_s"]} for r in rec[i * per:(i + 1) * per]]}
+    return models, posteriors, fits, plan_info
 
 
 def gait_key(p: dict[str, Any], method: str) -> str:
@@ -164,13 +235,16 @@ def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
         raise v.ConfigError(f"calibrated.methods = {asked!r}: allowed {', '.join(METHODS)}, with 'proposed' and "
                             "'calibrated' among them")
     methods = [m for m in METHODS if m in asked]
-    clash = set(deps) & {int(s) for s in p["record_seeds"]}
+    c = check_protocol(p)
+    seen, key = ({c["plan_seed"]}, "plan_seed") if c["calibration"] == "plan" else \
+        ({int(s) for s in p["record_seeds"]}, "record_seeds")
+    clash = set(deps) & seen
     if clash:
-        raise v.ConfigError(f"calibrated.deploy_seeds {sorted(clash)} are also record_seeds: the gaits must be "
+        raise v.ConfigError(f"calibrated.deploy_seeds {sorted(clash)} are also {key}: the gaits must be "
                             "deployed on deployments the calibration never saw")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="echinus-calibrated-") as tmp:
-        models, posteriors, fits = _calibrate_all(ctx, p, robots, Path(tmp))
+        models, posteriors, fits, plan_info = _calibrate_all(ctx, p, c, robots, Path(tmp))
     t1 = time.perf_counter()
     ctx.gaits_for(gaits(p), "calibrated: gaits")
     t2 = time.perf_counter()
@@ -183,14 +257,28 @@ def exp_calibrated(ctx: Context, p: dict[str, Any]) -> Section:
              "generate_and_deploy": time.perf_counter() - t2}
     runs: dict[tuple[str, int, str], list[TrialResult]] = dict(zip(keys, res[:len(keys)], strict=True))
     ideal = {q: r.score["centroid_error_m"] for q, r in zip(paths, res[len(keys):], strict=True)}
-    sec = _section(ctx, p, paths, methods, robots, deps, runs, ideal, fits)
+    sec = _section(ctx, p, c, paths, methods, robots, deps, runs, ideal, fits)
     sec.numbers["wall_s"] = {k: round(x, 2) for k, x in walls.items()}
+    sec.numbers["calibration_protocol"] = {**c, **({"plan": plan_info} if plan_info else {})}
     return sec
 
 
-def _section(ctx: Context, p: dict[str, Any], paths: list[str], methods: list[str], robots: list[int],
-             deps: list[int], runs: dict[tuple[str, int, str], list[TrialResult]], ideal: dict[str, float],
-             fits: dict[str, Any]) -> Section:
+def _recorded(p: dict[str, Any], c: dict[str, Any]) -> str:
+    """The setup's sentence on what each robot recorded and how it was fitted."""
+    if c["calibration"] == "plan":
+        return (f"the designed calibration plan (`echinus calibrate --plan --budget {c['plan_budget']:g} --settle "
+                f"{c['plan_settle']:g} --through-rolls`, designed once on the nominal model: OUT/calibrated/plan) "
+                f"deployed open loop with deployment {c['plan_seed']} and recorded as a run folder, `echinus "
+                "calibrate` on it with plan.md's line (windows through the rolls) and `--fit-start-xy` "
+                f"({c['plan_iterations']} Gauss-Newton evaluations)")
+    return (f"closed-loop runs on the {p['record_path']} path with deployments "
+            f"{', '.join(str(s) for s in p['record_seeds'])} recorded as run folders, `echinus calibrate` "
+            f"({p['windows']} windows per run, {p['iterations']} Gauss-Newton evaluations)")
+
+
+def _section(ctx: Context, p: dict[str, Any], c: dict[str, Any], paths: list[str], methods: list[str],
+             robots: list[int], deps: list[int], runs: dict[tuple[str, int, str], list[TrialResult]],
+             ideal: dict[str, float], fits: dict[str, Any]) -> Section:
     rows: list[list[Any]] = []
     nums: dict[str, Any] = {}
     for q in paths:
@@ -243,9 +331,7 @@ def _section(ctx: Context, p: dict[str, Any], paths: list[str], methods: list[st
              + ".\n\nCalibration (true -> fitted): " + "; ".join(fit_lines) + ".")
     return Section(
         "calibrated",
-        f"Prototype robots {robots[0]}-{robots[-1]} (used nowhere else). For each: closed-loop runs on the "
-        f"{p['record_path']} path with deployments {', '.join(str(s) for s in p['record_seeds'])} recorded as run "
-        f"folders, `echinus calibrate` ({p['windows']} windows per run, {p['iterations']} Gauss-Newton evaluations), "
+        f"Prototype robots {robots[0]}-{robots[-1]} (used nowhere else). For each: {_recorded(p, c)}, "
         "the proposed gait generated on the fitted model.toml ('calibrated'), picked over "
         f"{p.get('ensemble', '-')} plants drawn from the fit.json posterior and generated on its point ('calibrated "
         f"ensemble'), and generated on the robot's drawn parameters ('true model'); 'proposed' is the default law "
