@@ -6,6 +6,12 @@ the attitude (tilt and heading), the camera x-y, the leg lengths integrated from
 and settling. The part whose truth makes the true parameters the cheapest is what the fit lacks.
 
     python studies/calibration_bias.py --robot 0 [--what plan|s] [--fit 12] [--work DIR] [--out DIR]
+    python studies/calibration_bias.py --robot 0 --what plan --settle 1 --budget 330 --roll-tilt 30 [--push-cut 1] \
+        --windows
+
+``--windows``: instead of the start variants, the one Gauss-Newton step from the true parameters split into
+each window's part (docs/calibration.md "The bias through the rolls"): which windows pull the fit off the
+truth, and what they start in.
 
 ``--fit N``: each variant is also fitted (N Gauss-Newton evaluations from the nominal model), and so is
 the measured start with ``--fit-starts``. Robots: the tuning range of the one seed rule (``--robot 0`` is
@@ -128,6 +134,107 @@ def errors(res: Any, truth: dict[str, Any], drift: float, cost_truth: float) -> 
             "cost_fit": res.cost, "cost_truth": cost_truth, "evaluations": res.evaluations}
 
 
+PUSH_BEFORE = 0.5  # [s] a window "starts in a push" where some leg is commanded in its first tick or this long before
+
+
+def window_bias(pb: Problem, runs: list[Run], tp: Params, truth: dict[str, Any], drift: float,
+                meas: list[Any], st: list[Any], spin: list[float]) -> dict[str, Any]:
+    """The one Gauss-Newton step from the true parameters (each window's start tilt and x-y as nuisances at
+    0, eliminated per window: fit.window_scores) and each window's additive part of it, from the measured
+    starts and from the true ones; with classes of windows left out. The step is the linearised fit's
+    error: a part that the truth's starts remove is the start's bias, a part that stays is the model's."""
+    from echinus.calibration.fit import STEP, CountingResidual, jacobian, param_kind, window_scores
+    from echinus.calibration.problem import param_names, rotvec_between
+    from echinus.util import exact
+
+    n = pb.n
+    names = param_names(n, extra=True)
+    th = np.zeros(len(names) + 4 * len(pb.windows))
+    th[0], th[1] = math.log(tp.mu_s / pb.contact0.mu_s), math.log(tp.k_n / pb.contact0.k_n)
+    th[2:2 + n], th[2 + n], th[3 + n] = tp.gains - 1.0, tp.yaw0, tp.yaw_rate
+    steps = np.array([STEP[param_kind(k)] for k in names] + [STEP["start_tilt"], STEP["start_tilt"],
+                                                              STEP["start_xy"], STEP["start_xy"]] * len(pb.windows))
+    phys = list(range(n + 4))
+    free = phys + list(range(len(names), len(th)))
+    g_true = np.array(truth["leg_gains"])
+
+    def step_of(H: NDArray[np.float64], u: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+        Hs = exact.fsum_rows(H[keep].reshape(int(keep.sum()), -1).T).reshape(len(phys), len(phys))
+        y = exact.cholesky_solve(Hs, -exact.fsum_rows(u[keep].T))
+        return np.full(len(phys), math.nan) if y is None else y
+
+    def summary(y: NDArray[np.float64]) -> dict[str, Any]:
+        return {"gain_rms_err": float(np.sqrt(np.mean(y[2:2 + n] ** 2))), "gain_err": y[2:2 + n].tolist(),
+                "mu_err": math.expm1(float(y[0])), "k_n_err": math.expm1(float(y[1])),
+                "yaw_offset_err_deg": math.degrees(float(y[2 + n]))}
+
+    out: dict[str, Any] = {"truth_gain_rms_nominal": float(np.sqrt(np.mean((g_true - 1.0) ** 2)))}
+    parts: dict[str, Any] = {}
+    for start in ("measured", "true attitude + x-y"):
+        pb.starts = list(meas) if start == "measured" else [(s[0], s[1]) for s in st]
+        ev = CountingResidual(pb, None, True, True)
+        J = jacobian(ev, th, free, steps)
+        r = ev.residuals(th[None])[0]
+        Jfull = np.zeros((len(r), len(th)))
+        Jfull[:, free] = J
+        H, u = window_scores(ev, Jfull, r, phys)
+        parts[start] = (H, u, r)
+    pb.starts = list(meas)
+    H, u, r = parts["measured"]
+    Ht, ut, rt = parts["true attitude + x-y"]
+    W = len(pb.windows)
+    Hall = exact.fsum_rows(H.reshape(W, -1).T).reshape(len(phys), len(phys))
+    Hinv = exact.pinv_sym(Hall)
+    owner = pb.row_window
+    rows = []
+    for j, w in enumerate(pb.windows):
+        log = pb.logs[w.run]
+        lag = int(round(PUSH_BEFORE / log.tick))
+        cmd0 = log.commands[w.start]
+        before = log.commands[max(0, w.start - lag):w.start + 1]
+        tilt = [math.degrees(float(np.linalg.norm(rotvec_between(runs[w.run].orientation[w.start + k - 5][None],
+                                                                  runs[w.run].orientation[w.start + k][None]))))
+                for k in range(5, w.length, 5)]
+        c = robust_cost(r[:len(owner)][owner == j])
+        ct = robust_cost(rt[:len(owner)][owner == j])
+        part = -exact.matvec(Hinv, u[j])
+        rows.append({"window": j, "start_s": w.start * log.tick, "length_s": w.length * log.tick,
+                     "legs_commanded_at_start": [int(i) for i in np.flatnonzero(cmd0 != 0.0)],
+                     "legs_commanded_before": [int(i) for i in np.flatnonzero(np.any(before != 0.0, axis=0))],
+                     "legs_commanded_in_window": [int(i) for i in np.flatnonzero(np.any(
+                         log.commands[w.start:w.start + w.length] != 0.0, axis=0))],
+                     "turn_rate_at_start_deg_s": spin[j],
+                     "max_turn_50ms_deg": max(tilt) if tilt else 0.0,
+                     "cost_at_truth": float(c), "cost_at_truth_true_start": float(ct),
+                     "rows": int(np.count_nonzero(owner == j)),
+                     "step_part": summary(part) | {"theta": part.tolist()}})
+    classes = {
+        "all windows": np.ones(W, dtype=bool),
+        "no leg commanded at the start or 0.5 s before": np.array([not x["legs_commanded_before"] for x in rows]),
+        "no leg commanded at the start": np.array([not x["legs_commanded_at_start"] for x in rows]),
+        "no roll inside (50 ms turn < 3 deg)": np.array([x["max_turn_50ms_deg"] < 3.0 for x in rows]),
+        "started still (turn rate < 1 deg/s)": np.array([x["turn_rate_at_start_deg_s"] < 1.0 for x in rows]),
+    }
+    out["step"] = {}
+    for name, keep in classes.items():
+        out["step"][name] = {"windows": int(keep.sum()), "measured starts": summary(step_of(H, u, keep)),
+                             "true starts": summary(step_of(Ht, ut, keep))}
+        m, t = out["step"][name]["measured starts"], out["step"][name]["true starts"]
+        print(f"{name} ({int(keep.sum())} windows): one step from the truth: gains RMS {100 * m['gain_rms_err']:.2f} % "
+              f"(true starts {100 * t['gain_rms_err']:.2f} %), mu_s {100 * m['mu_err']:+.2f} % "
+              f"({100 * t['mu_err']:+.2f} %), k_n {100 * m['k_n_err']:+.0f} %", flush=True)
+    out["per_window"] = rows
+    top = sorted(rows, key=lambda x: -float(np.linalg.norm(np.array(x["step_part"]["theta"])[2:2 + n])))[:12]
+    for x in top:
+        print(f"  window {x['window']:2d} t {x['start_s']:6.1f} s: gains part "
+              f"{100 * x['step_part']['gain_rms_err']:.3f} % RMS, mu_s {100 * x['step_part']['mu_err']:+.2f} %, "
+              f"legs at start {x['legs_commanded_at_start']}, "
+              f"before {x['legs_commanded_before']}, turn {x['turn_rate_at_start_deg_s']:.1f} deg/s, roll "
+              f"{x['max_turn_50ms_deg']:.1f} deg, cost {x['cost_at_truth']:.0f} (true start "
+              f"{x['cost_at_truth_true_start']:.0f}) over {x['rows']} rows", flush=True)
+    return out
+
+
 def main() -> None:
     from echinus.calibration.fit import fit
     from echinus.calibration.problem import rotvec_between
@@ -141,6 +248,15 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=0.0, help="[s] the plan designed with this settling rest "
                     "(calibrate --plan --settle) and windowed with its --still (default: 0, the plan of before)")
     ap.add_argument("--budget", type=float, default=120.0, help="[s] the plan's length (default: %(default)s)")
+    ap.add_argument("--roll-tilt", type=float, default=None, help="[deg] calibrate --roll-tilt instead of the "
+                    "plan.json's (30: windows through the rolls; file suffix _rt<deg>)")
+    ap.add_argument("--push-cut", type=float, default=0.0, help="[s] calibrate --push-cut: windows end where a "
+                    "push begins after this quiet time (default: 0, off; file suffix _pc<s>)")
+    ap.add_argument("--windows", action="store_true", help="per window: its share of the one Gauss-Newton step "
+                    "from the true parameters (starts fitted as calibrate --fit-start-xy fits them; "
+                    "fit.window_scores), i.e. which windows pull the fit off the truth, with what each window "
+                    "starts in (a leg pushing, the turning rate, a roll inside); and that step with classes of "
+                    "windows left out (instead of the start variants; file suffix _windows)")
     ap.add_argument("--work", default="out/calibration_bias", help="folder of the plan and the runs")
     ap.add_argument("--out", default=str(RESULTS), help="folder of bias_<what>_<K>.json (default: %(default)s)")
     a = ap.parse_args()
@@ -157,10 +273,14 @@ def main() -> None:
         gait = GaitFile.read(plan_dir / "gait.csv")
         pj = json.loads((plan_dir / "plan.json").read_text())
         window_s, per_run = float(pj["calibrate"]["window_s"]), int(pj["calibrate"]["windows"]) + 10
-        roll_tilt, still_xy = math.radians(float(pj["calibrate"]["roll_tilt_deg"])), True
+        roll_tilt, still_xy = math.radians(float(pj["calibrate"]["roll_tilt_deg"] if a.roll_tilt is None
+                                                 else a.roll_tilt)), True
         still_s = float(pj["calibrate"].get("still_s", 0.0))
     tag = (f"{a.what}_{prototype}" + ("" if a.noise is None else f"_noise{a.noise:g}")
            + (f"_settle{a.settle:g}" if a.settle else "") + (f"_b{a.budget:g}" if a.budget != 120.0 else ""))
+    out_tag = (tag + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "") + (f"_pc{a.push_cut:g}" if a.push_cut
+                                                                                      else "")
+               + ("_windows" if a.windows else ""))
     runs: list[Run] = []
     logs: list[Any] = []
     truth: dict[str, Any] = {}
@@ -171,6 +291,8 @@ def main() -> None:
     drift = SensorConfig().scaled(2.0).imu_yaw_drift  # the prototype IMU's drift (its yaw offset is 0)
     c0 = _contact0(logs[0])
     kw: dict[str, Any] = {} if roll_tilt is None else {"roll_tilt": roll_tilt, "still_s": still_s}
+    if a.push_cut:
+        kw["push_cut_s"] = a.push_cut
     wins = choose_windows(logs, window_s, per_run, **kw)
     pb = StartProblem(logs, wins, c0, 0, still_xy=still_xy)
     flip = pb.start_sensitive(_nominal(pb))
@@ -200,6 +322,13 @@ def main() -> None:
           f"{max(leg_err):.2f} mm; true turning rate at the starts RMS {math.sqrt(np.mean(np.square(spin))):.2f} deg/s "
           f"(max {max(spin):.2f})",
           flush=True)
+    if a.windows:
+        res = window_bias(pb, runs, tp, truth, drift, meas, st, spin)
+        res.update({"prototype": prototype, "what": a.what, "windows": len(pb.windows), "truth": truth,
+                    "cpu_s": time.process_time() - t0})
+        write_json(Path(a.out) / f"bias_{out_tag}.json", res)
+        print(f"CPU {res['cpu_s']:.0f} s")
+        return
     for name, att, xy, lg, zz, settle in VARIANTS:
         pb.starts = [((s if att else m)[0], (s if xy else m)[1]) for m, s in zip(meas, st, strict=True)]
         pb.legs_true, pb.z_true, pb.settle_s = (legs if lg else None), (z if zz else None), settle
@@ -223,7 +352,7 @@ def main() -> None:
            "start_errors": {"tilt_deg": att_err, "heading_deg": yaw_err, "xy_cm": xy_err, "legs_mm": leg_err.tolist(),
                             "rate_deg_s": spin},
            "variants": rows, "cpu_s": time.process_time() - t0}
-    write_json(Path(a.out) / f"bias_{tag}.json", out)
+    write_json(Path(a.out) / f"bias_{out_tag}.json", out)
     print(f"CPU {out['cpu_s']:.0f} s")
 
 

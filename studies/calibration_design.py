@@ -155,6 +155,14 @@ def scored(fit_dir: Path, truth: dict[str, Any], drift: float) -> dict[str, Any]
               math.inf if P[k]["ci95"][1] is None else P[k]["ci95"][1]) for k in true}  # null: unbounded
     cover = {k: bool(ci[k][0] <= x <= ci[k][1]) for k, x in true.items()}
     half = {k: 0.5 * (ci[k][1] - ci[k][0]) for k in true}
+    other = {}  # --window-ci: the window-clustered intervals' coverage
+    for kind in ("sandwich", "bootstrap"):
+        key = f"ci95_window_{kind}"
+        if all(key in P[k] for k in true):
+            lim = {k: (-math.inf if P[k][key][0] is None else P[k][key][0],
+                       math.inf if P[k][key][1] is None else P[k][key][1]) for k in true}  # null: unbounded
+            other[f"covered_{kind}"] = {k: bool(lim[k][0] <= x <= lim[k][1]) for k, x in true.items()}
+            other[f"half_width_{kind}"] = {k: 0.5 * (lim[k][1] - lim[k][0]) for k in true}
     return {
         "gain_rms_err": float(np.sqrt(np.mean((fit_g - g) ** 2))),
         "gain_rms_nominal": float(np.sqrt(np.mean((1.0 - g) ** 2))),
@@ -166,7 +174,7 @@ def scored(fit_dir: Path, truth: dict[str, Any], drift: float) -> dict[str, Any]
         "mu_half_width_rel": half["mu_s"] / P["mu_s"]["value"],
         "gains_unseen": int(sum(not math.isfinite(half[f"leg_gain_{i}"]) for i in range(n))),
         "covered": cover, "windows": fj["windows"], "dropped": fj["windows_dropped_start_sensitive"],
-        "cost0": fj["cost_nominal"], "cost": fj["cost"],
+        "cost0": fj["cost_nominal"], "cost": fj["cost"], "half_width": half, **other,
     }
 
 
@@ -176,7 +184,17 @@ def summary(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
         return {}
     cov = [c for r in rs for c in r["covered"].values()]
     gcov = [c for r in rs for k, c in r["covered"].items() if k.startswith("leg_gain")]
+    extra: dict[str, Any] = {}
+    for kind in ("sandwich", "bootstrap"):
+        if all(f"covered_{kind}" in r for r in rs):
+            c = [r[f"covered_{kind}"] for r in rs]
+            extra[f"coverage_{kind}"] = {
+                "all": float(np.mean([v for x in c for v in x.values()])),
+                "gains": float(np.mean([v for x in c for k, v in x.items() if k.startswith("leg_gain")])),
+                "mu_s": float(np.mean([x["mu_s"] for x in c])), "k_n": float(np.mean([x["k_n"] for x in c])),
+                "yaw": float(np.mean([x[k] for x in c for k in ("imu_yaw_offset", "imu_yaw_rate")]))}
     return {
+        **extra,
         "robots": len(rs),
         "gain_rms_err_mean": float(np.mean([r["gain_rms_err"] for r in rs])),
         "gain_rms_err_max": float(np.max([r["gain_rms_err"] for r in rs])),
@@ -214,6 +232,10 @@ def main() -> None:
                     "rows_<what>[_fit_starts_xy]_settle<S>[_b<budget>].json (default: 0, the plan of before)")
     ap.add_argument("--roll-tilt", type=float, default=None, help="[deg] calibrate --roll-tilt for the plan's fits "
                     "instead of its plan.json's (30: windows run through the rolls; rows file suffix _rt<deg>)")
+    ap.add_argument("--push-cut", type=float, default=0.0, help="[s] the plan's fits with calibrate --push-cut "
+                    "(windows end where a push begins; rows file suffix _pc<s>; default: 0, off)")
+    ap.add_argument("--window-ci", type=int, default=0, help="the plan's fits with calibrate --window-ci N (the "
+                    "window-clustered sandwich and bootstrap intervals beside the Gauss-Newton ones; default: 0)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
@@ -245,9 +267,12 @@ def main() -> None:
         print(json.dumps(crb_mu(gait, pj["segments"], res_dir / "crb_mu.json"), indent=1))
         return
     fs = ("_fit_starts_xy" if a.fit_starts else "") + (f"_settle{a.settle:g}" if a.settle else "") \
-        + (f"_b{a.budget:g}" if a.budget != 120.0 else "") + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "")
+        + (f"_b{a.budget:g}" if a.budget != 120.0 else "") \
+        + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "") \
+        + (f"_pc{a.push_cut:g}" if a.push_cut else "") + ("_wci" if a.window_ci else "")
     rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
-    sfx = "_fsxy" if a.fit_starts else ""
+    sfx = ("_fsxy" if a.fit_starts else "") + (f"_pc{a.push_cut:g}" if a.push_cut else "") \
+        + ("_wci" if a.window_ci else "")
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}
     for k in range(a.first, a.first + a.count):
@@ -259,7 +284,8 @@ def main() -> None:
             truth = record_plan(gait, k, 1, out / f"p{k}_plan")
             calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit{sfx}", window_s=window_s, per_run=per_run,
                       max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True,
-                      fit_starts=a.fit_starts, start_xy=a.fit_starts, still_s=still_s)
+                      fit_starts=a.fit_starts, start_xy=a.fit_starts, still_s=still_s, push_cut_s=a.push_cut,
+                      window_ci=a.window_ci)
             row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit{sfx}", truth, drift)
             row["plan"]["cpu_s"] = time.process_time() - c0
         if a.what in ("s_runs", "both"):

@@ -321,3 +321,69 @@ def test_the_fit_is_the_same_to_the_last_bit_with_other_floating_point_kernels(r
         {k: (p["value"], p["ci95"], p["identifiable"]) for k, p in b["parameters"].items()}
     assert (a["cost"], a["cost_nominal"]) == (b["cost"], b["cost_nominal"])
     assert (outs[0] / "model.toml").read_text() == (outs[1] / "model.toml").read_text()
+
+
+def _pushing_log() -> tuple[RunLog, np.ndarray]:
+    """A synthetic designed run at 100 Hz, no noise: rests of 1 s, then a leg pushes out for 2 s, holds 0.5 s
+    and comes back for 2 s (the robot tilting at 5 deg/s about x while it moves), for legs 0, 1, 2 in turn;
+    a rolled leg's retraction in the air (leg 3, no motion) overlaps the second probe. Returns the log and
+    the true turning rate per tick."""
+    tick, T = 0.01, 1900
+    cmd = np.zeros((T, 12))
+    rate = np.zeros(T)
+    for leg, t0 in ((0, 1.0), (1, 6.5), (2, 12.0)):
+        a, b = int(round(t0 / tick)), int(round((t0 + 2.0) / tick))
+        c, d = b + 50, b + 250
+        cmd[a:b, leg], cmd[c:d, leg] = 0.05, -0.05
+        rate[a:b], rate[c:d] = math.radians(5.0), -math.radians(5.0)
+    cmd[650:720, 3] = -0.05  # in the air: the robot does not move
+    ang = np.concatenate([[0.0], np.cumsum(rate[:-1]) * tick])
+    imu = np.array([quat_exp([x, 0.0, 0.0]) for x in ang])
+    tt = np.arange(T) * tick
+    return RunLog("synthetic", tick, cmd, imu, np.zeros((T, 2)), tt, SPEC, ec.Terrain.flat(), 1e-3, {}), rate
+
+
+def test_push_cut_starts_every_window_at_rest_or_where_a_push_begins() -> None:
+    """The 6 s tiling through the rolls starts a window while a leg pushes (the robot turning at 5 deg/s);
+    with ``push_cut_s = 1`` a window that has had a command ends where the next push begins (after 1 s
+    of quiet for that leg: the 0.5 s hold is no onset), and every window starts at rest or at that onset,
+    covering about as much of the run; the default call is the old one."""
+    from echinus.calibration.logs import push_onsets
+
+    log, rate = _pushing_log()
+    tilt = math.radians(30.0)
+    plain = choose_windows([log], 6.0, 100, roll_tilt=tilt, still_s=1.0)
+    assert plain == choose_windows([log], 6.0, 100, roll_tilt=tilt, still_s=1.0, push_cut_s=0.0)
+    onset = push_onsets(log, 1.0)
+    assert sorted(np.flatnonzero(onset).tolist()) == [100, 650, 1200]  # out-strokes; not the returns after the hold
+    cut = choose_windows([log], 6.0, 100, roll_tilt=tilt, still_s=1.0, push_cut_s=1.0)
+    assert any(rate[w.start - 1] != 0.0 for w in plain)
+    assert all(rate[w.start - 1] == 0.0 for w in cut)
+    assert {650, 1200} <= {w.start for w in cut}
+    assert sum(w.length for w in cut) >= 0.9 * sum(w.length for w in plain)
+
+
+def test_window_intervals_leave_the_fit_as_it_was(runs: list[Path], tmp_path: Path) -> None:
+    """``--window-ci N`` adds the window-clustered sandwich and bootstrap intervals to fit.json beside the
+    Gauss-Newton ones; the fit, its Gauss-Newton intervals and model.toml are the same to the bit. The
+    sandwich holds the value (null: unbounded, as ci95); restitution and the k_s ratio, not fitted here, get
+    none."""
+    from echinus.cli import main
+
+    outs = []
+    for extra in ([], ["--window-ci", "200"]):
+        out = tmp_path / f"fit{len(extra)}"
+        assert main(["calibrate", str(runs[0]), "--out", str(out), "--windows", "4", "--window", "1.0",
+                     "--iterations", "2", "--fit-start-xy", "--quiet", *extra]) == 0
+        outs.append(out)
+    a, b = (json.loads((o / "fit.json").read_text())["parameters"] for o in outs)
+    assert {k: (p["value"], p["ci95"]) for k, p in a.items()} == {k: (p["value"], p["ci95"]) for k, p in b.items()}
+    assert (outs[0] / "model.toml").read_text() == (outs[1] / "model.toml").read_text()
+    assert "ci95_window_sandwich" not in a["mu_s"]
+    for k in ("mu_s", "k_n", "leg_gain_0", "imu_yaw_offset", "imu_yaw_rate"):
+        lo, hi = (-math.inf if x is None else x for x in b[k]["ci95_window_sandwich"])
+        hi = math.inf if b[k]["ci95_window_sandwich"][1] is None else hi
+        assert lo <= b[k]["value"] <= hi
+        assert len(b[k]["ci95_window_bootstrap"]) == 2
+    if not b["restitution"]["identifiable"]:
+        assert "ci95_window_sandwich" not in b["restitution"]

@@ -199,7 +199,11 @@ def test_cli_plan_writes_the_files_and_refuses_bad_input(tmp_path, capsys) -> No
            (["--plan", "--still", "1"], "--still is for fitting"),
            (["--plan", "--through-rolls", "--still-xy"], "--still-xy is for fitting"),
            (["--plan", "--fit-starts"], "--fit-starts is for fitting"),
-           (["--plan", "--fit-start-xy"], "--fit-start-xy is for fitting")]
+           (["--plan", "--fit-start-xy"], "--fit-start-xy is for fitting"),
+           (["--plan", "--push-cut", "1"], "--push-cut is for fitting"),
+           (["--plan", "--window-ci", "100"], "--window-ci is for fitting"),
+           ([str(tmp_path / "p"), "--push-cut", "6"], "--push-cut = 6.0 is outside the allowed range [0, 5] s"),
+           ([str(tmp_path / "p"), "--window-ci", "-1"], "--window-ci")]
     for extra, msg in bad:
         capsys.readouterr()
         assert main(["calibrate", *extra, "--out", str(tmp_path / "q"), "--quiet"]) == 2

@@ -68,6 +68,8 @@ class FitResult:
     history: list[float] = field(default_factory=list)
     start_tilts: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # (W, 2) [rad], --fit-starts
     start_xy: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # (W, 2) [m], --fit-starts
+    ci_sandwich: dict[str, tuple[float, float]] = field(default_factory=dict)  # --window-ci: window_intervals
+    ci_bootstrap: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 class CountingResidual:
@@ -258,12 +260,14 @@ def parse_hold(text: str) -> dict[str, float]:
 
 def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int = 0, progress: Any = None,
         free_extra: bool = True, hold: dict[str, float] | None = None, fit_starts: bool = False,
-        start_xy: bool = False) -> FitResult:
+        start_xy: bool = False, window_ci: int = 0) -> FitResult:
     """Fit theta to ``problem``; ``cma_generations`` > 0 runs CMA-ES first (seeded by ``seed``). ``hold``:
     parameters kept at given physical values (``hold_theta``), e.g. an IMU alignment measured otherwise.
     ``fit_starts``: each window's start tilt (x, y) fitted with the physical parameters as a nuisance,
     with a prior of START_PRIOR per axis; ``start_xy`` (with it): the start's x-y shift too, prior
-    START_XY_PRIOR per axis (docs/calibration.md, "Fitted starts", "The bias")."""
+    START_XY_PRIOR per axis (docs/calibration.md, "Fitted starts", "The bias"). ``window_ci`` > 0: also the
+    window-clustered sandwich and bootstrap intervals (``window_intervals``, that many resamplings) in
+    FitResult.ci_sandwich / ci_bootstrap; the fit itself is the same to the bit."""
     n = problem.n
     names = param_names(n, extra=True)
     W = len(problem.windows) if fit_starts else 0
@@ -301,28 +305,39 @@ def fit(problem: Problem, cma_generations: int = 0, max_iter: int = 8, seed: int
         return out
 
     th = run_lsq(th, base + tilts)
-    ci, ident = intervals(ev, th, names_all, steps, [i for i in range(len(names)) if i not in held] + tilts)
+    keep: dict[str, Any] = {}
+    ci, ident = intervals(ev, th, names_all, steps, [i for i in range(len(names)) if i not in held] + tilts, keep)
     extra = [i for i in (n + 4, n + 5) if ident[names[i]][0] and i not in held]
+    phys = base
     if free_extra and extra:  # restitution / k_s seen in the data: fit them too
         th = run_lsq(th, base + extra + tilts)
-        ci, ident = intervals(ev, th, names_all, steps, base + extra + tilts)
+        ci, ident = intervals(ev, th, names_all, steps, base + extra + tilts, keep)
+        phys = base + extra
+    sand: dict[str, tuple[float, float]] = {}
+    boot: dict[str, tuple[float, float]] = {}
+    if window_ci > 0:  # intervals with the window as the unit, beside the Gauss-Newton ones
+        sand, boot = window_intervals(ev, keep["J"], keep["r"], th, names, phys, window_ci)
     for i in held:
         ident[names[i]] = (False, f"held at {value_of(decode(th, problem.contact0, n), names[i]):.6g} (--hold)")
     cost = float(robust_cost(ev.residuals(th[None]))[0])
     k = len(names)
     st = th[k:].reshape(-1, ev.per)
     return FitResult(th[:k], decode(th[:k], problem.contact0, n), names, ci, ident, cost0, cost, ev.n, history,
-                     st[:, :2], st[:, 2:4] if start_xy else np.zeros((0, 2)))
+                     st[:, :2], st[:, 2:4] if start_xy else np.zeros((0, 2)), sand, boot)
 
 
 def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], steps: NDArray[np.float64],
-              free: list[int]) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[bool, str]]]:
+              free: list[int], keep: dict[str, Any] | None = None,
+              ) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[bool, str]]]:
     """95 % intervals (Gauss-Newton, robust weights) for every physical parameter (the first ev.k of
     ``names``; start tilts past them are nuisances: in the Hessian, not reported); parameters outside
-    ``free`` are assessed with the others held (their own column only)."""
+    ``free`` are assessed with the others held (their own column only). ``keep``: receives the Jacobian
+    ("J", every column of ``names``) and the residual ("r") at ``th`` (for ``window_intervals``)."""
     allidx = list(range(len(names)))
     J = jacobian(ev, th, allidx, steps)
     r = ev.residuals(th[None])[0]
+    if keep is not None:
+        keep["J"], keep["r"] = J, r
     w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)  # soft-L1 IRLS weights
     Jw = J * np.sqrt(w)[:, None]
     s2 = math.fsum((w * r * r).tolist()) / max(1, len(r) - len(free))
@@ -364,6 +379,96 @@ def intervals(ev: CountingResidual, th: NDArray[np.float64], names: list[str], s
     return ci, ident
 
 
+def window_scores(ev: CountingResidual, J: NDArray[np.float64], r: NDArray[np.float64], phys: list[int],
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per window j, its share of the Gauss-Newton problem in the physical parameters ``phys`` (theta
+    indices < ev.k) with its own start nuisances (--fit-starts) eliminated: (H (W, p, p), u (W, p)) with
+    H_j = A_j - B_j D_j^-1 B_j^T and u_j = g_j - B_j D_j^-1 h_j, from the robust-weighted Jacobian ``J``
+    (every theta column) and residual ``r`` of window j's rows (its samples and its nuisances' prior rows):
+    A, B, D the blocks of Jw^T Jw, g, h of Jw^T rw. A window's nuisances touch only its rows, so sum_j H_j
+    is the Schur complement of the whole Hessian and -H^-1 sum_j u_j the Gauss-Newton step: each window's
+    part of it is additive (the bootstrap over windows, and studies/calibration_bias.py's per-window bias)."""
+    w = 1.0 / np.sqrt(1.0 + (r / F_SCALE) ** 2)
+    sw = np.sqrt(w)
+    Jw, rw = J * sw[:, None], sw * r
+    W = len(ev.pb.windows)
+    owner = np.concatenate([ev.pb.row_window, (np.arange(ev.starts) // ev.per) if ev.starts else np.zeros(0, int)])
+    owner = owner[:len(r)]
+    H, u = np.empty((W, len(phys), len(phys))), np.empty((W, len(phys)))
+    for j in range(W):
+        rows = np.flatnonzero(owner == j)
+        nuis = list(range(ev.k + ev.per * j, ev.k + ev.per * (j + 1))) if ev.starts else []
+        Jp = Jw[rows][:, phys]
+        A, g = exact.gram(Jp), exact.tmatvec(Jp, rw[rows])
+        if nuis:
+            Jn = Jw[rows][:, nuis]
+            D, h = exact.gram(Jn), exact.tmatvec(Jn, rw[rows])
+            B = np.array([[exact.dot(Jp[:, a], Jn[:, b]) for b in range(len(nuis))] for a in range(len(phys))])
+            Dinv = exact.pinv_sym(D)
+            BD = np.array([exact.matvec(Dinv, B[a]) for a in range(len(phys))])  # B D^-1 (D symmetric)
+            A = A - np.array([[exact.dot(BD[a], B[b]) for b in range(len(phys))] for a in range(len(phys))])
+            g = g - exact.matvec(BD, h)
+        H[j], u[j] = 0.5 * (A + A.T), g
+    return H, u
+
+
+def _exp(x: float) -> float:
+    """exp, inf past the float range (an interval the windows do not bound)."""
+    return math.exp(x) if x < 700.0 else math.inf
+
+
+WINDOW_CI_SEED = 0  # the bootstrap's resampling seed (PCG64 integers: the same draws on every machine)
+
+
+def window_intervals(ev: CountingResidual, J: NDArray[np.float64], r: NDArray[np.float64], th: NDArray[np.float64],
+                     names: list[str], phys: list[int], replicates: int,
+                     ) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[float, float]]]:
+    """95 % intervals that treat each window, not each residual row, as the independent unit (``calibrate
+    --window-ci N``; docs/calibration.md "Honest intervals"): a window's rows share its start error and
+    any bias of its start, so they are one correlated block. (a) the cluster-robust sandwich
+    H^-1 [W / (W - 1) sum_j (u_j - mean u)(u_j - mean u)^T] H^-1 (``window_scores``); (b) a bootstrap over
+    windows: ``replicates`` resamplings of the W windows with replacement, each the one Gauss-Newton step
+    -H_b^-1 sum_b (u_j - mean u) from the fit, the 2.5 and 97.5 % quantiles of theta. Both of the free
+    physical parameters ``phys`` (names[:ev.k]); in theta, then mapped as the Gauss-Newton intervals are.
+    Parameters not in ``phys`` get (nan, nan)."""
+    H, u = window_scores(ev, J, r, phys)
+    W, p = u.shape
+    uc = u - np.array([math.fsum(u[:, a].tolist()) / W for a in range(p)])[None, :]
+    Ht = exact.fsum_rows(H.reshape(W, -1).T).reshape(p, p)
+    Hinv = exact.pinv_sym(Ht)
+    meat = exact.gram(uc) * (W / max(1, W - 1))
+    cov = np.array([exact.matvec(Hinv, exact.matvec(meat, Hinv[:, a])) for a in range(p)])
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    rng = np.random.default_rng(WINDOW_CI_SEED)
+    Hf, steps = H.reshape(W, -1), np.empty((replicates, p))
+    for b in range(replicates):
+        c = rng.multinomial(W, np.full(W, 1.0 / W)).astype(np.float64)
+        Hb = exact.tmatvec(Hf, c).reshape(p, p)
+        gb = exact.tmatvec(uc, c)
+        y = exact.cholesky_solve(Hb, -gb)
+        steps[b] = exact.matvec(exact.pinv_sym(Hb), -gb) if y is None else y
+    lo_q, hi_q = np.quantile(steps, 0.025, axis=0), np.quantile(steps, 0.975, axis=0)
+    p_at = decode(th, ev.pb.contact0, ev.pb.n)
+    sand: dict[str, tuple[float, float]] = {}
+    boot: dict[str, tuple[float, float]] = {}
+    for i, k in enumerate(names[:ev.k]):
+        if i not in phys:
+            sand[k] = boot[k] = (math.nan, math.nan)
+            continue
+        a = phys.index(i)
+        val = value_of(p_at, k)
+        h = 1.96 * float(sd[a])
+        if not np.any(J[:, i] != 0.0):  # the residual does not move with it: unbounded, as Gauss-Newton says
+            h, lo_q[a], hi_q[a] = math.inf, -math.inf, math.inf
+        if k in ("mu_s", "k_n", "restitution", "k_s_ratio"):
+            sand[k] = (val * _exp(-h), val * _exp(h))
+            boot[k] = (val * _exp(float(lo_q[a])), val * _exp(float(hi_q[a])))
+        else:
+            sand[k] = (val - h, val + h)
+            boot[k] = (val + float(lo_q[a]), val + float(hi_q[a]))
+    return sand, boot
+
+
 def _cma(ev: CountingResidual, th: NDArray[np.float64], free: list[int], bound: NDArray[np.float64], generations: int,
          seed: int, history: list[float]) -> NDArray[np.float64]:
     try:
@@ -386,4 +491,4 @@ def _cma(ev: CountingResidual, th: NDArray[np.float64], free: list[int], bound: 
 
 
 __all__ = ["CountingResidual", "FitResult", "fit", "jacobian", "param_kind",
-           "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm"]
+           "hold_theta", "parse_hold", "intervals", "robust_cost", "robust_lm", "window_intervals", "window_scores"]

@@ -211,8 +211,21 @@ def _still(log: RunLog, a: int, ticks: int) -> bool:
     return _angle(_mean_quat(log.imu[a - 2 * h:a - h]), _mean_quat(log.imu[a - h:a])) < STILL_TILT
 
 
+def push_onsets(log: RunLog, quiet_s: float) -> NDArray[np.bool_]:
+    """Per tick: True where some leg's command turns nonzero after at least ``quiet_s`` [s] of zero commands
+    to that leg (a push begins; within a probe the 0.5 s hold between out and back is no onset at 1 s)."""
+    c = log.commands != 0.0
+    q = max(1, int(round(quiet_s / log.tick)))
+    zero = np.vstack([np.zeros((1, c.shape[1]), dtype=np.int64), np.cumsum(~c, axis=0)])  # zero ticks before t
+    t = np.arange(len(c))
+    lo = np.maximum(t - q, 0)
+    quiet = (zero[t] - zero[lo]) == (t - lo)[:, None]  # no command to the leg in the q ticks before t
+    return np.asarray(np.any(c & quiet & (t >= 1)[:, None], axis=1))
+
+
 def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: float = 0.5,
-                   margin_s: float = 0.5, roll_tilt: float = STATIC_TILT, still_s: float = 0.0) -> list[Window]:
+                   margin_s: float = 0.5, roll_tilt: float = STATIC_TILT, still_s: float = 0.0,
+                   push_cut_s: float = 0.0) -> list[Window]:
     """Up to ``per_run`` windows of at most ``length_s`` [s] per run, spread evenly. Each starts where the
     IMU shows the robot at rest (two 50 ms averages within STATIC_TILT), since it is re-initialised with
     zero velocity, and ends before the next roll: where the robot tips over, the outcome hangs on a
@@ -224,27 +237,49 @@ def choose_windows(logs: list[RunLog], length_s: float, per_run: int, min_s: flo
     2 deg every ~50th time: ``echinus calibrate --roll-tilt``). ``still_s`` [s] (0: off): a window also
     needs the IMU still over the ``still_s`` before it (``_still``): every window is simulated from rest,
     and a robot still settling after a roll or a retraction starts it with a velocity the simulation does
-    not have (docs/calibration.md "The settling"; ``echinus calibrate --still``)."""
+    not have (docs/calibration.md "The settling"; ``echinus calibrate --still``). ``push_cut_s`` [s] (0: off):
+    a window in which some leg has been commanded ends where a push begins (``push_onsets`` with that quiet
+    time) and the next window starts there, at rest; one that ends by length just before a push's onset is
+    followed by one that starts at it, and an onset passes for still (50 ms into a push the start would
+    already miss 0.4 deg of it). Without it the 6 s tiling through the rolls starts windows 0.2-0.3 s into
+    a push, where the measured start misses the motion under way and the simulation starts from rest
+    (docs/calibration.md "The bias through the rolls"; ``echinus calibrate --push-cut``)."""
     out: list[Window] = []
     for r, log in enumerate(logs):
         n, lag = int(round(length_s / log.tick)), max(1, int(round(0.05 / log.tick)))
         n_min = int(round(min_s / log.tick))
         still = int(round(still_s / log.tick))
+        onset = push_onsets(log, push_cut_s) if push_cut_s > 0 else None
+        active = np.any(log.commands != 0.0, axis=1)
         found = []
         a = 2 * lag
         while a + n_min + 1 <= log.ticks:
             if not (_static(log, a, lag) and np.isfinite(log.camera[max(0, a - 6 * lag):a, 0]).any()
-                    and (still <= 0 or _still(log, a, still))):
+                    and (still <= 0 or _still(log, a, still) or (onset is not None and onset[a]))):
                 a += lag
                 continue
             e = a + lag
+            cut = -1
             while e < min(a + n, log.ticks - 1) and _static(log, e + lag, lag, roll_tilt):
+                if onset is not None:
+                    nxt = [t for t in range(e - lag + 1, e + 1) if onset[t] and t > a and active[a:t].any()]
+                    if nxt:  # a push begins after the window has had one: it ends, the next one starts here
+                        cut = nxt[0]
+                        break
                 e += lag
+            if cut >= 0:
+                if cut - a >= n_min:
+                    found.append(Window(r, a, cut - a))
+                a = cut
+                continue
             roll = e < a + n and e < log.ticks - 1
             end = min(e - (int(round(margin_s / log.tick)) if roll else 0), a + n, log.ticks - 1)
             if end - a >= n_min:
                 found.append(Window(r, a, end - a))
             a = e + lag
+            if onset is not None:  # a push that begins where this window ends: the next window starts with it
+                at = np.flatnonzero(onset[e:e + lag + 1])
+                a = e + int(at[0]) if at.size else a
         if not found:
             raise v.ConfigError(f"{log.source}/trajectory.csv: no window of {min_s:g} s or more at rest "
                                 "(column 'imu_quat_*' never still)")
@@ -314,4 +349,5 @@ def integrate_legs(log: RunLog, gains: NDArray[np.float64], at: list[int]) -> ND
                                            float(log.tick), float(lo), float(hi), [int(k) for k in at]))
 
 
-__all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start", "rest_attitude"]
+__all__ = ["RunLog", "Window", "choose_windows", "integrate_legs", "load_run", "measured_start", "push_onsets",
+           "rest_attitude"]

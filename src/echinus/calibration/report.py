@@ -51,14 +51,18 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
               per_run: int = 40, cma_generations: int = 0, max_iter: int = 8, threads: int = 0, seed: int = 0,
               progress: bool = True, hold: dict[str, float] | None = None,
               roll_tilt_deg: float = math.degrees(STATIC_TILT), still_xy: bool = False,
-              fit_starts: bool = False, start_xy: bool = False, still_s: float = 0.0) -> tuple[FitResult, list[Path]]:
+              fit_starts: bool = False, start_xy: bool = False, still_s: float = 0.0,
+              window_ci: int = 0, push_cut_s: float = 0.0) -> tuple[FitResult, list[Path]]:
     """Fit the model to ``runs`` (run folders) and write the outputs into ``out``; ``hold``: parameters
     kept at given values (calibration.fit.hold_theta); ``roll_tilt_deg``: the attitude change between
     50 ms IMU averages that ends a window (calibration.logs.choose_windows; a designed run: its plan.json);
     ``still_xy``: each window's camera start from the frames of its rest phase (logs.measured_start);
     ``fit_starts``: each window's start tilt fitted as a nuisance, ``start_xy``: its x-y too
     (calibration.fit.fit); ``still_s``: windows start only where the IMU was still that long before
-    (logs.choose_windows; a designed run: its plan.json)."""
+    (logs.choose_windows; a designed run: its plan.json); ``window_ci``: that many bootstrap resamplings over
+    windows, and the window-clustered sandwich, beside the Gauss-Newton intervals (fit.window_intervals;
+    fit.json's ci95_window_sandwich and ci95_window_bootstrap); ``push_cut_s``: windows end where a push
+    begins after that quiet time, and the next starts there (logs.choose_windows)."""
     import sys
 
     from tqdm import tqdm
@@ -71,13 +75,16 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     max_iter = v.integer(max_iter, "--iterations", 1, 10_000)
     roll_tilt = math.radians(v.in_range(roll_tilt_deg, "--roll-tilt", 0.5, 30.0, unit="deg"))
     still_s = v.in_range(still_s, "--still", 0.0, 5.0, unit="s")
+    window_ci = v.integer(window_ci, "--window-ci", 0, 100_000)
+    push_cut_s = v.in_range(push_cut_s, "--push-cut", 0.0, 5.0, unit="s")
     _distinct_runs(runs, holdout)
     outp = files.check_out_dir(out, outputs=CALIBRATE_OUTPUTS)  # before the fit: a bad folder fails now
     logs: list[RunLog] = []
     for r in runs:
         logs.append(load_run(r, logs[0].robot if logs else None))
     contact0 = _contact0(logs[0])
-    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt, still_s=still_s), contact0, threads,
+    pb = Problem(logs, choose_windows(logs, window_s, per_run, roll_tilt=roll_tilt, still_s=still_s,
+                                     push_cut_s=push_cut_s), contact0, threads,
                  still_xy=still_xy)
     # Windows whose nominal outcome flips with the start's measurement error are dropped (kept if
     # fewer than 3 would remain): they pull the fit towards parameters that damp tipping.
@@ -92,12 +99,13 @@ def calibrate(runs: list[str | Path], out: str | Path, holdout: str | Path | Non
     with tqdm(unit="sims", desc=f"calibrate ({len(pb.windows)} windows, {pb.sim_seconds:.0f} sim s each)",
               disable=not (progress and sys.stderr.isatty())) as bar:
         res = fit(pb, cma_generations, max_iter, seed, bar, hold=hold, fit_starts=fit_starts or start_xy,
-                  start_xy=start_xy)
+                  start_xy=start_xy, window_ci=window_ci)
     nominal = _nominal(pb)
     held: dict[str, Any] = {}
     if holdout is not None:
         hl = load_run(holdout, logs[0].robot)
-        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt, still_s=still_s), contact0,
+        hp = Problem([hl], choose_windows([hl], window_s, per_run, roll_tilt=roll_tilt, still_s=still_s,
+                                     push_cut_s=push_cut_s), contact0,
                      threads,
                      still_xy=still_xy)
         before, after = prediction_error(hp, [nominal, res.params])
@@ -155,6 +163,9 @@ def fit_json(res: FitResult, pb: Problem, nominal: Params, held: dict[str, Any],
         ok, why = res.identifiable[k]
         params[k] = {"value": value_of(res.params, k), "ci95": list(res.ci[k]), "nominal": value_of(nominal, k),
                      "identifiable": ok, "reason": why}
+        for key, ci in (("ci95_window_sandwich", res.ci_sandwich), ("ci95_window_bootstrap", res.ci_bootstrap)):
+            if ci and not math.isnan(ci[k][0]):  # --window-ci, a fitted parameter; null: unbounded (as ci95)
+                params[k][key] = list(ci[k])
     return {"echinus": __version__, "runs": runs, "windows": len(pb.windows),
             "windows_dropped_start_sensitive": pb.dropped, "simulated_s_per_evaluation":
             pb.sim_seconds, "evaluations": res.evaluations, "cost_nominal": res.cost0, "cost": res.cost,

@@ -29,7 +29,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                           progress=not args.quiet, hold=parse_hold(args.hold or ""),
                           roll_tilt_deg=2.0 if args.roll_tilt is None else args.roll_tilt,
                           still_xy=args.still_xy, fit_starts=args.fit_starts, start_xy=args.fit_start_xy,
-                          still_s=args.still)
+                          still_s=args.still, window_ci=args.window_ci, push_cut_s=args.push_cut)
     print(f"robust cost {res.cost0:.0f} (nominal) -> {res.cost:.0f}; mu_s {res.params.mu_s:.4g}, "
           f"k_n {res.params.k_n:.4g} N/m")
     for p in made:
@@ -52,7 +52,8 @@ def _plan(args: argparse.Namespace) -> int:
         raise v.ConfigError(f"calibrate --plan takes no run folders (got {', '.join(args.runs)}): it writes the run "
                             "to record; fit the recorded run afterwards with `echinus calibrate RUN_DIR`")
     # the fit's flags would be silently dropped: the plan writes them into plan.md's line instead
-    for flag in ("holdout", "hold", "roll_tilt", "still", "still_xy", "fit_starts", "fit_start_xy"):
+    for flag in ("holdout", "hold", "roll_tilt", "still", "still_xy", "fit_starts", "fit_start_xy", "window_ci",
+                 "push_cut"):
         if getattr(args, flag) or (flag == "roll_tilt" and args.roll_tilt is not None):
             raise v.ConfigError(f"calibrate --plan: --{flag.replace('_', '-')} is for fitting runs, not for "
                                 "designing one (plan.md's line gives the fit its values)")
@@ -106,10 +107,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--still", type=float, default=0.0, help="[s] a window starts only where the IMU was still for "
                    "this long before it (default: 0, off, range 0-5; a designed run with --settle: the value in its "
                    "plan.json)")
+    p.add_argument("--push-cut", type=float, default=0.0, metavar="S", help="[s] a window in which a leg has been "
+                   "commanded ends where a push begins after S of quiet, and the next starts there, at rest (default: "
+                   "0, off, range 0-5; a designed run through its rolls: 1; docs/calibration.md \"The bias through "
+                   "the rolls\")")
     p.add_argument("--fit-starts", action="store_true", help="fit each window's start tilt (2 angles, prior 0.5 deg) "
                    "with the physical parameters, as nuisances (docs/calibration.md, \"Fitted starts\")")
     p.add_argument("--fit-start-xy", action="store_true", help="--fit-starts and each window's start x-y too "
                    "(2 shifts, prior 1 cm; docs/calibration.md, \"The bias\")")
+    p.add_argument("--window-ci", type=int, default=0, metavar="N", help="also 95 %% intervals with the window as "
+                   "the independent unit: the window-clustered sandwich and N bootstrap resamplings over windows "
+                   "(fit.json's ci95_window_sandwich, ci95_window_bootstrap; default: 0, off; docs/calibration.md "
+                   "\"Honest intervals\")")
     p.add_argument("--plan", action="store_true", help="write a calibration run (gait.csv + gait.json, plan.json, "
                    "plan.md) designed by its Fisher information to identify every leg gain, mu_s, k_n and the IMU yaw")
     p.add_argument("--budget", type=float, help="--plan: [s] length of the run (default 120, range 10-600)")
