@@ -138,11 +138,12 @@ PUSH_BEFORE = 0.5  # [s] a window "starts in a push" where some leg is commanded
 
 
 def window_bias(pb: Problem, runs: list[Run], tp: Params, truth: dict[str, Any], drift: float,
-                meas: list[Any], st: list[Any], spin: list[float]) -> dict[str, Any]:
+                meas: list[Any], st: list[Any], spin: list[float], free_restitution: bool = False) -> dict[str, Any]:
     """The one Gauss-Newton step from the true parameters (each window's start tilt and x-y as nuisances at
     0, eliminated per window: fit.window_scores) and each window's additive part of it, from the measured
     starts and from the true ones; with classes of windows left out. The step is the linearised fit's
-    error: a part that the truth's starts remove is the start's bias, a part that stays is the model's."""
+    error: a part that the truth's starts remove is the start's bias, a part that stays is the model's.
+    ``free_restitution``: restitution free too (calibrate frees it where its interval is narrow enough)."""
     from echinus.calibration.fit import STEP, CountingResidual, jacobian, param_kind, window_scores
     from echinus.calibration.problem import param_names, rotvec_between
     from echinus.util import exact
@@ -154,7 +155,7 @@ def window_bias(pb: Problem, runs: list[Run], tp: Params, truth: dict[str, Any],
     th[2:2 + n], th[2 + n], th[3 + n] = tp.gains - 1.0, tp.yaw0, tp.yaw_rate
     steps = np.array([STEP[param_kind(k)] for k in names] + [STEP["start_tilt"], STEP["start_tilt"],
                                                               STEP["start_xy"], STEP["start_xy"]] * len(pb.windows))
-    phys = list(range(n + 4))
+    phys = list(range(n + 4)) + ([n + 4] if free_restitution else [])
     free = phys + list(range(len(names), len(th)))
     g_true = np.array(truth["leg_gains"])
 
@@ -166,7 +167,8 @@ def window_bias(pb: Problem, runs: list[Run], tp: Params, truth: dict[str, Any],
     def summary(y: NDArray[np.float64]) -> dict[str, Any]:
         return {"gain_rms_err": float(np.sqrt(np.mean(y[2:2 + n] ** 2))), "gain_err": y[2:2 + n].tolist(),
                 "mu_err": math.expm1(float(y[0])), "k_n_err": math.expm1(float(y[1])),
-                "yaw_offset_err_deg": math.degrees(float(y[2 + n]))}
+                "yaw_offset_err_deg": math.degrees(float(y[2 + n])),
+                **({"restitution_err": math.expm1(float(y[n + 4]))} if free_restitution else {})}
 
     out: dict[str, Any] = {"truth_gain_rms_nominal": float(np.sqrt(np.mean((g_true - 1.0) ** 2)))}
     parts: dict[str, Any] = {}
@@ -257,6 +259,8 @@ def main() -> None:
                     "fit.window_scores), i.e. which windows pull the fit off the truth, with what each window "
                     "starts in (a leg pushing, the turning rate, a roll inside); and that step with classes of "
                     "windows left out (instead of the start variants; file suffix _windows)")
+    ap.add_argument("--free-restitution", action="store_true", help="--windows: restitution free in the step too "
+                    "(as calibrate frees it where identifiable; file suffix _e)")
     ap.add_argument("--work", default="out/calibration_bias", help="folder of the plan and the runs")
     ap.add_argument("--out", default=str(RESULTS), help="folder of bias_<what>_<K>.json (default: %(default)s)")
     a = ap.parse_args()
@@ -280,7 +284,7 @@ def main() -> None:
            + (f"_settle{a.settle:g}" if a.settle else "") + (f"_b{a.budget:g}" if a.budget != 120.0 else ""))
     out_tag = (tag + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "") + (f"_pc{a.push_cut:g}" if a.push_cut
                                                                                       else "")
-               + ("_windows" if a.windows else ""))
+               + ("_windows" if a.windows else "") + ("_e" if a.free_restitution else ""))
     runs: list[Run] = []
     logs: list[Any] = []
     truth: dict[str, Any] = {}
@@ -323,7 +327,7 @@ def main() -> None:
           f"(max {max(spin):.2f})",
           flush=True)
     if a.windows:
-        res = window_bias(pb, runs, tp, truth, drift, meas, st, spin)
+        res = window_bias(pb, runs, tp, truth, drift, meas, st, spin, a.free_restitution)
         res.update({"prototype": prototype, "what": a.what, "windows": len(pb.windows), "truth": truth,
                     "cpu_s": time.process_time() - t0})
         write_json(Path(a.out) / f"bias_{out_tag}.json", res)
