@@ -3,6 +3,7 @@
     python studies/board_detour.py dev --n 100 --jobs 2 [--grid NAME]      # validation seeds: pick a variant
     python studies/board_detour.py heldout --variant NAME --n 300 --jobs 2  # test seeds, once, after the pick
     python studies/board_detour.py mujoco --variant NAME --n 50 --who policy   # MuJoCo boards, test seeds
+    python studies/board_detour.py guard --n 200 --climbs 100 --jobs 2     # validation: pick the slope guard
 
 The detour (echinus.control.detour, C++ detour.hpp; off by default) is the controller's, so the law and the
 learned policy both get it. Every trial is one of ``echinus.tuning.policy_trials.trial_spec`` (the 3 m line,
@@ -14,6 +15,13 @@ with its escape (defaults.toml), "policy": the packaged policy (data/policy.toml
 controller. ``dev`` uses validation seeds 20000.. only; ``heldout`` and ``mujoco`` the test seeds 30000..,
 plus (heldout) the flat 3 m line x ``--flat`` (the mean speed and the outcomes, with and without).
 Results: JSON under docs/results/board_detour/ (``--out``).
+
+``guard`` picks the detour's slope guard (DetourParams.slope / slope_filter: no detour starts while the
+policy's own ground estimate reads steeper) for the packaged policy on validation seeds: boards, straight
+uphill and any-direction slopes U(0, 10) deg. A guarded run is the unguarded one bit for bit until the guard
+first holds back a detour, so a run of the unguarded pick that starts no detour is every variant's run too:
+the pick runs on every trial, "off" and the guard variants only on the trials where the pick started one
+(the others' rows are the pick's, marked ``copied``; tests/test_detour.py checks the premise).
 """
 
 from __future__ import annotations
@@ -40,9 +48,11 @@ from echinus.util import files
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "board_detour"
 HELDOUT = RESULTS.parent / "policy_heldout"  # policy_heldout.py's stored MuJoCo rows (the pairs without the detour)
+# the packaged policy's (the start row's) MuJoCo boards without the detour, in chunks of 10 (policy_heldout.py paired)
+START_MUJOCO = RESULTS.parent / "policy_candidate"
 TIMEOUT, STUCK = 300.0, 30.0
 KEEP = ("duration_s", "completion", "mean_speed_mm_s", "mean_cross_track_m")  # the score fields kept per row
-DIFF = P.Difficulty(families=("boards",), boards_max_height=0.2)
+DIFF = P.Difficulty(families=("boards",), boards_max_height=0.2, slope_deg=(0.0, 10.0))  # evaluate's difficulty
 
 # Variants (DetourParams overrides); "off" is the controller as packaged.
 VARIANTS: dict[str, dict[str, float]] = {
@@ -60,6 +70,15 @@ VARIANTS: dict[str, dict[str, float]] = {
     # abandoned after 8 s (the next at once, the other side), the same offset every try
     "pick": {"time": 15.0, "limit": 8.0, "grow": 0.0},
 }
+# the slope guard on the pick (`guard`, validation seeds): gDfF = no detour while the ground estimate,
+# low-passed over F s, is steeper than D deg (one reading alone jumps by 10-15 deg on flat ground)
+# (first grid: 3-5 deg; the second, after it found the estimate reading about 2/3 of the true grade: 1.5-2.5 deg)
+GUARD_GRIDS = {"first": [f"g{d:g}f{f}" for f in (5, 10) for d in (3, 4, 5)],
+               "low": [f"g{d:g}f{f}" for f in (5, 10) for d in (1.5, 2, 2.5)]}
+for _d in (1.5, 2, 2.5, 3, 4, 5):
+    for _f in (5, 10):
+        VARIANTS[f"g{_d:g}f{_f}"] = {**VARIANTS["pick"], "slope": float(_d), "slope_filter": float(_f)}
+CLIMBS = ("uphill", "slope")
 GRIDS = {"first": ["off", "t10", "t8", "t12"], "shape": ["off", "t10_o3", "t10_o5", "t10_a2", "t10_a4"],
          "grow": ["off", "t10_g0", "t10_g1"]}
 
@@ -83,7 +102,7 @@ def _chunk(job: tuple[str, dict[str, float], list[tuple[str, int]], str]) -> lis
     for sp, r, (family, seed) in zip(specs, run_closed_loop_batch(specs, threads=1), trials, strict=True):
         sc = closed_result(sp, r).score
         rows.append({"family": family, "seed": seed, "outcome": sc["outcome"], "detours": sp.controller.detours,
-                     **{k: sc[k] for k in KEEP if k in sc}})
+                     "guarded": sp.controller.detour_state.guarded, **{k: sc[k] for k in KEEP if k in sc}})
     return rows
 
 
@@ -163,14 +182,28 @@ def flat(names: list[str], n: int, jobs: int) -> dict[str, Any]:
     return out
 
 
-def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...], start: int = 0) -> dict[str, Any]:
+def start_mujoco_rows() -> list[dict[str, Any]]:
+    """The packaged policy's MuJoCo board rows without the detour, test seeds 30000.. in order (the chunks
+    policy_heldout.py paired stored for the start row before it shipped)."""
+    rows = [r for f in sorted(START_MUJOCO.glob("mujoco_boards_start_from*.json"))
+            for r in json.loads(f.read_text())["rows"]]
+    return sorted(rows, key=lambda r: r["seed"])
+
+
+def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...], start: int = 0,
+           base_rows: str = "heldout") -> dict[str, Any]:
     """MuJoCo boards, test seeds 30000 + start..: the variant on ``n`` of them, paired with the rows without it that
     studies/policy_heldout.py mujoco stored (the same trials of policy_trials.trial_spec; the first ``check``
-    seeds are rerun without the detour and must give the stored outcome and duration)."""
+    seeds are rerun without the detour and must give the stored outcome and duration). ``base_rows`` "start":
+    the packaged policy's own rows (start_mujoco_rows; the default "heldout" rows are the policy before it)."""
     stored = json.loads((HELDOUT / "mujoco.json").read_text())["rows"]
+    if base_rows == "start":
+        if who != ("policy",):
+            raise ValueError("--base start: the packaged policy's rows only (--who policy)")
+        stored = {"policy": start_mujoco_rows()}
     trials = P.trial_list(("boards",), "test", n, start)
     out: dict[str, Any] = {"plant": "mujoco", "trials": n, "start": start, "variant": VARIANTS[variant],
-                           "summary": {}, "rows": {}}
+                           "base_rows": base_rows, "summary": {}, "rows": {}}
     for w in who:
         base = stored[w][start:start + n]
         assert [r["seed"] for r in base] == [s for _, s in trials]
@@ -191,9 +224,47 @@ def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...], st
     return out
 
 
+def guard(n: int, climbs: int, names: list[str], jobs: int) -> dict[str, Any]:
+    """The slope guard's pick for the packaged policy on validation seeds (module docstring): boards x n,
+    uphill and slope x climbs; each variant paired with "off" (no detour) and the unguarded "pick"."""
+    trials = P.trial_list(("boards",), "validation", n) + P.trial_list(CLIMBS, "validation", climbs)
+    t0, c0 = time.time(), time.process_time()
+    rows: dict[str, list[dict[str, Any]]] = {"pick": run("policy", VARIANTS["pick"], trials, "prototype", jobs)}
+    hit = [i for i, r in enumerate(rows["pick"]) if r["detours"] > 0]
+    sub = [trials[i] for i in hit]
+    print(f"pick: {len(hit)} of {len(trials)} trials start a detour ({time.time() - t0:.0f} s wall)", flush=True)
+    for name in ["off", *names]:
+        got = dict(zip(hit, run("policy", VARIANTS[name], sub, "prototype", jobs), strict=True))
+        rows[name] = [got.get(i, {**r, "copied": True}) for i, r in enumerate(rows["pick"])]
+    out: dict[str, Any] = {"split": "validation", "trials": len(trials), "with_detour": len(hit),
+                           "variants": {k: VARIANTS[k] for k in ["off", "pick", *names]}, "summary": {}, "rows": rows}
+    fams = ("boards", *CLIMBS)
+    for name, rs in rows.items():
+        s: dict[str, Any] = {}
+        for fam in fams:
+            ix = [i for i, (f, _) in enumerate(trials) if f == fam]
+            ok = [rs[i]["outcome"] == "reached" for i in ix]
+            s[fam] = {**_rate(ok), "vs_off": _pair([rows["off"][i]["outcome"] == "reached" for i in ix], ok),
+                      "vs_pick": _pair([rows["pick"][i]["outcome"] == "reached" for i in ix], ok),
+                      "detours": sum(rs[i]["detours"] for i in ix), "guarded": sum(rs[i]["guarded"] for i in ix)}
+        s["total"] = sum(s[f]["successes"] for f in fams)
+        out["summary"][name] = s
+        print(f"{name:6s} " + "  ".join(f"{f} {s[f]['successes']}/{s[f]['trials']} (vs off {s[f]['vs_off']['gained']}/"
+                                        f"{s[f]['vs_off']['lost']}, detours {s[f]['detours']})" for f in fams)
+              + f"  total {s['total']}", flush=True)
+    # the rule, fixed before the runs: the most successes over all three families among the variants no worse
+    # than "off" by count on uphill and on slope; a tie goes to the earlier one in the grid
+    ok_names = [k for k in names if all(out["summary"][k][f]["successes"] >= out["summary"]["off"][f]["successes"]
+                                        for f in CLIMBS)]
+    out["picked"] = max(ok_names, key=lambda k: (out["summary"][k]["total"], -names.index(k)), default=None)
+    out.update(_meta(t0, c0))
+    print(f"picked: {out['picked']}", flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("mode", choices=("dev", "heldout", "mujoco"))
+    ap.add_argument("mode", choices=("dev", "heldout", "mujoco", "guard"))
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--start", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
@@ -201,9 +272,13 @@ def main() -> None:
     ap.add_argument("--variant", default="pick", choices=sorted(VARIANTS))
     ap.add_argument("--variants", default="", help="extra variants 'name:key=value,key=value;name:...' (dev)")
     ap.add_argument("--flat", type=int, default=100)
+    ap.add_argument("--climbs", type=int, default=100, help="guard: uphill and slope trials each")
+    ap.add_argument("--guard-grid", default="first", choices=sorted(GUARD_GRIDS), help="guard: the variants")
     ap.add_argument("--check", type=int, default=4, help="mujoco: seeds rerun without the detour, to check "
                     "that they reproduce the stored rows")
     ap.add_argument("--who", default="law,policy")
+    ap.add_argument("--base", default="heldout", choices=("heldout", "start"), help="mujoco: the stored rows "
+                    "without the detour: policy_heldout's (the policy before the start row) or the packaged policy's")
     ap.add_argument("--out", type=Path, default=RESULTS)
     a = ap.parse_args()
     who = tuple(a.who.split(","))
@@ -215,14 +290,19 @@ def main() -> None:
     if a.mode == "dev":
         res = compare(GRIDS[a.grid], P.trial_list(("boards",), "validation", a.n, a.start), "prototype", a.jobs, who)
         files.write_json(a.out / f"dev_{a.grid}.json", res)
+    elif a.mode == "guard":
+        suffix = "" if a.guard_grid == "first" else f"_{a.guard_grid}"
+        res = guard(a.n, a.climbs, GUARD_GRIDS[a.guard_grid], a.jobs)
+        files.write_json(a.out / f"guard_validation{suffix}.json", res)
     elif a.mode == "heldout":
         names = ["off", a.variant]
         res = compare(names, P.trial_list(("boards",), "test", a.n, a.start), "prototype", a.jobs, who)
         res["flat"] = flat(names, a.flat, a.jobs) if a.flat else {}
         files.write_json(a.out / f"heldout_{a.variant}.json", res)
     else:
-        name = f"mujoco_{a.variant}" + (f"_from{a.start}" if a.start else "")
-        files.write_json(a.out / f"{name}.json", mujoco(a.variant, a.n, a.check, a.jobs, who, a.start))
+        name = (f"mujoco_{a.variant}" + ("_packaged" if a.base == "start" else "")
+                + (f"_from{a.start}" if a.start else ""))
+        files.write_json(a.out / f"{name}.json", mujoco(a.variant, a.n, a.check, a.jobs, who, a.start, a.base))
 
 
 if __name__ == "__main__":

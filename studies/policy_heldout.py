@@ -68,8 +68,8 @@ def _with_detour(sp: Any) -> Any:
     return sp
 
 
-def detour_pick() -> Any:
-    """board_detour.py's picked DetourParams (its VARIANTS["pick"]: one copy of the settings)."""
+def detour_pick(name: str = "pick") -> Any:
+    """board_detour.py's picked DetourParams (its VARIANTS[name], "pick" by default: one copy of the settings)."""
     import sys
 
     from echinus.control.detour import DetourParams
@@ -77,7 +77,7 @@ def detour_pick() -> Any:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from board_detour import VARIANTS
 
-    return DetourParams(**VARIANTS["pick"])
+    return DetourParams(**VARIANTS[name])
 
 
 def packaged_policy() -> PolicyParams:
@@ -637,6 +637,8 @@ def main() -> None:
     r = sub.add_parser("report", help="the md table from the JSON files")
     for q in (o, s, c):
         q.add_argument("--detour", action="store_true", help="board_detour.py's picked detour on every controller")
+        q.add_argument("--detour-variant", default="pick", help="with --detour: board_detour.py's VARIANTS entry "
+                       "(default: the pick; e.g. its slope-guarded pick)")
     c.add_argument("--policy", help="a policy.toml in place of the packaged policy")
     for p in (m, o, s, d, g, c, r):
         if p is not r:
@@ -645,7 +647,7 @@ def main() -> None:
     a = ap.parse_args()
     global POLICY, DETOUR
     POLICY = getattr(a, "policy", None)
-    DETOUR = detour_pick() if getattr(a, "detour", False) else None
+    DETOUR = detour_pick(a.detour_variant) if getattr(a, "detour", False) else None
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.cmd == "mujoco":

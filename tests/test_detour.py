@@ -1,6 +1,7 @@
 """The pile detour (echinus.control.detour, C++ detour.hpp): off by default, the compiled loop equal to the
-Python reference bit for bit with it on (the law and the policy), the tracker's progress (what the stuck
-rule and the scoring measure) unchanged by it, and its waypoints on a scripted stall."""
+Python reference bit for bit with it on (the law and the policy) and with its slope guard holding detours
+back, the tracker's progress (what the stuck rule and the scoring measure) unchanged by it, and its waypoints
+on a scripted stall."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from echinus.control.detour import Detour, DetourParams
+from echinus.control.detour import Detour, DetourParams, ground_rise
+from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
 from echinus.control.loop import run_closed_loop
 from echinus.control.routes import Route
@@ -28,8 +30,13 @@ def _policy():  # type: ignore[no-untyped-def]
         return load_policy(str(p))
 
 
-def _board(seed: int, policy: object, detour: DetourParams, timeout: float) -> tuple[object, object]:
-    sp, _ = P.trial_spec(policy, "boards", seed, DIFF, "prototype", timeout, 30.0)  # type: ignore[arg-type]
+# the law with its traverse (docs/learning.md "Slopes: a traverse"): its ground estimate is the guard's
+LAW_TRAVERSE = dataclasses.replace(GaitParams(), traverse_grade_deg=2.0, traverse_rate_deg=10.0, traverse_filter=6.0)
+
+
+def _board(seed: int, policy: object, detour: DetourParams, timeout: float, gait: object = None,
+           family: str = "boards") -> tuple[object, object]:
+    sp, _ = P.trial_spec(policy, family, seed, DIFF, "prototype", timeout, 30.0, gait=gait)  # type: ignore[arg-type]
     sp.controller = dataclasses.replace(sp.controller, detour=detour)
     return sp, sp.controller
 
@@ -65,6 +72,50 @@ def test_compiled_loop_equals_the_reference_with_detours(who: str) -> None:
     assert a.outcome == b.outcome and a.progress == b.progress
     # the detour steered: some heading is more than 30 deg off the line's (0), beyond any kick of the tracker
     assert np.max(np.abs(a.heading)) > math.radians(30.0)
+
+
+@pytest.mark.fp_sensitive
+@pytest.mark.parametrize("who", ["law", "policy"])
+def test_compiled_loop_equals_the_reference_with_the_slope_guard(who: str) -> None:
+    """With the guard holding detours back on a pile's tilt (the policy's own ground estimate; the law's
+    traverse estimate) and letting one through, the compiled loop is the Python reference bit for bit."""
+    pol = _policy() if who == "policy" else None
+    seed = 20012 if who == "policy" else 20003
+    guard = dataclasses.replace(ON, slope=2.0, slope_filter=2.0)
+    sp, ctl = _board(seed, pol, guard, 40.0, gait=None if pol else LAW_TRAVERSE)
+    a = _run(sp, True)
+    n_fast, held = ctl.detours, ctl.detour_state.guarded  # type: ignore[attr-defined]
+    b = _run(sp, False)
+    assert n_fast >= 1 and held >= 1
+    assert ctl.detours == n_fast and ctl.detour_state.guarded == held  # type: ignore[attr-defined]
+    for key in ("time", "position", "orientation", "leg_lengths", "commands", "heading", "camera"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    # and the guard changed the run: without it the detours start earlier
+    sp2, _ = _board(seed, pol, ON, 40.0, gait=None if pol else LAW_TRAVERSE)
+    c = _run(sp2, True)
+    assert not np.array_equal(a.heading, c.heading)
+
+
+def test_a_guard_that_holds_nothing_back_is_the_detour_without_it() -> None:
+    """The premise of board_detour.py guard's copied rows: until the guard first holds a detour back, the run
+    is the unguarded one bit for bit (a 45 deg guard on flat-ish boards never does)."""
+    pol = _policy()
+    sp, ctl = _board(20012, pol, dataclasses.replace(ON, slope=45.0, slope_filter=5.0), 40.0)
+    a = _run(sp, True)
+    assert ctl.detours >= 1 and ctl.detour_state.guarded == 0  # type: ignore[attr-defined]
+    sp2, _ = _board(20012, pol, ON, 40.0)
+    b = _run(sp2, True)
+    for key in ("position", "commands", "heading"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+
+
+def test_the_guard_needs_a_ground_estimate() -> None:
+    """The law keeps a ground estimate only with its traverse on: a guard without one is refused."""
+    with pytest.raises(ConfigError, match="detour.slope.*traverse"):
+        _board(20003, None, dataclasses.replace(ON, slope=3.0), 10.0)
+    assert ground_rise((0.0, 0.0, 0.0)) == (0.0, 0.0)
+    x = ground_rise((-math.sin(0.1), 0.0, math.cos(0.1)))  # a plane rising along +x by 0.1 rad
+    assert x == pytest.approx((math.sin(0.1), 0.0), abs=1e-15)
 
 
 def test_progress_is_still_the_routes_progress() -> None:
@@ -105,6 +156,25 @@ def test_waypoints_on_a_scripted_stall() -> None:
     assert d.update(line, 1.95, 80.1, (1.95, 0.0)) is None  # and the watch restarts there
 
 
+def test_guard_on_a_scripted_climb() -> None:
+    """The guard low-passes the rise as a vector and holds a start back while it reads steeper; readings
+    of opposite directions cancel; a detour under way goes on (as cpp/tests/test_detour.cpp)."""
+    line = Route.line(3.0)
+    d = Detour(DetourParams(time=5.0, offset=0.4, ahead=0.3, rejoin=0.6, reach=0.1, limit=30.0, grow=0.5,
+                            slope=math.degrees(math.asin(0.06)), slope_filter=2.0))
+    p = (1.0, 0.05)
+    assert d.update(line, 1.0, 0.0, p, (0.06, 0.08)) is None and d.incline == pytest.approx(0.1, abs=1e-15)
+    assert d.update(line, 1.0, 5.5, p, (0.06, 0.08)) is None and not d.active and d.guarded == 1
+    assert d.update(line, 1.0, 6.5, p, (0.024, 0.032)) is None and d.incline == pytest.approx(0.07, abs=1e-15)
+    assert d.guarded == 2
+    assert d.update(line, 1.0, 7.0, p, (-0.06, -0.08)) is not None and d.incline == pytest.approx(0.0275, abs=1e-15)
+    assert d.count == 1
+    assert d.update(line, 1.0, 7.5, p, (0.06, 0.08)) is not None
+    off = Detour(DetourParams(time=5.0))  # the guard off: the reading is ignored
+    assert off.update(line, 1.0, 0.0, p, (0.6, 0.8)) is None
+    assert off.update(line, 1.0, 5.5, p, (0.6, 0.8)) is not None and off.incline == 0.0
+
+
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(ConfigError, match="detour.rejoin"):
         DetourParams(time=10.0, ahead=0.5, rejoin=0.4)
@@ -113,6 +183,15 @@ def test_bad_settings_are_refused() -> None:
     with pytest.raises(ConfigError, match="unknown|ofset"):
         DetourParams.from_dict({"ofset": 0.3})
     assert DetourParams.from_dict({"time": 12, "offset": 0.5}) == DetourParams(time=12.0, offset=0.5)
+    with pytest.raises(ConfigError, match="detour.slope"):
+        DetourParams(time=10.0, slope=50.0)
+    with pytest.raises(ConfigError, match="detour.slope_filter"):
+        DetourParams(time=10.0, slope=3.0, slope_filter=-1.0)
+    assert not DetourParams(time=10.0).guarded and DetourParams(time=10.0, slope=3.0).guarded
+    assert not DetourParams(slope=3.0).guarded  # the detour off: no guard either
+    assert "slope" not in DetourParams(time=10.0).to_dict()  # summaries without the guard as before
+    g = DetourParams(time=10.0, slope=3.0, slope_filter=5.0)
+    assert DetourParams.from_dict(g.to_dict()) == g
 
 
 def test_run_file_detour_table(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -127,6 +206,11 @@ def test_run_file_detour_table(tmp_path) -> None:  # type: ignore[no-untyped-def
     assert cfg.make_controller().detour == DetourParams(time=15.0, limit=8.0, grow=0.0)
     assert DetourParams.from_dict(cfg.to_dict()["detour"]) == cfg.detour
     assert "detour" not in RunConfig().to_dict()
+    p.write_text("[run]\npath = 'line'\n[detour]\ntime = 15.0\nslope = 3.0\nslope_filter = 5.0\n")
+    assert RunConfig.from_toml(p).detour == DetourParams(time=15.0, slope=3.0, slope_filter=5.0)
+    p.write_text("[detour]\ntime = 15.0\nslope = 60.0\n")
+    with pytest.raises(ConfigError, match=rf"{p}.*detour.slope = 60"):
+        RunConfig.from_toml(p)
     p.write_text("[detour]\ntime = 15.0\nwait = 3\n")
     with pytest.raises(ConfigError, match=rf"{p}.*detour.*wait"):
         RunConfig.from_toml(p)

@@ -209,3 +209,18 @@ def test_dead_leg_plan_gets_the_robot_to_the_end_without_the_dead_leg(tmp_path: 
     assert r["distance_m"] <= mod.GOAL
     assert w.state.leg_lengths[11] == w.robot.leg_length_min  # it never moved
     assert np.all(np.isfinite(r["position"]))
+
+
+def test_board_detour_guard_variants_and_the_packaged_policys_mujoco_rows() -> None:
+    # board_detour.py guard's variants are the pick with a slope guard (valid DetourParams); the packaged policy's
+    # stored MuJoCo rows without the detour (the pairs of `mujoco --base start`) are test seeds 30000.. in order.
+    from echinus.control.detour import DetourParams
+
+    mod = _load(ROOT / "studies" / "board_detour.py")
+    for grid in mod.GUARD_GRIDS.values():
+        for name in grid:
+            d = DetourParams(**mod.VARIANTS[name])
+            assert d.guarded and d.slope_filter > 0.0
+            assert {k: getattr(d, k) for k in mod.VARIANTS["pick"]} == mod.VARIANTS["pick"]
+    rows = mod.start_mujoco_rows()
+    assert [r["seed"] for r in rows] == list(range(30000, 30000 + len(rows))) and len(rows) >= 50

@@ -185,9 +185,10 @@ void bind_engine(nb::module_& m) {
              })
         .def("set_detour",
              [](Loop& l, double time, double progress, double offset, double ahead, double rejoin, double reach,
-                double limit, double grow) {
+                double limit, double grow, double slope_sin, double slope_filter) {
                  l.eng.detour = loop::Detour{};
-                 l.eng.detour.cfg = loop::DetourParams{time, progress, offset, ahead, rejoin, reach, limit, grow};
+                 l.eng.detour.cfg = loop::DetourParams{time, progress, offset, ahead, rejoin, reach, limit, grow,
+                                                       slope_sin, slope_filter};
              })
         .def("set_events",
              [](Loop& l, const CArr& times, const std::vector<int>& kinds, const CArr& a, const CArr& b) {
@@ -284,6 +285,7 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("captures", [](const Loop& l) { return l.eng.captures(); })
         .def_prop_ro("events_fired", [](const Loop& l) { return l.eng.next_event(); })
         .def_prop_ro("detours", [](const Loop& l) { return l.eng.detour.count; })
+        .def_prop_ro("detours_guarded", [](const Loop& l) { return l.eng.detour.guarded; })
         .def_prop_ro("stuck_at", [](const Loop& l) { return l.eng.stuck_at(); })
         .def_prop_ro("yaw_estimate", [](const Loop& l) {  // [rad], or None before the first
             return l.eng.yaw_align.ready() ? nb::cast(l.eng.yaw_align.estimate()) : nb::none();

@@ -15,6 +15,15 @@
 //
 // It only replaces the heading: the tracker keeps measuring the progress along the route itself (closest
 // point within its window), so the stuck watchdog and the scoring see exactly what they saw without it.
+//
+// The slope guard (slope_sin >= 0; off by default): on a climb 15 s without 5 cm of progress happens too, and
+// the side trip does not help there. At each camera frame the controller's own ground estimate (the plane of
+// its three lowest estimated feet, gait.hpp lowest_plane: the policy's slope signals along and across its
+// heading, or the law's traverse estimate in the world frame) hands the ground's rise as a horizontal vector
+// x (|x| = the sine of its inclination). One reading jumps by degrees as the lowest feet change, so it is
+// low-passed as a vector, g += k (x - g), k = min(dt / slope_filter, 1) (slope_filter = 0: the newest
+// reading), and no detour starts while |g| > slope_sin. A detour already under way goes on. The watch is not
+// touched: once the ground reads flatter, a stall that has lasted `time` starts one at once.
 #pragma once
 
 #include <algorithm>
@@ -34,6 +43,9 @@ struct DetourParams {
     double reach = 0.1;     // [m] a waypoint this near is passed
     double limit = 30.0;    // [s] a detour this long is abandoned
     double grow = 0.5;      // the offset grows by this x offset for each earlier try at the same place
+    double slope_sin = -1.0;   // the guard: no detour starts while the ground's inclination has a sine above
+                               // this; < 0 = off (every detour as without the guard)
+    double slope_filter = 0.0; // [s] the guard's low-pass time constant; 0 = the newest reading
 };
 
 struct Detour {
@@ -45,11 +57,29 @@ struct Detour {
     long count = 0;   // detours started
     double s0 = 0.0, start_t = 0.0, watch_t = 0.0, watch_s = 0.0, end_s = -1.0;
     double wp[2] = {0.0, 0.0}, rp[2] = {0.0, 0.0};
+    double ground[2] = {0.0, 0.0};  // the guard's low-passed rise of the ground (sines)
+    double incline = 0.0, incline_t = 0.0;  // |ground|, the sine of the inclination; the time of the last reading
+    bool have_incline = false;
+    long guarded = 0;  // camera frames on which the guard held back a detour that would have started
 
-    // After the tracker's update (progress s, centre p at camera time t): true and the heading [rad]
-    // when a detour steers this frame.
-    bool update(const Polyline& path, double s, double t, const double p[2], double& heading) {
+    // After the tracker's update (progress s, centre p at camera time t; x: the controller's rise of the
+    // ground, read only with the guard on): true and the heading [rad] when a detour steers this frame.
+    bool update(const Polyline& path, double s, double t, const double p[2], const double x[2], double& heading) {
         if (cfg.time < 0.0) return false;
+        if (cfg.slope_sin >= 0.0) {
+            if (!have_incline || cfg.slope_filter <= 0.0) {
+                ground[0] = x[0];
+                ground[1] = x[1];
+            } else {
+                double k = (t - incline_t) / cfg.slope_filter;
+                k = k > 1.0 ? 1.0 : k;
+                ground[0] = ground[0] + k * (x[0] - ground[0]);
+                ground[1] = ground[1] + k * (x[1] - ground[1]);
+            }
+            incline = std::sqrt(ground[0] * ground[0] + ground[1] * ground[1]);
+            have_incline = true;
+            incline_t = t;
+        }
         if (!active) {
             if (s > watch_s + cfg.progress) {
                 watch_t = t;
@@ -57,6 +87,10 @@ struct Detour {
                 return false;
             }
             if (t - watch_t <= cfg.time) return false;
+            if (cfg.slope_sin >= 0.0 && incline > cfg.slope_sin) {  // on a slope: no detour
+                ++guarded;
+                return false;
+            }
             start(path, s, t, p);
         }
         if (leg == 0) {

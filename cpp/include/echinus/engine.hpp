@@ -53,6 +53,9 @@ class Drive {
     // The heading [rad] of the route's tangent at the tracker's progress, after each camera update (the
     // policy's route turn signal; the law ignores it).
     virtual void route(double psi) { (void)psi; }
+    // The ground's rise by the controller's own ground estimate, a horizontal vector whose length is the sine
+    // of the inclination (the detour's slope guard); false when it keeps none.
+    virtual bool ground(double x[2]) const { (void)x; return false; }
 };
 
 // A kick the loop orders (its stall watchdog, reference.kick in Python): the law turns the other way for
@@ -65,6 +68,14 @@ inline void kick_law(gait::State<double>& st, const gait::Params<double>& p, dou
         st.progress = 0.0;
         if (p.dead_stalls > 0) gait::on_stall(st, duration);
     }
+}
+
+// The rise of a ground with upward normal n (not normalised): -n_xy / |n|, the uphill direction times the
+// sine of the inclination (0 for n = 0).
+inline void ground_rise(const double n[3], double x[2]) {
+    const double nn = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    x[0] = nn > 1e-12 ? -n[0] / nn : 0.0;
+    x[1] = nn > 1e-12 ? -n[1] / nn : 0.0;
 }
 
 class GaitDrive final : public Drive {
@@ -82,6 +93,12 @@ class GaitDrive final : public Drive {
         aligned_ = true;
     }
     void kick(double duration) override { kick_law(st_, p_, duration); }
+    // The traverse's low-passed ground normal (kept only with the traverse on), in the world frame.
+    bool ground(double x[2]) const override {
+        if (!(p_.law == gait::Law::omni && p_.traverse_grade > 0.0 && n_ <= gait::kMaxLegs)) return false;
+        ground_rise(st_.ground, x);
+        return true;
+    }
     gait::State<double>& state() { return st_; }
     const gait::Params<double>& params() const { return p_; }
 
@@ -301,7 +318,9 @@ class Engine {
         double h = 0.0;
         int mode = Mode::none;
         done_ = tracker.update(p, h, mode);
-        if (!done_ && detour.update(tracker.path, tracker.progress, time, p, h)) mode = Mode::detour;
+        double rise[2] = {0.0, 0.0};
+        if (detour.cfg.slope_sin >= 0.0) drive.ground(rise);
+        if (!done_ && detour.update(tracker.path, tracker.progress, time, p, rise, h)) mode = Mode::detour;
         const double* tg = tracker.path.tangent_at(tracker.progress);
         drive.route(std::atan2(tg[1], tg[0]));
         const double turn = std::remainder(h - heading_, 2.0 * 3.141592653589793);

@@ -32,6 +32,13 @@ class PolicyDrive final : public Drive {
         aligned_ = true;
     }
     void kick(double duration) override { kick_law(st_.law, p_.law, duration); }
+    // The policy's slope signals of its last call (its plane of the three lowest estimated feet: the rise
+    // along and to the left of its heading; 0 before the first call).
+    bool ground(double x[2]) const override {
+        x[0] = st_.slope[0];
+        x[1] = st_.slope[1];
+        return true;
+    }
     policy::State<double>& state() { return st_; }
 
   private:

@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from echinus import _core
-from echinus.control.detour import Detour, DetourParams
-from echinus.control.gait import Gait, GaitParams
+from echinus.control.detour import Detour, DetourParams, ground_rise
+from echinus.control.gait import MAX_LEGS, Gait, GaitParams
 from echinus.control.routes import Route
 from echinus.control.sensors import Reading
 from echinus.control.tracker import Tracker
@@ -94,6 +94,13 @@ class ClosedLoopController:
         v.positive(self.stall_distance, "stall_distance", unit="m")
         v.positive(self.stall_smoothing, "stall_smoothing", unit="s")
         self.kick_request = False
+        g = self.gait
+        if self.detour.guarded and self.policy is None and not (
+                g.law == "omni" and g.traverse_grade_deg > 0.0 and self.spec.n_legs <= MAX_LEGS):
+            raise v.ConfigError(f"detour.slope = {self.detour.slope:g} deg: the slope guard reads the controller's "
+                                "ground estimate, which the law keeps only with its traverse on (gait "
+                                "traverse_grade_deg > 0, law 'omni'); run a policy, turn the traverse on or remove "
+                                "detour.slope")
         self.detour_state = Detour(self.detour)
         self._anchor: tuple[float, NDArray[np.float64]] | None = None
         self._smooth: tuple[float, NDArray[np.float64]] | None = None
@@ -135,7 +142,9 @@ class ClosedLoopController:
         self.last_command = cmd
         heading, mode = cmd.heading, cmd.mode
         if not cmd.done:  # the pile detour replaces the heading only; the progress stays the route's
-            h = self.detour_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value)
+            rise = self._rise() if self.detour.guarded else (0.0, 0.0)
+            h = self.detour_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value,
+                                         rise)
             if h is not None:
                 heading, mode = h, "detour"
         if self.dead_leg_on:
@@ -165,6 +174,15 @@ class ClosedLoopController:
         elif reading.time - self._anchor[0] >= self.gait.stall_time and self.gait.law == "omni":
             self.kick_request = True
             self._anchor = (reading.time, p)
+
+    def _rise(self) -> tuple[float, float]:
+        """The ground's rise by the controller's own estimate (engine.hpp Drive::ground): the policy's slope
+        signals of its last call (along, left of its heading), or the law's traverse ground normal (world)."""
+        law = self.law.inner if self.dead_leg_on else self.law
+        if self.policy is not None:
+            return (float(law.slope[0]), float(law.slope[1]))
+        n = law.state.ground[0]
+        return ground_rise((float(n[0]), float(n[1]), float(n[2])))
 
     def on_imu(self, reading: Reading, dt: float) -> NDArray[np.float64]:
         heading = self.heading if self.yaw is None else self.heading + self.yaw

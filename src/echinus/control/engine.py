@@ -194,6 +194,7 @@ class LoopRun:
         self.ctl.tracker.progress = float(self.loop.progress)
         self.ctl.heading = float(self.loop.heading)
         self.ctl.detour_state.count = int(self.loop.detours)
+        self.ctl.detour_state.guarded = int(self.loop.detours_guarded)
         self.ctl.done = self.outcome == "reached"
         y = self.loop.yaw_estimate
         self.ctl.yaw = None if y is None else float(y)
