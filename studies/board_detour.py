@@ -72,12 +72,15 @@ VARIANTS: dict[str, dict[str, float]] = {
 }
 # the slope guard on the pick (`guard`, validation seeds): gDfF = no detour while the ground estimate,
 # low-passed over F s, is steeper than D deg (one reading alone jumps by 10-15 deg on flat ground)
-# (first grid: 3-5 deg; the second, after it found the estimate reading about 2/3 of the true grade: 1.5-2.5 deg)
+# (first grid: 3-5 deg; the second, after it found the estimate reading about 3 deg on 4.5-6 deg: 1.5-2.5 deg)
 GUARD_GRIDS = {"first": [f"g{d:g}f{f}" for f in (5, 10) for d in (3, 4, 5)],
                "low": [f"g{d:g}f{f}" for f in (5, 10) for d in (1.5, 2, 2.5)]}
 for _d in (1.5, 2, 2.5, 3, 4, 5):
     for _f in (5, 10):
         VARIANTS[f"g{_d:g}f{_f}"] = {**VARIANTS["pick"], "slope": float(_d), "slope_filter": float(_f)}
+# the guard held out (docs/learning.md, "The detour's slope guard": no variant of either grid kept uphill and slope
+# no worse than "off" on validation; this one had the most successes over the three families, 261 against 257)
+VARIANTS["guard"] = VARIANTS["g2.5f5"]
 CLIMBS = ("uphill", "slope")
 GRIDS = {"first": ["off", "t10", "t8", "t12"], "shape": ["off", "t10_o3", "t10_o5", "t10_a2", "t10_a4"],
          "grow": ["off", "t10_g0", "t10_g1"]}
