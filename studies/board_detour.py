@@ -4,6 +4,7 @@
     python studies/board_detour.py heldout --variant NAME --n 300 --jobs 2  # test seeds, once, after the pick
     python studies/board_detour.py mujoco --variant NAME --n 50 --who policy   # MuJoCo boards, test seeds
     python studies/board_detour.py guard --n 200 --climbs 100 --jobs 2     # validation: pick the slope guard
+    python studies/board_detour.py readings                                # what the guard's estimate reads
 
 The detour (echinus.control.detour, C++ detour.hpp; off by default) is the controller's, so the law and the
 learned policy both get it. Every trial is one of ``echinus.tuning.policy_trials.trial_spec`` (the 3 m line,
@@ -36,6 +37,8 @@ from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from echinus.control.detour import DetourParams
 from echinus.control.law_files import load_policy
@@ -265,9 +268,55 @@ def guard(n: int, climbs: int, names: list[str], jobs: int) -> dict[str, Any]:
     return out
 
 
+READINGS = (("flat", 20003), ("boards", 20003), ("boards", 20007), ("uphill", 20002), ("uphill", 20004),
+            ("slope", 20001))  # validation trials
+
+
+def readings(filters: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0)) -> dict[str, Any]:
+    """What the guard reads: the packaged policy's ground rise at each camera frame (the Python reference, a
+    detour that never starts) on READINGS' trials, 40 s each, low-passed over each of ``filters`` [s] as the guard
+    does; the 10th / 50th / 90th percentile of the inclination [deg] over 10-40 s."""
+    from echinus.control.detour import Detour
+    from echinus.control.loop import run_closed_loop
+
+    pol, seen = packaged_policy(), []
+    update = Detour.update
+
+    def spy(self: Any, path: Any, s: float, t: float, p: Any, rise: tuple[float, float] = (0.0, 0.0)) -> Any:
+        seen.append((t, rise[0], rise[1]))
+        return update(self, path, s, t, p, rise)
+
+    out: dict[str, Any] = {}
+    Detour.update = spy  # type: ignore[method-assign]
+    try:
+        for family, seed in READINGS:
+            seen.clear()
+            sp, row = P.trial_spec(pol, family, seed, DIFF, "prototype", 40.0, STUCK)
+            sp.controller = dataclasses.replace(sp.controller, detour=DetourParams(time=3600.0, slope=45.0))
+            run_closed_loop(sp.plant, sp.controller, sp.sensors, sp.timeout, sp.seed, fast=False, events=sp.events,
+                            initial=sp.initial)
+            res: dict[str, Any] = {"terrain": {k: x for k, x in row.items() if k.startswith("terrain")}}
+            for f in filters:
+                g, mags = (seen[0][1], seen[0][2]), []
+                for i, (t, x, y) in enumerate(seen):
+                    if f <= 0.0 or i == 0:
+                        g = (x, y)
+                    else:
+                        k = min((t - seen[i - 1][0]) / f, 1.0)
+                        g = (g[0] + k * (x - g[0]), g[1] + k * (y - g[1]))
+                    if t >= 10.0:
+                        mags.append(math.degrees(math.asin(min(1.0, math.hypot(*g)))))
+                res[f"filter_{f:g}s"] = [round(float(x), 2) for x in np.percentile(mags, [10, 50, 90])]
+            out[f"{family}/{seed}"] = res
+            print(family, seed, res, flush=True)
+    finally:
+        Detour.update = update  # type: ignore[method-assign]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("mode", choices=("dev", "heldout", "mujoco", "guard"))
+    ap.add_argument("mode", choices=("dev", "heldout", "mujoco", "guard", "readings"))
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--start", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
@@ -297,6 +346,8 @@ def main() -> None:
         suffix = "" if a.guard_grid == "first" else f"_{a.guard_grid}"
         res = guard(a.n, a.climbs, GUARD_GRIDS[a.guard_grid], a.jobs)
         files.write_json(a.out / f"guard_validation{suffix}.json", res)
+    elif a.mode == "readings":
+        files.write_json(a.out / "guard_readings.json", readings())
     elif a.mode == "heldout":
         names = ["off", a.variant]
         res = compare(names, P.trial_list(("boards",), "test", a.n, a.start), "prototype", a.jobs, who)

@@ -25,6 +25,8 @@ the sine of the inclination). One reading jumps by degrees as the lowest feet ch
 low-passed over ``slope_filter`` [s] (0: the newest reading), and no detour starts while its length exceeds
 sin(``slope``). A detour under way goes on; the watch is not touched, so once the ground reads flatter a stall
 that has lasted ``time`` starts one at once.
+
+C++ twin: cpp/include/echinus/detour.hpp (Detour::update, bit-equal; run in the compiled loop).
 """
 
 from __future__ import annotations
