@@ -524,16 +524,18 @@ def _replay_chunk(job: tuple[str, str, list[tuple[str, int]], dict[str, Any]]
     return out
 
 
-def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int) -> dict[str, Any]:
-    """Test seeds, once: the 12 + 12 dead-leg trials (30000-30011) with the controller ``key`` of GRID, law and
-    policy, on the Python loop; boards and flat by the replay (``replay_family``)."""
-    path = out / "control_heldout.json"
+def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int, names: tuple[str, ...] = ("law", "policy"),
+                    file: str = "control_heldout.json") -> dict[str, Any]:
+    """Test seeds, once: the 12 + 12 dead-leg trials (30000-30011) with the controller ``key`` of GRID, each of
+    ``names`` (law, policy), on the Python loop; boards and flat by the replay (``replay_family``). Parts already
+    in ``file`` are kept (a rerun goes on where it stopped)."""
+    path = out / file
     res: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
     res.update({"split": "test", "setting": key, "params": GRID[key], "loop": "python (host side)"})
     t0, c0 = time.time(), _cpu()
     nl = P.SPEC.n_legs
     with _pool(jobs) as ex:
-        for name in ("law", "policy"):
+        for name in names:
             if f"dead_leg/{name}" not in res:
                 d = host_set(ex, name, "test", nl, GRID[key])
                 res[f"dead_leg/{name}"] = d
@@ -541,7 +543,7 @@ def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int) -> d
                 print(f"test, {name} + dead-leg controller: stuck at 15 s {d['at_15']['within_3x']}/{nl} within 3x, "
                       f"from t = 0 {d['at_0']['within_3x']}/{nl}; healthy named {d['healthy_named']}", flush=True)
         for fam, n in (("flat", flat), ("boards", boards)):
-            for name in ("law", "policy"):
+            for name in names:
                 if n <= 0 or f"{fam}/{name}" in res:
                     continue
                 part = replay_family(ex, name, fam, n, GRID[key])
@@ -553,6 +555,220 @@ def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int) -> d
     res.setdefault("timing", []).append({"wall_s": time.time() - t0, "cpu_s": _cpu() - c0,
                                          "uptime": _uptime()})
     files.write_json(path, res)
+    return res
+
+
+# ---- 5. a move off the dead foot, from the state where the controller names the leg (tuning seeds) -------------
+
+
+LEVELS = (-1.0, 0.0, 1.0)  # a role's command in units of the leg speed
+
+
+def _named_world(name: str, seed: int, at: float, kw: dict[str, Any]) -> dict[str, Any] | None:
+    """The trial of ``seed`` (the leg stuck at ``at`` s) on the Python loop with the controller ``kw`` (the move
+    off), stopped at the first camera tick after the detector names a leg: the plant there (a copy), the leg,
+    the triangle the robot rests on by its own estimate and by the plant's truth, the line's end. None: it
+    never named a leg (the trial's own outcome then)."""
+    from echinus.control.loop import run_closed_loop
+
+    pol, law = controllers(0)[name]
+    diff = P.Difficulty(families=("dead_leg",), dead_at=(at, at))
+    sp, row = P.trial_spec(pol, "dead_leg", seed, diff, "prototype", TIMEOUT, STUCK, gait=law)
+    sp.controller = dataclasses.replace(sp.controller, dead_leg=DeadLegParams(**kw))
+    ctl = sp.controller
+    snap: dict[str, Any] = {}
+
+    def catch(plant: Any, t: float) -> str | None:
+        det = ctl.law.detector
+        if det.dead is None:
+            return None
+        q = plant.state.orientation
+        snap.update(world=plant.copy(), t=t, leg=int(det.dead), est=sorted(det.lowest(q)),
+                    true=sorted(int(k) for k in np.argsort(_feet(plant)[:, 2])[:3]))
+        return "named"
+
+    r = run_closed_loop(sp.plant, ctl, sp.sensors, sp.timeout, sp.seed, fast=False, initial=sp.initial,
+                        events=sp.events, faults=sp.faults, disturbance=catch)
+    if not snap:
+        return None
+    snap.update(seed=seed, stuck_leg=int(row["terrain_leg"]), end=np.asarray(ctl.path.end, dtype=np.float64),
+                outcome=r.outcome)
+    return snap
+
+
+def _move_commands(dirs: Any, tri: list[int], dead: int, levels: tuple[float, ...], v: float) -> np.ndarray:
+    """The escape move's leg speeds: each role of ``roles`` at its level x v (the dead leg 0)."""
+    from echinus.control.dead_leg import ROLES, roles
+
+    u = np.zeros(len(dirs))
+    for role, lv in zip(ROLES, levels, strict=True):
+        for k in roles(dirs, tri, dead)[role]:
+            u[k] = lv * v
+    return u
+
+
+def _off_dead_foot(w: Any, dead: int, end: np.ndarray) -> dict[str, Any]:
+    """Where a move left the plant: its three lowest feet (truth), whether the dead foot is among them, whether
+    the tipping plan leaves from there (``tip_plan``, the controller's reach), how high the dead foot is above
+    the third-lowest, the distance to the end."""
+    from echinus.control.dead_leg import DeadLegParams as DP
+
+    f = _feet(w)
+    order = np.argsort(f[:, 2])
+    low = sorted(int(k) for k in order[:3])
+    dirs = P.SPEC.leg_directions
+    plan = None if dead in low else tip_plan(dirs, {k: f[k, :2] for k in low}, dead, end, DP().reach, through=True)
+    return {"low": low, "off": dead not in low, "plan": plan is not None, "plan_tips": None if plan is None else
+            len(plan), "lift_m": float(f[dead, 2] - f[order[2], 2]),
+            "distance_m": float(np.linalg.norm(w.state.position[:2] - end))}
+
+
+def _score_settled(worlds: list[Any], dead: int, end: np.ndarray, settle: float) -> list[dict[str, Any]]:
+    """Each world after ``settle`` s of every leg retracting (on copies): ``_off_dead_foot`` there."""
+    from echinus.sim.world import BatchWorld
+
+    bw = BatchWorld(worlds, threads=1)
+    vmax = P.SPEC.leg_speed
+    bw.step(np.ascontiguousarray(np.full((len(worlds), P.SPEC.n_legs), -vmax)), int(round(settle / worlds[0].dt)))
+    return [_off_dead_foot(bw.world(i), dead, end) for i in range(len(worlds))]
+
+
+def _beam(w0: Any, dead: int, tri: list[int], end: np.ndarray, rng: Any, phase: float, width: int, children: int,
+          mutate: float, horizon: float, settle: float, any_leg: bool) -> dict[str, Any]:
+    """A beam search from ``w0`` over role moves (``roles``: side, far, wing, back, rest, each at -v, 0, +v held
+    for ``phase`` s; ``any_leg``: every healthy leg on its own level instead, the existence question): ``width``
+    states x ``children``, each level of a child redrawn with probability ``mutate`` (the first child keeps its
+    parent's). Every child is scored after ``settle`` s of every leg retracting: onto a triangle without the
+    dead foot that the plan leaves (found: the search stops), else by how high the dead foot is above the
+    third-lowest foot then and now, and (a tie-break) how near the end."""
+    from echinus.sim.world import BatchWorld
+
+    dirs, vmax = P.SPEC.leg_directions, P.SPEC.leg_speed
+    m = P.SPEC.n_legs if any_leg else 5
+    states: list[Any] = [w0]
+    seqs: list[list[tuple[float, ...]]] = [[]]
+    last = [tuple(float(x) for x in rng.choice(LEVELS, size=m))]
+    found, best_lift = None, -1.0
+    for k in range(int(round(horizon / phase))):
+        kids = [i for i in range(len(states)) for _ in range(children)]
+        lv = []
+        for j, i in enumerate(kids):
+            new = np.asarray(last[i]) if j % children == 0 else np.where(
+                rng.random(m) < mutate, rng.choice(LEVELS, size=m), np.asarray(last[i]))
+            lv.append(tuple(float(x) for x in new))
+        cmds = (np.array([np.asarray(x) * vmax for x in lv]) if any_leg else
+                np.array([_move_commands(dirs, tri, dead, x, vmax) for x in lv]))
+        cmds[:, dead] = 0.0
+        bw = BatchWorld([states[i] for i in kids], threads=1)
+        bw.step(np.ascontiguousarray(cmds), int(round(phase / w0.dt)))
+        worlds = [bw.world(i) for i in range(len(kids))]
+        now = [_off_dead_foot(x, dead, end) for x in worlds]
+        after = _score_settled(worlds, dead, end, settle)
+        for j in range(len(kids)):
+            best_lift = max(best_lift, after[j]["lift_m"], now[j]["lift_m"])
+            if after[j]["plan"]:
+                found = {"phases": k + 1, "time_s": (k + 1) * phase + settle, "levels": seqs[kids[j]] + [lv[j]],
+                         **after[j]}
+                break
+        if found:
+            break
+        score = [min(x["lift_m"], 0.05) + 0.5 * min(y["lift_m"], 0.05) - 0.01 * y["distance_m"]
+                 for x, y in zip(after, now, strict=True)]
+        keep: list[int] = []
+        for j in np.argsort(score)[::-1]:
+            if all(seqs[kids[j]] + [lv[j]] != seqs[kids[i]] + [lv[i]] for i in keep):
+                keep.append(int(j))
+            if len(keep) == width:
+                break
+        states = [worlds[j] for j in keep]
+        seqs = [seqs[kids[j]] + [lv[j]] for j in keep]
+        last = [lv[j] for j in keep]
+    return {"found": found, "best_lift_m": best_lift,
+            "distance_m": found["distance_m"] if found else float(np.linalg.norm(states[0].state.position[:2] - end))}
+
+
+def _reach(w0: Any, dead: int, tri: list[int], end: np.ndarray, stroke_s: float = 4.0) -> dict[str, Any]:
+    """Quasi-static reach of the dead foot's neighbours: the side, wing and back legs driven to the end of their
+    stroke together (the rest retracting), and the wing and back legs alone: how near the ground the lowest
+    neighbour foot (wing, back) gets [m, over the third-lowest foot] and whether the dead foot lifts."""
+    from echinus.control.dead_leg import roles
+
+    r = roles(P.SPEC.leg_directions, tri, dead)
+    vmax = P.SPEC.leg_speed
+    out = {}
+    for key, up in (("side+wing+back", r["side"] + r["wing"] + r["back"]), ("wing+back", r["wing"] + r["back"])):
+        x = w0.copy()
+        u = np.full(P.SPEC.n_legs, -vmax)
+        u[up] = vmax
+        u[dead] = 0.0
+        gap, lift = math.inf, -math.inf
+        for _ in range(int(round(stroke_s / 0.25))):
+            x.step(u, int(round(0.25 / x.dt)))
+            f = _feet(x)
+            third = float(np.sort(f[:, 2])[2])
+            gap = min(gap, min(float(f[k, 2]) - third for k in r["wing"] + r["back"]))
+            lift = max(lift, float(f[dead, 2]) - third)
+        out[key] = {"neighbour_gap_m": gap, "dead_lift_m": lift}
+    return out
+
+
+def _beam_job(job: tuple[str, int, float, dict[str, Any], float, int, int, float, float, float]) -> dict[str, Any]:
+    """One trial: the naming state, then ``_reach`` and the two beam searches (roles, any leg) from it."""
+    name, seed, at, kw, phase, width, children, mutate, horizon, settle = job
+    t0, c0 = time.time(), time.process_time()
+    st = _named_world(name, seed, at, kw)
+    base = {"controller": name, "seed": seed, "at_s": at}
+    if st is None:
+        return {**base, "named": None, "cpu_s": time.process_time() - c0}
+    dead, tri, w0, end = st["leg"], st["est"], st["world"], st["end"]
+    out: dict[str, Any] = {**base, "named": dead, "stuck_leg": st["stuck_leg"], "named_at_s": st["t"],
+                           "tri_estimate": tri, "tri_true": st["true"], "trap": dead in tri,
+                           "start_distance_m": float(np.linalg.norm(w0.state.position[:2] - end)),
+                           "dead_length_m": float(w0.state.leg_lengths[dead])}
+    if dead not in tri:
+        return {**out, "cpu_s": time.process_time() - c0}
+    out["reach"] = _reach(w0, dead, tri, end)
+    for mode in ("roles", "any"):
+        rng = np.random.default_rng([7, seed, int(at), name == "policy", mode == "any"])
+        out[mode] = _beam(w0, dead, tri, end, rng, phase, width, children, mutate, horizon, settle, mode == "any")
+    out.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
+    print(f"{name} seed {seed} at {at:g} s: named {dead} at {st['t']:.1f} s on {tri} (dead leg at "
+          f"{out['dead_length_m']:.3f} m); reach: neighbour gap {out['reach']['side+wing+back']['neighbour_gap_m']:.3f}"
+          f" m; " + "; ".join(f"{md}: " + (f"off onto {out[md]['found']['low']} in {out[md]['found']['time_s']:g} s"
+                                            if out[md]["found"] else f"none (best lift {out[md]['best_lift_m']:.3f} m)")
+                                for md in ("roles", "any")) + f" ({out['cpu_s']:.0f} s CPU)", flush=True)
+    return out
+
+
+def escape_beam(out: Path, n: int, ats: list[float], phase: float, width: int, children: int, mutate: float,
+                horizon: float, settle: float, jobs: int) -> dict[str, Any]:
+    """Tuning seeds 10000.. (``n``; leg = seed mod 12), law and policy, the leg stuck at each of ``ats``: from
+    the naming state, a beam search over role move sequences (``_beam_job``); then each found sequence tried
+    from every other trap state (the robot's own roles there), to pick one move for all."""
+    from echinus.util.seeds import seeds
+
+    t0, c0 = time.time(), _cpu()
+    ss = seeds("tuning", n, 0, "tune")
+    args = [(name, s, at, GRID["pushes 1"], phase, width, children, mutate, horizon, settle)
+            for name in ("law", "policy") for at in ats for s in ss]
+    with _pool(jobs) as ex:
+        rows = list(ex.map(_beam_job, args))
+    traps = [r for r in rows if r.get("trap")]
+    res = {"split": "tuning", "seeds": [ss[0], ss[-1]], "at_s": ats, "phase_s": phase, "width": width,
+           "children": children, "mutate": mutate, "horizon_s": horizon, "settle_s": settle,
+           "roles": "side, far, wing, back, rest at -v, 0, +v (echinus.control.dead_leg.roles)",
+           "named": sum(r["named"] is not None for r in rows), "trials": len(rows), "traps": len(traps),
+           "found": {md: sum(r[md]["found"] is not None for r in traps) for md in ("roles", "any")},
+           "legs_trapped": sorted({r["named"] for r in traps}),
+           "legs_found": {md: sorted({r["named"] for r in traps if r[md]["found"] is not None})
+                          for md in ("roles", "any")},
+           "neighbour_gap_m": [min(r["reach"][k]["neighbour_gap_m"] for r in traps) for k in
+                               ("side+wing+back", "wing+back")] if traps else None,
+           "rows": rows, "wall_s": time.time() - t0, "cpu_s": _cpu() - c0, "uptime": _uptime()}
+    files.write_json(out / "escape_beam.json", res)
+    print(f"named {res['named']}/{len(rows)}, traps {len(traps)}, a move found on {res['found']}; legs found "
+          f"{res['legs_found']} of trapped {res['legs_trapped']}; {res['cpu_s']:.0f} s CPU, load {res['uptime']}",
+          flush=True)
     return res
 
 
@@ -656,6 +872,45 @@ def report(out: Path) -> str:
                 lines.append(f"| {key.split('/')[0]} ({c['seeds'][0]}-{c['seeds'][1]}) | {key.split('/')[1]} | "
                              f"{c['off']['text']} | {c['on']['text']}{sp} | {m['gained']} / {m['lost']}, "
                              f"p = {m['p']:.2g} | {len(c['fired'])} |")
+    ebm = load("escape_beam.json")
+    if ebm:
+        lines += ["", "## A move off the dead foot, from the state where the controller names the leg (tuning seeds)",
+                  "", "| controller | seed | leg | named at | resting on | neighbour gap at full stroke "
+                  "(side+wing+back / wing+back) | role beam | any-leg beam | CPU |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in ebm["rows"]:
+            if not r.get("trap"):
+                continue
+            cells = [("off onto " + str(r[md]["found"]["low"]) + f", {r[md]['found']['time_s']:g} s" if r[md]["found"]
+                      else f"none in {ebm['horizon_s']:g} s") for md in ("roles", "any")]
+            g = r["reach"]
+            lines.append(f"| {r['controller']} | {r['seed']} | {r['named']} | {r['named_at_s']:.1f} s | "
+                         f"{r['tri_estimate']} | {g['side+wing+back']['neighbour_gap_m'] * 100:.1f} / "
+                         f"{g['wing+back']['neighbour_gap_m'] * 100:.1f} cm | {cells[0]} | {cells[1]} | "
+                         f"{r['cpu_s']:.0f} s |")
+        lines += ["", f"Named {ebm['named']} of {ebm['trials']} trials, {ebm['traps']} on a trap triangle (legs "
+                  f"{ebm['legs_trapped']}); a move found: roles {ebm['found']['roles']}, any leg {ebm['found']['any']} "
+                  f"(beam {ebm['width']} x {ebm['children']}, {ebm['phase_s']:g} s phases, {ebm['horizon_s']:g} s, "
+                  f"settle {ebm['settle_s']:g} s; {ebm['cpu_s']:.0f} s CPU, load {ebm['uptime']})."]
+    st = load("control_heldout_start.json")
+    if st:
+        lines += ["", "## The controller around the packaged (start-row) policy, test seeds", "",
+                  "| set | off | on (the controller) | McNemar on vs off | runs where it named a leg |",
+                  "|---|---|---|---|---|"]
+        d = st.get("dead_leg/policy")
+        if d:
+            for at, label in (("at_15", "stuck at 15 s, within 3x"), ("at_0", "dead from t = 0, within 3x")):
+                a = d[at]
+                lines.append(f"| {label} (30000-30011) | | {a['within_3x']}/{a['trials']} (reached {a['reached']}) | | "
+                             f"{a['named_right'] + a['named_wrong']} (right {a['named_right']}) |")
+        for fam in ("flat", "boards"):
+            c = st.get(f"{fam}/policy")
+            if c:
+                m = c["mcnemar_on_vs_off"]
+                sp = (f"; {c['speed_off']['mean_mm_s']:.1f} / {c['speed_on']['mean_mm_s']:.1f} mm/s"
+                      if "speed_off" in c else "")
+                lines.append(f"| {fam} ({c['seeds'][0]}-{c['seeds'][1]}) | {c['off']['text']} | {c['on']['text']}{sp} "
+                             f"| {m['gained']} / {m['lost']}, p = {m['p']:.2g} | {len(c['fired'])} |")
     text = "\n".join(lines) + "\n"
     files.write_text(out / "dead_leg.md", text)
     return text
@@ -686,8 +941,19 @@ def main() -> None:
     ch.add_argument("--setting", default="pushes 1", choices=list(GRID))
     ch.add_argument("--boards", type=int, default=300)
     ch.add_argument("--flat", type=int, default=100)
+    ch.add_argument("--names", nargs="+", default=["law", "policy"], choices=["law", "policy"])
+    ch.add_argument("--file", default="control_heldout.json", help="the JSON under --out")
+    eb = sub.add_parser("escape-beam", help="tuning seeds: a beam over role moves off the dead foot")
+    eb.add_argument("--n", type=int, default=12)
+    eb.add_argument("--at", type=float, nargs="+", default=[15.0, 0.0])
+    eb.add_argument("--phase", type=float, default=1.0)
+    eb.add_argument("--width", type=int, default=6)
+    eb.add_argument("--children", type=int, default=8)
+    eb.add_argument("--mutate", type=float, default=0.3)
+    eb.add_argument("--horizon", type=float, default=12.0)
+    eb.add_argument("--settle", type=float, default=1.0)
     r = sub.add_parser("report", help="dead_leg.md from the JSON files")
-    for p in (d, s, h, c, ch, r):
+    for p in (d, s, h, c, ch, eb, r):
         if p is not r:
             p.add_argument("--jobs", type=int, default=2)
         p.add_argument("--out", default=str(RESULTS), help="results folder (default docs/results/dead_leg)")
@@ -701,7 +967,9 @@ def main() -> None:
     elif a.cmd == "control":
         control(out, a.n, a.jobs, a.grid)
     elif a.cmd == "control-heldout":
-        control_heldout(out, a.setting, a.boards, a.flat, a.jobs)
+        control_heldout(out, a.setting, a.boards, a.flat, a.jobs, tuple(a.names), a.file)
+    elif a.cmd == "escape-beam":
+        escape_beam(out, a.n, a.at, a.phase, a.width, a.children, a.mutate, a.horizon, a.settle, a.jobs)
     elif a.cmd == "search":
         search(out, a.legs, a.phase, a.width, a.children, a.mutate, a.horizon, a.jobs, a.plan_only)
     else:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from echinus.control.controller import ClosedLoopController
-from echinus.control.dead_leg import DeadLegDetector, DeadLegLaw, DeadLegParams, faces, landing, tip_plan
+from echinus.control.dead_leg import ROLES, DeadLegDetector, DeadLegLaw, DeadLegParams, faces, landing, roles, tip_plan
 from echinus.control.gait import Gait, GaitParams
 from echinus.control.loop import run_closed_loop
 from echinus.control.routes import Route
@@ -183,6 +183,24 @@ def test_on_the_python_loop_healthy_runs_are_unchanged_and_the_compiled_loop_ref
         run_closed_loop(make_plant("prototype", SPEC, seed=4), on, sensors, 5.0, 4)
 
 
+def test_around_the_packaged_policy_healthy_runs_are_unchanged() -> None:
+    # the start-row policy reads both route headings (PolicyLaw.route(psi, psi_h)); the wrapper passes them on
+    from importlib import resources
+
+    from echinus.control.law_files import load_policy
+
+    with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as f:
+        pol = load_policy(str(f))
+    path, sensors = Route.line(1.0), SensorConfig()
+    on = ClosedLoopController(SPEC, path, policy=pol, dead_leg=DeadLegParams(enabled=True))
+    a = run_closed_loop(make_plant("prototype", SPEC, seed=5), on, sensors, 20.0, 5, fast=False)
+    b = run_closed_loop(make_plant("prototype", SPEC, seed=5), ClosedLoopController(SPEC, path, policy=pol), sensors,
+                        20.0, 5)
+    for key in ("time", "position", "commands"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert on.law.detector.dead is None and a.outcome == b.outcome
+
+
 def _stuck_run(params: DeadLegParams, seed: int, timeout: float) -> tuple[Any, Any]:
     """The dead-leg family's trial of validation seed ``seed`` (leg seed mod 12 stuck from t = 0; the prototype
     robot and sensors the seed draws), the law with the controller, on the Python loop."""
@@ -225,3 +243,50 @@ def test_params_are_checked() -> None:
         DeadLegParams(reach=-1.0)
     with pytest.raises(ConfigError, match="dead_leg.known"):
         DeadLegLaw(Gait(SPEC, GaitParams()), SPEC, DeadLegParams(known=12), (1.0, 0.0))
+
+
+@pytest.mark.parametrize("tri", faces(DIRS)[0][:5])
+def test_the_move_roles_partition_the_legs_around_a_trap_triangle(tri: tuple[int, int, int]) -> None:
+    tri_all, closing = faces(DIRS)
+    dead = tri[0]
+    r = roles(DIRS, tri, dead)
+    legs = [k for role in ROLES for k in r[role]]
+    assert sorted(legs + [dead]) == list(range(12))  # every leg once, the dead one in none
+    assert [len(r[x]) for x in ROLES] == [2, 1, 2, 1, 5]
+    a, b = r["side"]
+    assert r["far"][0] in closing[(min(a, b), max(a, b))]  # across the edge the plan cannot push over
+    c = DIRS @ DIRS[dead]
+    near = set(np.flatnonzero((c > 0.3) & (c < 0.99)))
+    assert near == {a, b, *r["wing"], *r["back"]}  # the dead leg's five neighbours
+    assert all(float(DIRS[k] @ DIRS[dead]) < 0.3 for k in r["rest"] + r["far"])
+    # a <-> b symmetric: the same roles whichever order the triangle comes in
+    r2 = roles(DIRS, tri[::-1], dead)
+    assert {x: sorted(y) for x, y in r2.items()} == {x: sorted(y) for x, y in r.items()}
+    with pytest.raises(ConfigError, match="roles"):
+        roles(DIRS, tri, next(k for k in range(12) if k not in tri))
+
+
+def test_run_file_dead_leg_table(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A run file's [dead_leg] table reaches the controller (on the Python loop only), round-trips through the
+    summary, is absent from it when off, and a bad key, a bad level or the compiled loop is refused naming the
+    file and key; `echinus robot` refuses the table."""
+    from echinus.eval.robot_config import RobotRunConfig
+    from echinus.eval.runs import RunConfig
+
+    p = tmp_path / "run.toml"
+    p.write_text("[run]\npath = 'line'\nfast = false\n[dead_leg]\nenabled = true\npushes = 2\nsink_ratio = 0.7\n")
+    cfg = RunConfig.from_toml(p)
+    ctl = cfg.make_controller()
+    assert isinstance(ctl.law, DeadLegLaw) and ctl.dead_leg == DeadLegParams(enabled=True, pushes=2, sink_ratio=0.7)
+    assert DeadLegParams.from_dict(cfg.to_dict()["dead_leg"]) == cfg.dead_leg
+    assert "dead_leg" not in RunConfig().to_dict() and RunConfig().make_controller().dead_leg is None
+    for text, key in (("fast = false\n[dead_leg]\nenabled = true\npushs = 2\n", "dead_leg.*pushs"),
+                      ("fast = false\n[dead_leg]\nenabled = true\nsink_ratio = 2.0\n", "dead_leg.sink_ratio"),
+                      ("fast = false\n[dead_leg]\nenabled = 'yes'\n", "dead_leg.enabled"),
+                      ("fast = true\n[dead_leg]\nenabled = true\n", "dead_leg.enabled.*Python closed loop")):
+        p.write_text("[run]\n" + text)
+        with pytest.raises(ConfigError, match=rf"{p}.*{key}"):
+            RunConfig.from_toml(p)
+    p.write_text("[dead_leg]\nenabled = true\n")
+    with pytest.raises(ConfigError, match=rf"{p}.*dead_leg"):
+        RobotRunConfig.from_toml(p)

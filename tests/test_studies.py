@@ -209,3 +209,22 @@ def test_dead_leg_plan_gets_the_robot_to_the_end_without_the_dead_leg(tmp_path: 
     assert r["distance_m"] <= mod.GOAL
     assert w.state.leg_lengths[11] == w.robot.leg_length_min  # it never moved
     assert np.all(np.isfinite(r["position"]))
+
+
+def test_dead_leg_on_the_dead_foot_no_neighbour_reaches_the_ground_and_no_move_leaves_it() -> None:
+    # Validation seed 20006: leg 2 stuck from t = 0 at its shortest, under the robot (the start triangle 0, 2, 6,
+    # a trap in the tipping model). The study's reach measurement: the two healthy support legs and the dead
+    # leg's five neighbours driven to the end of their stroke, no neighbour foot comes within 1 cm of the
+    # ground and the dead foot stays the lowest; a short role beam finds no move off it (~2 s CPU).
+    import numpy as np
+
+    mod = _load(ROOT / "studies" / "dead_leg.py")
+    w, leg, end = mod.trial_world(20006)
+    w.step(np.full(12, -mod.P.SPEC.leg_speed), int(round(1.0 / w.dt)))  # settle on the start triangle
+    low = sorted(int(k) for k in np.argsort(mod._feet(w)[:, 2])[:3])
+    assert leg == 2 and 2 in low
+    r = mod._reach(w, leg, low, end)
+    assert r["side+wing+back"]["neighbour_gap_m"] > 0.01 and r["wing+back"]["neighbour_gap_m"] > 0.05
+    assert r["side+wing+back"]["dead_lift_m"] <= 0.0 and r["wing+back"]["dead_lift_m"] <= 0.0
+    b = mod._beam(w, leg, low, end, np.random.default_rng(0), 1.0, 3, 4, 0.3, 4.0, 1.0, False)
+    assert b["found"] is None and b["best_lift_m"] <= 0.0

@@ -123,6 +123,35 @@ def tip_plan(dirs: Any, start: dict[int, Any], dead: int, goal: Any, reach: floa
     return None
 
 
+ROLES = ("side", "far", "wing", "back", "rest")  # the legs by their place about a trap triangle (roles())
+
+
+def roles(dirs: Any, tri: Any, dead: int) -> dict[str, list[int]]:
+    """The legs of a 12-leg robot resting on a trap triangle (dead, a, b), by their place relative to it:
+    "side" the two healthy support legs a, b; "far" the leg across the edge (a, b) (where a tip off the dead
+    foot lands); "wing" the two legs across the edges (dead, a), (dead, b); "back" the dead leg's fifth
+    neighbour (behind it); "rest" the other five (the upper half). Symmetric under a <-> b, so a move in these
+    roles needs no handedness."""
+    tri_, closing = faces(dirs)
+    t = sorted(int(k) for k in tri)
+    if dead not in t or tuple(t) not in tri_:
+        raise v.ConfigError(f"roles: {t} is not a triangle of the model with the dead leg {dead}")
+    a, b = (k for k in t if k != dead)
+
+    def other(x: int, y: int, not_: int) -> int:
+        pair = closing[(min(x, y), max(x, y))]
+        return pair[0] if pair[0] != not_ else pair[1]
+
+    far, wings = other(a, b, dead), [other(dead, a, b), other(dead, b, a)]
+    d = np.asarray(dirs, dtype=np.float64)
+    c = d @ d.T
+    near = [int(k) for k in np.argsort(-c[dead])[1:6]]  # its five nearest neighbours
+    back = [k for k in near if k not in (a, b, *wings)]
+    used = {dead, a, b, far, *wings, *back}
+    return {"side": [a, b], "far": [far], "wing": wings, "back": back,
+            "rest": [k for k in range(len(d)) if k not in used]}
+
+
 def landing(dirs: Any, tip: tuple[int, int, int]) -> int:
     """The leg a tip (a, b, pusher) lands on: the other leg closing the edge (a, b)."""
     a, b, c = tip
@@ -169,6 +198,21 @@ class DeadLegParams:
         v.in_range(self.reach, "dead_leg.reach", 0.0, 0.5, lo_open=True, unit="m")
         v.positive(self.tip_timeout, "dead_leg.tip_timeout", unit="s")
         v.in_range(self.settle, "dead_leg.settle", 0.0, 5.0, unit="s")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str | None = None) -> DeadLegParams:
+        """A run file's ``[dead_leg]`` table (docs/formats.md): the fields above, checked."""
+        v.known_keys(d, set(cls.__dataclass_fields__), "dead_leg", source=source)
+        kw: dict[str, Any] = dict(d)
+        if "enabled" in kw:
+            kw["enabled"] = v.boolean(kw["enabled"], "dead_leg.enabled", source)
+        try:
+            return cls(**kw)
+        except (v.ConfigError, TypeError, ValueError) as e:
+            raise v.ConfigError(f"{source}: {e}" if source else str(e)) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 # ---- the detector -------------------------------------------------------------------------------------------------
@@ -294,9 +338,10 @@ class DeadLegLaw:
     def params(self) -> Any:
         return self.inner.params
 
-    def route(self, psi: float) -> None:
+    def route(self, psi: float, psi_h: float | None = None) -> None:
+        """The policy's route headings (PolicyLaw.route), passed through whole: the start row reads psi_h."""
         if hasattr(self.inner, "route"):
-            self.inner.route(psi)
+            self.inner.route(psi, psi_h)
 
     def reset(self) -> None:
         self.inner.reset()
@@ -385,4 +430,4 @@ class DeadLegLaw:
         return u
 
 
-__all__ = ["DeadLegDetector", "DeadLegLaw", "DeadLegParams", "faces", "landing", "tip_plan"]
+__all__ = ["ROLES", "DeadLegDetector", "DeadLegLaw", "DeadLegParams", "faces", "landing", "roles", "tip_plan"]
