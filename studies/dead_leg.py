@@ -397,17 +397,19 @@ def heldout(out: Path, stalls: int, boards: int, flat: int, jobs: int) -> dict[s
 # ---- 4. the host-side dead-leg controller (echinus.control.dead_leg) -------------------------------------------
 
 
-def host_trial(job: tuple[str, str, int, float, dict[str, Any] | None]) -> dict[str, Any]:
-    """One trial of the packaged ``name`` ("law" / "policy") on the Python loop with the dead-leg controller
-    (``kw``: DeadLegParams fields; None = off): the family's trial of ``seed`` (dead_leg: the leg stuck at
-    ``at`` s), the evaluation's rules; its score row and what the controller decided."""
+def host_trial(job: tuple[Any, ...]) -> dict[str, Any]:
+    """One trial (name, family, seed, at, kw[, plant]) of the packaged ``name`` ("law" / "policy") on the Python
+    loop with the dead-leg controller (``kw``: DeadLegParams fields; None = off): the family's trial of ``seed``
+    (dead_leg: the leg stuck at ``at`` s), the evaluation's rules, on ``plant`` (default the prototype); its score
+    row and what the controller decided."""
     from echinus.control.loop import run_closed_loop
     from echinus.eval.experiments.common import closed_result
 
-    name, family, seed, at, kw = job
+    name, family, seed, at, kw = job[:5]
+    plant = job[5] if len(job) > 5 else "prototype"
     pol, law = controllers(0)[name]
     diff = P.Difficulty(families=(family,), dead_at=(at, at), boards_max_height=0.2)
-    sp, row = P.trial_spec(pol, family, seed, diff, "prototype", TIMEOUT, STUCK, gait=law)
+    sp, row = P.trial_spec(pol, family, seed, diff, plant, TIMEOUT, STUCK, gait=law)
     sp.controller = dataclasses.replace(sp.controller, dead_leg=DeadLegParams(**kw) if kw is not None else None)
     r = run_closed_loop(sp.plant, sp.controller, sp.sensors, sp.timeout, sp.seed, fast=False, initial=sp.initial,
                         events=sp.events, faults=sp.faults)
@@ -424,17 +426,19 @@ def _pool(jobs: int) -> Any:
     return ProcessPoolExecutor(max(1, jobs))
 
 
-def host_set(ex: Any, name: str, split: str, n: int, kw: dict[str, Any] | None) -> dict[str, Any]:
+def host_set(ex: Any, name: str, split: str, n: int, kw: dict[str, Any] | None, plant: str = "prototype",
+             ats: tuple[float, ...] = (15.0, 0.0)) -> dict[str, Any]:
     """The dead-leg family on ``n`` seeds of ``split`` (leg = seed mod 12) on the Python loop with the controller
-    ``kw``: healthy, stuck at 15 s, dead from t = 0; within 3x of the same controller's healthy time."""
+    ``kw``, on ``plant``: healthy, and the leg stuck at each of ``ats`` [s]; within 3x of the same controller's
+    healthy time."""
     from echinus.util.seeds import seeds
 
     ss = seeds(split, n, 0, "evaluate")
-    healthy = list(ex.map(host_trial, [(name, "dead_leg", s, HEALTHY_AT, kw) for s in ss]))
+    healthy = list(ex.map(host_trial, [(name, "dead_leg", s, HEALTHY_AT, kw, plant) for s in ss]))
     out: dict[str, Any] = {"healthy_reached": sum(h["outcome"] == "reached" for h in healthy),
                            "healthy_named": sum(h["named"] is not None for h in healthy)}
-    for at in (15.0, 0.0):
-        hurt = list(ex.map(host_trial, [(name, "dead_leg", s, at, kw) for s in ss]))
+    for at in ats:
+        hurt = list(ex.map(host_trial, [(name, "dead_leg", s, at, kw, plant) for s in ss]))
         ok = [within_healthy_time(d, h) for h, d in zip(healthy, hurt, strict=True)]
         out[f"at_{at:g}"] = {
             "within_3x": sum(ok), "trials": n, "reached": sum(d["outcome"] == "reached" for d in hurt),
@@ -525,10 +529,11 @@ def _replay_chunk(job: tuple[str, str, list[tuple[str, int]], dict[str, Any]]
 
 
 def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int, names: tuple[str, ...] = ("law", "policy"),
-                    file: str = "control_heldout.json") -> dict[str, Any]:
+                    file: str = "control_heldout.json", mujoco: bool = False) -> dict[str, Any]:
     """Test seeds, once: the 12 + 12 dead-leg trials (30000-30011) with the controller ``key`` of GRID, each of
     ``names`` (law, policy), on the Python loop; boards and flat by the replay (``replay_family``). Parts already
-    in ``file`` are kept (a rerun goes on where it stopped)."""
+    in ``file`` are kept (a rerun goes on where it stopped). ``mujoco``: the 12 stuck-at-15 s trials on the MuJoCo
+    plant too (the second physics; its servo honours the stuck fault), after boards and flat."""
     path = out / file
     res: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
     res.update({"split": "test", "setting": key, "params": GRID[key], "loop": "python (host side)"})
@@ -552,6 +557,15 @@ def control_heldout(out: Path, key: str, boards: int, flat: int, jobs: int, name
                 m = part["mcnemar_on_vs_off"]
                 print(f"test {fam}, {name}: off {part['off']['text']}, on {part['on']['text']}, McNemar {m['gained']} "
                       f"/ {m['lost']}, p = {m['p']:.3g}; fired on {len(part['fired'])}/{n}", flush=True)
+        for name in names if mujoco else ():
+            if f"mujoco/dead_leg/{name}" not in res:
+                d = host_set(ex, name, "test", nl, GRID[key], "mujoco", (15.0,))
+                res[f"mujoco/dead_leg/{name}"] = d
+                files.write_json(path, res)
+                a15 = d["at_15"]
+                print(f"test, MuJoCo, {name} + dead-leg controller: stuck at 15 s {a15['within_3x']}/{nl} within 3x "
+                      f"(named right {a15['named_right']}, wrong {a15['named_wrong']}); healthy reached "
+                      f"{d['healthy_reached']}/{nl}, named {d['healthy_named']}", flush=True)
     res.setdefault("timing", []).append({"wall_s": time.time() - t0, "cpu_s": _cpu() - c0,
                                          "uptime": _uptime()})
     files.write_json(path, res)
@@ -943,6 +957,7 @@ def main() -> None:
     ch.add_argument("--flat", type=int, default=100)
     ch.add_argument("--names", nargs="+", default=["law", "policy"], choices=["law", "policy"])
     ch.add_argument("--file", default="control_heldout.json", help="the JSON under --out")
+    ch.add_argument("--mujoco", action="store_true", help="also the 12 stuck-at-15 s trials on the MuJoCo plant")
     eb = sub.add_parser("escape-beam", help="tuning seeds: a beam over role moves off the dead foot")
     eb.add_argument("--n", type=int, default=12)
     eb.add_argument("--at", type=float, nargs="+", default=[15.0, 0.0])
@@ -967,7 +982,7 @@ def main() -> None:
     elif a.cmd == "control":
         control(out, a.n, a.jobs, a.grid)
     elif a.cmd == "control-heldout":
-        control_heldout(out, a.setting, a.boards, a.flat, a.jobs, tuple(a.names), a.file)
+        control_heldout(out, a.setting, a.boards, a.flat, a.jobs, tuple(a.names), a.file, a.mujoco)
     elif a.cmd == "escape-beam":
         escape_beam(out, a.n, a.at, a.phase, a.width, a.children, a.mutate, a.horizon, a.settle, a.jobs)
     elif a.cmd == "search":
