@@ -78,9 +78,11 @@ class _Stall:
     stopped legs for 0.3 s more (the bridge reads the telemetry sent meanwhile) and ends."""
 
     def __init__(self, robot: sil.PtyRobot) -> None:
-        self.robot, self.hung_at = robot, None
+        self.robot, self.hung_at, self.sent_at = robot, None, 0.0
 
     def __call__(self, state: LS.StreamState) -> np.ndarray | None:
+        if state.tick < 30:
+            self.sent_at = self.robot.time  # the robot's time as the last frame before the hang goes out
         if state.tick == 30:
             self.hung_at = self.robot.time
             while self.robot.time < self.hung_at + 0.6:
@@ -100,11 +102,12 @@ def test_a_stalled_stream_stops_the_legs_through_the_bridge(pty_firmware: tuple[
     stopped = [t for t in tel if "legs_silent" in t["faults"]]
     assert all(t["legs_seq"] == 29 for t in stopped)
     assert stopped and all(d == 0 for t in stopped for d in t["duty"]) and stopped[0]["mode"] == "idle"
-    # The last frame (29) was sent at most one tick (10 ms) before the hang and is in 2.9 ms (+ the pty's 5 ms
-    # chunk) after it was sent; the legs stop 200-203 ms later and the next 20 ms telemetry frame reports it.
-    late = stopped[0]["time_ms"] * 1e-3 - ctl.hung_at  # the chip's clock is the robot's (both from reset)
-    print(f"\nstalled stream: legs_silent reported {1e3 * late:.0f} ms after the host hung")
-    assert P.LEGS_TIMEOUT - 0.01 <= late <= P.LEGS_TIMEOUT + 0.003 + 0.008 + 0.02 + 1e-3
+    # Timed from the last frame (29) going out, not from the hang: on a loaded machine the host may call tick 30
+    # more than one tick later. The frame is in 2.9 ms (+ the pty's 5 ms chunk) after it was sent, the legs stop
+    # 200 ms after it is in, the next 20 ms telemetry frame reports it; 10 ms more for the host's own write.
+    late = stopped[0]["time_ms"] * 1e-3 - ctl.sent_at  # the chip's clock is the robot's (both from reset)
+    print(f"\nstalled stream: legs_silent reported {1e3 * late:.0f} ms after the last frame was sent")
+    assert P.LEGS_TIMEOUT - 1e-3 <= late <= P.LEGS_TIMEOUT + 0.003 + 0.008 + 0.02 + 0.01 + 1e-3
 
 
 class _OldRobot:
