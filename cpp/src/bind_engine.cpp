@@ -189,6 +189,19 @@ void bind_engine(nb::module_& m) {
                  l.eng.detour = loop::Detour{};
                  l.eng.detour.cfg = loop::DetourParams{time, progress, offset, ahead, rejoin, reach, limit, grow};
              })
+        .def("set_pile_move",
+             [](Loop& l, const CArr& dirs, double time, double progress, double phase, double speed, const CArr& w) {
+                 check_len(dirs, 3 * static_cast<size_t>(l.n), "dirs");
+                 if (w.size() % 4 || w.size() == 0 || w.size() > 4 * loop::kPileMoveMaxPhases)
+                     throw nb::value_error("pile_move moves: (phases, 4), 1 to 6 phases");
+                 l.eng.pile_move = loop::PileMove{};
+                 auto& c = l.eng.pile_move.cfg;
+                 c.time = time; c.progress = progress; c.phase = phase; c.speed = speed;
+                 c.phases = static_cast<int>(w.size() / 4);
+                 for (int j = 0; j < c.phases; ++j)
+                     for (int e = 0; e < 4; ++e) c.w[j][e] = w.data()[4 * j + e];
+                 l.eng.pile_move.dirs.assign(dirs.data(), dirs.data() + dirs.size());
+             })
         .def("set_events",
              [](Loop& l, const CArr& times, const std::vector<int>& kinds, const CArr& a, const CArr& b) {
                  const size_t e = times.size();
@@ -284,6 +297,7 @@ void bind_engine(nb::module_& m) {
         .def_prop_ro("captures", [](const Loop& l) { return l.eng.captures(); })
         .def_prop_ro("events_fired", [](const Loop& l) { return l.eng.next_event(); })
         .def_prop_ro("detours", [](const Loop& l) { return l.eng.detour.count; })
+        .def_prop_ro("pile_moves", [](const Loop& l) { return l.eng.pile_move.count; })
         .def_prop_ro("stuck_at", [](const Loop& l) { return l.eng.stuck_at(); })
         .def_prop_ro("yaw_estimate", [](const Loop& l) {  // [rad], or None before the first
             return l.eng.yaw_align.ready() ? nb::cast(l.eng.yaw_align.estimate()) : nb::none();

@@ -11,7 +11,8 @@
 //      the yaw alignment (YawAlign, when on) adds its rolling odometry and, with this tick's camera
 //      frame, may update its estimate of the IMU's yaw off the camera frame -> drive.align(estimate);
 //   4. the drive: the gait law (gait.hpp) on that reading and the plant stepped `steps` times (or
-//      another law behind the Drive interface, e.g. the SIL firmware);
+//      another law behind the Drive interface, e.g. the SIL firmware); while a pile move
+//      (pile_move.hpp, off by default) runs, its leg speeds instead;
 //   5. record the tick; fell = the centre is inside the terrain (signed distance < 0).
 // Outcomes: reached, stuck, fell, timeout (n_max ticks). Every random number comes in from Python
 // (echinus.control.sensors), so the Python reference (echinus.control.reference) consumes the same.
@@ -28,6 +29,7 @@
 #include <vector>
 
 #include "echinus/detour.hpp"
+#include "echinus/pile_move.hpp"
 #include "echinus/gait.hpp"
 #include "echinus/math.hpp"
 #include "echinus/plant.hpp"
@@ -167,6 +169,7 @@ class Engine {
 
     Tracker tracker;
     Detour detour;  // the pile detour (detour.hpp); off unless detour.cfg.time >= 0
+    PileMove pile_move;  // the pile move (pile_move.hpp); off unless pile_move.cfg.time >= 0
     CameraModel camera;
     ControllerConfig ctl;
     Records rec;
@@ -243,11 +246,17 @@ class Engine {
             have_q_ = true;
             if (yaw_align.cfg.enabled) {
                 yaw_align.imu(qa);
-                if (got && yaw_align.frame(frame[0], frame + 1, t, tick_)) drive.align(yaw_align.estimate());
+                if (got && yaw_align.frame(frame[0], frame + 1, t, tick_)) {
+                    drive.align(yaw_align.estimate());
+                    move_yaw_ = yaw_align.estimate();
+                    move_aligned_ = true;
+                }
             }
             if (stop) {
                 std::fill(u_.begin(), u_.end(), 0.0);
                 plant.step(u_.data(), steps_);
+            } else if (pile_move.command(qa, move_aligned_ ? heading_ + move_yaw_ : heading_, tick_dt_, u_.data())) {
+                plant.step(u_.data(), steps_);  // a pile move: the law is not called
             } else {
                 drive.tick(plant, qa, heading_, tick_dt_, steps_, u_.data());
             }
@@ -302,6 +311,7 @@ class Engine {
         int mode = Mode::none;
         done_ = tracker.update(p, h, mode);
         if (!done_ && detour.update(tracker.path, tracker.progress, time, p, h)) mode = Mode::detour;
+        if (!done_) pile_move.update(tracker.path, tracker.progress, time, p);
         const double* tg = tracker.path.tangent_at(tracker.progress);
         drive.route(std::atan2(tg[1], tg[0]));
         const double turn = std::remainder(h - heading_, 2.0 * 3.141592653589793);
@@ -338,6 +348,8 @@ class Engine {
     long steps_, n_max_;
     double tick_dt_;
     double heading_;
+    double move_yaw_ = 0.0;  // the yaw estimate the pile move adds to the heading (as the drive's align)
+    bool move_aligned_ = false;
     std::vector<double> u_;
     long k_ = 0;
     int outcome_ = Outcome::running;

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from echinus import _core
 from echinus.control.detour import Detour, DetourParams
 from echinus.control.gait import Gait, GaitParams
+from echinus.control.pile_move import PileMove, PileMoveParams
 from echinus.control.routes import Route
 from echinus.control.sensors import Reading
 from echinus.control.tracker import Tracker
@@ -62,6 +63,7 @@ class ClosedLoopController:
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # the IMU-to-camera yaw estimator
     policy: Any = None  # a learned PolicyParams (echinus.control.policy) in place of the law; its law = gait
     detour: DetourParams = field(default_factory=DetourParams)  # the pile detour (echinus.control.detour); off
+    pile_move: PileMoveParams = field(default_factory=PileMoveParams)  # the pile move (echinus.control.pile_move); off
     dead_leg: Any = None  # echinus.control.dead_leg.DeadLegParams: the host-side dead-leg controller (None = off)
     tracker: Tracker = field(init=False)
     law: Any = field(init=False)  # Gait, or PolicyLaw with a policy
@@ -95,12 +97,14 @@ class ClosedLoopController:
         v.positive(self.stall_smoothing, "stall_smoothing", unit="s")
         self.kick_request = False
         self.detour_state = Detour(self.detour)
+        self.pile_move_state = PileMove(self.pile_move, self.spec.leg_directions, self.pile_move_speed)
         self._anchor: tuple[float, NDArray[np.float64]] | None = None
         self._smooth: tuple[float, NDArray[np.float64]] | None = None
 
     def reset(self) -> None:
         self.tracker.reset()
         self.detour_state.reset()
+        self.pile_move_state.reset()
         self.law.reset()
         self.done = False
         self._mode = ""
@@ -117,6 +121,16 @@ class ClosedLoopController:
     def detours(self) -> int:
         """How many pile detours this run has started."""
         return self.detour_state.count
+
+    @property
+    def pile_moves(self) -> int:
+        """How many pile moves this run has started."""
+        return self.pile_move_state.count
+
+    @property
+    def pile_move_speed(self) -> float:
+        """[m/s] The pile move's leg speed: the law's."""
+        return float(self.gait.speed(self.spec))
 
     def align(self, yaw: float) -> None:
         """The yaw alignment's new estimate [rad] of the IMU's yaw off the camera frame: from now on the
@@ -138,6 +152,7 @@ class ClosedLoopController:
             h = self.detour_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value)
             if h is not None:
                 heading, mode = h, "detour"
+            self.pile_move_state.update(self.tracker.path, self.tracker.progress, reading.time, reading.value)
         if self.dead_leg_on:
             self.law.camera(reading.value)
         tg = self.tracker.path.tangent_at(self.tracker.progress)  # the policy's route turn signal
@@ -168,6 +183,9 @@ class ClosedLoopController:
 
     def on_imu(self, reading: Reading, dt: float) -> NDArray[np.float64]:
         heading = self.heading if self.yaw is None else self.heading + self.yaw
+        u = self.pile_move_state.command(reading.value, heading, dt)
+        if u is not None:  # a pile move (engine.hpp: the law is not called)
+            return u
         if self._route is not None and self.policy is not None:  # loop::PolicyDrive::tick: the camera's frame
             self.law.route(self._route, self._route if self.yaw is None else self._route + self.yaw)
         return np.asarray(self.law(reading.value, heading, dt))

@@ -109,6 +109,9 @@ class LoopRun:
                           events.stuck_progress if events is not None else 0.05)
         if controller.detour.enabled:
             lp.set_detour(*controller.detour.core_args())
+        if controller.pile_move.enabled:
+            lp.set_pile_move(np.ascontiguousarray(spec.leg_directions),
+                             *controller.pile_move.core_args(controller.pile_move_speed))
         self.schedule = fault_schedule(events, faults, plant, timeout)
         if faults is not None and faults.imu_windows():
             w = faults.imu_windows()
@@ -194,6 +197,7 @@ class LoopRun:
         self.ctl.tracker.progress = float(self.loop.progress)
         self.ctl.heading = float(self.loop.heading)
         self.ctl.detour_state.count = int(self.loop.detours)
+        self.ctl.pile_move_state.count = int(self.loop.pile_moves)
         self.ctl.done = self.outcome == "reached"
         y = self.loop.yaw_estimate
         self.ctl.yaw = None if y is None else float(y)

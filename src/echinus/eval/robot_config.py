@@ -9,8 +9,8 @@ naming the key, so that nothing in the file is silently dropped:
   (camera_latency: the log's clock relation; imu_rate must be the firmware's 100 Hz; the noise figures
   describe simulated sensors and must be left at their defaults), [yaw_align] (the host's estimator,
   hw.bridge.run_robot), [terrain] and [contact] (recorded in the run folder for ``echinus calibrate``);
-- refused: run.plant, run.seed, run.prototype, run.dt, run.fast, [faults], [model], [detour] (simulation only) and
-  a [robot] other than the one the firmware is generated for (RobotSpec.paper12(), robot_config.h).
+- refused: run.plant, run.seed, run.prototype, run.dt, run.fast, [faults], [model], [detour], [pile_move] (simulation
+  only) and a [robot] other than the one the firmware is generated for (RobotSpec.paper12(), robot_config.h).
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ SIM_ONLY_RUN_KEYS = {"plant": "the robot is the plant", "seed": "a robot has no 
 
 SIM_ONLY_TABLES = {"faults": "injected faults are the simulator's", "model": "a calibrated model is for simulation",
                    "detour": "the pile detour runs in the simulated closed loop only; the robot's host tracker "
+                             "(hw.bridge) does not have it yet",
+                   "pile_move": "the pile move runs in the simulated closed loop only; the robot's host tracker "
                              "(hw.bridge) does not have it yet"}
 
 

@@ -21,6 +21,7 @@ from echinus.control.detour import DetourParams
 from echinus.control.gait import GaitParams
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
+from echinus.control.pile_move import PileMoveParams
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.control.yaw_align import YawAlignParams
@@ -77,6 +78,7 @@ class RunConfig:
     faults: Faults = field(default_factory=Faults)  # a [faults] table (echinus.sim.faults)
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # [yaw_align] (echinus.control.yaw_align)
     detour: DetourParams = field(default_factory=DetourParams)  # [detour] (echinus.control.detour); off by default
+    pile_move: PileMoveParams = field(default_factory=PileMoveParams)  # [pile_move] (echinus.control.pile_move); off
     policy: Any = None  # `run --policy FILE`: a learned PolicyParams drives; its [gait] replaces gait
 
     def __post_init__(self) -> None:
@@ -100,6 +102,10 @@ class RunConfig:
             raise v.ConfigError(f"{v.where(self.source, 'detour.time')} = {self.detour.time:g} s: the pile detour runs "
                                 "in the simulated closed loop, not with the SIL firmware's host; choose another plant "
                                 "or remove [detour]")
+        if self.pile_move.enabled and self.plant == "sil":
+            raise v.ConfigError(f"{v.where(self.source, 'pile_move.time')} = {self.pile_move.time:g} s: the pile move "
+                                "runs in the simulated closed loop, not with the SIL firmware's host; choose another "
+                                "plant or remove [pile_move]")
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
         try:
@@ -141,7 +147,7 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
         v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model", "faults",
-                            "yaw_align", "detour"}, "top level", source)
+                            "yaw_align", "detour", "pile_move"}, "top level", source)
         run = dict(data.get("run", {}))
         v.known_keys(run, RUN_KEYS, "run", source)
         kw: dict[str, Any] = {"source": source}
@@ -156,7 +162,8 @@ class RunConfig:
             if key in run:
                 kw[key] = run[key]
         kw.update(v.tables(data, {**WORLD_TABLES, "gait": GaitParams.from_dict, "sensors": SensorConfig.from_dict,
-                                  "yaw_align": YawAlignParams.from_dict, "detour": DetourParams.from_dict}, source))
+                                  "yaw_align": YawAlignParams.from_dict, "detour": DetourParams.from_dict,
+                                  "pile_move": PileMoveParams.from_dict}, source))
         if "model" in data:
             from echinus.sim.model_table import ModelTable
 
@@ -175,6 +182,7 @@ class RunConfig:
             **({} if self.model is None else {"model": self.model.to_dict()}),
             **({"faults": self.faults.to_dict()} if self.faults else {}),
             **({"detour": self.detour.to_dict()} if self.detour.enabled else {}),
+            **({"pile_move": self.pile_move.to_dict()} if self.pile_move.enabled else {}),
             **({} if self.policy is None else {"policy": self.policy.to_dict()["policy"]}),
         }
 
@@ -187,7 +195,7 @@ class RunConfig:
 
     def make_controller(self) -> ClosedLoopController:
         return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align, policy=self.policy,
-                                    detour=self.detour)
+                                    detour=self.detour, pile_move=self.pile_move)
 
 
 def _progress(total: float, desc: str, enabled: bool) -> Any:
