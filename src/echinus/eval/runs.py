@@ -22,6 +22,7 @@ from echinus.control.detour import DetourParams
 from echinus.control.gait import GaitParams
 from echinus.control.gaitfile import GaitFile
 from echinus.control.loop import Run, generate_gait, replay_gait, run_closed_loop
+from echinus.control.pile_move import PileMoveParams
 from echinus.control.routes import Route
 from echinus.control.sensors import SensorConfig
 from echinus.control.yaw_align import YawAlignParams
@@ -79,6 +80,7 @@ class RunConfig:
     yaw_align: YawAlignParams = field(default_factory=YawAlignParams)  # [yaw_align] (echinus.control.yaw_align)
     detour: DetourParams = field(default_factory=DetourParams)  # [detour] (echinus.control.detour); off by default
     dead_leg: DeadLegParams = field(default_factory=DeadLegParams)  # [dead_leg] (echinus.control.dead_leg); off
+    pile_move: PileMoveParams = field(default_factory=PileMoveParams)  # [pile_move] (echinus.control.pile_move); off
     policy: Any = None  # `run --policy FILE`: a learned PolicyParams drives; its [gait] replaces gait
 
     def __post_init__(self) -> None:
@@ -106,6 +108,10 @@ class RunConfig:
             raise v.ConfigError(f"{v.where(self.source, 'dead_leg.enabled')} = true: the dead-leg controller runs on "
                                 "the host's Python closed loop only (run.fast = false, controller = 'closed', not the "
                                 "SIL plant); the compiled loop and the firmware do not have it")
+        if self.pile_move.enabled and self.plant == "sil":
+            raise v.ConfigError(f"{v.where(self.source, 'pile_move.time')} = {self.pile_move.time:g} s: the pile move "
+                                "runs in the simulated closed loop, not with the SIL firmware's host; choose another "
+                                "plant or remove [pile_move]")
         self.dt = v.in_range(self.dt, "dt", 0.0, 0.002, lo_open=True, source=self.source, unit="s")
         stability.check_dt(self.dt, self.robot, self.contact, self.source)
         try:
@@ -147,7 +153,7 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None, **overrides: Any) -> RunConfig:
         v.known_keys(data, {"run", "path", "robot", "terrain", "contact", "gait", "sensors", "model", "faults",
-                            "yaw_align", "detour", "dead_leg"}, "top level", source)
+                            "yaw_align", "detour", "dead_leg", "pile_move"}, "top level", source)
         run = dict(data.get("run", {}))
         v.known_keys(run, RUN_KEYS, "run", source)
         kw: dict[str, Any] = {"source": source}
@@ -163,7 +169,8 @@ class RunConfig:
                 kw[key] = run[key]
         kw.update(v.tables(data, {**WORLD_TABLES, "gait": GaitParams.from_dict, "sensors": SensorConfig.from_dict,
                                   "yaw_align": YawAlignParams.from_dict, "detour": DetourParams.from_dict,
-                                  "dead_leg": DeadLegParams.from_dict}, source))
+                                  "dead_leg": DeadLegParams.from_dict,
+                                  "pile_move": PileMoveParams.from_dict}, source))
         if "model" in data:
             from echinus.sim.model_table import ModelTable
 
@@ -183,6 +190,7 @@ class RunConfig:
             **({"faults": self.faults.to_dict()} if self.faults else {}),
             **({"detour": self.detour.to_dict()} if self.detour.enabled else {}),
             **({"dead_leg": self.dead_leg.to_dict()} if self.dead_leg.enabled else {}),
+            **({"pile_move": self.pile_move.to_dict()} if self.pile_move.enabled else {}),
             **({} if self.policy is None else {"policy": self.policy.to_dict()["policy"]}),
         }
 
@@ -195,7 +203,8 @@ class RunConfig:
 
     def make_controller(self) -> ClosedLoopController:
         return ClosedLoopController(self.robot, self.path, self.gait, yaw_align=self.yaw_align, policy=self.policy,
-                                    detour=self.detour, dead_leg=self.dead_leg if self.dead_leg.enabled else None)
+                                    detour=self.detour, dead_leg=self.dead_leg if self.dead_leg.enabled else None,
+                                    pile_move=self.pile_move)
 
 
 def _progress(total: float, desc: str, enabled: bool) -> Any:
