@@ -44,7 +44,7 @@ from echinus.control.detour import DetourParams
 from echinus.control.law_files import load_policy
 from echinus.control.loop import run_closed_loop_batch
 from echinus.eval.experiments.common import closed_result
-from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.eval.stats import paired_summary, rate_summary
 from echinus.tuning import evaluate as E
 from echinus.tuning import policy_trials as P
 from echinus.util import files
@@ -122,17 +122,6 @@ def run(who: str, det: dict[str, float], trials: list[tuple[str, int]], plant: s
         return [r for rs in ex.map(_chunk, parts) for r in rs]
 
 
-def _rate(ok: list[bool]) -> dict[str, Any]:
-    k, n = sum(ok), len(ok)
-    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
-            "text": format_rate(k, n)}
-
-
-def _pair(a: list[bool], b: list[bool]) -> dict[str, Any]:
-    g, lo, p = mcnemar(a, b)
-    return {"gained": g, "lost": lo, "p": p}
-
-
 def _meta(t0: float, c0: float) -> dict[str, Any]:
     return {"wall_s": round(time.time() - t0, 1), "cpu_s_parent": round(time.process_time() - c0, 1),
             "load": [round(x, 2) for x in os.getloadavg()],
@@ -152,18 +141,18 @@ def compare(names: list[str], trials: list[tuple[str, int]], plant: str, jobs: i
             key = f"{who}/{name}"
             out["rows"][key] = rows
             ok[key] = [r["outcome"] == "reached" for r in rows]
-            s: dict[str, Any] = {**_rate(ok[key]), **_meta(t0, c0),
+            s: dict[str, Any] = {**rate_summary(ok[key]), **_meta(t0, c0),
                                  "outcomes": {o: sum(r["outcome"] == o for r in rows)
                                               for o in sorted({r["outcome"] for r in rows})},
                                  "detours_mean": sum(r["detours"] for r in rows) / len(rows)}
             if name != "off" and f"{who}/off" in ok:
-                s["vs_off"] = _pair(ok[f"{who}/off"], ok[key])
+                s["vs_off"] = paired_summary(ok[f"{who}/off"], ok[key])
             if who != "law" and f"law/{name}" in ok:
-                s["vs_law_same"] = _pair(ok[f"law/{name}"], ok[key])
+                s["vs_law_same"] = paired_summary(ok[f"law/{name}"], ok[key])
             if "law/off" in ok and key != "law/off":
-                s["vs_law_off"] = _pair(ok["law/off"], ok[key])
+                s["vs_law_off"] = paired_summary(ok["law/off"], ok[key])
             if who != "policy" and "policy/off" in ok:
-                s["vs_policy_off"] = _pair(ok["policy/off"], ok[key])
+                s["vs_policy_off"] = paired_summary(ok["policy/off"], ok[key])
             out["summary"][key] = s
             print(f"{key:16s} {s['text']}  " + "  ".join(f"{c} {s[c]['gained']}/{s[c]['lost']} p={s[c]['p']:.3g}"
                                                           for c in ("vs_off", "vs_law_off", "vs_policy_off")
@@ -181,7 +170,7 @@ def flat(names: list[str], n: int, jobs: int) -> dict[str, Any]:
         for name in names:
             rows = run(who, VARIANTS[name], trials, "prototype", jobs)
             ok = [r["outcome"] == "reached" for r in rows]
-            res = out[f"{who}/{name}"] = {**_rate(ok), "speed": E._speed(rows, 3.0),
+            res = out[f"{who}/{name}"] = {**rate_summary(ok), "speed": E._speed(rows, 3.0),
                                           "detours": sum(r["detours"] for r in rows), "rows": rows}
             print(f"flat {who}/{name}: {res['text']}, {res['speed']['mean_mm_s']:.1f} mm/s, detours {res['detours']}",
                   flush=True)
@@ -221,7 +210,7 @@ def mujoco(variant: str, n: int, check: int, jobs: int, who: tuple[str, ...], st
         ok0 = [r["outcome"] == "reached" for r in base]
         ok1 = [r["outcome"] == "reached" for r in rows]
         out["rows"][f"{w}/{variant}"] = rows
-        out["summary"][w] = {"off": _rate(ok0), variant: _rate(ok1), "vs_off": _pair(ok0, ok1),
+        out["summary"][w] = {"off": rate_summary(ok0), variant: rate_summary(ok1), "vs_off": paired_summary(ok0, ok1),
                              "checked": check, **_meta(t0, c0)}
         s = out["summary"][w]
         print(f"mujoco {w}: off {s['off']['text']}, {variant} {s[variant]['text']}, gained/lost "
@@ -250,8 +239,9 @@ def guard(n: int, climbs: int, names: list[str], jobs: int) -> dict[str, Any]:
         for fam in fams:
             ix = [i for i, (f, _) in enumerate(trials) if f == fam]
             ok = [rs[i]["outcome"] == "reached" for i in ix]
-            s[fam] = {**_rate(ok), "vs_off": _pair([rows["off"][i]["outcome"] == "reached" for i in ix], ok),
-                      "vs_pick": _pair([rows["pick"][i]["outcome"] == "reached" for i in ix], ok),
+            s[fam] = {**rate_summary(ok),
+                      "vs_off": paired_summary([rows["off"][i]["outcome"] == "reached" for i in ix], ok),
+                      "vs_pick": paired_summary([rows["pick"][i]["outcome"] == "reached" for i in ix], ok),
                       "detours": sum(rs[i]["detours"] for i in ix), "guarded": sum(rs[i]["guarded"] for i in ix)}
         s["total"] = sum(s[f]["successes"] for f in fams)
         out["summary"][name] = s

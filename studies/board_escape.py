@@ -42,7 +42,7 @@ from echinus.control.law_files import load_policy
 from echinus.control.loop import run_closed_loop_batch
 from echinus.control.pile_move import PileMoveParams
 from echinus.eval.experiments.common import SPEC, closed_result
-from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.eval.stats import format_rate, paired_summary, rate_summary
 from echinus.tuning import policy_trials as P
 from echinus.tuning import tune_trials as TT
 from echinus.util import files
@@ -127,17 +127,6 @@ def run(esc: dict[str, Any] | None, det: bool, trials: list[tuple[str, int]], pl
         return [r for p in parts for r in _chunk(p)]
     with ProcessPoolExecutor(jobs) as ex:
         return [r for rs in ex.map(_chunk, parts) for r in rs]
-
-
-def _rate(ok: list[bool]) -> dict[str, Any]:
-    k, n = sum(ok), len(ok)
-    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
-            "text": format_rate(k, n)}
-
-
-def _pair(a: list[bool], b: list[bool]) -> dict[str, Any]:
-    g, lo, p = mcnemar(a, b)
-    return {"gained": g, "lost": lo, "p": p}
 
 
 def _meta(t0: float) -> dict[str, Any]:
@@ -225,7 +214,8 @@ def diagnose(n: int, jobs: int) -> dict[str, Any]:
               f"{med['feet_on_boards']:.1f} / {med['feet_on_floor']:.1f} | "
               f"{np.median([f['legs_extended_down'] for f in fs]):.1f} | "
               f"{sum(f['with_detour'] == 'reached' for f in fs)} | {', '.join(str(f['seed']) for f in fs[:4])} |")
-    return {"trials": n, "seeds": [trials[0][1], trials[-1][1]], "policy": _rate(ok), "detour": _rate(_ok(det)),
+    return {"trials": n, "seeds": [trials[0][1], trials[-1][1]], "policy": rate_summary(ok),
+            "detour": rate_summary(_ok(det)),
             "rows": rows, "rows_detour": det, "failures": fails, **_meta(t0)}
 
 
@@ -328,12 +318,12 @@ def compare(names: list[str], trials: list[tuple[str, int]], plant: str, jobs: i
         rows = run(esc, det, trials, plant, jobs)
         out["rows"][key] = rows
         ok[key] = _ok(rows)
-        s: dict[str, Any] = {**_rate(ok[key]), **_meta(t0),
+        s: dict[str, Any] = {**rate_summary(ok[key]), **_meta(t0),
                              "escapes_mean": sum(r["pile_moves"] for r in rows) / len(rows),
                              "outcomes": dict(Counter(r["outcome"] for r in rows))}
         for base in ("policy", "policy+detour"):
             if base in ok and base != key:
-                s[f"vs_{base}"] = _pair(ok[base], ok[key])
+                s[f"vs_{base}"] = paired_summary(ok[base], ok[key])
         out["summary"][key] = s
         print(f"{key:24s} {s['text']}  " + "  ".join(f"{c} {s[c]['gained']}/{s[c]['lost']} p={s[c]['p']:.3g}"
                                                       for c in ("vs_policy", "vs_policy+detour") if c in s)
@@ -360,8 +350,8 @@ def mujoco(name: str, n: int, check: int, jobs: int) -> dict[str, Any]:
         assert (r["outcome"], r["duration_s"]) == (b["outcome"], b["duration_s"]), (r, b)
     rows = run(CANDIDATES[name], False, trials, "mujoco", jobs)
     ok0, ok1 = [b["outcome"] == "reached" for b in base], _ok(rows)
-    res = {"plant": "mujoco", "trials": n, "candidate": CANDIDATES[name], "checked": check, "policy": _rate(ok0),
-           name: _rate(ok1), "vs_policy": _pair(ok0, ok1), "rows": rows, **_meta(t0)}
+    res = {"plant": "mujoco", "trials": n, "candidate": CANDIDATES[name], "checked": check, "policy": rate_summary(ok0),
+           name: rate_summary(ok1), "vs_policy": paired_summary(ok0, ok1), "rows": rows, **_meta(t0)}
     print(f"mujoco: policy {res['policy']['text']}, {name} {res[name]['text']}, gained/lost "
           f"{res['vs_policy']['gained']}/{res['vs_policy']['lost']} p={res['vs_policy']['p']:.3g} "
           f"({res['wall_s']:.0f} s wall)", flush=True)
@@ -390,7 +380,7 @@ def flat_sets(name: str, n_omni: int, n_s: int, jobs: int) -> dict[str, Any]:
         a, b = plain[key], moved[key]
         oa = [bool(r[ok]) if ok else r["outcome"] == "reached" for r in a]
         ob = [bool(r[ok]) if ok else r["outcome"] == "reached" for r in b]
-        res[key] = {"policy": _rate(oa), name: _rate(ob), "vs_policy": _pair(oa, ob),
+        res[key] = {"policy": rate_summary(oa), name: rate_summary(ob), "vs_policy": paired_summary(oa, ob),
                     "rows_differing": sum(x != y for x, y in zip(a, b, strict=True)), "rows": {"policy": a, name: b}}
         if key == "spath":
             res[key]["ct_cm"] = {"policy": 100 * float(np.mean([r["mean_cross_track_m"] for r in a])),
@@ -408,7 +398,7 @@ def family(name: str, fam: str, n: int, jobs: int) -> dict[str, Any]:
     a, b = run(None, False, trials, "prototype", jobs), run(CANDIDATES[name], False, trials, "prototype", jobs)
     same = sum((x["outcome"], x.get("duration_s")) == (y["outcome"], y.get("duration_s"))
                for x, y in zip(a, b, strict=True) if y["pile_moves"] == 0)
-    res = {"policy": _rate(_ok(a)), name: _rate(_ok(b)), "vs_policy": _pair(_ok(a), _ok(b)),
+    res = {"policy": rate_summary(_ok(a)), name: rate_summary(_ok(b)), "vs_policy": paired_summary(_ok(a), _ok(b)),
            "triggered": sum(y["pile_moves"] > 0 for y in b), "identical_untriggered": same,
            "rows": {"policy": a, name: b}, **_meta(t0)}
     print(f"{fam}: policy {res['policy']['text']}, {name} {res[name]['text']}, gained/lost "

@@ -56,7 +56,7 @@ from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_policy
 from echinus.control.policy import PolicyParams
 from echinus.control.tracker import Tracker
-from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.eval.stats import mcnemar, rate_summary
 from echinus.model.terrain_gen import within_healthy_time
 from echinus.tuning import policy_trials as P
 from echinus.util import files
@@ -88,12 +88,6 @@ def run(ctl: tuple[PolicyParams | None, GaitParams], trials: list[tuple[str, int
 
 def _slim(r: dict[str, Any]) -> dict[str, Any]:
     return {k: x for k, x in r.items() if isinstance(x, (int, float, str, bool)) or x is None}
-
-
-def _rate(ok: list[bool]) -> dict[str, Any]:
-    k, n = sum(ok), len(ok)
-    return {"successes": k, "trials": n, "rate": k / n if n else math.nan,
-            "wilson95": list(wilson_interval(k, n)) if n else [math.nan, math.nan], "text": format_rate(k, n)}
 
 
 def _cpu() -> float:
@@ -374,7 +368,7 @@ def heldout(out: Path, stalls: int, boards: int, flat: int, jobs: int) -> dict[s
             rows = {k: run(ctls[k][name], trials, diff, jobs) for k in (0, stalls)}
             ok = {k: [r["outcome"] == "reached" for r in rows[k]] for k in rows}
             gained, lost, p = mcnemar(ok[0], ok[stalls])
-            part[name] = {"off": _rate(ok[0]), "on": _rate(ok[stalls]),
+            part[name] = {"off": rate_summary(ok[0]), "on": rate_summary(ok[stalls]),
                           "mcnemar_on_vs_off": {"gained": gained, "lost": lost, "p": p},
                           "identical_outcomes": sum(a["outcome"] == b["outcome"] and a["duration_s"] == b["duration_s"]
                                                     for a, b in zip(rows[0], rows[stalls], strict=True)),
@@ -492,7 +486,8 @@ def replay_family(ex: Any, name: str, family: str, n: int, kw: dict[str, Any]) -
     on = [again.get(r["seed"], r) for r in off]
     ok_off, ok_on = [r["outcome"] == "reached" for r in off], [r["outcome"] == "reached" for r in on]
     gained, lost, p = mcnemar(ok_off, ok_on)
-    part: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "off": _rate(ok_off), "on": _rate(ok_on),
+    part: dict[str, Any] = {"seeds": [trials[0][1], trials[-1][1]], "off": rate_summary(ok_off),
+                            "on": rate_summary(ok_on),
                             "mcnemar_on_vs_off": {"gained": gained, "lost": lost, "p": p},
                             "fired": [{"seed": r["seed"], "leg": f[0], "tick": f[1], "off": r["outcome"],
                                        "on": again[r["seed"]]["outcome"], "off_s": r["duration_s"],

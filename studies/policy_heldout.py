@@ -46,7 +46,7 @@ import numpy as np
 
 from echinus.control.law_files import load_policy
 from echinus.control.policy import PolicyParams
-from echinus.eval.stats import format_rate, mcnemar, wilson_interval
+from echinus.eval.stats import mcnemar, rate_summary
 from echinus.tuning import policy_trials as P
 from echinus.util import files
 
@@ -85,12 +85,6 @@ def packaged_policy() -> PolicyParams:
         return load_policy(POLICY)
     with resources.as_file(resources.files("echinus") / "data" / "policy.toml") as p:
         return load_policy(str(p))
-
-
-def _rate(ok: list[bool]) -> dict[str, Any]:
-    k, n = sum(ok), len(ok)
-    return {"successes": k, "trials": n, "rate": k / n if n else math.nan,
-            "wilson95": list(wilson_interval(k, n)) if n else [math.nan, math.nan], "text": format_rate(k, n)}
 
 
 def _paired(base: list[bool], new: list[bool]) -> dict[str, Any]:
@@ -134,7 +128,7 @@ def _summarise_mujoco(done: dict[str, Any]) -> None:
     seeds = [r["seed"] for r in done["rows"]["law"]]
     assert seeds == [r["seed"] for r in done["rows"]["policy"]]
     done.update({"seeds": [seeds[0], seeds[-1]], "boards": len(seeds), "plant": "mujoco",
-                 **{k: _rate(ok[k]) for k in NAMES}, "mcnemar": _paired(ok["law"], ok["policy"]),
+                 **{k: rate_summary(ok[k]) for k in NAMES}, "mcnemar": _paired(ok["law"], ok["policy"]),
                  "outcomes": {k: {o: sum(r["outcome"] == o for r in done["rows"][k])
                                   for o in sorted({r["outcome"] for r in done["rows"][k]})} for k in NAMES}})
 
@@ -207,7 +201,7 @@ def omni(out: Path, n: int, plant: str, jobs: int, drop: float = 0.005, duration
         ok[name] = [r["success"] for r in rows]
         res["rows"][name] = rows
         t1m = [r["t_1m_s"] for r in rows if r["one_metre"]]
-        res[name] = {**_rate(ok[name]), "closed_loop_reached": sum(r["outcome"] == "reached" for r in rows),
+        res[name] = {**rate_summary(ok[name]), "closed_loop_reached": sum(r["outcome"] == "reached" for r in rows),
                      "median_t_1m_s": float(np.median(t1m)) if t1m else math.nan,
                      "worst_lateral_ratio": max((r["lateral_ratio"] for r in rows if r["one_metre"]), default=math.nan)}
         print(f"omni ({plant}) {name}: {res[name]['text']}, median time to 1 m {res[name]['median_t_1m_s']:.1f} s",
@@ -301,7 +295,7 @@ def spath(out: Path, n: int, jobs: int, plant: str = "prototype") -> dict[str, A
         rows = spath_rows(p, n, plant, jobs)
         res["rows"][name] = rows
         ct[name] = np.array([r["mean_cross_track_m"] for r in rows])
-        res[name] = {**_rate([r["outcome"] == "reached" for r in rows]),
+        res[name] = {**rate_summary([r["outcome"] == "reached" for r in rows]),
                      "mean_cross_track_cm": 100 * float(np.mean(ct[name])),
                      "max_cross_track_cm": 100 * float(np.max([r["max_cross_track_m"] for r in rows])),
                      "mean_duration_s": float(np.mean([r["duration_s"] for r in rows]))}
@@ -497,7 +491,7 @@ def paired(out: Path, name: str, n: int, plant: str, jobs: int, against: Path, k
                            "seeds": [rows[0]["seed"], rows[-1]["seed"]], "policy": POLICY or "packaged",
                            "detour": DETOUR.to_dict() if DETOUR is not None else None,
                            "against": {"file": str(against), "key": key}, "checked": checked,
-                           "stored": _rate(ok0), "new": _rate(ok1), "mcnemar": _paired(ok0, ok1),
+                           "stored": rate_summary(ok0), "new": rate_summary(ok1), "mcnemar": _paired(ok0, ok1),
                            "detours": sum(int(r.get("detours", 0)) for r in rows)}
     if name == "spath":
         d = 100 * (np.array([r["ct"] for r in rows]) - np.array([b["ct"] for b in base]))

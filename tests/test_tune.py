@@ -14,7 +14,7 @@ import pytest
 from echinus.control.gait import GaitParams
 from echinus.control.law_files import load_gait
 from echinus.eval.runs import RunConfig
-from echinus.eval.stats import format_rate, wilson_interval
+from echinus.eval.stats import format_rate, paired_summary, rate_summary, wilson_interval
 from echinus.tuning import tune_trials as T
 from echinus.tuning.tune import TuneConfig, tune
 from echinus.util.seeds import seeds
@@ -268,6 +268,18 @@ def test_wilson_interval() -> None:
     assert format_rate(90, 100) == "90/100 = 90 % (95 % CI 83-94 %)"
     with pytest.raises(ConfigError):
         wilson_interval(11, 10)
+
+
+def test_rate_and_paired_summaries_are_the_studies_rows() -> None:
+    # The one JSON form of a rate and a paired comparison that the studies store (studies/*.py).
+    r = rate_summary([True] * 5 + [False] * 5)
+    assert (r["successes"], r["trials"], r["rate"]) == (5, 10, 0.5) and r["text"] == format_rate(5, 10)
+    assert r["wilson95"] == list(wilson_interval(5, 10))
+    e = rate_summary([])
+    assert e["trials"] == 0 and math.isnan(e["rate"]) and e["text"] == "0/0"
+    # b gains trials 0-2 over a and loses trial 3: exact two-sided p = 2 (1 + 4) / 16 = 0.625
+    assert paired_summary([False, False, False, True, True], [True, True, True, False, True]) == {
+        "gained": 3, "lost": 1, "p": 0.625}
 
 
 def test_packaged_tuned_law_is_a_valid_firmware_law(tmp_path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 from echinus.util import validation as v
 
@@ -73,4 +74,20 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, float]:
     return gained, lost, min(1.0, p)
 
 
-__all__ = ["format_rate", "mcnemar", "normal_quantile_upper", "wilson_interval"]
+def rate_summary(ok: Sequence[bool]) -> dict[str, Any]:
+    """A success rate as the studies store it: successes, trials, rate, wilson95 and its text (NaN and
+    '0/0' with no trials)."""
+    k, n = sum(bool(x) for x in ok), len(ok)
+    if n == 0:
+        return {"successes": 0, "trials": 0, "rate": math.nan, "wilson95": [math.nan, math.nan], "text": "0/0"}
+    return {"successes": k, "trials": n, "rate": k / n, "wilson95": list(wilson_interval(k, n)),
+            "text": format_rate(k, n)}
+
+
+def paired_summary(a: Sequence[bool], b: Sequence[bool]) -> dict[str, Any]:
+    """mcnemar(a, b) as the studies store it: gained (b over a), lost, p."""
+    g, lo, p = mcnemar(a, b)
+    return {"gained": g, "lost": lo, "p": p}
+
+
+__all__ = ["format_rate", "mcnemar", "normal_quantile_upper", "paired_summary", "rate_summary", "wilson_interval"]
