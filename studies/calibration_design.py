@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from echinus.calibration import design
+from echinus.calibration.fit import parse_hold
 from echinus.calibration.report import calibrate
 from echinus.control.gaitfile import GaitFile
 from echinus.control.routes import Route
@@ -155,7 +156,7 @@ def scored(fit_dir: Path, truth: dict[str, Any], drift: float) -> dict[str, Any]
               math.inf if P[k]["ci95"][1] is None else P[k]["ci95"][1]) for k in true}  # null: unbounded
     cover = {k: bool(ci[k][0] <= x <= ci[k][1]) for k, x in true.items()}
     half = {k: 0.5 * (ci[k][1] - ci[k][0]) for k in true}
-    other = {}  # --window-ci: the window-clustered intervals' coverage
+    other: dict[str, dict[str, Any]] = {}  # --window-ci: the window-clustered intervals' coverage
     for kind in ("sandwich", "bootstrap"):
         key = f"ci95_window_{kind}"
         if all(key in P[k] for k in true):
@@ -236,11 +237,16 @@ def main() -> None:
                     "(windows end where a push begins; rows file suffix _pc<s>; default: 0, off)")
     ap.add_argument("--window-ci", type=int, default=0, help="the plan's fits with calibrate --window-ci N (the "
                     "window-clustered sandwich and bootstrap intervals beside the Gauss-Newton ones; default: 0)")
+    ap.add_argument("--hold", default="", help="the plan's fits with calibrate --hold NAME=VALUE,... (e.g. "
+                    "restitution=0.3: kept at the nominal value, never freed by the second stage; rows file suffix "
+                    "_h<name><value>...; default: none)")
     ap.add_argument("--out", default=str(RESULTS), help="folder of rows.json, plan.json, plan.md "
                     "(default: %(default)s)")
     ap.add_argument("--work", default="out/calibration_design", help="folder of the plan's gait file, the runs and "
                     "the fits (default: %(default)s)")
     a = ap.parse_args()
+    hold = parse_hold(a.hold)
+    htag = ("_h" + "_".join(f"{k}{x:g}" for k, x in hold.items())) if hold else ""
     out, res_dir = Path(a.work), Path(a.out)
     t0 = time.process_time()
     plan_dir = out / "plan"
@@ -269,10 +275,10 @@ def main() -> None:
     fs = ("_fit_starts_xy" if a.fit_starts else "") + (f"_settle{a.settle:g}" if a.settle else "") \
         + (f"_b{a.budget:g}" if a.budget != 120.0 else "") \
         + (f"_rt{a.roll_tilt:g}" if a.roll_tilt is not None else "") \
-        + (f"_pc{a.push_cut:g}" if a.push_cut else "") + ("_wci" if a.window_ci else "")
+        + (f"_pc{a.push_cut:g}" if a.push_cut else "") + ("_wci" if a.window_ci else "") + htag
     rows_p = res_dir / ("rows" + ("" if a.what == "both" else f"_{a.what}") + fs + ".json")
     sfx = ("_fsxy" if a.fit_starts else "") + (f"_pc{a.push_cut:g}" if a.push_cut else "") \
-        + ("_wci" if a.window_ci else "")
+        + ("_wci" if a.window_ci else "") + htag
     rows: list[dict[str, Any]] = json.loads(rows_p.read_text())["rows"] if rows_p.is_file() else []
     done = {r["prototype"] for r in rows}
     for k in range(a.first, a.first + a.count):
@@ -285,7 +291,7 @@ def main() -> None:
             calibrate([out / f"p{k}_plan"], out / f"p{k}_plan_fit{sfx}", window_s=window_s, per_run=per_run,
                       max_iter=a.iterations, progress=False, roll_tilt_deg=roll_tilt, still_xy=True,
                       fit_starts=a.fit_starts, start_xy=a.fit_starts, still_s=still_s, push_cut_s=a.push_cut,
-                      window_ci=a.window_ci)
+                      window_ci=a.window_ci, hold=hold)
             row["truth"], row["plan"] = truth, scored(out / f"p{k}_plan_fit{sfx}", truth, drift)
             row["plan"]["cpu_s"] = time.process_time() - c0
         if a.what in ("s_runs", "both"):
